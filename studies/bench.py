@@ -5,7 +5,9 @@ thread (the environment variables are set before numpy is imported), and the
 clock is the process's CPU time (:func:`time.process_time`), so the figures are
 single-core times that other load on the machine does not inflate. Each figure is the median over repeated calls
 on the paper's simulated data (two Puma560, Table 2 noise, 30 hand-eye
-measurements).
+measurements). Initializer rows time the registered function alone; the
+``pipeline`` row times the default ``calibrate(data)`` (dq, the default
+refiner and the diagnostics).
 """
 from __future__ import annotations
 
@@ -45,7 +47,7 @@ def run(sizes=SIZES, methods=None, refiners=REFINERS, seed=0, quick=False):
     """Rows ``(kind, name, n, seconds)``; ``kind`` is 'initializer' or 'refiner'."""
     from relax.calibrate import calibrate
     from relax.refine import refine
-    from relax.registry import initializers
+    from relax.registry import get_initializer, initializers
 
     from .simulate import simulate
 
@@ -55,8 +57,10 @@ def run(sizes=SIZES, methods=None, refiners=REFINERS, seed=0, quick=False):
     for n in sizes:
         data = simulate(n=n, m=30, rng=seed).data
         for name in names:
+            # The initializer alone, as registered: calibrate() adds its data checks (timed below).
+            init = get_initializer(name).load()
             try:
-                t = _time(lambda: calibrate(data, init=name, refine=False), **kw)
+                t = _time(lambda: init(data), **kw)
             except ValueError as exc:  # e.g. a method that needs data this set lacks
                 print(f"  skipped {name} at n = {n}: {exc}")
                 continue
@@ -64,6 +68,9 @@ def run(sizes=SIZES, methods=None, refiners=REFINERS, seed=0, quick=False):
         start = calibrate(data, init="dq", refine=False)
         for name, options in refiners.items():
             rows.append(("refiner", name, n, _time(lambda: refine(data, start, **options), **kw)))
+        # What a user's default call costs end to end: dq, the default refiner, and the identifiability
+        # and consistency diagnostics.
+        rows.append(("pipeline", "calibrate", n, _time(lambda: calibrate(data), **kw)))
     return rows
 
 
