@@ -20,6 +20,14 @@ split  refined (deg / mm)   wu alone (deg / mm)
 The rotation target is not met on splits 1 and 2: the ML refiner trades held-out
 rotation accuracy for translation accuracy there. Those cases are marked xfail
 with the measured figures rather than given a looser bound.
+
+On split 1 the target lies below what the held-out half itself allows
+(:func:`test_split_1_target_is_below_its_own_in_sample_fit`): the rotation
+least squares fitted to the held-out half (in sample) leaves a median of
+0.679 deg there, the ML fit to all 298 triples 0.700 deg, and even minimising
+the held-out median itself over R_X, R_Y, R_Z (Nelder-Mead, restarts) only
+reaches 0.654-0.659 deg. What remains is the tracker's own noise in the held-out
+B, not calibration error.
 """
 import warnings
 
@@ -91,3 +99,17 @@ def test_wu_alone_is_in_the_range_of_the_authors_code(results, seed):
     summary = results[seed, "wu-alone"][1]
     assert 0.61 <= summary["median_rotation_deg"] <= 0.68
     assert 1.03 <= summary["median_translation_mm"] <= 1.10
+
+
+def test_split_1_target_is_below_its_own_in_sample_fit():
+    # Why split 1's xfail belongs to the data: calibrating on the held-out half itself (in sample,
+    # rotations by least squares) or on all 298 triples still leaves its median above the target,
+    # and a calibration from the other half can only add its own error to that.
+    data = load_nao()
+    _, held = data.split(0.5, rng=1)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        in_sample = held_out(calibrate(held, init="wu", objective="two-stage"), held)
+        everything = held_out(calibrate(data, init="wu"), held)
+    assert in_sample["median_rotation_deg"] > TARGET_DEG  # measured 0.679
+    assert everything["median_rotation_deg"] > TARGET_DEG  # measured 0.700
