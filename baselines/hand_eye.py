@@ -16,10 +16,13 @@ Puma560 simulation, 0.05 degrees after the alignment).
 """
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 
 from relax.dual_quaternion import dual_quaternion_from_matrix, matrix_from_dual_quaternion
-from relax.quaternion import matrix_from_quaternion, quaternion_from_matrix, quaternion_multiply
+from relax.quaternion import (matrix_from_quaternion, quaternion_conjugate, quaternion_from_matrix, quaternion_left_matrix,
+                              quaternion_multiply, quaternion_of_nearest_rotation, quaternion_right_matrix)
 from relax.se3 import inverse_transform, make_transform
 from relax.so3 import hat, project_so3
 from relax.translation import DegenerateMotionError
@@ -27,24 +30,50 @@ from relax.translation import DegenerateMotionError
 __all__ = ["hand_eye_motions", "solve_hand_eye", "tsai_lenz", "park_martin", "daniilidis", "HAND_EYE_SOLVERS"]
 
 
-def hand_eye_motions(C, B, group=None):
+def hand_eye_motions(C, B, group=None, quaternions=False):
     """Relative motions ``M = C_j^-1 C_i`` and ``N = B_j^-1 B_i`` for all pairs ``j < i`` of each group.
 
     Parameters
     ----------
     C, B : ndarray, shape (m, 4, 4)
     group : ndarray of int, shape (m,), optional
+    quaternions : bool
+        Also return the rotation quaternions of M and N, as relative products
+        :math:`q_{C_j}^* q_{C_i}` of the m poses' quaternions (cheaper than converting
+        the p motions), with the sign ``w >= 0`` that :func:`quaternion_from_matrix` gives.
 
     Returns
     -------
     M, N : ndarray, shape (p, 4, 4)
+    (qm, qn) : tuple of ndarray, shape (p, 4)
+        Only with ``quaternions=True``; accepted by the solvers' ``quaternions`` argument.
     """
     m = C.shape[0]
-    group = np.zeros(m, dtype=int) if group is None else np.asarray(group)
+    j, i = _pairs(m)
+    if group is not None:
+        group = np.asarray(group)
+        keep = group[i] == group[j]
+        i, j = i[keep], j[keep]
+    p = i.shape[0]
+    # C and B as one stack, so each step is one numpy call for both; the m poses are inverted
+    # once, not the p ~ m^2 / 2 pairs (the same arithmetic per entry).
+    CB = np.concatenate([C, B])
+    jj, ii = np.concatenate([j, j + m]), np.concatenate([i, i + m])
+    MN = inverse_transform(CB)[jj] @ CB[ii]
+    if not quaternions:
+        return MN[:p], MN[p:]
+    q = quaternion_from_matrix(CB[:, :3, :3])
+    qmn = quaternion_multiply(quaternion_conjugate(q)[jj], q[ii])
+    qmn *= np.where(qmn[:, :1] < 0, -1.0, 1.0)
+    return MN[:p], MN[p:], (qmn[:p], qmn[p:])
+
+
+@lru_cache(maxsize=32)
+def _pairs(m):
+    """All index pairs ``j < i`` of ``m`` poses, ``(j, i)``, read-only (cached: the same few m recur)."""
     j, i = np.triu_indices(m, k=1)
-    keep = group[i] == group[j]
-    i, j = i[keep], j[keep]
-    return inverse_transform(C[j]) @ C[i], inverse_transform(B[j]) @ B[i]
+    j.flags.writeable = i.flags.writeable = False
+    return j, i
 
 
 def _check_motions(M, N, min_pairs=2):
@@ -59,11 +88,48 @@ def _check_motions(M, N, min_pairs=2):
         )
 
 
+#: The normal equations of a tall least-squares problem are used when the smallest eigenvalue of
+#: ``L^T L`` exceeds this fraction of the largest (condition number of L at most 1e3): they then agree
+#: with the SVD-based ``np.linalg.lstsq`` to ``cond(L)^2 * eps`` relative, at most 2e-10, typically
+#: ~1e-15. Anything worse conditioned (including every rank-deficient case) goes to ``lstsq`` itself,
+#: so rank decisions are lstsq's.
+_NORMAL_EQUATIONS_MIN_EIGENVALUE_RATIO = 1e-6
+
+
+def _least_squares(normal, moment, stack):
+    """The least-squares solution of a tall system from its normal equations, and the system's rank.
+
+    Solving the small normal equations costs a fraction of the SVD of the tall stack; they are
+    used only when well conditioned (see ``_NORMAL_EQUATIONS_MIN_EIGENVALUE_RATIO``), else
+    ``np.linalg.lstsq`` solves the stack itself.
+
+    Parameters
+    ----------
+    normal : ndarray, shape (d, d)
+        ``L^T L`` of the system ``L x = r``.
+    moment : ndarray, shape (d,)
+        ``L^T r``.
+    stack : callable
+        Returns ``(L, r)``, shapes (k, d) and (k,); called only on the lstsq path.
+
+    Returns
+    -------
+    x : ndarray, shape (d,)
+    rank : int
+        ``d`` on the normal-equation path (full rank by the eigenvalue bound), else lstsq's rank.
+    """
+    lam, V = np.linalg.eigh(normal)
+    if lam[0] > _NORMAL_EQUATIONS_MIN_EIGENVALUE_RATIO * lam[-1]:  # False for NaN: lstsq reports it
+        return V @ ((moment @ V) / lam), normal.shape[0]
+    x, _, rank, _ = np.linalg.lstsq(*stack(), rcond=None)
+    return x, rank
+
+
 def _translation(M, N, RZ):
     """Least squares ``(R_M - I) t_Z = R_Z t_N - t_M``."""
     lhs = (M[:, :3, :3] - np.eye(3)).reshape(-1, 3)
-    rhs = ((RZ @ N[:, :3, 3, None])[..., 0] - M[:, :3, 3]).reshape(-1)
-    t, _, rank, _ = np.linalg.lstsq(lhs, rhs, rcond=None)
+    rhs = (N[:, :3, 3] @ RZ.T - M[:, :3, 3]).reshape(-1)
+    t, rank = _least_squares(lhs.T @ lhs, rhs @ lhs, lambda: (lhs, rhs))
     if rank < 3:
         raise DegenerateMotionError("Expected rotations about at least two distinct axes to determine Z's translation")
     return t
@@ -86,17 +152,27 @@ def robot_world_rotations(RA, RB):
     -------
     RX, RY : ndarray, shape (3, 3)
     """
+    RX, RY = project_so3(_robot_world_linear(RA, RB))  # one batched SVD for both
+    return RX, RY
+
+
+def _robot_world_quaternions(RA, RB):
+    """Quaternions (w >= 0) of :func:`robot_world_rotations`' R_X and R_Y, shape (2, 4), without the matrices."""
+    return quaternion_of_nearest_rotation(_robot_world_linear(RA, RB))
+
+
+def _robot_world_linear(RA, RB):
+    """The sign-fixed leading singular pair of :func:`robot_world_rotations` as (2, 3, 3), before projection."""
     n = RA.shape[0]
     # S[(a, i), (b, j)] = sum_n RB[n, b, a] RA[n, j, i], as one (9 x n) @ (n x 9) product.
     S = (RB.reshape(n, 9).T @ RA.reshape(n, 9)).reshape(3, 3, 3, 3).transpose(1, 3, 0, 2).reshape(9, 9)
     U, _, Vt = np.linalg.svd(S)
-    RX = U[:, 0].reshape(3, 3).T  # undo column-major vec
-    RY = Vt[0].reshape(3, 3).T
-    sign = np.sign(np.linalg.det(RX)) or 1.0
-    return project_so3(sign * RX), project_so3(sign * RY)
+    RXY = np.stack([U[:, 0], Vt[0]]).reshape(2, 3, 3).transpose(0, 2, 1)  # undo column-major vec
+    sign = np.sign(np.linalg.det(RXY[0])) or 1.0
+    return sign * RXY
 
 
-def _aligned_quaternions(M, N):
+def _aligned_quaternions(M, N, quaternions=None):
     r"""Rotation quaternions of M and N with the signs that make :math:`q_M q_Z = q_Z q_N` hold.
 
     Every solver below needs screw-congruent signs (equal scalar parts). The
@@ -105,18 +181,34 @@ def _aligned_quaternions(M, N):
     others. The signs are therefore fixed against a sign-free estimate of
     :math:`R_Z` (:func:`robot_world_rotations` with X = Y = Z).
 
+    Parameters
+    ----------
+    M, N : ndarray, shape (p, 4, 4)
+    quaternions : (qm, qn), optional
+        The rotation quaternions of M and N with ``w >= 0`` (see :func:`hand_eye_motions`);
+        converted from M and N when not given.
+
     Returns
     -------
     qm, qn : ndarray, shape (p, 4)
     """
+    p = M.shape[0]
     RM, RN = M[:, :3, :3], N[:, :3, :3]
-    R0 = robot_world_rotations(RM, RN)[0]
-    qm, qn, qz = quaternion_from_matrix(RM), quaternion_from_matrix(RN), quaternion_from_matrix(R0)
-    agree = np.sum(quaternion_multiply(qm, qz) * quaternion_multiply(qz, qn), axis=-1) >= 0
+    qz = _robot_world_quaternions(RM, RN)[0]
+    if quaternions is None:
+        q = quaternion_from_matrix(np.concatenate([RM, RN]))  # one conversion for both
+        qm, qn = q[:p], q[p:]
+    else:
+        qm, qn = quaternions
+        if qm.shape != (p, 4) or qn.shape != (p, 4):
+            raise ValueError(f"Expected `quaternions` of shape ({p}, 4) each, got {qm.shape} and {qn.shape}")
+    # (q_M q_Z) . (q_Z q_N) = q_M^T W q_N with W = Q_R(q_Z)^T Q_L(q_Z): one 4x4 for all pairs.
+    W = quaternion_right_matrix(qz).T @ quaternion_left_matrix(qz)
+    agree = np.sum((qm @ W) * qn, axis=-1) >= 0
     return qm, np.where(agree[:, None], qn, -qn)
 
 
-def tsai_lenz(M, N, _rotated=False):
+def tsai_lenz(M, N, _rotated=False, *, quaternions=None):
     r"""Tsai and Lenz's solution of :math:`M Z = Z N`.
 
     With :math:`a = \sin(\theta/2) n_M` and :math:`b` the same for N (the
@@ -138,6 +230,9 @@ def tsai_lenz(M, N, _rotated=False):
     M, N : ndarray, shape (p, 4, 4)
         Relative motions (see :func:`hand_eye_motions`), ``p >= 2`` about at
         least two distinct axes.
+    quaternions : (qm, qn), optional
+        Rotation quaternions of M and N with ``w >= 0`` when the caller has them
+        (``hand_eye_motions(..., quaternions=True)``); converted from M and N otherwise.
 
     Returns
     -------
@@ -150,10 +245,18 @@ def tsai_lenz(M, N, _rotated=False):
     https://doi.org/10.1109/70.34770
     """
     _check_motions(M, N)
-    qm, qn = _aligned_quaternions(M, N)
+    qm, qn = _aligned_quaternions(M, N, quaternions)
     a, b = qm[:, 1:], qn[:, 1:]
-    lhs = hat(a + b).reshape(-1, 3)
-    p, _, rank, _ = np.linalg.lstsq(lhs, (b - a).reshape(-1), rcond=None)
+    # The normal equations of the stacked [a + b]x p = b - a in closed form, from the 6x6 Gram
+    # matrix of [a, b]: sum [s]x^T [s]x = sum (|s|^2 I - s s^T) with s = a + b, and
+    # sum [s]x^T (b - a) = sum (b - a) x s = 2 sum b x a.
+    gram = np.concatenate([a, b], axis=1)
+    gram = gram.T @ gram
+    ab = gram[:3, 3:]  # sum a b^T
+    ss = gram[:3, :3] + ab + ab.T + gram[3:, 3:]  # sum s s^T
+    normal = np.trace(ss) * np.eye(3) - ss
+    moment = 2.0 * np.array([ab[2, 1] - ab[1, 2], ab[0, 2] - ab[2, 0], ab[1, 0] - ab[0, 1]])
+    p, rank = _least_squares(normal, moment, lambda: (hat(a + b).reshape(-1, 3), (b - a).reshape(-1)))
     if rank < 3:
         if np.linalg.svd(a, compute_uv=False)[1] < 1e-9 * max(np.abs(a).max(), 1e-300) or _rotated:
             raise DegenerateMotionError("Expected rotations about at least two distinct axes for hand-eye calibration")
@@ -175,7 +278,7 @@ def _rotation_vector(q):
     return np.where(s > 1e-12, angle / np.where(s > 1e-12, s, 1.0), 2.0) * v
 
 
-def park_martin(M, N):
+def park_martin(M, N, *, quaternions=None):
     r"""Park and Martin's solution of :math:`M Z = Z N` on the Lie algebra.
 
     With rotation vectors :math:`\alpha_k = \log R_{M_k}` and :math:`\beta_k = \log R_{N_k}`
@@ -195,6 +298,9 @@ def park_martin(M, N):
     M, N : ndarray, shape (p, 4, 4)
         Relative motions (see :func:`hand_eye_motions`), ``p >= 2`` about at
         least two distinct axes.
+    quaternions : (qm, qn), optional
+        Rotation quaternions of M and N with ``w >= 0`` when the caller has them
+        (``hand_eye_motions(..., quaternions=True)``); converted from M and N otherwise.
 
     Returns
     -------
@@ -206,7 +312,7 @@ def park_martin(M, N):
     Euclidean group", IEEE T-RA 10(5), 1994. https://doi.org/10.1109/70.326576
     """
     _check_motions(M, N)
-    qm, qn = _aligned_quaternions(M, N)
+    qm, qn = _aligned_quaternions(M, N, quaternions)
     alpha, beta = _rotation_vector(qm), _rotation_vector(qn)
     K = beta.T @ alpha
     w, V = np.linalg.eigh(K.T @ K)
@@ -216,7 +322,7 @@ def park_martin(M, N):
     return make_transform(RZ, _translation(M, N, RZ))
 
 
-def daniilidis(M, N):
+def daniilidis(M, N, *, quaternions=None):
     r"""Daniilidis's simultaneous dual-quaternion solution of :math:`M Z = Z N`.
 
     For screw-congruent motions (equal scalar parts, with the signs aligned by
@@ -238,6 +344,8 @@ def daniilidis(M, N):
     Parameters
     ----------
     M, N : ndarray, shape (p, 4, 4)
+    quaternions : (qm, qn), optional
+        As for :func:`tsai_lenz`.
 
     Returns
     -------
@@ -250,7 +358,7 @@ def daniilidis(M, N):
     """
     _check_motions(M, N)
     m, n = dual_quaternion_from_matrix(M), dual_quaternion_from_matrix(N)
-    flip = np.sum(_aligned_quaternions(M, N)[1] * n[:, :4], axis=-1) < 0
+    flip = np.sum(_aligned_quaternions(M, N, quaternions)[1] * n[:, :4], axis=-1) < 0
     n = np.where(flip[:, None], -n, n)
     a, b, ad, bd = m[:, 1:4], n[:, 1:4], m[:, 5:8], n[:, 5:8]
     p = M.shape[0]
@@ -274,11 +382,11 @@ def daniilidis(M, N):
     return matrix_from_dual_quaternion(z)
 
 
-#: Hand-eye solvers by name, each ``(M, N) -> Z``.
+#: Hand-eye solvers by name, each ``(M, N, *, quaternions=None) -> Z``.
 HAND_EYE_SOLVERS = {"tsai": tsai_lenz, "park": park_martin, "daniilidis": daniilidis}
 
 
-def solve_hand_eye(M, N, method="tsai"):
+def solve_hand_eye(M, N, method="tsai", quaternions=None):
     """Solve ``M Z = Z N`` with the named method (see :data:`HAND_EYE_SOLVERS`).
 
     Parameters
@@ -286,6 +394,9 @@ def solve_hand_eye(M, N, method="tsai"):
     M, N : ndarray, shape (p, 4, 4)
         Relative motions, for example from :func:`hand_eye_motions`.
     method : {"tsai", "park", "daniilidis"}
+    quaternions : (qm, qn), optional
+        Rotation quaternions of M and N with ``w >= 0``, when the caller has them
+        (``hand_eye_motions(..., quaternions=True)``); converted from M and N otherwise.
 
     Returns
     -------
@@ -296,4 +407,4 @@ def solve_hand_eye(M, N, method="tsai"):
         solver = HAND_EYE_SOLVERS[method]
     except KeyError:
         raise ValueError(f"Expected `hand_eye` to be one of {sorted(HAND_EYE_SOLVERS)}, got {method!r}") from None
-    return solver(M, N)
+    return solver(M, N, quaternions=quaternions)

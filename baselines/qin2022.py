@@ -32,14 +32,14 @@ import time
 
 import numpy as np
 
-from relax.dual_quaternion import dual_quaternion_from_matrix, matrix_from_dual_quaternion, dual_quaternion_multiply
+from relax.dual_quaternion import dual_quaternion_from_matrix, matrix_from_dual_quaternion
 from relax.estimate import Estimate
-from relax.quaternion import quaternion_from_matrix, quaternion_left_matrix, quaternion_right_matrix
+from relax.quaternion import quaternion_left_matrix, quaternion_right_matrix
 from relax.se3 import inverse_transform
 from relax.translation import DegenerateMotionError
 from relax.validation import check_transform
 
-from .hand_eye import hand_eye_motions, robot_world_rotations, solve_hand_eye
+from .hand_eye import _robot_world_quaternions, hand_eye_motions, solve_hand_eye
 
 __all__ = ["dual_quaternion_initializer", "solve_xy_dual_quaternion", "z_from_hand_eye_group"]
 
@@ -48,8 +48,8 @@ MIN_MEASUREMENTS = 3
 
 def z_from_hand_eye_group(data, method="tsai"):
     """Z0 from the data set's hand-eye group with the named hand-eye solver."""
-    M, N = hand_eye_motions(data.C_he, data.B_he, data.he_group)
-    return solve_hand_eye(M, N, method)
+    M, N, q = hand_eye_motions(data.C_he, data.B_he, data.he_group, quaternions=True)
+    return solve_hand_eye(M, N, method, quaternions=q)
 
 
 def z0(data, Z=None, hand_eye="tsai", init="dq"):
@@ -70,56 +70,91 @@ def z0(data, Z=None, hand_eye="tsai", init="dq"):
 
 def _combine(v1, v2):
     """The unit dual quaternions ``eta1 v1 + eta2 v2`` satisfying eqs. 15–16 (least squares over X and Y)."""
-    parts = lambda v: (v[0:4], v[4:8], v[8:12], v[12:16])  # noqa: E731
-    a, b = parts(v1), parts(v2)
+    P = np.stack([v1, v2])  # (2, 16): blocks q_X, q'_X, q_Y, q'_Y
+    real, dual = P.reshape(2, 2, 2, 4)[:, :, 0].reshape(2, 8), P.reshape(2, 2, 2, 4)[:, :, 1].reshape(2, 8)
     # Orthogonality of real and dual parts, X's plus Y's: eta^T Q eta = 0.
-    Q = np.zeros((2, 2))
-    for r, d in ((0, 1), (2, 3)):
-        Q += np.array([[a[r] @ a[d], 0.5 * (a[r] @ b[d] + b[r] @ a[d])],
-                       [0.5 * (a[r] @ b[d] + b[r] @ a[d]), b[r] @ b[d]]])
+    Q = real @ dual.T
+    Q = 0.5 * (Q + Q.T)
     lam, E = np.linalg.eigh(Q)
     ratio = np.sqrt(max(-lam[0], 0.0) / lam[1]) if lam[1] > 0 else 0.0
-    best, best_norm = None, -1.0
-    for sign in (1.0, -1.0):
-        eta = E[:, 0] + sign * ratio * E[:, 1]
-        g = eta[0] * v1 + eta[1] * v2
-        norm = g[0:4] @ g[0:4] + g[8:12] @ g[8:12]
-        if norm > best_norm:  # the other root is [0; q_X; 0; q_Y], of zero real part
-            best, best_norm = g, norm
-    return best / np.sqrt(0.5 * best_norm)
+    g = (E[:, 0] + np.array([[1.0], [-1.0]]) * (ratio * E[:, 1])) @ P  # the two roots
+    g_real = g.reshape(2, 2, 2, 4)[:, :, 0].reshape(2, 8)
+    norm = np.sum(g_real * g_real, axis=1)
+    k = int(np.argmax(norm))  # the other root is [0; q_X; 0; q_Y], of zero real part
+    return g[k] / np.sqrt(0.5 * norm[k])
 
 
 def _unit_dq(dq):
-    q, qd = dq[:4], dq[4:]
-    n = np.linalg.norm(q)
+    """Nearest unit dual quaternions (..., 8): real part normalised, dual part made orthogonal to it."""
+    q, qd = dq[..., :4], dq[..., 4:]
+    n = np.sqrt(np.sum(q * q, axis=-1, keepdims=True))
     q, qd = q / n, qd / n
-    return np.concatenate([q, qd - (q @ qd) * q])
+    return np.concatenate([q, qd - np.sum(q * qd, axis=-1, keepdims=True) * q], axis=-1)
+
+
+def _stacked_equations(qa, qm):
+    r"""The rows :math:`G_i` of eq. 13 for dual quaternions ``qa`` of A and ``qm`` of M, each (..., 8).
+
+    Returns
+    -------
+    ndarray, shape (..., 8, 16)
+        ``G_i @ [q_X; q'_X; q_Y; q'_Y]`` is :math:`\hat q_A \hat q_X - \hat q_Y \hat q_M` (real then dual part).
+    """
+    La, Lad = quaternion_left_matrix(qa[..., :4]), quaternion_left_matrix(qa[..., 4:])
+    Rm, Rmd = quaternion_right_matrix(qm[..., :4]), quaternion_right_matrix(qm[..., 4:])
+    zero = np.zeros_like(La)
+    return np.concatenate(
+        [np.concatenate([La, zero, -Rm, zero], axis=-1), np.concatenate([Lad, La, -Rmd, -Rm], axis=-1)], axis=-2
+    )
+
+
+def _equation_basis():
+    """``G`` of eq. 13 is linear in ``h = [q_A; q'_A; q_M; q'_M]``: its value at each unit h, (16, 8, 16)."""
+    eye = np.eye(16)
+    return _stacked_equations(eye[:, :8], eye[:, 8:])
+
+
+#: ``G_i = sum_k h_ik PHI[k]`` for h_i = [q_A; q'_A; q_M; q'_M] of measurement i.
+_PHI = _equation_basis()
+#: ``vec(sum_i G_i^T G_i) = NORMAL_MAP @ vec(sum_i h_i h_i^T)``: the 16x16 normal matrix of the
+#: stacked system from the 16x16 Gram matrix of the h_i, without forming the 8n x 16 stack.
+_NORMAL_MAP = np.einsum("kru,lrv->uvkl", _PHI, _PHI).reshape(256, 256)
+_PHI.flags.writeable = _NORMAL_MAP.flags.writeable = False
 
 
 def solve_xy_dual_quaternion(A, B, C, Z):
-    """X, Y given Z by the dual-quaternion null space (eqs. 10–16), with diagnostics."""
+    """X, Y given Z by the dual-quaternion null space (eqs. 10–16), with diagnostics.
+
+    Parameters
+    ----------
+    A, B, C : ndarray, shape (n, 4, 4)
+    Z : ndarray, shape (4, 4)
+
+    Returns
+    -------
+    X, Y : ndarray, shape (4, 4)
+    diagnostics : dict
+        ``singular_values`` (the four smallest of the stacked system), ``sign_flips`` (quaternions
+        of M negated to fit eq. 10), ``dq_residual_rms`` (of eq. 10 at the solution).
+    """
     n = A.shape[0]
     if n < MIN_MEASUREMENTS:
         raise DegenerateMotionError(f"Expected at least {MIN_MEASUREMENTS} joint measurements for X0, Y0, got {n}")
     Mt = C @ Z @ inverse_transform(B)
-    qa = dual_quaternion_from_matrix(A)
-    qm = dual_quaternion_from_matrix(Mt)
-    RX, RY = robot_world_rotations(A[:, :3, :3], Mt[:, :3, :3])
-    qx, qy = quaternion_from_matrix(RX), quaternion_from_matrix(RY)
-    lhs = quaternion_left_matrix(qa[:, :4]) @ qx
-    rhs = quaternion_right_matrix(qm[:, :4]) @ qy
-    flip = np.sum(lhs * rhs, axis=1) < 0
+    dq = dual_quaternion_from_matrix(np.concatenate([A, Mt]))  # one conversion for both stacks
+    qa, qm = dq[:n], dq[n:]
+    qx, qy = _robot_world_quaternions(A[:, :3, :3], Mt[:, :3, :3])
+    # The sign of q_M that fits q_A q_X = q_Y q_M: (q_A q_X) . (q_Y q_M) = q_A^T W q_M with
+    # W = Q_R(q_X)^T Q_L(q_Y), one 4x4 for all measurements.
+    W = quaternion_right_matrix(qx).T @ quaternion_left_matrix(qy)
+    flip = np.sum((qa[:, :4] @ W) * qm[:, :4], axis=1) < 0
     qm = np.where(flip[:, None], -qm, qm)
-    La, Lad = quaternion_left_matrix(qa[:, :4]), quaternion_left_matrix(qa[:, 4:])
-    Rm, Rmd = quaternion_right_matrix(qm[:, :4]), quaternion_right_matrix(qm[:, 4:])
-    zero = np.zeros_like(La)
-    G = np.concatenate(
-        [np.concatenate([La, zero, -Rm, zero], axis=2), np.concatenate([Lad, La, -Rmd, -Rm], axis=2)], axis=1
-    ).reshape(8 * n, 16)
+    h = np.concatenate([qa, qm], axis=1)
+    normal = (_NORMAL_MAP @ (h.T @ h).reshape(256)).reshape(16, 16)
     # The null space from the 16x16 normal matrix: the same subspace as the SVD of the
     # 8n x 16 stack (eq. 13) at a fraction of the cost; its accuracy is checked by the
     # noise-free recovery tests (errors ~1e-13).
-    lam, V = np.linalg.eigh(G.T @ G)
+    lam, V = np.linalg.eigh(normal)
     sv = np.sqrt(np.clip(lam[::-1], 0.0, None))
     if sv[13] < 1e-9 * sv[0]:
         raise DegenerateMotionError(
@@ -127,9 +162,10 @@ def solve_xy_dual_quaternion(A, B, C, Z):
             f"{sv[12:].round(12).tolist()}; the motions do not determine X and Y"
         )
     g = _combine(V[:, 1], V[:, 0])
-    dx, dy = _unit_dq(g[:8]), _unit_dq(g[8:])
-    X, Y = matrix_from_dual_quaternion(dx), matrix_from_dual_quaternion(dy)
-    resid = dual_quaternion_multiply(qa, dx) - dual_quaternion_multiply(dy, qm)
+    dxy = _unit_dq(g.reshape(2, 8))
+    X, Y = matrix_from_dual_quaternion(dxy)
+    # G_i [dx; dy] = q_A dx - dy q_M, eq. 10's residual, for all i at once from the h_i.
+    resid = h @ (_PHI @ dxy.reshape(16))
     diag = {
         "singular_values": sv[-4:].tolist(),
         "sign_flips": int(flip.sum()),

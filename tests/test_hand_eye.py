@@ -17,11 +17,13 @@ motions are exactly ours, pair for pair.
 import numpy as np
 import pytest
 
-from baselines.hand_eye import HAND_EYE_SOLVERS, hand_eye_motions, solve_hand_eye, tsai_lenz
+from baselines.hand_eye import (HAND_EYE_SOLVERS, _least_squares, _robot_world_quaternions, hand_eye_motions,
+                                robot_world_rotations, solve_hand_eye, tsai_lenz)
 from relax.calibrate import calibrate
 from relax.metrics import pose_errors
 from relax.se3 import exp_se3, inverse_transform, make_transform
-from relax.so3 import exp_so3
+from relax.quaternion import quaternion_from_matrix, quaternion_of_nearest_rotation
+from relax.so3 import exp_so3, project_so3
 from relax.translation import DegenerateMotionError
 from studies.simulate import TABLE2, Noise, perturb, simulate
 
@@ -160,3 +162,55 @@ def test_tsai_recovers_a_half_turn_z_and_still_refuses_single_axis_motions():
     M1 = make_transform(exp_so3(np.outer(rng.uniform(0.2, 2.0, 6), axis)), rng.standard_normal((6, 3)))
     with pytest.raises(DegenerateMotionError, match="two distinct axes"):
         tsai_lenz(M1, inverse_transform(Z) @ M1 @ Z)
+
+
+def test_pair_quaternions_match_converted_motions():
+    """The relative products q_Cj^* q_Ci (with w >= 0) are the quaternions of the motions themselves."""
+    d = simulate(n=10, m=12, noise=TABLE2, rng=4).data
+    group = np.repeat([0, 1], 6)
+    M, N, (qm, qn) = hand_eye_motions(d.C_he, d.B_he, group, quaternions=True)
+    M2, N2 = hand_eye_motions(d.C_he, d.B_he, group)
+    assert M.shape == (30, 4, 4) and np.array_equal(M, M2) and np.array_equal(N, N2)
+    np.testing.assert_allclose(qm, quaternion_from_matrix(M[:, :3, :3]), atol=1e-14)
+    np.testing.assert_allclose(qn, quaternion_from_matrix(N[:, :3, :3]), atol=1e-14)
+    assert (qm[:, 0] >= 0).all() and (qn[:, 0] >= 0).all()
+    j, i = np.triu_indices(6, 1)  # group 0's pairs come first, in this order
+    k = np.flatnonzero((j == 2) & (i == 4))[0]
+    np.testing.assert_allclose(M[k], inverse_transform(d.C_he[2]) @ d.C_he[4], atol=1e-15)
+    np.testing.assert_allclose(N[15 + k], inverse_transform(d.B_he[8]) @ d.B_he[10], atol=1e-15)
+
+
+@pytest.mark.parametrize("method", sorted(CV_METHODS))
+def test_given_quaternions_change_nothing_but_rounding(method):
+    sim = simulate(n=10, m=30, noise=TABLE2, rng=6)
+    d = sim.data
+    M, N, q = hand_eye_motions(d.C_he, d.B_he, d.he_group, quaternions=True)
+    np.testing.assert_allclose(solve_hand_eye(M, N, method, quaternions=q), solve_hand_eye(M, N, method), atol=1e-13)
+    with pytest.raises(ValueError, match="quaternions"):
+        solve_hand_eye(M, N, method, quaternions=(q[0][:-1], q[1][:-1]))
+
+
+def test_robot_world_quaternions_are_those_of_the_projected_rotations():
+    """The nearest-rotation quaternion (leading eigenvector of Bar-Itzhack's matrix) is the SVD projection's."""
+    rng = np.random.default_rng(8)
+    RA = exp_so3(rng.normal(size=(40, 3)))
+    RX, RY = exp_so3(rng.normal(size=(2, 3)))
+    RB = perturb(make_transform(RY.T @ RA @ RX, np.zeros(3)), (0.05, 0.0), "gaussian", rng)[:, :3, :3]
+    qx, qy = _robot_world_quaternions(RA, RB)
+    for q, R in zip((qx, qy), robot_world_rotations(RA, RB)):
+        np.testing.assert_allclose(q, quaternion_from_matrix(R), atol=1e-12)
+    M = rng.normal(size=(50, 3, 3))  # any matrix, either handedness
+    np.testing.assert_allclose(quaternion_of_nearest_rotation(M), quaternion_from_matrix(project_so3(M)), atol=1e-10)
+
+
+def test_least_squares_takes_lstsq_when_ill_conditioned():
+    rng = np.random.default_rng(9)
+    L, r = rng.normal(size=(300, 3)), rng.normal(size=300)
+    x, rank = _least_squares(L.T @ L, r @ L, lambda: pytest.fail("lstsq path taken for a well-conditioned system"))
+    np.testing.assert_allclose(x, np.linalg.lstsq(L, r, rcond=None)[0], rtol=1e-12, atol=1e-14)
+    assert rank == 3
+    L[:, 2] = L[:, 0] + 1e-7 * L[:, 1]  # condition number ~1e7: normal equations would lose 1e-2
+    x, rank = _least_squares(L.T @ L, r @ L, lambda: (L, r))
+    np.testing.assert_array_equal(x, np.linalg.lstsq(L, r, rcond=None)[0])
+    L[:, 2] = L[:, 0]
+    assert _least_squares(L.T @ L, r @ L, lambda: (L, r))[1] == 2

@@ -161,3 +161,22 @@ def test_degenerate_and_missing_inputs():
     d = CalibrationData(A, B, full.C, full.A_he, full.B_he, full.C_he)
     with pytest.raises(DegenerateMotionError):
         dual_quaternion_initializer(d)
+
+
+def test_normal_matrix_and_residual_from_the_gram_matrix_match_the_stacked_system():
+    """sum G_i^T G_i from the 16x16 Gram matrix of h_i = [q_A; q'_A; q_M; q'_M] is that of the 8n x 16 stack,
+    and G_i [dx; dy] is eq. 10's residual q_A dx - dy q_M."""
+    from baselines.qin2022 import _NORMAL_MAP, _PHI, _stacked_equations
+    from relax.dual_quaternion import dual_quaternion_from_matrix, dual_quaternion_multiply
+
+    rng = np.random.default_rng(12)
+    qa, qm = dual_quaternion_from_matrix(exp_se3(rng.standard_normal((2, 25, 6))))
+    G = _stacked_equations(qa, qm).reshape(-1, 16)
+    h = np.concatenate([qa, qm], axis=1)
+    normal = (_NORMAL_MAP @ (h.T @ h).reshape(256)).reshape(16, 16)
+    np.testing.assert_allclose(normal, G.T @ G, atol=1e-13)
+    dx, dy = dual_quaternion_from_matrix(exp_se3(rng.standard_normal((2, 6))))
+    resid = h @ (_PHI @ np.concatenate([dx, dy]))
+    expected = dual_quaternion_multiply(qa, dx) - dual_quaternion_multiply(dy, qm)
+    np.testing.assert_allclose(resid, expected, atol=1e-14)
+    np.testing.assert_allclose(resid.reshape(-1), G @ np.concatenate([dx, dy]), atol=1e-14)
