@@ -32,7 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .se3 import adjoint, inverse_transform
+from .so3 import hat
 
 __all__ = [
     "NoiseModel", "COMPONENTS", "variance_components", "fit_variance_components", "component_score_test",
@@ -82,13 +82,12 @@ class NoiseModel:
     def covariances(self, A, X, Z, B_pred) -> np.ndarray:
         """Residual covariances (n, 6, 6) at the given estimate (see module docstring)."""
         n = B_pred.shape[0]
-        S = np.broadcast_to(self._cov(self.B), (n, 6, 6)).copy()
+        s = _model_variances(self)
+        S = np.broadcast_to(np.diag(np.repeat(s[:2], 3)), (n, 6, 6)).copy()
         if self.A is not None:
-            Ad = adjoint(inverse_transform(X @ B_pred))
-            S += Ad @ self._cov(self.A) @ np.swapaxes(Ad, 1, 2)
+            S += s[2] * _rotation_component(_inverse_translations(np.asarray(X, dtype=float) @ B_pred))
         if self.C is not None:
-            Ad = adjoint(inverse_transform(Z))
-            S += Ad @ self._cov(self.C) @ Ad.T
+            S += s[3] * _rotation_component(_inverse_translations(np.asarray(Z, dtype=float)))
         return S
 
     def whitening(self, A, X, Z, B_pred) -> np.ndarray:
@@ -102,57 +101,173 @@ class NoiseModel:
 #: The variance components estimated from data: B rotation, B (all) translation, A rotation, C rotation.
 COMPONENTS = ("B_rotation", "B_translation", "A_rotation", "C_rotation")
 
+_ER = np.diag([1.0, 1, 1, 0, 0, 0])
+_ET = np.diag([0.0, 0, 0, 1, 1, 1])
+
+
+def _model_variances(noise):
+    r"""The :data:`COMPONENTS` variances (4,) of a :class:`NoiseModel`: translation noise of A and C adds to
+    B's (:math:`\mathrm{Ad}\,E_v\mathrm{Ad}^\top = E_v`), their rotation noise is its own component."""
+    sq = lambda pair: (0.0, 0.0) if pair is None else (pair[0] ** 2, pair[1] ** 2)  # noqa: E731
+    (br, bt), (ar, at), (cr, ct) = sq(noise.B), sq(noise.A), sq(noise.C)
+    return np.array([br, bt + at + ct, ar, cr])
+
+
+def _rotation_component(t):
+    r""":math:`\mathrm{Ad}_T E_\omega \mathrm{Ad}_T^\top` (..., 6, 6) of transforms with translations ``t`` (..., 3).
+
+    With :math:`\mathrm{Ad}_T = [[R, 0], [[t]_\times R, R]]` the rotation cancels:
+    :math:`[[I, [t]_\times^\top], [[t]_\times, [t]_\times[t]_\times^\top]]`, with
+    :math:`[t]_\times[t]_\times^\top = |t|^2 I - t t^\top`.
+    """
+    T = hat(t)
+    G = np.empty(t.shape[:-1] + (6, 6))
+    G[..., :3, :3] = np.eye(3)
+    G[..., :3, 3:] = -T
+    G[..., 3:, :3] = T
+    G[..., 3:, 3:] = np.sum(t * t, axis=-1)[..., None, None] * np.eye(3) - t[..., :, None] * t[..., None, :]
+    return G
+
+
+def _inverse_translations(T):
+    """Translations (..., 3) of the inverses of transforms (..., 4, 4): ``-R^T t``."""
+    return -np.einsum("...ji,...j->...i", T[..., :3, :3], T[..., :3, 3])
+
 
 def variance_components(A, X, Z, B_pred) -> np.ndarray:
     r"""Per-measurement covariance of a unit variance of each of :data:`COMPONENTS`, shape (4, n, 6, 6).
 
     :math:`\Sigma_i = \sum_k s_k G_{k,i}` reproduces :meth:`NoiseModel.covariances` for
-    ``B=(sqrt(s0), sqrt(s1)), A=(sqrt(s2), 0), C=(sqrt(s3), 0)``.
+    ``B=(sqrt(s0), sqrt(s1)), A=(sqrt(s2), 0), C=(sqrt(s3), 0)``. The A and C components depend only
+    on the translations of :math:`(X\hat B_i)^{-1}` and of :math:`Z^{-1}` (:func:`_rotation_component`).
     """
     n = B_pred.shape[0]
-    Er = np.diag([1.0, 1, 1, 0, 0, 0])
-    G = np.zeros((4, n, 6, 6))
-    G[0] = Er
-    G[1] = np.diag([0.0, 0, 0, 1, 1, 1])
-    Ad = adjoint(inverse_transform(X @ B_pred))
-    G[2] = Ad @ Er @ np.swapaxes(Ad, 1, 2)
-    AdZ = adjoint(inverse_transform(Z))
-    G[3] = AdZ @ Er @ AdZ.T
+    G = np.empty((4, n, 6, 6))
+    G[0] = _ER
+    G[1] = _ET
+    # translation of (X B_i)^-1 = B_i^-1 X^-1: -R_B^T (t_B + R_X^T t_X)
+    X = np.asarray(X, dtype=float)
+    G[2] = _rotation_component(_inverse_translations(X @ B_pred))
+    G[3] = _rotation_component(_inverse_translations(np.asarray(Z, dtype=float)))
     return G
 
 
-def _scoring_terms(s, G, S_emp, w):
-    """Fisher information F (4, 4) and q (4,) of the components at s (see fit_variance_components).
+def _inverse_sym3(S):
+    """Inverses of symmetric (..., 3, 3) by the adjugate (one pass of elementwise products)."""
+    a, b, c = S[..., 0, 0], S[..., 0, 1], S[..., 0, 2]
+    d, e, f = S[..., 1, 1], S[..., 1, 2], S[..., 2, 2]
+    A, B, C = d * f - e * e, c * e - b * f, b * e - c * d
+    D, E, F = a * f - c * c, b * c - a * e, a * d - b * b
+    inv = np.stack([A, B, C, B, D, E, C, E, F], -1) / (a * A + b * B + c * C)[..., None]
+    return inv.reshape(S.shape)
 
-    Uses F_kl = sum_n <W G_k, (W G_l)^T> and q_k = sum_n <G_k, W S W> (trace identities), so only
-    the per-measurement A component needs a batched product.
+
+def _inverse_spd6(S):
+    r"""Inverses of symmetric positive-definite (..., 6, 6), by the Schur complement of the 3x3 blocks.
+
+    With :math:`S = [[P, Q^\top], [Q, R]]`, :math:`M = Q P^{-1}` and :math:`K = R - M Q^\top`:
+    :math:`S^{-1} = [[P^{-1} - M^\top L, L^\top], [L, K^{-1}]]` with :math:`L = -K^{-1} M`. LAPACK's
+    batched inverse costs about twice as much on stacks of 6x6 (its per-matrix overhead), and the
+    covariances of :func:`variance_components` share one rotation block P (a multiple of I),
+    inverted once.
     """
-    wn = w[None, :, None, None]
-    if s[2] == 0 and s[3] == 0:
-        # B only: W = diag(d), the same for every measurement; with G and S symmetric,
-        # tr(W G_k W G_l) = sum_ij d_i d_j G_k,ij G_l,ij and tr(G_k W S W) = <G_k, W S W>.
-        dd = np.outer(*(2 * [1.0 / np.repeat(s[:2], 3)]))
-        Gf = G.reshape(4, -1)
-        F = 0.5 * (G * dd * wn).reshape(4, -1) @ Gf.T
-        q = 0.5 * Gf @ (S_emp * dd * w[:, None, None]).ravel()
-        return F, q
-    W = np.linalg.inv(np.tensordot(s, G, axes=1))
-    WG = np.empty_like(G)
-    WG[0] = W * G[0, 0].diagonal()  # G_0, G_1: diagonal projections, the same for every n
-    WG[1] = W * G[1, 0].diagonal()
-    WG[2] = W @ G[2]
-    WG[3] = W @ G[3, 0]
-    M = W @ S_emp @ W
-    WGw = (WG * wn).reshape(4, -1)
-    F = 0.5 * WGw @ np.swapaxes(WG, 2, 3).reshape(4, -1).T
-    q = 0.5 * G.reshape(4, -1) @ (np.swapaxes(M, 1, 2) * w[:, None, None]).ravel()
-    return F, q
+    P, Q, R = S[..., :3, :3], S[..., 3:, :3], S[..., 3:, 3:]
+    if S.ndim == 3 and np.all(P == P[0]):
+        Pi = np.linalg.inv(P[0])
+    else:
+        Pi = _inverse_sym3(P)
+    M = Q @ Pi
+    Ki = _inverse_sym3(R - M @ np.swapaxes(Q, -1, -2))
+    lower = -Ki @ M
+    W = np.empty(S.shape)
+    W[..., 3:, 3:] = Ki
+    W[..., 3:, :3] = lower
+    W[..., :3, 3:] = np.swapaxes(lower, -1, -2)
+    W[..., :3, :3] = Pi - np.swapaxes(M, -1, -2) @ lower
+    return W
+
+
+class _ComponentTerms:
+    r"""What the scoring, the information and the coupling share at one ``s``: :math:`W_i = \Sigma_i(s)^{-1}`
+    and :math:`W_i G_{k,i}`.
+
+    Assumes the structure of :func:`variance_components`: :math:`G_0, G_1` constant diagonal projections,
+    :math:`G_3` the same for every measurement.
+    """
+
+    def __init__(self, s, G, w):
+        self.s, self.G, self.w = np.asarray(s, dtype=float), G, w
+        n = G.shape[1]
+        if self.s[2] == 0 and self.s[3] == 0:
+            # B only: W = diag(d), the same for every measurement
+            self.d = 1.0 / np.repeat(self.s[:2], 3)
+            self.W = np.broadcast_to(np.diag(self.d), (n, 6, 6))
+        else:
+            self.d = None
+            self.W = _inverse_spd6(np.tensordot(self.s, G, axes=1))
+        self._WG = None
+
+    @property
+    def WG(self):
+        """:math:`W_i G_{k,i}`, shape (4, n, 6, 6)."""
+        if self._WG is None:
+            W, G = self.W, self.G
+            WG = np.empty(G.shape)
+            WG[0] = W * G[0, 0].diagonal()  # G_0, G_1: diagonal projections, the same for every n
+            WG[1] = W * G[1, 0].diagonal()
+            WG[2] = G[2] * self.d[:, None] if self.d is not None else W @ G[2]
+            WG[3] = W @ G[3, 0]
+            self._WG = WG
+        return self._WG
+
+    def fisher(self):
+        r""":math:`F_{kl} = \tfrac12\sum_i w_i \operatorname{tr}(W_i G_{k,i} W_i G_{l,i})`, shape (4, 4)."""
+        w, G = self.w, self.G
+        if self.d is not None:
+            # with G and W = diag(d) symmetric, tr(W G_k W G_l) = sum_ij d_i d_j G_k,ij G_l,ij
+            dd = np.outer(self.d, self.d)
+            Gf = G.reshape(4, -1)
+            return 0.5 * (G * dd * w[None, :, None, None]).reshape(4, -1) @ Gf.T
+        WG = self.WG
+        return 0.5 * (WG * w[None, :, None, None]).reshape(4, -1) @ np.swapaxes(WG, 2, 3).reshape(4, -1).T
+
+    def score_terms(self, S_emp):
+        r""":math:`q_k = \tfrac12\sum_i w_i \operatorname{tr}(W_i G_{k,i} W_i S_i)`, shape (4,) (trace identity:
+        only :math:`W S W` is formed)."""
+        w, G = self.w, self.G
+        if self.d is not None:
+            dd = np.outer(self.d, self.d)
+            return 0.5 * G.reshape(4, -1) @ (S_emp * dd * w[:, None, None]).ravel()
+        M = self.W @ S_emp @ self.W
+        return 0.5 * G.reshape(4, -1) @ (np.swapaxes(M, 1, 2) * w[:, None, None]).ravel()
+
+    def hessian(self, S_emp):
+        r"""Observed information :math:`-F_{kl} + \sum_i w_i \operatorname{tr}(W G_k W G_l W S_i)`, (4, 4)."""
+        WG = self.WG
+        WGWS = WG @ (self.W @ S_emp)[None]  # W G_l W S
+        second = (WG * self.w[None, :, None, None]).reshape(4, -1) @ np.swapaxes(WGWS, 2, 3).reshape(4, -1).T
+        return -self.fisher() + second
+
+
+def _scoring_step(F, q, low):
+    """Solve F s = q with s >= low: components that come out below their floor are fixed there and the others refitted."""
+    free = np.ones(4, bool)
+    while True:
+        new = low.copy()
+        new[free] = np.linalg.solve(F[np.ix_(free, free)], q[free] - F[np.ix_(free, ~free)] @ low[~free])
+        out = free & (new < low)
+        if not out.any():
+            return new
+        free &= ~out
+
+
+def _weights(weights, n):
+    return np.ones(n) if weights is None else np.asarray(weights, dtype=float)
 
 
 def component_information(s, G, weights=None) -> np.ndarray:
     """Fisher information (4, 4) of the variance components at ``s`` (see :func:`fit_variance_components`)."""
-    w = np.ones(G.shape[1]) if weights is None else np.asarray(weights, dtype=float)
-    return _scoring_terms(np.asarray(s, dtype=float), G, np.zeros(G.shape[1:]), w)[0]
+    return _ComponentTerms(s, G, _weights(weights, G.shape[1])).fisher()
 
 
 def component_hessian(s, G, r, absorbed=None, weights=None) -> np.ndarray:
@@ -160,13 +275,7 @@ def component_hessian(s, G, r, absorbed=None, weights=None) -> np.ndarray:
     :math:`\tfrac12\sum_i w_i(\log\det\Sigma_i + \operatorname{tr}(W_i S_i))` in s,
     :math:`-F_{kl} + \sum_i w_i \operatorname{tr}(W G_k W G_l W S_i)` with
     :math:`S_i = r_i r_i^\top + D_i`."""
-    w = np.ones(G.shape[1]) if weights is None else np.asarray(weights, dtype=float)
-    s = np.asarray(s, dtype=float)
-    W = np.linalg.inv(np.tensordot(s, G, axes=1))
-    WG = W[None] @ G
-    WGWS = WG @ (W @ _empirical(r, absorbed))[None]  # W G_l W S
-    second = np.einsum("n,knij,lnji->kl", w, WG, WGWS)  # tr(W G_k W G_l W S)
-    return -component_information(s, G, w) + second
+    return _ComponentTerms(s, G, _weights(weights, G.shape[1])).hessian(_empirical(r, absorbed))
 
 
 def _empirical(r, absorbed):
@@ -182,9 +291,10 @@ def component_score_test(r, G, b_variances, absorbed=None, weights=None) -> floa
     :math:`U_2 - F_{21}F_{11}^{-1}U_1`, the statistic is its quadratic form in the
     inverse of :math:`F_{22} - F_{21}F_{11}^{-1}F_{12}` (Rao's score test).
     """
-    w = np.ones(r.shape[0]) if weights is None else np.asarray(weights, dtype=float)
+    w = _weights(weights, r.shape[0])
     s0 = np.array([b_variances[0], b_variances[1], 0.0, 0.0])
-    F, q = _scoring_terms(s0, G, _empirical(r, absorbed), w)
+    terms = _ComponentTerms(s0, G, w)
+    F, q = terms.fisher(), terms.score_terms(_empirical(r, absorbed))
     U = q - F @ s0
     F11, F12, F22 = F[:2, :2], F[:2, 2:], F[2:, 2:]
     K = np.linalg.solve(F11, F12)
@@ -230,24 +340,25 @@ def fit_variance_components(r, G, absorbed=None, start=None, iterations=3, weigh
     estimation and to related problems", JASA 72(358):320–338, 1977.
     https://doi.org/10.1080/01621459.1977.10480998
     """
-    w = np.ones(r.shape[0]) if weights is None else np.asarray(weights, dtype=float)
+    w = _weights(weights, r.shape[0])
     S_emp = _empirical(r, absorbed)
     if start is None:
-        tr = lambda b: float(w @ np.trace(b, axis1=1, axis2=2)) / (3 * w.sum())  # noqa: E731
-        start = np.array([tr(S_emp[:, :3, :3]), tr(S_emp[:, 3:, 3:]), 0.0, 0.0])
+        start = _trace_start(S_emp, w)
     start = np.asarray(start, dtype=float)
-    # B's variances stay strictly positive (relative floor), A's and C's may reach zero.
-    low = np.array([floor_fraction * start[0], floor_fraction * start[1], 0.0, 0.0])
+    low = _floor(start, floor_fraction)
     s = np.maximum(start, low)
     for _ in range(iterations):
-        F, q = _scoring_terms(s, G, S_emp, w)
-        free = np.ones(4, bool)
-        while True:
-            new = low.copy()
-            new[free] = np.linalg.solve(F[np.ix_(free, free)], q[free] - F[np.ix_(free, ~free)] @ low[~free])
-            out = free & (new < low)
-            if not out.any():
-                break
-            free &= ~out
-        s = new
+        terms = _ComponentTerms(s, G, w)
+        s = _scoring_step(terms.fisher(), terms.score_terms(S_emp), low)
     return s
+
+
+def _trace_start(S_emp, w):
+    """B-only variances (rotation, translation, 0, 0) from the mean traces of the empirical covariances."""
+    tr = lambda b: float(w @ np.trace(b, axis1=1, axis2=2)) / (3 * w.sum())  # noqa: E731
+    return np.array([tr(S_emp[:, :3, :3]), tr(S_emp[:, 3:, 3:]), 0.0, 0.0])
+
+
+def _floor(start, floor_fraction=1e-6):
+    """B's variances stay strictly positive (relative floor), A's and C's may reach zero."""
+    return np.array([floor_fraction * start[0], floor_fraction * start[1], 0.0, 0.0])

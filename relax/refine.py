@@ -66,11 +66,11 @@ from scipy.optimize import least_squares
 from .data import CalibrationData
 from .estimate import Estimate
 from .noise import (
-    NoiseModel, component_hessian, component_information, component_score_test, fit_variance_components,
-    variance_components,
+    NoiseModel, _ComponentTerms, _empirical, _floor, _inverse_spd6, _model_variances, _scoring_step, _trace_start,
+    component_score_test, variance_components,
 )
-from .residuals import frobenius_residuals, tangent_residuals
-from .se3 import exp_se3, jac_right_inv_se3
+from .residuals import _tangent_residuals, frobenius_residuals
+from .se3 import exp_se3, inverse_transform, jac_right_inv_se3
 from .translation import solve_translations
 
 __all__ = ["refine", "OBJECTIVES", "SOLVERS", "NOISE_ESTIMATES", "DEFAULT_NOISE", "ABC_SCORE_THRESHOLD",
@@ -145,9 +145,14 @@ def _profiled_scales(sums, n_params=18, leverage=None):
 # -- problems: raw residuals, and how they are weighted ---------------------------------------------
 
 class _Tangent:
-    """The ``"ml"`` problem: tangent residuals whitened by the noise model (given or profiled)."""
+    """The ``"ml"`` problem: tangent residuals whitened by the noise model (given or profiled).
 
-    def __init__(self, data, noise, sw, start=None):
+    The solver reads the weighting through :meth:`normal_equations` and :meth:`cost` (built from
+    :math:`W_i = \\Sigma_i^{-1}` directly); :meth:`weigh` gives the whitened residuals
+    :math:`L_i r_i` themselves (MINPACK, tests).
+    """
+
+    def __init__(self, data, noise, sw, start=None, inverses=None):
         self.data, self.sw = data, sw
         self.mode = {"auto": "B"}.get(noise, noise) if isinstance(noise, str) else None
         self.noise = start if self.mode else noise
@@ -155,64 +160,113 @@ class _Tangent:
         self.w = None if sw is None else sw**2
         self.leverage = None
         self.components = None
+        # A and B enter the residuals only through their inverses: once per data set
+        self.inverses = inverses or (inverse_transform(data.A), inverse_transform(data.B))
 
     def evaluate(self, Ts):
-        d = self.data
-        return tangent_residuals(d.A, d.B, d.C, *Ts)
+        return _tangent_residuals(*self.inverses, self.data.C, *Ts)
 
     def reweight(self, Ts, raw):
         """Whitening at an accepted iterate: profiled scales, or the model's covariances at Ts."""
         self.last = (Ts, raw)
+        self._L = self._normal = None
         r, J, P = raw
+        self.gram = None
         if self.mode == "ABC":
             self._fit_components(Ts, r, J, P)
         elif self.estimated:
             # The degrees of freedom each part gave to the fit (hat-matrix trace over its rows) depend
             # on the scales only through their ratio: two passes from the even split settle them.
-            sums, gram = _sums_of_squares(r, self.w), self._gram(J)
+            sums, self.gram = _sums_of_squares(r, self.w), self._gram(J)
             for _ in range(1 if self.leverage is not None else 2):
-                self.leverage = self._leverage(gram, _profiled_scales(sums, leverage=self.leverage))
+                self.leverage = self._leverage(self.gram, _profiled_scales(sums, leverage=self.leverage))
             self.noise = NoiseModel(B=_profiled_scales(sums, leverage=self.leverage))
         if self.noise.b_only:
-            self.L = np.repeat(1.0 / np.asarray(self.noise.B), 3)[None, :]  # diagonal: (1, 6)
-            if self.sw is not None:
-                self.L = self.L * self.sw[:, None]
+            self.W = None
+            self.lam = np.repeat(1.0 / np.square(self.noise.B), 3)  # diagonal of W, the same for all
+        elif self.mode != "ABC":
+            self.W = _inverse_spd6(self.noise.covariances(self.data.A, Ts[0], Ts[2], P))
+            if self.w is not None:
+                self.W = self.W * self.w[:, None, None]
+
+    def normal_equations(self, raw):
+        r"""Gauss–Newton information, gradient and cost at the current weighting:
+        :math:`\sum_i J_i^\top W_i J_i`, :math:`\sum_i J_i^\top W_i r_i`, :math:`\tfrac12\sum_i r_i^\top W_i r_i`."""
+        if self._normal is not None and self._normal[0] is raw:
+            return self._normal[1]
+        r, J, _ = raw
+        J2 = J.reshape(-1, 18)
+        if self.W is None:
+            lam = self.lam if self.w is None else self.lam * self.w[:, None]
+            if self.gram is not None:  # estimated B: the Gram matrices of the leverage already hold it
+                H = self.gram[0] * self.lam[0] + self.gram[1] * self.lam[3]
+            else:
+                H = J2.T @ (J * np.broadcast_to(lam, r.shape)[:, :, None]).reshape(-1, 18)
+            Wr = r * lam
         else:
-            self.L = self.noise.whitening(self.data.A, Ts[0], Ts[2], P)
-            if self.sw is not None:
-                self.L = self.L * self.sw[:, None, None]
+            H = J2.T @ (self.W @ J).reshape(-1, 18)
+            Wr = np.einsum("nij,nj->ni", self.W, r)
+        out = H, J2.T @ Wr.ravel(), 0.5 * float(r.ravel() @ Wr.ravel())
+        self._normal = (raw, out)
+        return out
+
+    def cost(self, raw):
+        """Half the squared whitened residual at the current weighting."""
+        r = raw[0]
+        if self.W is None:
+            lam = self.lam if self.w is None else self.lam * self.w[:, None]
+            return 0.5 * float(np.sum(r * r * lam))
+        return 0.5 * float(r.ravel() @ np.einsum("nij,nj->ni", self.W, r).ravel())
 
     def weigh(self, raw, jacobian=True):
+        """Whitened residuals (m,) and Jacobian (m, 18), :math:`L_i r_i` with :math:`L_i^\\top L_i = W_i`."""
+        if self._L is None:
+            if self.noise.b_only:
+                L = np.repeat(1.0 / np.asarray(self.noise.B), 3)[None, :]  # diagonal: (1, 6)
+                self._L = L if self.sw is None else L * self.sw[:, None]
+            else:
+                Ts, (_, _, P) = self.last
+                L = self.noise.whitening(self.data.A, Ts[0], Ts[2], P)
+                self._L = L if self.sw is None else L * self.sw[:, None, None]
         r, J, _ = raw
-        if self.L.ndim == 2:
-            rw = (r * self.L).ravel()
-            return rw, (J * self.L[:, :, None]).reshape(-1, 18) if jacobian else None
-        rw = np.einsum("nij,nj->ni", self.L, r).ravel()
-        return rw, (self.L @ J).reshape(-1, 18) if jacobian else None
+        if self._L.ndim == 2:
+            rw = (r * self._L).ravel()
+            return rw, (J * self._L[:, :, None]).reshape(-1, 18) if jacobian else None
+        rw = np.einsum("nij,nj->ni", self._L, r).ravel()
+        return rw, (self._L @ J).reshape(-1, 18) if jacobian else None
 
     def _fit_components(self, Ts, r, J, P):
         """B rotation, (all) translation, A and C rotation variances at Ts (relax.noise)."""
         G = self.G = variance_components(self.data.A, Ts[0], Ts[2], P)
+        w = np.ones(len(r)) if self.w is None else self.w
         if self.noise is None:
             self.noise = NoiseModel(B=estimate_noise_scales(r, weights=self.w))
         # Warm-started from the previous iterate, one scoring step per pass is enough: the scales and
         # X, Y, Z converge together. Two passes, because the restricted-likelihood correction D
         # depends on the scales too (one pass: about twice the evaluations). The first call settles
-        # them from B's scales.
+        # them from B's scales. Each pass's W serves its scoring step too (the same variances).
         first = self.components is None
+        terms = _ComponentTerms(_model_variances(self.noise) if first else self.components, G, w)
         for _ in range(2):
-            # the variance each residual gave to the fit, J_i H^-1 J_i^T, at the current whitening
-            L = self.noise.whitening(self.data.A, Ts[0], Ts[2], P)
-            if self.sw is not None:
-                L = L * self.sw[:, None, None]
-            Jw = (L @ J).reshape(-1, 18)
-            Hinv = _newton(Jw.T @ Jw, np.zeros(18))[1]
-            D = self.D = J @ Hinv @ np.swapaxes(J, 1, 2)
-            self.components = fit_variance_components(r, G, D, start=self.components, weights=self.w,
-                                                      iterations=5 if first else 1)
-            s = np.sqrt(self.components)
-            self.noise = NoiseModel(B=(s[0], s[1]), A=(s[2], 0.0) if s[2] > 0 else None,
-                                    C=(s[3], 0.0) if s[3] > 0 else None)
+            # the variance each residual gave to the fit, J_i H^-1 J_i^T, at the current weighting
+            W = terms.W if self.w is None else terms.W * self.w[:, None, None]
+            Hinv = _newton(J.reshape(-1, 18).T @ (W @ J).reshape(-1, 18), np.zeros(18))[1]
+            D = self.D = (J @ Hinv) @ np.swapaxes(J, 1, 2)
+            S_emp = _empirical(r, D)
+            start = _trace_start(S_emp, w) if self.components is None else self.components
+            low = _floor(start)
+            s = np.maximum(start, low)
+            for _ in range(5 if first else 1):
+                if not np.array_equal(s, terms.s):
+                    terms = _ComponentTerms(s, G, w)
+                s = _scoring_step(terms.fisher(), terms.score_terms(S_emp), low)
+            self.components = s
+            terms = _ComponentTerms(s, G, w)
+        self.terms = terms
+        r_ = np.sqrt(s)
+        self.noise = NoiseModel(B=(r_[0], r_[1]), A=(r_[2], 0.0) if r_[2] > 0 else None,
+                                C=(r_[3], 0.0) if r_[3] > 0 else None)
+        self.W = terms.W if self.w is None else terms.W * self.w[:, None, None]
 
     def coupling(self, raw):
         r"""How the estimated A, C scales move the Gauss–Newton step: :math:`K = c H_s^{-1} c^\top` (18, 18).
@@ -228,38 +282,39 @@ class _Tangent:
         if self.mode != "ABC":
             return None
         r, J, _ = raw
-        s = self.components
+        s, terms = self.components, self.terms
         free = np.r_[True, True, s[2:] > 0]
-        W = np.linalg.inv(np.tensordot(s, self.G, axes=1))
-        u = np.einsum("nij,nj->ni", W, r)
-        v = np.einsum("knij,nj->kni", self.G[free], u)  # G_k W r
-        Ww = W if self.w is None else W * self.w[:, None, None]  # each measurement's weight, once
-        c = np.einsum("nia,nij,knj->ak", J, Ww, v)  # (18, k)
+        u = np.einsum("nij,nj->ni", terms.W, r)
+        v = (terms.WG[free] @ u[:, :, None])[..., 0]  # W G_k W r, (k, n, 6)
+        if self.w is not None:
+            v = v * self.w[:, None]  # each measurement's weight, once
+        c = np.tensordot(J, v, axes=([0, 1], [1, 2]))  # (18, k)
         # s(theta) moves by Hs^-1 c^T per unit of theta, Hs the observed information of the variances
         # (the Fisher information where that is not positive definite).
-        Hs = component_hessian(s, self.G, r, self.D, self.w)[np.ix_(free, free)]
+        Hs = terms.hessian(_empirical(r, self.D))[np.ix_(free, free)]
         if np.linalg.eigvalsh(Hs)[0] <= 0:
-            Hs = component_information(s, self.G, self.w)[np.ix_(free, free)]
+            Hs = terms.fisher()[np.ix_(free, free)]
         return c @ np.linalg.solve(Hs, c.T)
 
     def abc_score(self, Ts):
         """Score statistic for A and C rotation noise at the B-only fit Ts (:func:`relax.noise.component_score_test`)."""
-        r, J, P = self.last[1] if self.last[0] is Ts else self.evaluate(Ts)
-        Lw = np.repeat(1.0 / np.asarray(self.noise.B), 3)
-        Jw = J * Lw[None, :, None]
-        if self.sw is not None:
-            Jw = Jw * self.sw[:, None, None]
-        Jw = Jw.reshape(-1, 18)
-        D = J @ _newton(Jw.T @ Jw, np.zeros(18))[1] @ np.swapaxes(J, 1, 2)
+        if self.last[0] is Ts:
+            raw = self.last[1]
+            H = self.normal_equations(raw)[0]  # the information at B's scales, as the solver used it last
+        else:
+            raw = self.evaluate(Ts)
+            lam = np.repeat(1.0 / np.square(self.noise.B), 3)[:, None] * (1.0 if self.w is None else self.w[:, None, None])
+            H = raw[1].reshape(-1, 18).T @ np.broadcast_to(lam * raw[1], raw[1].shape).reshape(-1, 18)
+        r, J, P = raw
+        D = (J @ _newton(H, np.zeros(18))[1]) @ np.swapaxes(J, 1, 2)
         G = variance_components(self.data.A, Ts[0], Ts[2], P)
         return component_score_test(r, G, np.square(self.noise.B), D, weights=self.w)
 
     def _gram(self, J):
         """Gram matrices (18, 18) of the rotation and of the translation rows of the (weighted) J."""
-        if self.sw is not None:
-            J = J * self.sw[:, None, None]
-        return (np.tensordot(J[:, :3], J[:, :3], axes=([0, 1], [0, 1])),
-                np.tensordot(J[:, 3:], J[:, 3:], axes=([0, 1], [0, 1])))
+        Jw = J if self.sw is None else J * self.sw[:, None, None]
+        Jr, Jt = Jw[:, :3].reshape(-1, 18), Jw[:, 3:].reshape(-1, 18)
+        return Jr.T @ Jr, Jt.T @ Jt
 
     @staticmethod
     def _leverage(gram, scales):
@@ -304,6 +359,13 @@ class _Frobenius:
             r, J = r * self.sw[:, None], J * self.sw[:, None, None]
         return r.ravel(), J.reshape(-1, 18)
 
+    def normal_equations(self, raw):
+        r, J = self.weigh(raw)
+        return J.T @ J, J.T @ r, 0.5 * float(r @ r)
+
+    def cost(self, raw):
+        r = self.weigh(raw, jacobian=False)[0]
+        return 0.5 * float(r @ r)
 
 
 # -- the hand-rolled manifold LM ---------------------------------------------------------------------
@@ -318,25 +380,27 @@ def _newton(H, g):
     return -Hinv @ g, Hinv
 
 
-def _manifold_lm(problem, T0, free, max_nfev, unit_variance):
+def _manifold_lm(problem, T0, free, max_nfev, unit_variance, raw0=None):
     """Marquardt-damped Gauss–Newton on right perturbations of ``T0`` (3, 4, 4).
 
     ``free`` masks the 18 coordinates; ``unit_variance``: the weighted residuals
     are already in standard deviations (``"ml"``), else the variance is
-    estimated from the residuals for the stop test.
+    estimated from the residuals for the stop test. ``raw0``: the residuals at
+    ``T0`` where the caller has them (not counted as an evaluation).
     """
     Ts = T0.copy()
-    raw = problem.evaluate(Ts)
+    nfev = 0 if raw0 is not None else 1
+    raw = raw0 if raw0 is not None else problem.evaluate(Ts)
     problem.reweight(Ts, raw)
-    r, J = problem.weigh(raw)
-    J = J[:, free]
+    ix = np.ix_(free, free)
+    H, g, cost = problem.normal_equations(raw)
+    H, g = H[ix], g[free]
     K = problem.coupling(raw)
-    nfev, iterations, lam, nu = 1, 0, 1e-6, 2.0
-    initial_cost = cost = 0.5 * float(r @ r)
-    dof = max(r.size - int(free.sum()), 1)
+    iterations, lam, nu = 0, 1e-6, 2.0
+    initial_cost = cost
+    dof = max(len(raw[0]) * raw[0].shape[1] - int(free.sum()), 1)
     status, message = 0, "maximum number of evaluations reached"
     while True:
-        H, g = J.T @ J, J.T @ r
         step, _ = _newton(H, g)
         decrement = float(-g @ step)
         variance = 1.0 if unit_variance else 2.0 * cost / dof
@@ -351,7 +415,7 @@ def _manifold_lm(problem, T0, free, max_nfev, unit_variance):
             # The profile step (H - K)^-1 g is used while the coupling is mild (K < H/2 in every
             # direction): then it lowers the cost at the current weights too, and it is at most twice
             # the Gauss-Newton step; otherwise (far from the optimum) the plain step.
-            Kf = K[np.ix_(free, free)]
+            Kf = K[ix]
             ch = np.linalg.cholesky(H)
             Ci = np.linalg.inv(ch)
             if np.max(np.linalg.eigvalsh(Ci @ Kf @ Ci.T)) < 0.5:
@@ -366,8 +430,7 @@ def _manifold_lm(problem, T0, free, max_nfev, unit_variance):
         trial = Ts @ exp_se3(d.reshape(3, 6))
         raw_t = problem.evaluate(trial)
         nfev += 1
-        r_t, _ = problem.weigh(raw_t, jacobian=False)
-        actual = cost - 0.5 * float(r_t @ r_t)
+        actual = cost - problem.cost(raw_t)
         rho = actual / predicted if predicted > 0 else -1.0
         # Below the rounding of the cost a comparison of costs says nothing; the step is still
         # the Gauss-Newton one from the gradient, so it is taken, and the iteration ends.
@@ -375,15 +438,14 @@ def _manifold_lm(problem, T0, free, max_nfev, unit_variance):
         if rho > 0 or at_rounding:
             Ts, raw, iterations = trial, raw_t, iterations + 1
             problem.reweight(Ts, raw)  # new scales / covariances at the accepted point
-            r, J = problem.weigh(raw)
-            J = J[:, free]
+            H, g, cost = problem.normal_equations(raw)
+            H, g = H[ix], g[free]
             K = problem.coupling(raw)
-            cost = 0.5 * float(r @ r)
             lam *= max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3)
             nu = 2.0
             if at_rounding:
                 status, message = 4, "predicted decrease below the rounding of the cost"
-                decrement = float(-g @ _newton(J.T @ J, J.T @ r)[0])
+                decrement = float(-g @ _newton(H, g)[0])
                 break
         else:
             lam *= nu
@@ -543,8 +605,9 @@ def refine(data: CalibrationData, estimate: Estimate, objective="ml", noise=None
         diag["abc_score"] = stat
         if stat > ABC_SCORE_THRESHOLD:
             first = diag
-            problem = _Tangent(data, "ABC", sw, start=problem.noise)
-            Ts, diag = solve(problem, Ts, free, max_nfev)
+            kw = {"raw0": problem.last[1]} if solver == "manifold" and problem.last[0] is Ts else {}
+            problem = _Tangent(data, "ABC", sw, start=problem.noise, inverses=problem.inverses)
+            Ts, diag = solve(problem, Ts, free, max_nfev, **kw)
             diag["nfev"] += first["nfev"]
             diag["initial_cost"] = first["initial_cost"]
             diag["abc_score"] = stat

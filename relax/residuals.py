@@ -8,7 +8,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .se3 import adjoint, inverse_transform, jac_right_inv_se3, log_se3
+from .se3 import inverse_transform, jac_right_inv_se3, log_se3
+from .so3 import hat
 
 __all__ = ["predict_B", "tangent_residuals", "frobenius_residuals", "GENERATORS"]
 
@@ -38,16 +39,36 @@ def tangent_residuals(A, B, C, X, Y, Z, jacobian=True):
     :math:`\partial r/\partial\delta_X = -J_r^{-1}(r)\,\mathrm{Ad}_{\hat B^{-1}}`,
     :math:`\partial r/\partial\delta_Y = J_r^{-1}(r)\,\mathrm{Ad}_{(CZ)^{-1}}`,
     :math:`\partial r/\partial\delta_Z = J_r^{-1}(r)`.
+
+    Returns
+    -------
+    r : ndarray, shape (n, 6)
+    J : ndarray, shape (n, 6, 18), or None when not ``jacobian``
+    B_pred : ndarray, shape (n, 4, 4)
+        :math:`\hat B`.
     """
+    return _tangent_residuals(inverse_transform(A), inverse_transform(B), C, X, Y, Z, jacobian)
+
+
+def _tangent_residuals(A_inv, B_inv, C, X, Y, Z, jacobian=True):
+    """:func:`tangent_residuals` from the inverses of A and B (the refiner computes them once per data set)."""
     CZ = C @ Z
-    P = inverse_transform(A @ X) @ (Y @ CZ)
-    r = log_se3(inverse_transform(B) @ P)
+    P = inverse_transform(X) @ (A_inv @ (Y @ CZ))
+    r = log_se3(B_inv @ P)
     if not jacobian:
         return r, None, P
     Ji = jac_right_inv_se3(r)
-    J = np.concatenate(
-        [-Ji @ adjoint(inverse_transform(P)), Ji @ adjoint(inverse_transform(CZ)), Ji], axis=2
-    )
+    # [-Ad_{P^-1} | Ad_{(CZ)^-1}], with Ad_{T^-1} = [[R^T, 0], [([t] R)^T, R^T]]
+    N = np.zeros(r.shape[:-1] + (6, 12))
+    for k, (T, sign) in enumerate(((P, -1.0), (CZ, 1.0))):
+        R = T[..., :3, :3]
+        Rt = sign * np.swapaxes(R, -1, -2)
+        N[..., :3, 6 * k:6 * k + 3] = Rt
+        N[..., 3:, 6 * k + 3:6 * k + 6] = Rt
+        N[..., 3:, 6 * k:6 * k + 3] = np.swapaxes(hat(sign * T[..., :3, 3]) @ R, -1, -2)
+    J = np.empty(r.shape[:-1] + (6, 18))
+    J[..., :12] = Ji @ N
+    J[..., 12:] = Ji
     return r, J, P
 
 

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .so3 import exp_so3, hat, jac_right_inv_so3, jac_right_so3, log_so3
+from .so3 import _cross, _hat_squared, _jac_inv_coefficient, exp_so3, hat, jac_right_inv_so3, jac_right_so3, log_so3
 
 __all__ = [
     "make_transform",
@@ -61,8 +61,11 @@ def log_se3(T):
     """Logarithm, transforms (..., 4, 4) to ``xi = (omega, v)`` of shape (..., 6)."""
     T = np.asarray(T, dtype=float)
     w = log_so3(T[..., :3, :3])
-    # J_l(w)^-1 = J_r(-w)^-1
-    v = np.einsum("...ij,...j->...i", jac_right_inv_so3(-w), T[..., :3, 3])
+    t = T[..., :3, 3]
+    # v = J_l(w)^-1 t with J_l(w)^-1 = J_r(-w)^-1 = I - [w]/2 + c [w]^2, applied as cross products
+    th2 = np.sum(w * w, axis=-1, keepdims=True)
+    c = _jac_inv_coefficient(np.sqrt(th2))
+    v = t - 0.5 * _cross(w, t) + c * (w * np.sum(w * t, axis=-1, keepdims=True) - th2 * t)
     return np.concatenate([w, v], axis=-1)
 
 
@@ -89,26 +92,24 @@ def adjoint(T):
 
 
 def _q_matrix(w, v):
-    """Barfoot's Q(rho, phi) block of the SE(3) left Jacobian."""
-    th = np.linalg.norm(w, axis=-1)[..., None, None]
+    r"""Barfoot's :math:`Q(\rho, \phi)` block of the SE(3) left Jacobian (``w`` = phi, ``v`` = rho).
+
+    Barfoot's series of products of :math:`[\phi]` and :math:`[\rho]` reduces, with
+    :math:`[a][b] = b a^\top - (a\cdot b) I` and :math:`p = \phi\cdot\rho`, to
+    :math:`(\tfrac12 - c_2\theta^2)[\rho] + c_1(\rho\phi^\top + \phi\rho^\top - 2pI)
+    + (2c_2 - c_1)\,p\,[\phi] - 2c_3\,p\,[\phi]^2`: outer products instead of 3x3 matrix products.
+    """
+    th2 = np.sum(w * w, axis=-1)[..., None, None]
+    th = np.sqrt(th2)
     small = th < 1e-3
     t = np.where(small, 1.0, th)
-    P, V = hat(w), hat(v)
     c1 = np.where(small, 1 / 6 - th**2 / 120, (t - np.sin(t)) / t**3)
     c2 = np.where(small, 1 / 24 - th**2 / 720, (t**2 + 2 * np.cos(t) - 2) / (2 * t**4))
     c3 = np.where(small, 1 / 120 - th**2 / 2520, (2 * t - 3 * np.sin(t) + t * np.cos(t)) / (2 * t**5))
-    # With P, V skew: VP = (PV)^T, VPP = -(PPV)^T and PPVP = (PVPP)^T, so four products suffice.
-    PV = P @ V
-    PVP = PV @ P
-    PPV = P @ PV
-    PVPP = PVP @ P
-    T = lambda M: np.swapaxes(M, -1, -2)  # noqa: E731
-    return (
-        0.5 * V
-        + c1 * (PV + T(PV) + PVP)
-        + c2 * (PPV - T(PPV) - 3 * PVP)
-        + c3 * (PVPP + T(PVPP))
-    )
+    p = np.sum(w * v, axis=-1)[..., None, None]
+    vw = v[..., :, None] * w[..., None, :]
+    return ((0.5 - c2 * th2) * hat(v) + c1 * (vw + np.swapaxes(vw, -1, -2) - 2 * p * np.eye(3))
+            + p * ((2 * c2 - c1) * hat(w) - 2 * c3 * _hat_squared(w, th2)))
 
 
 def jac_right_inv_se3(xi):

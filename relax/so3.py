@@ -50,10 +50,6 @@ def vee(W):
     )
 
 
-def _theta(w):
-    return np.linalg.norm(w, axis=-1)[..., None, None]
-
-
 def exp_so3(w):
     """Rotation matrix ``exp(hat(w))`` (Rodrigues), exact near zero.
 
@@ -89,11 +85,23 @@ def log_so3(R):
     -------
     ndarray, shape (..., 3)
     """
-    q = quaternion_from_matrix(R)  # w >= 0
-    w, v = q[..., 0], q[..., 1:]
-    sv = np.linalg.norm(v, axis=-1)
+    R = np.asarray(R, dtype=float)
+    # Row 0 of Shepperd's matrix, (1 + tr R, vee(R - R^T)) = 4 w q, is the quaternion up to a
+    # positive factor. While 1 + tr R >= 1 (angles up to 120 degrees) w is at least 1/2 and this row
+    # is as accurate as the largest pivot: the general construction is needed only beyond (the
+    # refiner's residuals are small rotations, and this is its most frequent call).
+    k0 = 1.0 + R[..., 0, 0] + R[..., 1, 1] + R[..., 2, 2]
+    if np.all(k0 >= 1.0):
+        w = k0
+        v = np.stack([R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0], R[..., 1, 0] - R[..., 0, 1]], -1)
+    else:
+        q = quaternion_from_matrix(R)  # w >= 0
+        w, v = q[..., 0], q[..., 1:]
+    sv = np.sqrt(np.sum(v * v, axis=-1))
     th = 2.0 * np.arctan2(sv, w)
-    scale = np.where(sv < 1e-12, 2.0 / np.where(w == 0, 1.0, w), th / np.where(sv < 1e-12, 1.0, sv))
+    # theta / |v|; both branches are homogeneous of degree -1 in (w, v), so the row's factor cancels
+    small = sv < 1e-12 * np.sqrt(w * w + sv * sv)
+    scale = np.where(small, 2.0 / np.where(w == 0, 1.0, w), th / np.where(small, 1.0, sv))
     return scale[..., None] * v
 
 
@@ -122,6 +130,25 @@ def project_so3(M):
     return U @ Vt
 
 
+def _cross(a, b):
+    """Cross products of (..., 3) arrays (``np.cross`` costs twice as much on small stacks)."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], -1)
+
+
+def _hat_squared(w, th2):
+    """``hat(w) @ hat(w) = w w^T - |w|^2 I`` from ``w`` (..., 3) and ``th2`` (..., 1, 1), without a product."""
+    return w[..., :, None] * w[..., None, :] - th2 * np.eye(3)
+
+
+def _jac_inv_coefficient(th):
+    r"""The :math:`[w]^2` coefficient of :math:`J_r^{-1}(w) = I + \tfrac12[w] + c[w]^2`, for angles ``th``."""
+    small = th < 1e-4
+    ths = np.where(small, 1.0, th)
+    return np.where(small, 1.0 / 12.0 + th**2 / 720.0, 1.0 / ths**2 - (1 + np.cos(ths)) / (2 * ths * np.sin(ths)))
+
+
 def jac_right_so3(w):
     r"""Right Jacobian: :math:`\exp(w + \delta) \approx \exp(w)\exp(J_r(w)\delta)`.
 
@@ -134,25 +161,17 @@ def jac_right_so3(w):
     ndarray, shape (..., 3, 3)
     """
     w = np.asarray(w, dtype=float)
-    th = _theta(w)
-    W = hat(w)
+    th2 = np.sum(w * w, axis=-1)[..., None, None]
+    th = np.sqrt(th2)
     small = th < 1e-4
     ths = np.where(small, 1.0, th)
     a = np.where(small, 0.5 - th**2 / 24.0, (1 - np.cos(ths)) / ths**2)
     b = np.where(small, 1.0 / 6.0 - th**2 / 120.0, (ths - np.sin(ths)) / ths**3)
-    return np.eye(3) - a * W + b * (W @ W)
+    return np.eye(3) - a * hat(w) + b * _hat_squared(w, th2)
 
 
 def jac_right_inv_so3(w):
     """Inverse of :func:`jac_right_so3`, shape (..., 3, 3)."""
     w = np.asarray(w, dtype=float)
-    th = _theta(w)
-    W = hat(w)
-    small = th < 1e-4
-    ths = np.where(small, 1.0, th)
-    c = np.where(
-        small,
-        1.0 / 12.0 + th**2 / 720.0,
-        1.0 / ths**2 - (1 + np.cos(ths)) / (2 * ths * np.sin(np.where(small, 1.0, ths))),
-    )
-    return np.eye(3) + 0.5 * W + c * (W @ W)
+    th2 = np.sum(w * w, axis=-1)[..., None, None]
+    return np.eye(3) + 0.5 * hat(w) + _jac_inv_coefficient(np.sqrt(th2)) * _hat_squared(w, th2)
