@@ -69,8 +69,8 @@ from .noise import (
     NoiseModel, _ComponentTerms, _empirical, _floor, _inverse_spd6, _model_variances, _scoring_step, _trace_start,
     component_score_test, variance_components,
 )
-from .residuals import _tangent_residuals, frobenius_residuals
-from .se3 import exp_se3, inverse_transform, jac_right_inv_se3
+from .residuals import _TangentData, _tangent_residuals, frobenius_residuals
+from .se3 import exp_se3, jac_right_inv_se3
 from .translation import solve_translations
 
 __all__ = ["refine", "OBJECTIVES", "SOLVERS", "NOISE_ESTIMATES", "DEFAULT_NOISE", "ABC_SCORE_THRESHOLD",
@@ -152,7 +152,7 @@ class _Tangent:
     :math:`L_i r_i` themselves (MINPACK, tests).
     """
 
-    def __init__(self, data, noise, sw, start=None, inverses=None):
+    def __init__(self, data, noise, sw, start=None, tdata=None):
         self.data, self.sw = data, sw
         self.mode = {"auto": "B"}.get(noise, noise) if isinstance(noise, str) else None
         self.noise = start if self.mode else noise
@@ -160,11 +160,11 @@ class _Tangent:
         self.w = None if sw is None else sw**2
         self.leverage = None
         self.components = None
-        # A and B enter the residuals only through their inverses: once per data set
-        self.inverses = inverses or (inverse_transform(data.A), inverse_transform(data.B))
+        # what the residuals need of A, B, C (inverses, adjoints): once per data set
+        self.tdata = tdata or _TangentData(data.A, data.B, data.C)
 
     def evaluate(self, Ts):
-        return _tangent_residuals(*self.inverses, self.data.C, *Ts)
+        return _tangent_residuals(self.tdata, *Ts)
 
     def reweight(self, Ts, raw):
         """Whitening at an accepted iterate: profiled scales, or the model's covariances at Ts."""
@@ -606,7 +606,7 @@ def refine(data: CalibrationData, estimate: Estimate, objective="ml", noise=None
         if stat > ABC_SCORE_THRESHOLD:
             first = diag
             kw = {"raw0": problem.last[1]} if solver == "manifold" and problem.last[0] is Ts else {}
-            problem = _Tangent(data, "ABC", sw, start=problem.noise, inverses=problem.inverses)
+            problem = _Tangent(data, "ABC", sw, start=problem.noise, tdata=problem.tdata)
             Ts, diag = solve(problem, Ts, free, max_nfev, **kw)
             diag["nfev"] += first["nfev"]
             diag["initial_cost"] = first["initial_cost"]

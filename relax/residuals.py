@@ -8,8 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .se3 import inverse_transform, jac_right_inv_se3, log_se3
-from .so3 import hat
+from .se3 import _jac_right_inv, _log_se3, adjoint, inverse_transform
 
 __all__ = ["predict_B", "tangent_residuals", "frobenius_residuals", "GENERATORS"]
 
@@ -47,28 +46,36 @@ def tangent_residuals(A, B, C, X, Y, Z, jacobian=True):
     B_pred : ndarray, shape (n, 4, 4)
         :math:`\hat B`.
     """
-    return _tangent_residuals(inverse_transform(A), inverse_transform(B), C, X, Y, Z, jacobian)
+    return _tangent_residuals(_TangentData(A, B, C), X, Y, Z, jacobian)
 
 
-def _tangent_residuals(A_inv, B_inv, C, X, Y, Z, jacobian=True):
-    """:func:`tangent_residuals` from the inverses of A and B (the refiner computes them once per data set)."""
-    CZ = C @ Z
-    P = inverse_transform(X) @ (A_inv @ (Y @ CZ))
-    r = log_se3(B_inv @ P)
+class _TangentData:
+    """What the residuals need of the measurements, computed once per data set: the inverses of A and B
+    and the adjoints of the inverses of B and C (for the Jacobian)."""
+
+    def __init__(self, A, B, C):
+        self.A_inv, self.B_inv, self.C = inverse_transform(A), inverse_transform(B), np.asarray(C, dtype=float)
+        self._ad = None
+
+    @property
+    def adjoints(self):
+        if self._ad is None:
+            self._ad = (adjoint(self.B_inv), adjoint(inverse_transform(self.C)))
+        return self._ad
+
+
+def _tangent_residuals(data, X, Y, Z, jacobian=True):
+    """:func:`tangent_residuals` from a :class:`_TangentData`."""
+    CZ = data.C @ Z
+    P = inverse_transform(X) @ (data.A_inv @ (Y @ CZ))
+    r, th2, c = _log_se3(data.B_inv @ P)
     if not jacobian:
         return r, None, P
-    Ji = jac_right_inv_se3(r)
-    # [-Ad_{P^-1} | Ad_{(CZ)^-1}], with Ad_{T^-1} = [[R^T, 0], [([t] R)^T, R^T]]
-    N = np.zeros(r.shape[:-1] + (6, 12))
-    for k, (T, sign) in enumerate(((P, -1.0), (CZ, 1.0))):
-        R = T[..., :3, :3]
-        Rt = sign * np.swapaxes(R, -1, -2)
-        N[..., :3, 6 * k:6 * k + 3] = Rt
-        N[..., 3:, 6 * k + 3:6 * k + 6] = Rt
-        N[..., 3:, 6 * k:6 * k + 3] = np.swapaxes(hat(sign * T[..., :3, 3]) @ R, -1, -2)
-    J = np.empty(r.shape[:-1] + (6, 18))
-    J[..., :12] = Ji @ N
-    J[..., 12:] = Ji
+    Jr, Jl = np.moveaxis(_jac_right_inv(r, th2, c, left=True), -3, 0)
+    # -J_r^-1(r) Ad_{P^-1} = -J_l^-1(r) Ad_{B^-1} (as J_r^-1(r) Ad_{exp(-r)} = J_l^-1(r) and P = B exp(r)),
+    # and Ad_{(CZ)^-1} = Ad_{Z^-1} Ad_{C^-1}: the measurements' adjoints are computed once per data set.
+    ad_B, ad_C = data.adjoints
+    J = np.concatenate([-(Jl @ ad_B), Jr @ (adjoint(inverse_transform(Z)) @ ad_C), Jr], axis=-1)
     return r, J, P
 
 

@@ -20,6 +20,8 @@ __all__ = [
 ]
 
 _SMALL = 1e-6
+#: hat(w) = w @ _HAT reshaped: row j is the flattened generator of axis j.
+_HAT = np.array([[0.0, 0, 0, 0, 0, -1, 0, 1, 0], [0, 0, 1, 0, 0, 0, -1, 0, 0], [0, -1, 0, 1, 0, 0, 0, 0, 0]])
 
 
 def hat(w):
@@ -34,12 +36,8 @@ def hat(w):
     ndarray, shape (..., 3, 3)
     """
     w = np.asarray(w, dtype=float)
-    W = np.zeros(w.shape[:-1] + (3, 3))
-    x, y, z = w[..., 0], w[..., 1], w[..., 2]
-    W[..., 0, 1], W[..., 0, 2] = -z, y
-    W[..., 1, 0], W[..., 1, 2] = z, -x
-    W[..., 2, 0], W[..., 2, 1] = -y, x
-    return W
+    # one product with the generators (entries are +-w_j or 0 exactly) instead of six assignments
+    return (w @ _HAT).reshape(w.shape[:-1] + (3, 3))
 
 
 def vee(W):
@@ -142,11 +140,30 @@ def _hat_squared(w, th2):
     return w[..., :, None] * w[..., None, :] - th2 * np.eye(3)
 
 
-def _jac_inv_coefficient(th):
-    r"""The :math:`[w]^2` coefficient of :math:`J_r^{-1}(w) = I + \tfrac12[w] + c[w]^2`, for angles ``th``."""
-    small = th < 1e-4
-    ths = np.where(small, 1.0, th)
-    return np.where(small, 1.0 / 12.0 + th**2 / 720.0, 1.0 / ths**2 - (1 + np.cos(ths)) / (2 * ths * np.sin(ths)))
+#: Taylor coefficients in theta^2 of :math:`c(\theta) = 1/\theta^2 - (1 + \cos\theta)/(2\theta\sin\theta)`.
+_C_SERIES = np.array([1 / 12, 1 / 720, 1 / 30240, 1 / 1209600, 1 / 47900160, 691 / 1307674368000, 1 / 74724249600])
+#: Below this theta^2 the 7-term series (truncation below 1e-16 relative) replaces closed forms that
+#: lose eps/theta^2 or more to cancellation.
+_SERIES_TH2 = 0.25
+
+
+def _power_series(th2, coefficients):
+    """Power series in ``th2`` (...,) with coefficients (k, m) of theta^0, theta^2, ...: shape (..., k)."""
+    return (th2[..., None] ** np.arange(coefficients.shape[-1])) @ coefficients.T
+
+
+def _jac_inv_closed(th):
+    r""":math:`c(\theta)` of :func:`jac_right_inv_so3` in closed form (for :math:`\theta^2 \ge` ``_SERIES_TH2``)."""
+    return 1.0 / th**2 - (1 + np.cos(th)) / (2 * th * np.sin(th))
+
+
+def _jac_inv_coefficient(th2):
+    r"""The :math:`[w]^2` coefficient of :math:`J_r^{-1}(w) = I + \tfrac12[w] + c[w]^2` for squared angles ``th2``."""
+    c = _power_series(th2, _C_SERIES[None])[..., 0]
+    big = th2 >= _SERIES_TH2
+    if np.any(big):
+        c = np.where(big, _jac_inv_closed(np.sqrt(np.where(big, th2, 1.0))), c)
+    return c
 
 
 def jac_right_so3(w):
@@ -173,5 +190,6 @@ def jac_right_so3(w):
 def jac_right_inv_so3(w):
     """Inverse of :func:`jac_right_so3`, shape (..., 3, 3)."""
     w = np.asarray(w, dtype=float)
-    th2 = np.sum(w * w, axis=-1)[..., None, None]
-    return np.eye(3) + 0.5 * hat(w) + _jac_inv_coefficient(np.sqrt(th2)) * _hat_squared(w, th2)
+    th2 = np.sum(w * w, axis=-1)
+    c = _jac_inv_coefficient(th2)[..., None, None]
+    return np.eye(3) + 0.5 * hat(w) + c * _hat_squared(w, th2[..., None, None])
