@@ -71,9 +71,13 @@ class NoiseModel:
         if self.B is None or min(self.B) <= 0:
             raise ValueError(f"Expected `noise.B` to be strictly positive, got {self.B!r}")
 
-    @staticmethod
-    def _cov(pair):
-        return np.diag(np.repeat(np.square(pair), 3))
+    @classmethod
+    def _trusted(cls, B, A=None, C=None):
+        """From scales the refiner estimated (finite, B positive): the checks of ``__init__`` skipped."""
+        model = object.__new__(cls)
+        for key, value in (("A", A), ("B", B), ("C", C)):
+            object.__setattr__(model, key, None if value is None else (float(value[0]), float(value[1])))
+        return model
 
     @property
     def b_only(self) -> bool:
@@ -81,14 +85,7 @@ class NoiseModel:
 
     def covariances(self, A, X, Z, B_pred) -> np.ndarray:
         """Residual covariances (n, 6, 6) at the given estimate (see module docstring)."""
-        n = B_pred.shape[0]
-        s = _model_variances(self)
-        S = np.broadcast_to(np.diag(np.repeat(s[:2], 3)), (n, 6, 6)).copy()
-        if self.A is not None:
-            S += s[2] * _rotation_component(_inverse_translations(np.asarray(X, dtype=float) @ B_pred))
-        if self.C is not None:
-            S += s[3] * _rotation_component(_inverse_translations(np.asarray(Z, dtype=float)))
-        return S
+        return _Factors.at(X, Z, B_pred).covariances(_model_variances(self))
 
     def whitening(self, A, X, Z, B_pred) -> np.ndarray:
         """Matrices ``L_i`` (n, 6, 6) with ``L_i^T L_i = Sigma_i^{-1}``."""
@@ -101,8 +98,6 @@ class NoiseModel:
 #: The variance components estimated from data: B rotation, B (all) translation, A rotation, C rotation.
 COMPONENTS = ("B_rotation", "B_translation", "A_rotation", "C_rotation")
 
-_ER = np.diag([1.0, 1, 1, 0, 0, 0])
-_ET = np.diag([0.0, 0, 0, 1, 1, 1])
 
 
 def _model_variances(noise):
@@ -111,22 +106,6 @@ def _model_variances(noise):
     sq = lambda pair: (0.0, 0.0) if pair is None else (pair[0] ** 2, pair[1] ** 2)  # noqa: E731
     (br, bt), (ar, at), (cr, ct) = sq(noise.B), sq(noise.A), sq(noise.C)
     return np.array([br, bt + at + ct, ar, cr])
-
-
-def _rotation_component(t):
-    r""":math:`\mathrm{Ad}_T E_\omega \mathrm{Ad}_T^\top` (..., 6, 6) of transforms with translations ``t`` (..., 3).
-
-    With :math:`\mathrm{Ad}_T = [[R, 0], [[t]_\times R, R]]` the rotation cancels:
-    :math:`[[I, [t]_\times^\top], [[t]_\times, [t]_\times[t]_\times^\top]]`, with
-    :math:`[t]_\times[t]_\times^\top = |t|^2 I - t t^\top`.
-    """
-    T = hat(t)
-    G = np.empty(t.shape[:-1] + (6, 6))
-    G[..., :3, :3] = np.eye(3)
-    G[..., :3, 3:] = -T
-    G[..., 3:, :3] = T
-    G[..., 3:, 3:] = np.sum(t * t, axis=-1)[..., None, None] * np.eye(3) - t[..., :, None] * t[..., None, :]
-    return G
 
 
 def _inverse_translations(T):
@@ -138,18 +117,13 @@ def variance_components(A, X, Z, B_pred) -> np.ndarray:
     r"""Per-measurement covariance of a unit variance of each of :data:`COMPONENTS`, shape (4, n, 6, 6).
 
     :math:`\Sigma_i = \sum_k s_k G_{k,i}` reproduces :meth:`NoiseModel.covariances` for
-    ``B=(sqrt(s0), sqrt(s1)), A=(sqrt(s2), 0), C=(sqrt(s3), 0)``. The A and C components depend only
-    on the translations of :math:`(X\hat B_i)^{-1}` and of :math:`Z^{-1}` (:func:`_rotation_component`).
+    ``B=(sqrt(s0), sqrt(s1)), A=(sqrt(s2), 0), C=(sqrt(s3), 0)``. With :math:`\mathrm{Ad}_T = [[R, 0],
+    [[t]_\times R, R]]` the rotations cancel in :math:`\mathrm{Ad}_T E_\omega \mathrm{Ad}_T^\top =
+    [[I, [t]_\times^\top], [[t]_\times, [t]_\times[t]_\times^\top]]`: the A and C components depend
+    only on the translations of :math:`(X\hat B_i)^{-1}` and of :math:`Z^{-1}` (:class:`_Factors`).
     """
-    n = B_pred.shape[0]
-    G = np.empty((4, n, 6, 6))
-    G[0] = _ER
-    G[1] = _ET
-    # translation of (X B_i)^-1 = B_i^-1 X^-1: -R_B^T (t_B + R_X^T t_X)
-    X = np.asarray(X, dtype=float)
-    G[2] = _rotation_component(_inverse_translations(X @ B_pred))
-    G[3] = _rotation_component(_inverse_translations(np.asarray(Z, dtype=float)))
-    return G
+    g = np.moveaxis(_Factors.at(X, Z, B_pred).g.reshape(-1, 6, 4, 3), 2, 0)
+    return g @ np.swapaxes(g, -1, -2)
 
 
 def _inverse_sym3(S):
@@ -162,90 +136,117 @@ def _inverse_sym3(S):
     return inv.reshape(S.shape)
 
 
-def _inverse_spd6(S):
-    r"""Inverses of symmetric positive-definite (..., 6, 6), by the Schur complement of the 3x3 blocks.
+class _Factors:
+    r"""Factors :math:`g_k` with :math:`G_k = g_k g_k^\top` of the four components, side by side: ``g`` (n, 6, 12).
 
-    With :math:`S = [[P, Q^\top], [Q, R]]`, :math:`M = Q P^{-1}` and :math:`K = R - M Q^\top`:
-    :math:`S^{-1} = [[P^{-1} - M^\top L, L^\top], [L, K^{-1}]]` with :math:`L = -K^{-1} M`. LAPACK's
-    batched inverse costs about twice as much on stacks of 6x6 (its per-matrix overhead), and the
-    covariances of :func:`variance_components` share one rotation block P (a multiple of I),
-    inverted once.
+    :math:`g_0 = [I; 0]`, :math:`g_1 = [0; I]`, :math:`g_2 = [I; T_{2,i}]`, :math:`g_3 = [I; T_{3,i}]`, with
+    :math:`T = [t]_\times` of the translations of :math:`(X\hat B_i)^{-1}` and of :math:`Z^{-1}`
+    (:func:`_rotation_component`). So :math:`\Sigma_i(s) = [[aI, Q_i^\top], [Q_i, R_i]]` with
+    :math:`a = s_0 + s_2 + s_3`, :math:`Q = s_2 T_2 + s_3 T_3`, :math:`R = s_1 I + s_2 T_2T_2^\top + s_3 T_3T_3^\top`:
+    its inverse needs one 3x3 inverse (of the Schur complement) per measurement.
     """
-    P, Q, R = S[..., :3, :3], S[..., 3:, :3], S[..., 3:, 3:]
-    if S.ndim == 3 and np.all(P == P[0]):
-        Pi = np.linalg.inv(P[0])
-    else:
-        Pi = _inverse_sym3(P)
-    M = Q @ Pi
-    Ki = _inverse_sym3(R - M @ np.swapaxes(Q, -1, -2))
-    lower = -Ki @ M
-    W = np.empty(S.shape)
-    W[..., 3:, 3:] = Ki
-    W[..., 3:, :3] = lower
-    W[..., :3, 3:] = np.swapaxes(lower, -1, -2)
-    W[..., :3, :3] = Pi - np.swapaxes(M, -1, -2) @ lower
-    return W
+
+    def __init__(self, g, T3=None):
+        self.g = g
+        self.T2 = g[:, 3:, 6:9]
+        self.T3 = g[:, 3:, 9:12] if T3 is None else T3
+        self.TT2 = self.T2 @ np.swapaxes(self.T2, -1, -2)
+        self.TT3 = self.T3 @ np.swapaxes(self.T3, -1, -2)
+
+    @classmethod
+    def from_translations(cls, t, z):
+        """From the translations ``t`` (n, 3) of :math:`(X\\hat B_i)^{-1}` and ``z`` (3,) of :math:`Z^{-1}`."""
+        g = np.zeros((t.shape[0], 6, 12))
+        g[:, :3, 0:3] = g[:, 3:, 3:6] = g[:, :3, 6:9] = g[:, :3, 9:12] = np.eye(3)
+        g[:, 3:, 6:9] = hat(t)
+        T3 = hat(z)
+        g[:, 3:, 9:12] = T3
+        return cls(g, T3)
+
+    @classmethod
+    def at(cls, X, Z, B_pred):
+        r"""At the estimate: the translations of :math:`(X\hat B_i)^{-1} = \hat B_i^{-1}X^{-1}` and of :math:`Z^{-1}`."""
+        return cls.from_translations(_inverse_translations(np.asarray(X, dtype=float) @ B_pred),
+                                     _inverse_translations(np.asarray(Z, dtype=float)))
+
+    @classmethod
+    def from_components(cls, G):
+        """From components (4, n, 6, 6) of :func:`variance_components`: each :math:`G_k = g_k g_k^\\top` has
+        the identity as its rotation (translation, for k = 1) block, so g_k is that block's columns of G_k."""
+        return cls(np.concatenate([G[0][..., :3], G[1][..., 3:], G[2][..., :3], G[3][..., :3]], axis=-1))
+
+    def covariances(self, s):
+        r""":math:`\Sigma_i(s) = \sum_k s_k g_k g_k^\top`, (n, 6, 6)."""
+        return (self.g * np.repeat(s, 3)) @ np.swapaxes(self.g, 1, 2)
+
+    def inverse(self, s):
+        r""":math:`\Sigma_i(s)^{-1}` (n, 6, 6) by the Schur complement :math:`K = R - QQ^\top/a`."""
+        s0, s1, s2, s3 = s
+        a = s0 + s2 + s3
+        Q = s2 * self.T2 + s3 * self.T3
+        Ki = _inverse_sym3(s1 * np.eye(3) + s2 * self.TT2 + s3 * self.TT3 - (Q @ np.swapaxes(Q, -1, -2)) / a)
+        L = (Ki @ Q) / -a
+        W = np.empty(self.g.shape[:-1] + (6,))
+        W[:, 3:, 3:] = Ki
+        W[:, 3:, :3] = L
+        W[:, :3, 3:] = np.swapaxes(L, -1, -2)
+        W[:, :3, :3] = np.eye(3) / a - (np.swapaxes(Q, -1, -2) @ L) / a
+        return W
+
+
+def _block_sums(M):
+    """Sums over the 3x3 blocks of (..., 12, 12): (..., 4, 4)."""
+    return M.reshape(M.shape[:-2] + (4, 3, 4, 3)).sum(axis=(-3, -1))
 
 
 class _ComponentTerms:
-    r"""What the scoring, the information and the coupling share at one ``s``: :math:`W_i = \Sigma_i(s)^{-1}`
-    and :math:`W_i G_{k,i}`.
+    r"""What the scoring, the information and the coupling share at one ``s``.
 
-    Assumes the structure of :func:`variance_components`: :math:`G_0, G_1` constant diagonal projections,
-    :math:`G_3` the same for every measurement.
+    With the factors :math:`g = [g_0 \dots g_3]` (:class:`_Factors`), :math:`W_i = \Sigma_i(s)^{-1}`,
+    :math:`U_i = W_i g_i` (n, 6, 12) and :math:`M_i = g_i^\top W_i g_i` (n, 12, 12), every trace of the
+    scoring is a sum over 3x3 blocks: :math:`\operatorname{tr}(W G_k W G_l) = |M_{kl}|_F^2` and
+    :math:`\operatorname{tr}(W G_k W S) = \operatorname{tr}(U_k^\top S U_k)`.
     """
 
-    def __init__(self, s, G, w):
-        self.s, self.G, self.w = np.asarray(s, dtype=float), G, w
-        n = G.shape[1]
+    def __init__(self, s, factors, w):
+        self.s, self.factors, self.w = np.asarray(s, dtype=float), factors, w
+        g = self.g = factors.g
         if self.s[2] == 0 and self.s[3] == 0:
             # B only: W = diag(d), the same for every measurement
-            self.d = 1.0 / np.repeat(self.s[:2], 3)
-            self.W = np.broadcast_to(np.diag(self.d), (n, 6, 6))
+            d = 1.0 / np.repeat(self.s[:2], 3)
+            self.W = np.broadcast_to(np.diag(d), (g.shape[0], 6, 6))
+            self.U = g * d[:, None]
         else:
-            self.d = None
-            self.W = _inverse_spd6(np.tensordot(self.s, G, axes=1))
-        self._WG = None
+            self.W = factors.inverse(self.s)
+            self.U = self.W @ g
+        self._M = self._N = None
 
     @property
-    def WG(self):
-        """:math:`W_i G_{k,i}`, shape (4, n, 6, 6)."""
-        if self._WG is None:
-            W, G = self.W, self.G
-            WG = np.empty(G.shape)
-            WG[0] = W * G[0, 0].diagonal()  # G_0, G_1: diagonal projections, the same for every n
-            WG[1] = W * G[1, 0].diagonal()
-            WG[2] = G[2] * self.d[:, None] if self.d is not None else W @ G[2]
-            WG[3] = W @ G[3, 0]
-            self._WG = WG
-        return self._WG
+    def M(self):
+        if self._M is None:
+            self._M = np.swapaxes(self.g, 1, 2) @ self.U
+        return self._M
 
     def fisher(self):
         r""":math:`F_{kl} = \tfrac12\sum_i w_i \operatorname{tr}(W_i G_{k,i} W_i G_{l,i})`, shape (4, 4)."""
-        w, G = self.w, self.G
-        if self.d is not None:
-            # with G and W = diag(d) symmetric, tr(W G_k W G_l) = sum_ij d_i d_j G_k,ij G_l,ij
-            dd = np.outer(self.d, self.d)
-            Gf = G.reshape(4, -1)
-            return 0.5 * (G * dd * w[None, :, None, None]).reshape(4, -1) @ Gf.T
-        WG = self.WG
-        return 0.5 * (WG * w[None, :, None, None]).reshape(4, -1) @ np.swapaxes(WG, 2, 3).reshape(4, -1).T
+        M = self.M
+        return 0.5 * _block_sums((self.w @ (M * M).reshape(len(M), -1)).reshape(12, 12))
+
+    def sandwich(self, S_emp):
+        """:math:`U_i^\\top S_i U_i` (n, 12, 12), kept for the S_emp it was formed with."""
+        if self._N is None or self._N[0] is not S_emp:
+            self._N = (S_emp, np.swapaxes(self.U, 1, 2) @ (S_emp @ self.U))
+        return self._N[1]
 
     def score_terms(self, S_emp):
-        r""":math:`q_k = \tfrac12\sum_i w_i \operatorname{tr}(W_i G_{k,i} W_i S_i)`, shape (4,) (trace identity:
-        only :math:`W S W` is formed)."""
-        w, G = self.w, self.G
-        if self.d is not None:
-            dd = np.outer(self.d, self.d)
-            return 0.5 * G.reshape(4, -1) @ (S_emp * dd * w[:, None, None]).ravel()
-        M = self.W @ S_emp @ self.W
-        return 0.5 * G.reshape(4, -1) @ (np.swapaxes(M, 1, 2) * w[:, None, None]).ravel()
+        r""":math:`q_k = \tfrac12\sum_i w_i \operatorname{tr}(W_i G_{k,i} W_i S_i)`, shape (4,)."""
+        N = self.w @ self.sandwich(S_emp).reshape(len(S_emp), -1)
+        return 0.5 * N.reshape(12, 12).diagonal().reshape(4, 3).sum(axis=1)
 
     def hessian(self, S_emp):
-        r"""Observed information :math:`-F_{kl} + \sum_i w_i \operatorname{tr}(W G_k W G_l W S_i)`, (4, 4)."""
-        WG = self.WG
-        WGWS = WG @ (self.W @ S_emp)[None]  # W G_l W S
-        second = (WG * self.w[None, :, None, None]).reshape(4, -1) @ np.swapaxes(WGWS, 2, 3).reshape(4, -1).T
+        r"""Observed information :math:`-F_{kl} + \sum_i w_i \operatorname{tr}(W G_k W G_l W S_i)`, (4, 4),
+        with :math:`\operatorname{tr}(W G_k W G_l W S) = \langle M_{kl}, U_k^\top S U_l\rangle`."""
+        second = _block_sums((self.w @ (self.M * self.sandwich(S_emp)).reshape(len(S_emp), -1)).reshape(12, 12))
         return -self.fisher() + second
 
 
@@ -267,7 +268,7 @@ def _weights(weights, n):
 
 def component_information(s, G, weights=None) -> np.ndarray:
     """Fisher information (4, 4) of the variance components at ``s`` (see :func:`fit_variance_components`)."""
-    return _ComponentTerms(s, G, _weights(weights, G.shape[1])).fisher()
+    return _ComponentTerms(s, _Factors.from_components(G), _weights(weights, G.shape[1])).fisher()
 
 
 def component_hessian(s, G, r, absorbed=None, weights=None) -> np.ndarray:
@@ -275,7 +276,7 @@ def component_hessian(s, G, r, absorbed=None, weights=None) -> np.ndarray:
     :math:`\tfrac12\sum_i w_i(\log\det\Sigma_i + \operatorname{tr}(W_i S_i))` in s,
     :math:`-F_{kl} + \sum_i w_i \operatorname{tr}(W G_k W G_l W S_i)` with
     :math:`S_i = r_i r_i^\top + D_i`."""
-    return _ComponentTerms(s, G, _weights(weights, G.shape[1])).hessian(_empirical(r, absorbed))
+    return _ComponentTerms(s, _Factors.from_components(G), _weights(weights, G.shape[1])).hessian(_empirical(r, absorbed))
 
 
 def _empirical(r, absorbed):
@@ -292,9 +293,14 @@ def component_score_test(r, G, b_variances, absorbed=None, weights=None) -> floa
     inverse of :math:`F_{22} - F_{21}F_{11}^{-1}F_{12}` (Rao's score test).
     """
     w = _weights(weights, r.shape[0])
+    return _score_statistic(_Factors.from_components(G), _empirical(r, absorbed), b_variances, w)
+
+
+def _score_statistic(factors, S_emp, b_variances, w):
+    """:func:`component_score_test` from the factors of the components and r r^T + D."""
     s0 = np.array([b_variances[0], b_variances[1], 0.0, 0.0])
-    terms = _ComponentTerms(s0, G, w)
-    F, q = terms.fisher(), terms.score_terms(_empirical(r, absorbed))
+    terms = _ComponentTerms(s0, factors, w)
+    F, q = terms.fisher(), terms.score_terms(S_emp)
     U = q - F @ s0
     F11, F12, F22 = F[:2, :2], F[:2, 2:], F[2:, 2:]
     K = np.linalg.solve(F11, F12)
@@ -347,8 +353,9 @@ def fit_variance_components(r, G, absorbed=None, start=None, iterations=3, weigh
     start = np.asarray(start, dtype=float)
     low = _floor(start, floor_fraction)
     s = np.maximum(start, low)
+    factors = _Factors.from_components(G)
     for _ in range(iterations):
-        terms = _ComponentTerms(s, G, w)
+        terms = _ComponentTerms(s, factors, w)
         s = _scoring_step(terms.fisher(), terms.score_terms(S_emp), low)
     return s
 

@@ -66,8 +66,8 @@ from scipy.optimize import least_squares
 from .data import CalibrationData
 from .estimate import Estimate
 from .noise import (
-    NoiseModel, _ComponentTerms, _empirical, _floor, _inverse_spd6, _model_variances, _scoring_step, _trace_start,
-    component_score_test, variance_components,
+    NoiseModel, _block_sums, _ComponentTerms, _empirical, _Factors, _floor, _model_variances, _score_statistic,
+    _scoring_step, _trace_start,
 )
 from .residuals import _TangentData, _tangent_residuals, frobenius_residuals
 from .se3 import exp_se3, jac_right_inv_se3
@@ -92,6 +92,13 @@ _TOL = 1e-12
 _SCALE_FLOOR = 1e-12
 #: Stop when the remaining Gauss–Newton step is below this many standard errors.
 _STEP_SIGMAS = 1e-5
+#: The B-only fit is tested for A and C noise once its remaining step is below this (squared, in
+#: standard errors), and left for the fit with their scales where the test finds it clearly.
+_EARLY_DECREMENT = 1.0
+#: Variance steps that change none of them by more than this fraction are linear enough for the weighting
+#: to follow them to first order; larger ones are repeated at the same X, Y, Z, up to _VARIANCE_PASSES.
+_LINEAR_STEP = 0.1
+_VARIANCE_PASSES = 3
 
 
 def estimate_noise_scales(r, n_params=18, weights=None, leverage=None):
@@ -144,17 +151,88 @@ def _profiled_scales(sums, n_params=18, leverage=None):
 
 # -- problems: raw residuals, and how they are weighted ---------------------------------------------
 
+class _Diagonal:
+    """The weighting of B-only noise: W = diag(lam), the same for every measurement (times its weight)."""
+
+    def __init__(self, lam, w, gram=None):
+        self.lam = lam
+        self.rows = lam[None, :] if w is None else lam * w[:, None]  # (1 or n, 6)
+        self.gram = gram
+
+    def normal(self, raw):
+        r, J, _ = raw
+        J2 = J.reshape(-1, 18)
+        if self.gram is not None:  # estimated B: the Gram matrices of the leverage already hold it
+            H = self.gram[0] * self.lam[0] + self.gram[1] * self.lam[3]
+        else:
+            H = J2.T @ (J * np.broadcast_to(self.rows, r.shape)[:, :, None]).reshape(-1, 18)
+        Wr = (r * self.rows).ravel()
+        return H, J2.T @ Wr, 0.5 * float(r.ravel() @ Wr)
+
+    def cost(self, r):
+        return 0.5 * float(np.sum(r * r * self.rows))
+
+
+class _Dense:
+    """A weighting W_i (n, 6, 6) per measurement (its weight included)."""
+
+    def __init__(self, W):
+        self.W = W
+
+    def normal(self, raw):
+        r, J, _ = raw
+        J2 = J.reshape(-1, 18)
+        Wr = (self.W @ r[:, :, None]).ravel()
+        return J2.T @ (self.W @ J).reshape(-1, 18), J2.T @ Wr, 0.5 * float(r.ravel() @ Wr)
+
+    def cost(self, r):
+        return 0.5 * float(r.ravel() @ (self.W @ r[:, :, None]).ravel())
+
+
+class _Linearized:
+    r"""The weighting at variances :math:`s + \Delta s` to first order from the terms at s:
+    :math:`W_i - \sum_k \Delta s_k W_i G_{k,i} W_i = W_i - \sum_k \Delta s_k U_{k,i} U_{k,i}^\top`, so that
+    :math:`H - \sum_k \Delta s_k A_k`, :math:`g - c\,\Delta s` and the costs follow from what the variance
+    step already formed. Its error is quadratic in the (small) step and vanishes at the fixed point."""
+
+    def __init__(self, t, ds, A, c, Ur, raw):
+        self.t, self.ds, self.raw = t, ds, raw
+        self.d12 = np.repeat(ds, 3)
+        self.H = t.H - np.tensordot(ds, A, axes=1)
+        self.c, self.Ur = c, Ur
+
+    def _quadratic(self, r, Ur):
+        """Per measurement r^T W r - sum_k ds_k |U_k^T r|^2, weighted, summed."""
+        t = self.t
+        rWr = np.einsum("ni,ni->n", r, (t.W @ r[:, :, None])[..., 0]) - (Ur * Ur) @ self.d12
+        return float(t.w @ rWr)
+
+    def normal(self, raw):
+        if raw is not self.raw:
+            W = self.t.W - (self.t.U * self.d12) @ np.swapaxes(self.t.U, 1, 2)
+            return _Dense(W * self.t.w[:, None, None]).normal(raw)
+        r, J, _ = raw
+        Wr = (self.t.W @ r[:, :, None])[..., 0] * self.t.w[:, None]
+        g = J.reshape(-1, 18).T @ Wr.ravel() - self.c @ self.ds
+        return self.H, g, 0.5 * self._quadratic(r, self.Ur)
+
+    def cost(self, r):
+        return 0.5 * self._quadratic(r, (r[:, None, :] @ self.t.U)[:, 0])
+
+
 class _Tangent:
     """The ``"ml"`` problem: tangent residuals whitened by the noise model (given or profiled).
 
-    The solver reads the weighting through :meth:`normal_equations` and :meth:`cost` (built from
-    :math:`W_i = \\Sigma_i^{-1}` directly); :meth:`weigh` gives the whitened residuals
+    The solver reads the weighting through :meth:`normal_equations` and :meth:`cost`, built from
+    :math:`W_i = \\Sigma_i^{-1}` directly; :meth:`weigh` gives the whitened residuals
     :math:`L_i r_i` themselves (MINPACK, tests).
     """
 
     def __init__(self, data, noise, sw, start=None, tdata=None):
         self.data, self.sw = data, sw
         self.mode = {"auto": "B"}.get(noise, noise) if isinstance(noise, str) else None
+        self.auto = isinstance(noise, str) and noise == "auto"
+        self.early_score = None
         self.noise = start if self.mode else noise
         self.estimated = self.mode is not None
         self.w = None if sw is None else sw**2
@@ -171,52 +249,33 @@ class _Tangent:
         self.last = (Ts, raw)
         self._L = self._normal = None
         r, J, P = raw
-        self.gram = None
         if self.mode == "ABC":
-            self._fit_components(Ts, r, J, P)
-        elif self.estimated:
+            self.weighting = self._fit_components(Ts, r, J, P, raw)
+            return
+        gram = None
+        if self.estimated:
             # The degrees of freedom each part gave to the fit (hat-matrix trace over its rows) depend
             # on the scales only through their ratio: two passes from the even split settle them.
-            sums, self.gram = _sums_of_squares(r, self.w), self._gram(J)
+            sums, gram = _sums_of_squares(r, self.w), self._gram(J)
             for _ in range(1 if self.leverage is not None else 2):
-                self.leverage = self._leverage(self.gram, _profiled_scales(sums, leverage=self.leverage))
-            self.noise = NoiseModel(B=_profiled_scales(sums, leverage=self.leverage))
+                self.leverage = self._leverage(gram, _profiled_scales(sums, leverage=self.leverage))
+            self.noise = NoiseModel._trusted(B=_profiled_scales(sums, leverage=self.leverage))
         if self.noise.b_only:
-            self.W = None
-            self.lam = np.repeat(1.0 / np.square(self.noise.B), 3)  # diagonal of W, the same for all
-        elif self.mode != "ABC":
-            self.W = _inverse_spd6(self.noise.covariances(self.data.A, Ts[0], Ts[2], P))
-            if self.w is not None:
-                self.W = self.W * self.w[:, None, None]
+            self.weighting = _Diagonal(np.repeat(1.0 / np.square(self.noise.B), 3), self.w, gram)
+        else:
+            W = _Factors.at(Ts[0], Ts[2], P).inverse(_model_variances(self.noise))
+            self.weighting = _Dense(W if self.w is None else W * self.w[:, None, None])
 
     def normal_equations(self, raw):
         r"""Gauss–Newton information, gradient and cost at the current weighting:
         :math:`\sum_i J_i^\top W_i J_i`, :math:`\sum_i J_i^\top W_i r_i`, :math:`\tfrac12\sum_i r_i^\top W_i r_i`."""
-        if self._normal is not None and self._normal[0] is raw:
-            return self._normal[1]
-        r, J, _ = raw
-        J2 = J.reshape(-1, 18)
-        if self.W is None:
-            lam = self.lam if self.w is None else self.lam * self.w[:, None]
-            if self.gram is not None:  # estimated B: the Gram matrices of the leverage already hold it
-                H = self.gram[0] * self.lam[0] + self.gram[1] * self.lam[3]
-            else:
-                H = J2.T @ (J * np.broadcast_to(lam, r.shape)[:, :, None]).reshape(-1, 18)
-            Wr = r * lam
-        else:
-            H = J2.T @ (self.W @ J).reshape(-1, 18)
-            Wr = np.einsum("nij,nj->ni", self.W, r)
-        out = H, J2.T @ Wr.ravel(), 0.5 * float(r.ravel() @ Wr.ravel())
-        self._normal = (raw, out)
-        return out
+        if self._normal is None or self._normal[0] is not raw:
+            self._normal = (raw, self.weighting.normal(raw))
+        return self._normal[1]
 
     def cost(self, raw):
         """Half the squared whitened residual at the current weighting."""
-        r = raw[0]
-        if self.W is None:
-            lam = self.lam if self.w is None else self.lam * self.w[:, None]
-            return 0.5 * float(np.sum(r * r * lam))
-        return 0.5 * float(r.ravel() @ np.einsum("nij,nj->ni", self.W, r).ravel())
+        return self.weighting.cost(raw[0])
 
     def weigh(self, raw, jacobian=True):
         """Whitened residuals (m,) and Jacobian (m, 18), :math:`L_i r_i` with :math:`L_i^\\top L_i = W_i`."""
@@ -235,38 +294,93 @@ class _Tangent:
         rw = np.einsum("nij,nj->ni", self._L, r).ravel()
         return rw, (self._L @ J).reshape(-1, 18) if jacobian else None
 
-    def _fit_components(self, Ts, r, J, P):
-        """B rotation, (all) translation, A and C rotation variances at Ts (relax.noise)."""
-        G = self.G = variance_components(self.data.A, Ts[0], Ts[2], P)
+    def _fit_components(self, Ts, r, J, P, raw):
+        """B rotation, (all) translation, A and C rotation variances at Ts (relax.noise); returns the weighting.
+
+        Newton steps of the restricted likelihood in the variances, warm-started from the previous
+        iterate's; while a step changes them by more than :data:`_LINEAR_STEP` (after the first steps
+        from B's scales), further steps at the same X, Y, Z (at most :data:`_VARIANCE_PASSES`).
+        """
+        f = self.factors = _Factors.at(Ts[0], Ts[2], P)
         w = np.ones(len(r)) if self.w is None else self.w
         if self.noise is None:
             self.noise = NoiseModel(B=estimate_noise_scales(r, weights=self.w))
-        # Warm-started from the previous iterate, one scoring step per pass is enough: the scales and
-        # X, Y, Z converge together. Two passes, because the restricted-likelihood correction D
-        # depends on the scales too (one pass: about twice the evaluations). The first call settles
-        # them from B's scales. Each pass's W serves its scoring step too (the same variances).
-        first = self.components is None
-        terms = _ComponentTerms(_model_variances(self.noise) if first else self.components, G, w)
-        for _ in range(2):
-            # the variance each residual gave to the fit, J_i H^-1 J_i^T, at the current weighting
-            W = terms.W if self.w is None else terms.W * self.w[:, None, None]
-            Hinv = _newton(J.reshape(-1, 18).T @ (W @ J).reshape(-1, 18), np.zeros(18))[1]
-            D = self.D = (J @ Hinv) @ np.swapaxes(J, 1, 2)
-            S_emp = _empirical(r, D)
-            start = _trace_start(S_emp, w) if self.components is None else self.components
-            low = _floor(start)
-            s = np.maximum(start, low)
-            for _ in range(5 if first else 1):
-                if not np.array_equal(s, terms.s):
-                    terms = _ComponentTerms(s, G, w)
-                s = _scoring_step(terms.fisher(), terms.score_terms(S_emp), low)
-            self.components = s
-            terms = _ComponentTerms(s, G, w)
-        self.terms = terms
-        r_ = np.sqrt(s)
-        self.noise = NoiseModel(B=(r_[0], r_[1]), A=(r_[2], 0.0) if r_[2] > 0 else None,
-                                C=(r_[3], 0.0) if r_[3] > 0 else None)
-        self.W = terms.W if self.w is None else terms.W * self.w[:, None, None]
+        passes = _VARIANCE_PASSES
+        if self.components is None:
+            # From B's scales: one Fisher scoring step from the residuals' traces (with the restricted-
+            # likelihood correction of B's weighting), which is robust far from the fixed point.
+            b = _ComponentTerms(_model_variances(self.noise), f, w)
+            S_emp = self._complete(b, r, J).S_emp
+            s = _trace_start(S_emp, w)
+            t = _ComponentTerms(s, f, w)
+            self.components = _scoring_step(t.fisher(), t.score_terms(S_emp), _floor(s))
+            passes = 1
+        t = _ComponentTerms(self.components, f, w)
+        for k in range(passes):
+            ds, A, c, Ur = self._variance_step(t, r, J)
+            if np.all(np.abs(ds) <= _LINEAR_STEP * t.s):
+                weighting = _Linearized(t, ds, A, c, Ur, raw)
+                break
+            t = _ComponentTerms(self.components, f, w)
+            weighting = _Dense(t.W if self.w is None else t.W * self.w[:, None, None])
+        s = np.sqrt(self.components)
+        self.noise = NoiseModel._trusted(B=(s[0], s[1]), A=(s[2], 0.0) if s[2] > 0 else None,
+                                         C=(s[3], 0.0) if s[3] > 0 else None)
+        return weighting
+
+    def _complete(self, t, r, J):
+        """The information H = sum_i w_i J_i^T W_i J_i at t's variances, its inverse, the restricted-likelihood
+        correction D = J H^-1 J^T (the variance each residual gave to the fit) and r r^T + D."""
+        J2 = J.reshape(-1, 18)
+        WJ = t.W @ J
+        t.H = J2.T @ (WJ if self.w is None else WJ * self.w[:, None, None]).reshape(-1, 18)
+        t.Hinv = _newton(t.H, np.zeros(18))[1]
+        t.D = (J2 @ t.Hinv).reshape(J.shape) @ np.swapaxes(J, 1, 2)
+        t.S_emp = _empirical(r, t.D)
+        return t
+
+    def _variance_step(self, t, r, J):
+        r"""One step of the variances from t's (sets :attr:`components`); returns the step, :math:`A_k =
+        \sum_i w_i J_i^\top W G_k W J_i` (18, 18) per k, :math:`c` (18, 4) and :math:`U^\top r` (n, 12).
+
+        Newton's step of the restricted likelihood (its Hessian includes how D moves with s:
+        :math:`-\tfrac12\operatorname{tr}(A_k H^{-1} A_l H^{-1})`); where that changes a variance by more than
+        :data:`_LINEAR_STEP`, or is not defined, the restricted Fisher scoring step (robust from far,
+        exact in one step for a single variance), and where that leaves the admissible set, plain Fisher
+        scoring with the A and C variances clipped at zero.
+        """
+        s = t.s
+        self._complete(t, r, J)
+        self.D, self.terms = t.D, t
+        F, q = t.fisher(), t.score_terms(t.S_emp)
+        score = q - F @ s
+        Hs = t.hessian(t.S_emp)
+        X = np.swapaxes(t.U, 1, 2) @ J  # U_k^T J, (n, 12, 18)
+        Xw = X if self.w is None else X * self.w[:, None, None]
+        Xk = np.moveaxis(X.reshape(-1, 4, 3, 18), 1, 0).reshape(4, -1, 18)
+        Xwk = Xk if self.w is None else np.moveaxis(Xw.reshape(-1, 4, 3, 18), 1, 0).reshape(4, -1, 18)
+        A = np.swapaxes(Xwk, 1, 2) @ Xk
+        B = A @ t.Hinv
+        traces = 0.5 * B.reshape(4, -1) @ np.swapaxes(B, 1, 2).reshape(4, -1).T  # tr(A_k H^-1 A_l H^-1) / 2
+        Ur = (r[:, None, :] @ t.U)[:, 0]  # U^T r, (n, 12)
+        new = _solve_admissible(s, score, Hs - traces)
+        if new is None or np.any(np.abs(new - s) > _LINEAR_STEP * s):
+            # restricted Fisher information: F - sum_i w_i <M_kl, U_k^T D U_l> + tr(A_k H^-1 A_l H^-1) / 2
+            UDU = t.sandwich(t.S_emp) - Ur[:, :, None] * Ur[:, None, :]
+            new = _solve_admissible(s, score, F - _block_sums(t.w @ (t.M * UDU).reshape(len(r), -1)) + traces)
+            if new is None:
+                new = _scoring_step(F, q, _floor(s))
+        self.components = new
+        # c_k = sum_i w_i J_i^T W G_k W r_i = sum_i w_i X_k^T (U_k^T r)
+        c = np.sum(Xw * Ur[:, :, None], axis=0).reshape(4, 3, 18).sum(axis=1).T
+        self._coupling = (c, Hs, F)
+        return new - s, A, c, Ur
+
+    @property
+    def G(self):
+        """The components (4, n, 6, 6) at the last reweighting (:func:`relax.noise.variance_components`)."""
+        g = np.moveaxis(self.factors.g.reshape(-1, 6, 4, 3), 2, 0)
+        return g @ np.swapaxes(g, -1, -2)
 
     def coupling(self, raw):
         r"""How the estimated A, C scales move the Gauss–Newton step: :math:`K = c H_s^{-1} c^\top` (18, 18).
@@ -281,20 +395,30 @@ class _Tangent:
         """
         if self.mode != "ABC":
             return None
-        r, J, _ = raw
-        s, terms = self.components, self.terms
-        free = np.r_[True, True, s[2:] > 0]
-        u = np.einsum("nij,nj->ni", terms.W, r)
-        v = (terms.WG[free] @ u[:, :, None])[..., 0]  # W G_k W r, (k, n, 6)
-        if self.w is not None:
-            v = v * self.w[:, None]  # each measurement's weight, once
-        c = np.tensordot(J, v, axes=([0, 1], [1, 2]))  # (18, k)
+        c, Hs, F = self._coupling
+        free = np.r_[True, True, self.terms.s[2:] > 0]
+        ix = np.ix_(free, free)
+        Hs = Hs[ix]
         # s(theta) moves by Hs^-1 c^T per unit of theta, Hs the observed information of the variances
         # (the Fisher information where that is not positive definite).
-        Hs = terms.hessian(_empirical(r, self.D))[np.ix_(free, free)]
         if np.linalg.eigvalsh(Hs)[0] <= 0:
-            Hs = terms.fisher()[np.ix_(free, free)]
+            Hs = F[ix]
+        c = c[:, free]
         return c @ np.linalg.solve(Hs, c.T)
+
+
+    def leaves_early(self, Ts, decrement):
+        """For ``"auto"``: whether the B-only fit can stop at Ts for A's and C's scales to be estimated.
+
+        Once the remaining step is below one standard error, the score test is taken once; where it
+        exceeds twice :data:`ABC_SCORE_THRESHOLD` (the statistic changes by far less over the last
+        standard error: measured below 30%), the test at the B-only fit would find the noise too, and
+        its last iterations would be spent on a fit that is not the result.
+        """
+        if not self.auto or self.early_score is not None or decrement > _EARLY_DECREMENT:
+            return False
+        self.early_score = self.abc_score(Ts)
+        return self.early_score > 2 * ABC_SCORE_THRESHOLD
 
     def abc_score(self, Ts):
         """Score statistic for A and C rotation noise at the B-only fit Ts (:func:`relax.noise.component_score_test`)."""
@@ -303,12 +427,11 @@ class _Tangent:
             H = self.normal_equations(raw)[0]  # the information at B's scales, as the solver used it last
         else:
             raw = self.evaluate(Ts)
-            lam = np.repeat(1.0 / np.square(self.noise.B), 3)[:, None] * (1.0 if self.w is None else self.w[:, None, None])
-            H = raw[1].reshape(-1, 18).T @ np.broadcast_to(lam * raw[1], raw[1].shape).reshape(-1, 18)
+            H = _Diagonal(np.repeat(1.0 / np.square(self.noise.B), 3), self.w).normal(raw)[0]
         r, J, P = raw
-        D = (J @ _newton(H, np.zeros(18))[1]) @ np.swapaxes(J, 1, 2)
-        G = variance_components(self.data.A, Ts[0], Ts[2], P)
-        return component_score_test(r, G, np.square(self.noise.B), D, weights=self.w)
+        D = (J.reshape(-1, 18) @ _newton(H, np.zeros(18))[1]).reshape(J.shape) @ np.swapaxes(J, 1, 2)
+        w = np.ones(len(r)) if self.w is None else self.w
+        return _score_statistic(_Factors.at(Ts[0], Ts[2], P), _empirical(r, D), np.square(self.noise.B), w)
 
     def _gram(self, J):
         """Gram matrices (18, 18) of the rotation and of the translation rows of the (weighted) J."""
@@ -353,6 +476,9 @@ class _Frobenius:
     def reweight(self, Ts, raw):
         pass
 
+    def leaves_early(self, Ts, decrement):
+        return False
+
     def weigh(self, raw, jacobian=True):
         r, J = raw
         if self.sw is not None:
@@ -369,6 +495,17 @@ class _Frobenius:
 
 
 # -- the hand-rolled manifold LM ---------------------------------------------------------------------
+
+def _solve_admissible(s, score, information):
+    """s + information^-1 score where the information is positive definite and the result admissible (B's
+    variances positive, A's and C's non-negative); else None."""
+    try:
+        np.linalg.cholesky(information)
+    except np.linalg.LinAlgError:
+        return None
+    new = s + np.linalg.solve(information, score)
+    return new if np.all(new[:2] > 0) and np.all(new[2:] >= 0) else None
+
 
 def _newton(H, g):
     """Gauss–Newton step and the inverse information (pseudo-inverse when rank-deficient)."""
@@ -408,6 +545,9 @@ def _manifold_lm(problem, T0, free, max_nfev, unit_variance, raw0=None):
             status, message = 1, "Gauss-Newton step below 1e-5 standard errors"
             break
         if nfev >= max_nfev:
+            break
+        if problem.leaves_early(Ts, decrement):
+            status, message = 5, "A and C noise found: their scales are estimated from here"
             break
         D = np.maximum(np.diag(H), 1e-12 * max(float(np.max(np.diag(H))), 1e-300))
         curvature = H
@@ -601,7 +741,7 @@ def refine(data: CalibrationData, estimate: Estimate, objective="ml", noise=None
     Ts, diag = solve(problem, T0, free, max_nfev)
     if objective == "ml" and noise == "auto":
         # B's scales first (cheap); A and C rotation scales only where the residuals ask for them.
-        stat = problem.abc_score(Ts)
+        stat = problem.early_score if diag["status"] == 5 else problem.abc_score(Ts)
         diag["abc_score"] = stat
         if stat > ABC_SCORE_THRESHOLD:
             first = diag
