@@ -123,7 +123,7 @@ def variance_components(A, X, Z, B_pred) -> np.ndarray:
     only on the translations of :math:`(X\hat B_i)^{-1}` and of :math:`Z^{-1}` (:class:`_Factors`).
     """
     g = np.moveaxis(_Factors.at(X, Z, B_pred).g.reshape(-1, 6, 4, 3), 2, 0)
-    return g @ np.swapaxes(g, -1, -2)
+    return g @ g.swapaxes(-1, -2)
 
 
 def _inverse_sym3(S):
@@ -141,27 +141,30 @@ class _Factors:
 
     :math:`g_0 = [I; 0]`, :math:`g_1 = [0; I]`, :math:`g_2 = [I; T_{2,i}]`, :math:`g_3 = [I; T_{3,i}]`, with
     :math:`T = [t]_\times` of the translations of :math:`(X\hat B_i)^{-1}` and of :math:`Z^{-1}`
-    (:func:`_rotation_component`). So :math:`\Sigma_i(s) = [[aI, Q_i^\top], [Q_i, R_i]]` with
+    (:func:`variance_components`). So :math:`\Sigma_i(s) = [[aI, Q_i^\top], [Q_i, R_i]]` with
     :math:`a = s_0 + s_2 + s_3`, :math:`Q = s_2 T_2 + s_3 T_3`, :math:`R = s_1 I + s_2 T_2T_2^\top + s_3 T_3T_3^\top`:
     its inverse needs one 3x3 inverse (of the Schur complement) per measurement.
     """
 
-    def __init__(self, g, T3=None):
-        self.g = g
-        self.T2 = g[:, 3:, 6:9]
-        self.T3 = g[:, 3:, 9:12] if T3 is None else T3
-        self.TT2 = self.T2 @ np.swapaxes(self.T2, -1, -2)
-        self.TT3 = self.T3 @ np.swapaxes(self.T3, -1, -2)
+    _TEMPLATE = np.zeros((6, 12))
+    _TEMPLATE[:3, 0:3] = _TEMPLATE[3:, 3:6] = _TEMPLATE[:3, 6:9] = _TEMPLATE[:3, 9:12] = np.eye(3)
+
+    def __init__(self, g, T2, T3):
+        self.g, self.T2, self.T3 = g, T2, T3
+        self.TT2 = T2 @ T2.swapaxes(-1, -2)
+        self.TT3 = T3 @ T3.swapaxes(-1, -2)
+        T23 = T2 @ T3.swapaxes(-1, -2)
+        self.C23 = T23 + T23.swapaxes(-1, -2)
 
     @classmethod
     def from_translations(cls, t, z):
         """From the translations ``t`` (n, 3) of :math:`(X\\hat B_i)^{-1}` and ``z`` (3,) of :math:`Z^{-1}`."""
-        g = np.zeros((t.shape[0], 6, 12))
-        g[:, :3, 0:3] = g[:, 3:, 3:6] = g[:, :3, 6:9] = g[:, :3, 9:12] = np.eye(3)
-        g[:, 3:, 6:9] = hat(t)
-        T3 = hat(z)
+        T2, T3 = hat(t), hat(z)
+        g = np.empty((t.shape[0], 6, 12))
+        g[:] = cls._TEMPLATE
+        g[:, 3:, 6:9] = T2
         g[:, 3:, 9:12] = T3
-        return cls(g, T3)
+        return cls(g, T2, T3)
 
     @classmethod
     def at(cls, X, Z, B_pred):
@@ -173,24 +176,28 @@ class _Factors:
     def from_components(cls, G):
         """From components (4, n, 6, 6) of :func:`variance_components`: each :math:`G_k = g_k g_k^\\top` has
         the identity as its rotation (translation, for k = 1) block, so g_k is that block's columns of G_k."""
-        return cls(np.concatenate([G[0][..., :3], G[1][..., 3:], G[2][..., :3], G[3][..., :3]], axis=-1))
+        g = np.concatenate([G[0][..., :3], G[1][..., 3:], G[2][..., :3], G[3][..., :3]], axis=-1)
+        return cls(g, np.ascontiguousarray(g[:, 3:, 6:9]), np.ascontiguousarray(g[:, 3:, 9:12]))
 
     def covariances(self, s):
         r""":math:`\Sigma_i(s) = \sum_k s_k g_k g_k^\top`, (n, 6, 6)."""
-        return (self.g * np.repeat(s, 3)) @ np.swapaxes(self.g, 1, 2)
+        return (self.g * np.repeat(s, 3)) @ self.g.swapaxes(1, 2)
 
     def inverse(self, s):
-        r""":math:`\Sigma_i(s)^{-1}` (n, 6, 6) by the Schur complement :math:`K = R - QQ^\top/a`."""
-        s0, s1, s2, s3 = s
+        r""":math:`\Sigma_i(s)^{-1}` (n, 6, 6) by the Schur complement :math:`K = R - QQ^\top/a`, with
+        :math:`QQ^\top` expanded in the products of :math:`T_2, T_3` formed once per estimate."""
+        s0, s1, s2, s3 = (float(x) for x in s)
         a = s0 + s2 + s3
+        K = (s2 - s2 * s2 / a) * self.TT2 + (s3 - s3 * s3 / a) * self.TT3 - (s2 * s3 / a) * self.C23
+        K += s1 * np.eye(3)
+        Ki = _inverse_sym3(K)
         Q = s2 * self.T2 + s3 * self.T3
-        Ki = _inverse_sym3(s1 * np.eye(3) + s2 * self.TT2 + s3 * self.TT3 - (Q @ np.swapaxes(Q, -1, -2)) / a)
-        L = (Ki @ Q) / -a
+        L = Ki @ (Q * (-1.0 / a))
         W = np.empty(self.g.shape[:-1] + (6,))
         W[:, 3:, 3:] = Ki
         W[:, 3:, :3] = L
-        W[:, :3, 3:] = np.swapaxes(L, -1, -2)
-        W[:, :3, :3] = np.eye(3) / a - (np.swapaxes(Q, -1, -2) @ L) / a
+        W[:, :3, 3:] = L.swapaxes(-1, -2)
+        W[:, :3, :3] = (np.eye(3) - Q.swapaxes(-1, -2) @ L) / a
         return W
 
 
@@ -204,8 +211,9 @@ class _ComponentTerms:
 
     With the factors :math:`g = [g_0 \dots g_3]` (:class:`_Factors`), :math:`W_i = \Sigma_i(s)^{-1}`,
     :math:`U_i = W_i g_i` (n, 6, 12) and :math:`M_i = g_i^\top W_i g_i` (n, 12, 12), every trace of the
-    scoring is a sum over 3x3 blocks: :math:`\operatorname{tr}(W G_k W G_l) = |M_{kl}|_F^2` and
-    :math:`\operatorname{tr}(W G_k W S) = \operatorname{tr}(U_k^\top S U_k)`.
+    scoring is a sum over 3x3 blocks: :math:`\operatorname{tr}(W G_k W G_l) = |M_{kl}|_F^2` and, with
+    :math:`N_i = U_i^\top S_i U_i`, :math:`\operatorname{tr}(W G_k W S) = \operatorname{tr} N_{kk}` and
+    :math:`\operatorname{tr}(W G_k W G_l W S) = \langle M_{kl}, N_{kl}\rangle`.
     """
 
     def __init__(self, s, factors, w):
@@ -219,35 +227,32 @@ class _ComponentTerms:
         else:
             self.W = factors.inverse(self.s)
             self.U = self.W @ g
-        self._M = self._N = None
-
-    @property
-    def M(self):
-        if self._M is None:
-            self._M = np.swapaxes(self.g, 1, 2) @ self.U
-        return self._M
+        self.M = g.swapaxes(1, 2) @ self.U
 
     def fisher(self):
         r""":math:`F_{kl} = \tfrac12\sum_i w_i \operatorname{tr}(W_i G_{k,i} W_i G_{l,i})`, shape (4, 4)."""
-        M = self.M
-        return 0.5 * _block_sums((self.w @ (M * M).reshape(len(M), -1)).reshape(12, 12))
+        return 0.5 * _block_sums(np.einsum("n,nab,nab->ab", self.w, self.M, self.M))
 
     def sandwich(self, S_emp):
-        """:math:`U_i^\\top S_i U_i` (n, 12, 12), kept for the S_emp it was formed with."""
-        if self._N is None or self._N[0] is not S_emp:
-            self._N = (S_emp, np.swapaxes(self.U, 1, 2) @ (S_emp @ self.U))
-        return self._N[1]
+        """:math:`N_i = U_i^\\top S_i U_i` (n, 12, 12)."""
+        return self.U.swapaxes(1, 2) @ (S_emp @ self.U)
+
+    def sums(self, N):
+        r"""From :math:`N_i`: the Fisher information F (4, 4), q (4,) and
+        :math:`\sum_i w_i \operatorname{tr}(W G_k W G_l W S_i)` (4, 4), in one product with the weights."""
+        M, w = self.M, self.w
+        F = 0.5 * _block_sums(np.einsum("n,nab,nab->ab", w, M, M))
+        q = 0.5 * np.einsum("n,naa->a", w, N).reshape(4, 3).sum(axis=1)
+        return F, q, _block_sums(np.einsum("n,nab,nab->ab", w, M, N))
 
     def score_terms(self, S_emp):
         r""":math:`q_k = \tfrac12\sum_i w_i \operatorname{tr}(W_i G_{k,i} W_i S_i)`, shape (4,)."""
-        N = self.w @ self.sandwich(S_emp).reshape(len(S_emp), -1)
-        return 0.5 * N.reshape(12, 12).diagonal().reshape(4, 3).sum(axis=1)
+        return 0.5 * np.einsum("n,naa->a", self.w, self.sandwich(S_emp)).reshape(4, 3).sum(axis=1)
 
     def hessian(self, S_emp):
-        r"""Observed information :math:`-F_{kl} + \sum_i w_i \operatorname{tr}(W G_k W G_l W S_i)`, (4, 4),
-        with :math:`\operatorname{tr}(W G_k W G_l W S) = \langle M_{kl}, U_k^\top S U_l\rangle`."""
-        second = _block_sums((self.w @ (self.M * self.sandwich(S_emp)).reshape(len(S_emp), -1)).reshape(12, 12))
-        return -self.fisher() + second
+        r"""Observed information :math:`-F_{kl} + \sum_i w_i \operatorname{tr}(W G_k W G_l W S_i)`, (4, 4)."""
+        F, _, second = self.sums(self.sandwich(S_emp))
+        return second - F
 
 
 def _scoring_step(F, q, low):

@@ -61,6 +61,7 @@ import functools
 import time
 
 import numpy as np
+from scipy.linalg.lapack import dposv, dpotrf, dpotri, dsyevd, dtrtri
 from scipy.optimize import least_squares
 
 from .data import CalibrationData
@@ -209,7 +210,7 @@ class _Linearized:
 
     def normal(self, raw):
         if raw is not self.raw:
-            W = self.t.W - (self.t.U * self.d12) @ np.swapaxes(self.t.U, 1, 2)
+            W = self.t.W - (self.t.U * self.d12) @ self.t.U.swapaxes(1, 2)
             return _Dense(W * self.t.w[:, None, None]).normal(raw)
         r, J, _ = raw
         Wr = (self.t.W @ r[:, :, None])[..., 0] * self.t.w[:, None]
@@ -232,7 +233,7 @@ class _Tangent:
         self.data, self.sw = data, sw
         self.mode = {"auto": "B"}.get(noise, noise) if isinstance(noise, str) else None
         self.auto = isinstance(noise, str) and noise == "auto"
-        self.early_score = None
+        self.early_score = self.tested = None
         self.noise = start if self.mode else noise
         self.estimated = self.mode is not None
         self.w = None if sw is None else sw**2
@@ -298,10 +299,11 @@ class _Tangent:
         """B rotation, (all) translation, A and C rotation variances at Ts (relax.noise); returns the weighting.
 
         Newton steps of the restricted likelihood in the variances, warm-started from the previous
-        iterate's; while a step changes them by more than :data:`_LINEAR_STEP` (after the first steps
+        iterate's; while a step changes them by more than :data:`_LINEAR_STEP` (after the first step
         from B's scales), further steps at the same X, Y, Z (at most :data:`_VARIANCE_PASSES`).
         """
-        f = self.factors = _Factors.at(Ts[0], Ts[2], P)
+        tested = self.tested if self.tested is not None and self.tested[0] is raw else None
+        f = self.factors = tested[1] if tested else _Factors.at(Ts[0], Ts[2], P)
         w = np.ones(len(r)) if self.w is None else self.w
         if self.noise is None:
             self.noise = NoiseModel(B=estimate_noise_scales(r, weights=self.w))
@@ -309,16 +311,20 @@ class _Tangent:
         if self.components is None:
             # From B's scales: one Fisher scoring step from the residuals' traces (with the restricted-
             # likelihood correction of B's weighting), which is robust far from the fixed point.
-            b = _ComponentTerms(_model_variances(self.noise), f, w)
-            S_emp = self._complete(b, r, J).S_emp
+            if tested:
+                S_emp = tested[2]
+            else:
+                b = _ComponentTerms(_model_variances(self.noise), f, w)
+                self._information(b, J)
+                S_emp = _empirical(r, self._absorbed(J, b.Hinv))
             s = _trace_start(S_emp, w)
             t = _ComponentTerms(s, f, w)
             self.components = _scoring_step(t.fisher(), t.score_terms(S_emp), _floor(s))
             passes = 1
         t = _ComponentTerms(self.components, f, w)
-        for k in range(passes):
+        for _ in range(passes):
             ds, A, c, Ur = self._variance_step(t, r, J)
-            if np.all(np.abs(ds) <= _LINEAR_STEP * t.s):
+            if (np.abs(ds) <= _LINEAR_STEP * t.s).all():
                 weighting = _Linearized(t, ds, A, c, Ur, raw)
                 break
             t = _ComponentTerms(self.components, f, w)
@@ -328,51 +334,64 @@ class _Tangent:
                                          C=(s[3], 0.0) if s[3] > 0 else None)
         return weighting
 
-    def _complete(self, t, r, J):
-        """The information H = sum_i w_i J_i^T W_i J_i at t's variances, its inverse, the restricted-likelihood
-        correction D = J H^-1 J^T (the variance each residual gave to the fit) and r r^T + D."""
-        J2 = J.reshape(-1, 18)
+    def _information(self, t, J):
+        """H = sum_i w_i J_i^T W_i J_i at t's variances and its inverse (set on t)."""
         WJ = t.W @ J
-        t.H = J2.T @ (WJ if self.w is None else WJ * self.w[:, None, None]).reshape(-1, 18)
+        t.H = J.reshape(-1, 18).T @ (WJ if self.w is None else WJ * self.w[:, None, None]).reshape(-1, 18)
         t.Hinv = _newton(t.H, np.zeros(18))[1]
-        t.D = (J2 @ t.Hinv).reshape(J.shape) @ np.swapaxes(J, 1, 2)
-        t.S_emp = _empirical(r, t.D)
-        return t
+
+    @staticmethod
+    def _absorbed(J, Hinv):
+        """The restricted-likelihood correction D_i = J_i H^-1 J_i^T (n, 6, 6): the variance each residual
+        gave to the fit."""
+        return (J.reshape(-1, 18) @ Hinv).reshape(J.shape) @ J.swapaxes(1, 2)
+
+    @property
+    def D(self):
+        """The correction D (n, 6, 6) of the last variance step."""
+        t, J = self.terms, self.last[1][1]
+        return self._absorbed(J, t.Hinv)
 
     def _variance_step(self, t, r, J):
         r"""One step of the variances from t's (sets :attr:`components`); returns the step, :math:`A_k =
-        \sum_i w_i J_i^\top W G_k W J_i` (18, 18) per k, :math:`c` (18, 4) and :math:`U^\top r` (n, 12).
+        \sum_i w_i J_i^\top W G_k W J_i` (4, 18, 18), :math:`c` (18, 4) and :math:`U^\top r` (n, 12).
 
         Newton's step of the restricted likelihood (its Hessian includes how D moves with s:
         :math:`-\tfrac12\operatorname{tr}(A_k H^{-1} A_l H^{-1})`); where that changes a variance by more than
         :data:`_LINEAR_STEP`, or is not defined, the restricted Fisher scoring step (robust from far,
         exact in one step for a single variance), and where that leaves the admissible set, plain Fisher
-        scoring with the A and C variances clipped at zero.
+        scoring with the A and C variances clipped at zero. With :math:`X_i = U_i^\top J_i` (n, 12, 18) the
+        sandwich :math:`U^\top(rr^\top + D)U = (U^\top r)(U^\top r)^\top + X H^{-1} X^\top` needs no D.
         """
-        s = t.s
-        self._complete(t, r, J)
-        self.D, self.terms = t.D, t
-        F, q = t.fisher(), t.score_terms(t.S_emp)
-        score = q - F @ s
-        Hs = t.hessian(t.S_emp)
-        X = np.swapaxes(t.U, 1, 2) @ J  # U_k^T J, (n, 12, 18)
-        Xw = X if self.w is None else X * self.w[:, None, None]
-        Xk = np.moveaxis(X.reshape(-1, 4, 3, 18), 1, 0).reshape(4, -1, 18)
-        Xwk = Xk if self.w is None else np.moveaxis(Xw.reshape(-1, 4, 3, 18), 1, 0).reshape(4, -1, 18)
-        A = np.swapaxes(Xwk, 1, 2) @ Xk
+        s, n = t.s, len(r)
+        self._information(t, J)
+        self.terms = t
+        U = t.U
+        Ur = (r[:, None, :] @ U)[:, 0]
+        D = self._absorbed(J, t.Hinv)
+        D += r[:, :, None] * r[:, None, :]
+        F, q, second = t.sums(U.swapaxes(1, 2) @ (D @ U))
+        del D
+        score, Hs = q - F @ s, second - F
+        # X_k = U_k^T J (4, n, 3, 18) for A_k = sum_i w_i X_k^T X_k
+        Xk = U.reshape(n, 6, 4, 3).transpose(2, 0, 3, 1) @ J
+        Xk = Xk.reshape(4, -1, 18)
+        Xwk = Xk if self.w is None else (Xk.reshape(4, n, -1) * self.w[:, None]).reshape(4, -1, 18)
+        A = Xwk.swapaxes(1, 2) @ Xk
+        # c_k = sum_i w_i J_i^T W G_k W r_i = sum_i w_i X_k^T (U_k^T r)
+        c = (Xwk.swapaxes(1, 2) @ Ur.reshape(n, 4, 3).transpose(1, 0, 2).reshape(4, -1, 1))[..., 0].T
+        del Xk, Xwk
         B = A @ t.Hinv
-        traces = 0.5 * B.reshape(4, -1) @ np.swapaxes(B, 1, 2).reshape(4, -1).T  # tr(A_k H^-1 A_l H^-1) / 2
-        Ur = (r[:, None, :] @ t.U)[:, 0]  # U^T r, (n, 12)
+        traces = 0.5 * B.reshape(4, -1) @ B.swapaxes(1, 2).reshape(4, -1).T  # tr(A_k H^-1 A_l H^-1) / 2
         new = _solve_admissible(s, score, Hs - traces)
-        if new is None or np.any(np.abs(new - s) > _LINEAR_STEP * s):
+        if new is None or (np.abs(new - s) > _LINEAR_STEP * s).any():
             # restricted Fisher information: F - sum_i w_i <M_kl, U_k^T D U_l> + tr(A_k H^-1 A_l H^-1) / 2
-            UDU = t.sandwich(t.S_emp) - Ur[:, :, None] * Ur[:, None, :]
-            new = _solve_admissible(s, score, F - _block_sums(t.w @ (t.M * UDU).reshape(len(r), -1)) + traces)
+            UDU = U.swapaxes(1, 2) @ (self._absorbed(J, t.Hinv) @ U)
+            FD = _block_sums(np.einsum("n,nab,nab->ab", t.w, t.M, UDU))
+            new = _solve_admissible(s, score, F - FD + traces)
             if new is None:
                 new = _scoring_step(F, q, _floor(s))
         self.components = new
-        # c_k = sum_i w_i J_i^T W G_k W r_i = sum_i w_i X_k^T (U_k^T r)
-        c = np.sum(Xw * Ur[:, :, None], axis=0).reshape(4, 3, 18).sum(axis=1).T
         self._coupling = (c, Hs, F)
         return new - s, A, c, Ur
 
@@ -380,7 +399,7 @@ class _Tangent:
     def G(self):
         """The components (4, n, 6, 6) at the last reweighting (:func:`relax.noise.variance_components`)."""
         g = np.moveaxis(self.factors.g.reshape(-1, 6, 4, 3), 2, 0)
-        return g @ np.swapaxes(g, -1, -2)
+        return g @ g.swapaxes(-1, -2)
 
     def coupling(self, raw):
         r"""How the estimated A, C scales move the Gauss–Newton step: :math:`K = c H_s^{-1} c^\top` (18, 18).
@@ -401,10 +420,11 @@ class _Tangent:
         Hs = Hs[ix]
         # s(theta) moves by Hs^-1 c^T per unit of theta, Hs the observed information of the variances
         # (the Fisher information where that is not positive definite).
-        if np.linalg.eigvalsh(Hs)[0] <= 0:
-            Hs = F[ix]
         c = c[:, free]
-        return c @ np.linalg.solve(Hs, c.T)
+        x = _solve_positive(Hs, c.T)
+        if x is None:
+            x = _solve_positive(F[ix], c.T)
+        return c @ x
 
 
     def leaves_early(self, Ts, decrement):
@@ -429,9 +449,12 @@ class _Tangent:
             raw = self.evaluate(Ts)
             H = _Diagonal(np.repeat(1.0 / np.square(self.noise.B), 3), self.w).normal(raw)[0]
         r, J, P = raw
-        D = (J.reshape(-1, 18) @ _newton(H, np.zeros(18))[1]).reshape(J.shape) @ np.swapaxes(J, 1, 2)
+        S_emp = _empirical(r, self._absorbed(J, _newton(H, np.zeros(18))[1]))
         w = np.ones(len(r)) if self.w is None else self.w
-        return _score_statistic(_Factors.at(Ts[0], Ts[2], P), _empirical(r, D), np.square(self.noise.B), w)
+        factors = _Factors.at(Ts[0], Ts[2], P)
+        # what the fit of A's and C's scales starts from at the same residuals
+        self.tested = (raw, factors, S_emp)
+        return _score_statistic(factors, S_emp, np.square(self.noise.B), w)
 
     def _gram(self, J):
         """Gram matrices (18, 18) of the rotation and of the translation rows of the (weighted) J."""
@@ -499,21 +522,30 @@ class _Frobenius:
 def _solve_admissible(s, score, information):
     """s + information^-1 score where the information is positive definite and the result admissible (B's
     variances positive, A's and C's non-negative); else None."""
-    try:
-        np.linalg.cholesky(information)
-    except np.linalg.LinAlgError:
+    step = _solve_positive(information, score)
+    if step is None:
         return None
-    new = s + np.linalg.solve(information, score)
-    return new if np.all(new[:2] > 0) and np.all(new[2:] >= 0) else None
+    new = s + step
+    return new if (new[:2] > 0).all() and (new[2:] >= 0).all() else None
+
+
+def _solve_positive(A, b):
+    """A^-1 b for symmetric positive-definite A (LAPACK's Cholesky solve), else None."""
+    _, x, info = dposv(A, b, lower=1)
+    return x if info == 0 else None
 
 
 def _newton(H, g):
     """Gauss–Newton step and the inverse information (pseudo-inverse when rank-deficient)."""
-    try:
-        ci = np.linalg.inv(np.linalg.cholesky(H))
-        Hinv = ci.T @ ci
-    except np.linalg.LinAlgError:
+    # LAPACK's Cholesky and inverse from it directly: numpy's wrappers cost more than the 18x18 work
+    c, info = dpotrf(H, lower=1, clean=1)
+    if info == 0:
+        L, info = dpotri(c, lower=1)  # the lower triangle of H^-1 (the upper one is c's: zero)
+    if info != 0:
         Hinv = np.linalg.pinv(H)
+    else:
+        Hinv = L + L.T
+        Hinv.flat[::len(Hinv) + 1] *= 0.5
     return -Hinv @ g, Hinv
 
 
@@ -556,11 +588,13 @@ def _manifold_lm(problem, T0, free, max_nfev, unit_variance, raw0=None):
             # direction): then it lowers the cost at the current weights too, and it is at most twice
             # the Gauss-Newton step; otherwise (far from the optimum) the plain step.
             Kf = K[ix]
-            ch = np.linalg.cholesky(H)
-            Ci = np.linalg.inv(ch)
-            if np.max(np.linalg.eigvalsh(Ci @ Kf @ Ci.T)) < 0.5:
+            Ci = dtrtri(dpotrf(H, lower=1, clean=1)[0], lower=1)[0]
+            if dsyevd(Ci @ Kf @ Ci.T, compute_v=0)[0][-1] < 0.5:
                 curvature = H - Kf
-        step = np.linalg.solve(curvature + lam * np.diag(D), -g)
+        damped = curvature + lam * np.diag(D)
+        step = _solve_positive(damped, -g)
+        if step is None:
+            step = np.linalg.solve(damped, -g)
         if np.max(np.abs(step)) <= 1e-15:
             status, message = 2, "step at rounding level"
             break
@@ -746,7 +780,9 @@ def refine(data: CalibrationData, estimate: Estimate, objective="ml", noise=None
         if stat > ABC_SCORE_THRESHOLD:
             first = diag
             kw = {"raw0": problem.last[1]} if solver == "manifold" and problem.last[0] is Ts else {}
+            tested = problem.tested
             problem = _Tangent(data, "ABC", sw, start=problem.noise, tdata=problem.tdata)
+            problem.tested = tested
             Ts, diag = solve(problem, Ts, free, max_nfev, **kw)
             diag["nfev"] += first["nfev"]
             diag["initial_cost"] = first["initial_cost"]

@@ -71,7 +71,8 @@ def _tangent_residuals(data, X, Y, Z, jacobian=True):
     r, th2, c = _log_se3(data.B_inv @ P)
     if not jacobian:
         return r, None, P
-    Jr, Jl = np.moveaxis(_jac_right_inv(r, th2, c, left=True), -3, 0)
+    JJ = _jac_right_inv(r, th2, c, left=True)
+    Jr, Jl = JJ[:, 0], JJ[:, 1]
     # -J_r^-1(r) Ad_{P^-1} = -J_l^-1(r) Ad_{B^-1} (as J_r^-1(r) Ad_{exp(-r)} = J_l^-1(r) and P = B exp(r)),
     # and Ad_{(CZ)^-1} = Ad_{Z^-1} Ad_{C^-1}: the measurements' adjoints are computed once per data set.
     ad_B, ad_C = data.adjoints

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .so3 import _SERIES_TH2, _cross, _jac_inv_coefficient, _power_series, exp_so3, hat, jac_right_so3, log_so3
+from .so3 import _SERIES_TH2, _cross, _jac_coefficients, _jac_inv_coefficient, _power_series, exp_so3, hat, log_so3
 
 __all__ = [
     "make_transform",
@@ -45,16 +45,14 @@ def inverse_transform(T):
     return make_transform(Rt, -np.einsum("...ij,...j->...i", Rt, T[..., :3, 3]))
 
 
-def _jac_left_so3(w):
-    return jac_right_so3(-np.asarray(w, dtype=float))
-
-
 def exp_se3(xi):
     """Exponential map, ``xi`` of shape (..., 6) to transforms (..., 4, 4)."""
     xi = np.asarray(xi, dtype=float)
     w, v = xi[..., :3], xi[..., 3:]
-    t = np.einsum("...ij,...j->...i", _jac_left_so3(w), v)
-    return make_transform(exp_so3(w), t)
+    # t = J_l(w) v = v + a (w x v) + b w x (w x v), J_l(w) = J_r(-w) (relax.so3.jac_right_so3)
+    a, b = _jac_coefficients(np.einsum("...i,...i->...", w, w)[..., None])
+    wv = _cross(w, v)
+    return make_transform(exp_so3(w), v + a * wv + b * _cross(w, wv))
 
 
 def log_se3(T):
@@ -140,7 +138,7 @@ def _se3_coefficients(th2):
     r""":math:`a_I, a_P` of :func:`jac_right_inv_se3` for squared angles ``th2`` (...,), shape (..., 2)."""
     a = _power_series(th2, _SE3_SERIES)
     big = th2 >= _SERIES_TH2
-    if np.any(big):
+    if big.any():
         th = np.sqrt(np.where(big, th2, 1.0))
         sn, cs = np.sin(th), np.cos(th)
         closed = np.stack([(sn - th) / (2 * th * (1 - cs)), (th + sn) / (2 * th**3 * (1 - cs)) - 2 / th**4], -1)
@@ -163,7 +161,7 @@ def _jacobian_basis():
         K[1:4, rows, cols] = half_hat
         K[4:13, rows, cols] = E
     K[13:16, B[0], B[1]] = half_hat
-    K[16:25, B[0], B[1]] = E + np.swapaxes(E, 1, 2)  # rho phi^T c and its transpose
+    K[16:25, B[0], B[1]] = E + E.swapaxes(1, 2)  # rho phi^T c and its transpose
     K[25, B[0], B[1]] = np.eye(3)
     K[26:35, B[0], B[1]] = E
     L = K.copy()

@@ -89,13 +89,13 @@ def log_so3(R):
     # is as accurate as the largest pivot: the general construction is needed only beyond (the
     # refiner's residuals are small rotations, and this is its most frequent call).
     k0 = 1.0 + R[..., 0, 0] + R[..., 1, 1] + R[..., 2, 2]
-    if np.all(k0 >= 1.0):
+    if (k0 >= 1.0).all():
         w = k0
         v = np.stack([R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0], R[..., 1, 0] - R[..., 0, 1]], -1)
     else:
         q = quaternion_from_matrix(R)  # w >= 0
         w, v = q[..., 0], q[..., 1:]
-    sv = np.sqrt(np.sum(v * v, axis=-1))
+    sv = np.sqrt(np.einsum("...i,...i->...", v, v))
     th = 2.0 * np.arctan2(sv, w)
     # theta / |v|; both branches are homogeneous of degree -1 in (w, v), so the row's factor cancels
     small = sv < 1e-12 * np.sqrt(w * w + sv * sv)
@@ -132,7 +132,11 @@ def _cross(a, b):
     """Cross products of (..., 3) arrays (``np.cross`` costs twice as much on small stacks)."""
     a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
     b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
-    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], -1)
+    out = np.empty(a.shape if a.shape == b.shape else np.broadcast_shapes(a.shape, b.shape))
+    out[..., 0] = a1 * b2 - a2 * b1
+    out[..., 1] = a2 * b0 - a0 * b2
+    out[..., 2] = a0 * b1 - a1 * b0
+    return out
 
 
 def _hat_squared(w, th2):
@@ -145,11 +149,12 @@ _C_SERIES = np.array([1 / 12, 1 / 720, 1 / 30240, 1 / 1209600, 1 / 47900160, 691
 #: Below this theta^2 the 7-term series (truncation below 1e-16 relative) replaces closed forms that
 #: lose eps/theta^2 or more to cancellation.
 _SERIES_TH2 = 0.25
+_POWERS = np.arange(7)
 
 
 def _power_series(th2, coefficients):
-    """Power series in ``th2`` (...,) with coefficients (k, m) of theta^0, theta^2, ...: shape (..., k)."""
-    return (th2[..., None] ** np.arange(coefficients.shape[-1])) @ coefficients.T
+    """Power series in ``th2`` (...,) with coefficients (k, 7) of theta^0, theta^2, ...: shape (..., k)."""
+    return (th2[..., None] ** _POWERS) @ coefficients.T
 
 
 def _jac_inv_closed(th):
@@ -161,9 +166,20 @@ def _jac_inv_coefficient(th2):
     r"""The :math:`[w]^2` coefficient of :math:`J_r^{-1}(w) = I + \tfrac12[w] + c[w]^2` for squared angles ``th2``."""
     c = _power_series(th2, _C_SERIES[None])[..., 0]
     big = th2 >= _SERIES_TH2
-    if np.any(big):
+    if big.any():
         c = np.where(big, _jac_inv_closed(np.sqrt(np.where(big, th2, 1.0))), c)
     return c
+
+
+def _jac_coefficients(th2):
+    r"""The coefficients of :math:`J_r(w) = I - a[w] + b[w]^2`, :math:`a = (1 - \cos\theta)/\theta^2` and
+    :math:`b = (\theta - \sin\theta)/\theta^3`, for squared angles ``th2`` (series near zero)."""
+    th = np.sqrt(th2)
+    small = th < 1e-4
+    ths = np.where(small, 1.0, th)
+    a = np.where(small, 0.5 - th2 / 24.0, (1 - np.cos(ths)) / ths**2)
+    b = np.where(small, 1.0 / 6.0 - th2 / 120.0, (ths - np.sin(ths)) / ths**3)
+    return a, b
 
 
 def jac_right_so3(w):
@@ -179,11 +195,7 @@ def jac_right_so3(w):
     """
     w = np.asarray(w, dtype=float)
     th2 = np.sum(w * w, axis=-1)[..., None, None]
-    th = np.sqrt(th2)
-    small = th < 1e-4
-    ths = np.where(small, 1.0, th)
-    a = np.where(small, 0.5 - th**2 / 24.0, (1 - np.cos(ths)) / ths**2)
-    b = np.where(small, 1.0 / 6.0 - th**2 / 120.0, (ths - np.sin(ths)) / ths**3)
+    a, b = _jac_coefficients(th2)
     return np.eye(3) - a * hat(w) + b * _hat_squared(w, th2)
 
 
