@@ -99,7 +99,6 @@ class NoiseModel:
 COMPONENTS = ("B_rotation", "B_translation", "A_rotation", "C_rotation")
 
 
-
 def _model_variances(noise):
     r"""The :data:`COMPONENTS` variances (4,) of a :class:`NoiseModel`: translation noise of A and C adds to
     B's (:math:`\mathrm{Ad}\,E_v\mathrm{Ad}^\top = E_v`), their rotation noise is its own component."""
@@ -124,6 +123,9 @@ def variance_components(A, X, Z, B_pred) -> np.ndarray:
     """
     g = np.moveaxis(_Factors.at(X, Z, B_pred).g.reshape(-1, 6, 4, 3), 2, 0)
     return g @ g.swapaxes(-1, -2)
+
+
+_I3 = np.eye(3)
 
 
 def _inverse_sym3(S):
@@ -168,7 +170,8 @@ class _Factors:
 
     @classmethod
     def at(cls, X, Z, B_pred):
-        r"""At the estimate: the translations of :math:`(X\hat B_i)^{-1} = \hat B_i^{-1}X^{-1}` and of :math:`Z^{-1}`."""
+        r"""At the estimate: the translations of :math:`(X\hat B_i)^{-1} = \hat B_i^{-1}X^{-1}` and of
+        :math:`Z^{-1}`."""
         return cls.from_translations(_inverse_translations(np.asarray(X, dtype=float) @ B_pred),
                                      _inverse_translations(np.asarray(Z, dtype=float)))
 
@@ -189,7 +192,7 @@ class _Factors:
         s0, s1, s2, s3 = (float(x) for x in s)
         a = s0 + s2 + s3
         K = (s2 - s2 * s2 / a) * self.TT2 + (s3 - s3 * s3 / a) * self.TT3 - (s2 * s3 / a) * self.C23
-        K += s1 * np.eye(3)
+        K += s1 * _I3
         Ki = _inverse_sym3(K)
         Q = s2 * self.T2 + s3 * self.T3
         L = Ki @ (Q * (-1.0 / a))
@@ -197,7 +200,7 @@ class _Factors:
         W[:, 3:, 3:] = Ki
         W[:, 3:, :3] = L
         W[:, :3, 3:] = L.swapaxes(-1, -2)
-        W[:, :3, :3] = (np.eye(3) - Q.swapaxes(-1, -2) @ L) / a
+        W[:, :3, :3] = (_I3 - Q.swapaxes(-1, -2) @ L) / a
         return W
 
 
@@ -239,7 +242,8 @@ class _ComponentTerms:
 
     def sums(self, N):
         r"""From :math:`N_i`: the Fisher information F (4, 4), q (4,) and
-        :math:`\sum_i w_i \operatorname{tr}(W G_k W G_l W S_i)` (4, 4), in one product with the weights."""
+        :math:`\sum_i w_i \operatorname{tr}(W G_k W G_l W S_i)` (4, 4), each one contraction over the
+        measurements (no (n, 12, 12) temporaries)."""
         M, w = self.M, self.w
         F = 0.5 * _block_sums(np.einsum("n,nab,nab->ab", w, M, M))
         q = 0.5 * np.einsum("n,naa->a", w, N).reshape(4, 3).sum(axis=1)
@@ -256,7 +260,8 @@ class _ComponentTerms:
 
 
 def _scoring_step(F, q, low):
-    """Solve F s = q with s >= low: components that come out below their floor are fixed there and the others refitted."""
+    """Solve F s = q with s >= low: components that come out below their floor are fixed there and the others
+    refitted."""
     free = np.ones(4, bool)
     while True:
         new = low.copy()
@@ -281,7 +286,8 @@ def component_hessian(s, G, r, absorbed=None, weights=None) -> np.ndarray:
     :math:`\tfrac12\sum_i w_i(\log\det\Sigma_i + \operatorname{tr}(W_i S_i))` in s,
     :math:`-F_{kl} + \sum_i w_i \operatorname{tr}(W G_k W G_l W S_i)` with
     :math:`S_i = r_i r_i^\top + D_i`."""
-    return _ComponentTerms(s, _Factors.from_components(G), _weights(weights, G.shape[1])).hessian(_empirical(r, absorbed))
+    terms = _ComponentTerms(s, _Factors.from_components(G), _weights(weights, G.shape[1]))
+    return terms.hessian(_empirical(r, absorbed))
 
 
 def _empirical(r, absorbed):

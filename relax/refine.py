@@ -12,9 +12,9 @@ Objectives
     are reset to their closed-form profiled values after every accepted step
     (:func:`estimate_noise_scales`), a majorize–minimize scheme for the profiled
     likelihood (below); ``"ABC"`` also estimates the rotation noise of A and C
-    (:func:`relax.noise.fit_variance_components`); ``"auto"`` starts with B's
-    and adds A's and C's when a score test at the fit finds them
-    (:func:`relax.noise.component_score_test`, threshold
+    (the fixed point of :func:`relax.noise.fit_variance_components`, below);
+    ``"auto"`` starts with B's and adds A's and C's when a score test at the
+    fit finds them (:func:`relax.noise.component_score_test`, threshold
     :data:`ABC_SCORE_THRESHOLD`).
 ``"frobenius"``
     The unweighted residual :math:`A X B - Y C Z` (translations divided by
@@ -48,6 +48,23 @@ minimising the negative log-likelihood over :math:`\sigma_r, \sigma_t` leaves
 \big(\tfrac{S_r(\theta') - S_r(\theta)}{S_r(\theta)} + \dots\big)`, so any
 step that lowers the cost weighted by the current scales lowers :math:`F`.
 
+A's and C's scales
+------------------
+With ``"ABC"`` the four variances of :data:`relax.noise.COMPONENTS` are
+re-estimated after every accepted step by Newton steps of the restricted
+likelihood (the equations :math:`Fs = q` of
+:func:`relax.noise.fit_variance_components`; the Hessian includes how the
+correction :math:`D_i = J_i H^{-1} J_i^\top` moves with the variances),
+warm-started from the previous step's: the variances converge quadratically
+while X, Y, Z converge at the rate the coupling :math:`K` leaves (a few per
+cent per step at n = 120). Where a Newton step would move a variance by more
+than 10%, Fisher scoring steps instead (robust from far), repeated at the same
+X, Y, Z; smaller ones are followed by the weighting to first order,
+:math:`W - W\,\Delta\Sigma\,W`, whose error vanishes at the fixed point.
+``"auto"`` leaves the B-only fit for this one as soon as its remaining step
+is below one standard error and the score test there exceeds twice its
+threshold; below that, the test is taken at the B-only fit as before.
+
 References
 ----------
 K. Madsen, H. B. Nielsen, O. Tingleff, *Methods for non-linear least squares
@@ -67,7 +84,7 @@ from scipy.optimize import least_squares
 from .data import CalibrationData
 from .estimate import Estimate
 from .noise import (
-    NoiseModel, _block_sums, _ComponentTerms, _empirical, _Factors, _floor, _model_variances, _score_statistic,
+    NoiseModel, _ComponentTerms, _empirical, _Factors, _floor, _model_variances, _score_statistic,
     _scoring_step, _trace_start,
 )
 from .residuals import _TangentData, _tangent_residuals, frobenius_residuals
@@ -171,7 +188,7 @@ class _Diagonal:
         return H, J2.T @ Wr, 0.5 * float(r.ravel() @ Wr)
 
     def cost(self, r):
-        return 0.5 * float(np.sum(r * r * self.rows))
+        return 0.5 * float((r * r * self.rows).sum())
 
 
 class _Dense:
@@ -357,11 +374,11 @@ class _Tangent:
         \sum_i w_i J_i^\top W G_k W J_i` (4, 18, 18), :math:`c` (18, 4) and :math:`U^\top r` (n, 12).
 
         Newton's step of the restricted likelihood (its Hessian includes how D moves with s:
-        :math:`-\tfrac12\operatorname{tr}(A_k H^{-1} A_l H^{-1})`); where that changes a variance by more than
-        :data:`_LINEAR_STEP`, or is not defined, the restricted Fisher scoring step (robust from far,
-        exact in one step for a single variance), and where that leaves the admissible set, plain Fisher
-        scoring with the A and C variances clipped at zero. With :math:`X_i = U_i^\top J_i` (n, 12, 18) the
-        sandwich :math:`U^\top(rr^\top + D)U = (U^\top r)(U^\top r)^\top + X H^{-1} X^\top` needs no D.
+        :math:`-\tfrac12\operatorname{tr}(A_k H^{-1} A_l H^{-1})`); where that would change a variance by more
+        than :data:`_LINEAR_STEP`, leave the admissible set or is not defined, the Fisher scoring step of
+        :func:`relax.noise.fit_variance_components` (A's and C's variances clipped at zero): Newton's step
+        from far overshoots where B's and C's rotation variances are nearly confounded (short lever arms
+        of Z) and can cycle with X, Y, Z; scoring does not.
         """
         s, n = t.s, len(r)
         self._information(t, J)
@@ -385,12 +402,7 @@ class _Tangent:
         traces = 0.5 * B.reshape(4, -1) @ B.swapaxes(1, 2).reshape(4, -1).T  # tr(A_k H^-1 A_l H^-1) / 2
         new = _solve_admissible(s, score, Hs - traces)
         if new is None or (np.abs(new - s) > _LINEAR_STEP * s).any():
-            # restricted Fisher information: F - sum_i w_i <M_kl, U_k^T D U_l> + tr(A_k H^-1 A_l H^-1) / 2
-            UDU = U.swapaxes(1, 2) @ (self._absorbed(J, t.Hinv) @ U)
-            FD = _block_sums(np.einsum("n,nab,nab->ab", t.w, t.M, UDU))
-            new = _solve_admissible(s, score, F - FD + traces)
-            if new is None:
-                new = _scoring_step(F, q, _floor(s))
+            new = _scoring_step(F, q, _floor(s))
         self.components = new
         self._coupling = (c, Hs, F)
         return new - s, A, c, Ur
@@ -426,7 +438,6 @@ class _Tangent:
             x = _solve_positive(F[ix], c.T)
         return c @ x
 
-
     def leaves_early(self, Ts, decrement):
         """For ``"auto"``: whether the B-only fit can stop at Ts for A's and C's scales to be estimated.
 
@@ -441,7 +452,8 @@ class _Tangent:
         return self.early_score > 2 * ABC_SCORE_THRESHOLD
 
     def abc_score(self, Ts):
-        """Score statistic for A and C rotation noise at the B-only fit Ts (:func:`relax.noise.component_score_test`)."""
+        """Score statistic for A and C rotation noise at the B-only fit Ts
+        (:func:`relax.noise.component_score_test`)."""
         if self.last[0] is Ts:
             raw = self.last[1]
             H = self.normal_equations(raw)[0]  # the information at B's scales, as the solver used it last
