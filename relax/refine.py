@@ -65,6 +65,17 @@ X, Y, Z; smaller ones are followed by the weighting to first order,
 is below one standard error and the score test there exceeds twice its
 threshold; below that, the test is taken at the B-only fit as before.
 
+Far starts
+----------
+The tangent residuals' log map wraps at 180 degrees, so far from the optimum
+the ``"ml"`` landscape has false minima; the chordal (Frobenius) landscape has
+others. When the start's median residual rotation exceeds
+:data:`FAR_START_DEG`, ``"ml"`` therefore also runs from the start's Frobenius
+refinement and keeps the end with the smaller profiled negative
+log-likelihood (``diagnostics["far_start"]``). On NAO halves the Kronecker
+start is 50-175 degrees off; ML from it alone ended 89 degrees off the
+common optimum on one of 12 splits, the two routes on none.
+
 References
 ----------
 K. Madsen, H. B. Nielsen, O. Tingleff, *Methods for non-linear least squares
@@ -87,11 +98,11 @@ from .noise import (
     NoiseModel, _ComponentTerms, _empirical, _Factors, _floor, _model_variances, _score_statistic,
     _scoring_step, _trace_start,
 )
-from .residuals import _TangentData, _tangent_residuals, frobenius_residuals
+from .residuals import _TangentData, _tangent_residuals, frobenius_residuals, tangent_residuals
 from .se3 import exp_se3, jac_right_inv_se3
 from .translation import solve_translations
 
-__all__ = ["refine", "OBJECTIVES", "SOLVERS", "NOISE_ESTIMATES", "DEFAULT_NOISE", "ABC_SCORE_THRESHOLD",
+__all__ = ["refine", "OBJECTIVES", "SOLVERS", "NOISE_ESTIMATES", "DEFAULT_NOISE", "ABC_SCORE_THRESHOLD", "FAR_START_DEG",
            "estimate_noise_scales"]
 
 OBJECTIVES = ("ml", "frobenius", "two-stage")
@@ -113,6 +124,10 @@ _STEP_SIGMAS = 1e-5
 #: The B-only fit is tested for A and C noise once its remaining step is below this (squared, in
 #: standard errors), and left for the fit with their scales where the test finds it clearly.
 _EARLY_DECREMENT = 1.0
+#: From a start whose tangent residuals' median rotation exceeds this (degrees), the ``"ml"`` refiner
+#: also runs from the start's chordal (Frobenius) refinement and keeps the likelier end. Noisy data
+#: from a closed form start at about 1 degree; 30 is far beyond any tracker's or robot's noise.
+FAR_START_DEG = 30.0
 #: Variance steps that change none of them by more than this fraction are linear enough for the weighting
 #: to follow them to first order; larger ones are repeated at the same X, Y, Z, up to _VARIANCE_PASSES.
 _LINEAR_STEP = 0.1
@@ -775,6 +790,48 @@ def refine(data: CalibrationData, estimate: Estimate, objective="ml", noise=None
     t0 = time.perf_counter()
     T0 = np.stack(estimate.transforms)
     sw = _measurement_weights(weights, data.n)
+    run = functools.partial(_refine_from, data, noise=noise, length_scale=length_scale, max_nfev=max_nfev,
+                            sw=sw, solver=solver)
+    Ts, diag, problem = run(T0, objective)
+    if objective == "ml":
+        far = _median_residual_angle(data, T0)
+        if far > FAR_START_DEG:
+            # The tangent residuals' log map wraps at 180 degrees, so far from the optimum their
+            # landscape has false minima that the chordal (Frobenius) one lacks, and vice versa
+            # (studies: basin). From such a start both routes are taken and the likelier end kept.
+            Tc = run(T0, "frobenius")[0]
+            alt = run(Tc, "ml")
+            nll = [_profiled_nll(data, T, sw) for T in (Ts, alt[0])]
+            if nll[1] < nll[0]:
+                Ts, diag, problem = alt
+            diag["far_start"] = {"median_residual_deg": far, "profiled_nll": nll,
+                                 "kept": "start" if nll[0] <= nll[1] else "chordal"}
+    if objective == "ml":
+        diag["noise"] = problem.diagnostics()
+    elif objective == "frobenius":
+        diag["length_scale"] = length_scale
+    else:
+        Ts = np.stack(solve_translations(data.A, data.B, data.C, *Ts[:, :3, :3]))
+    diag["objective"] = objective
+    return Estimate(*Ts, method=f"{estimate.method}+{objective}", wall_time=time.perf_counter() - t0,
+                    diagnostics=diag, initial=estimate)
+
+
+def _median_residual_angle(data, Ts):
+    """Median rotation angle (degrees) of the tangent residuals at ``Ts`` (3, 4, 4)."""
+    r = tangent_residuals(data.A, data.B, data.C, *Ts, jacobian=False)[0]
+    return float(np.degrees(np.median(np.linalg.norm(r[:, :3], axis=1))))
+
+
+def _profiled_nll(data, Ts, sw=None):
+    """B-only profiled negative log-likelihood :math:`\\tfrac{3n}{2}(\\log S_r + \\log S_t)` at ``Ts``."""
+    r = tangent_residuals(data.A, data.B, data.C, *Ts, jacobian=False)[0]
+    ss_r, ss_t, count = _sums_of_squares(r, None if sw is None else sw**2)
+    return 0.5 * count * (np.log(max(ss_r, 1e-300)) + np.log(max(ss_t, 1e-300)))
+
+
+def _refine_from(data, T0, objective, noise, length_scale, max_nfev, sw, solver):
+    """One refinement from ``T0`` (3, 4, 4): ``(Ts, diagnostics, problem)``."""
     free = np.ones(18, bool)
     if objective == "ml":
         problem = _Tangent(data, noise, sw)
@@ -799,12 +856,4 @@ def refine(data: CalibrationData, estimate: Estimate, objective="ml", noise=None
             diag["nfev"] += first["nfev"]
             diag["initial_cost"] = first["initial_cost"]
             diag["abc_score"] = stat
-    if objective == "ml":
-        diag["noise"] = problem.diagnostics()
-    elif objective == "frobenius":
-        diag["length_scale"] = length_scale
-    else:
-        Ts = np.stack(solve_translations(data.A, data.B, data.C, *Ts[:, :3, :3]))
-    diag["objective"] = objective
-    return Estimate(*Ts, method=f"{estimate.method}+{objective}", wall_time=time.perf_counter() - t0,
-                    diagnostics=diag, initial=estimate)
+    return Ts, diag, problem

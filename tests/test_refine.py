@@ -333,3 +333,28 @@ def test_coupling_of_estimated_scales_matches_finite_differences():
             a, b = np.eye(4)[k] * h[k], np.eye(4)[m] * h[m]
             fd[k, m] = (f(s + a + b) - f(s + a - b) - f(s - a + b) + f(s - a - b)) / (4 * h[k] * h[m])
     assert np.allclose(fd, Hs, rtol=1e-4, atol=1e-4 * np.abs(Hs).max())
+
+
+def test_far_start_keeps_the_likelier_of_the_direct_and_chordal_routes():
+    # NAO, split seed 9: the Kronecker closed form starts 162 degrees off (its null space is not
+    # identified there), and ML from it alone ended 89 degrees off the common optimum (measured
+    # before the chordal route existed). Both routes now run and the likelier end is kept.
+    import warnings
+
+    from relax.calibrate import calibrate
+    from relax.io import load_nao
+    from relax.metrics import pose_errors
+    from relax.refine import FAR_START_DEG
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # NAO's head rotations nearly share one axis
+        cal, _ = load_nao().split(0.5, rng=9)
+        kron = calibrate(cal, init="kron", refine=False)
+        ref = calibrate(cal, init="wu")
+    out = refine(cal, kron)
+    far = out.diagnostics["far_start"]
+    assert far["median_residual_deg"] > FAR_START_DEG
+    assert far["kept"] == "chordal" and far["profiled_nll"][1] < far["profiled_nll"][0]
+    assert max(e[0] for e in pose_errors(out, ref).values()) < 1e-6
+    # A start near the optimum takes one route only.
+    assert "far_start" not in refine(cal, ref).diagnostics

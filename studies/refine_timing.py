@@ -1,0 +1,59 @@
+"""The refiner timing table of ``docs/noise-model.md``: ``python -m studies.refine_timing``.
+
+CPU time with one BLAS thread, minimum of 9 runs (4 at n = 1000), both solvers, noise estimated
+or given, on the efficiency study's fixed Puma designs (B-only data: 0.2 deg, 0.5 mm; A, B, C data:
+the Table 2 levels as standard deviations), from a start 0.5 deg and 5 mm per axis off the truth.
+"""
+from __future__ import annotations
+
+import os
+
+os.environ["OPENBLAS_NUM_THREADS"] = "1"  # single-core figures, whatever the caller's environment
+
+import time  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+
+def _start_near(truth, rng):
+    from relax.estimate import Estimate
+    from relax.se3 import exp_se3
+
+    xi = np.zeros((3, 6))
+    xi[:, :3] = np.radians(0.5) * rng.choice([-1, 1], (3, 3))
+    xi[:, 3:] = 0.005 * rng.choice([-1, 1], (3, 3))
+    return Estimate(*(T @ exp_se3(x) for T, x in zip(truth, xi)), method="near")
+
+
+def _cpu(fn, reps):
+    times = []
+    for _ in range(reps):
+        t0 = time.process_time()
+        out = fn()
+        times.append(time.process_time() - t0)
+    return min(times), out
+
+
+def main(sizes=(30, 120, 1000)):
+    from relax.refine import refine
+
+    from .catalog.efficiency import ABC, B_ONLY, fixed_design, noise_model, noisy_data
+
+    print("| n | data | noise | manifold | evaluations | scipy (MINPACK) | evaluations |")
+    print("| --- | --- | --- | --- | --- | --- | --- |")
+    for n in sizes:
+        sim = fixed_design(n)
+        for label, nz, estimated in (("B only", B_ONLY, "B"), ("A, B, C", ABC, "ABC")):
+            rng = np.random.default_rng(n)
+            d = noisy_data(sim, nz, rng)
+            start = _start_near(sim.truth, rng)
+            for name, kw in ((f"estimated (auto → {estimated})", {}), ("given", {"noise": noise_model(nz)})):
+                cells = []
+                for solver in ("manifold", "scipy"):
+                    t, out = _cpu(lambda: refine(d, start, solver=solver, **kw), 4 if n >= 1000 else 9)
+                    cells += [f"{1e3 * t:.3g} ms", str(out.diagnostics["nfev"])]
+                print(f"| {n} | {label} | {name} | " + " | ".join(cells) + " |", flush=True)
+
+
+if __name__ == "__main__":
+    main()
