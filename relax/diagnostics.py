@@ -79,6 +79,10 @@ class InconsistentDataWarning(UserWarning):
     """No X, Y, Z explains the data within plausible noise."""
 
 
+class ConvergenceWarning(UserWarning):
+    """The refiner stopped at its evaluation cap, before its stop rule was met."""
+
+
 @dataclass(frozen=True)
 class Finding:
     """One diagnostic: ``level`` ``"error"`` (cannot be determined), ``"warning"`` or ``"note"``.

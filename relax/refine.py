@@ -87,12 +87,14 @@ from __future__ import annotations
 
 import functools
 import time
+import warnings
 
 import numpy as np
 from scipy.linalg.lapack import dposv, dpotrf, dpotri, dsyevd, dtrtri
 from scipy.optimize import least_squares
 
 from .data import CalibrationData
+from .diagnostics import ConvergenceWarning
 from .estimate import Estimate
 from .noise import (
     NoiseModel, _ComponentTerms, _empirical, _Factors, _floor, _model_variances, _score_statistic,
@@ -806,6 +808,10 @@ def refine(data: CalibrationData, estimate: Estimate, objective="ml", noise=None
                 Ts, diag, problem = alt
             diag["far_start"] = {"median_residual_deg": far, "profiled_nll": nll,
                                  "kept": "start" if nll[0] <= nll[1] else "chordal"}
+    if not diag["converged"]:
+        warnings.warn(f"The refiner stopped before converging ({diag['message']}, {diag['nfev']} evaluations): "
+                      f"the estimate may not be the optimum; raise `max_nfev` or check the data",
+                      ConvergenceWarning, stacklevel=2)
     if objective == "ml":
         diag["noise"] = problem.diagnostics()
     elif objective == "frobenius":

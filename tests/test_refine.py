@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 from relax.data import CalibrationData
+from relax.diagnostics import ConvergenceWarning
 from relax.estimate import Estimate
 from relax.noise import NoiseModel, component_score_test, fit_variance_components, variance_components
 from relax.refine import OBJECTIVES, estimate_noise_scales, refine
@@ -138,7 +139,8 @@ def test_stop_rule_and_evaluation_cap():
     d = est.diagnostics
     assert d["converged"] and d["status"] in (1, 4) and d["decrement"] < 1e-9
     assert d["nfev"] <= 8 and d["solver"] == "manifold"
-    capped = refine(data, start, max_nfev=2)
+    with pytest.warns(ConvergenceWarning, match="max_nfev"):
+        capped = refine(data, start, max_nfev=2)
     assert not capped.diagnostics["converged"] and capped.diagnostics["nfev"] == 2
     # one more refinement from the optimum moves it by nothing and stops at once
     again = refine(data, est)
