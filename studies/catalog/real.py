@@ -3,8 +3,8 @@
 Each trial splits the 298 measured triples at random into halves, calibrates
 on one and predicts B on the other: the rotation angle of
 :math:`B^{-1} B_{cal}` and the translation distance, median over the held-out
-half. The full version has 5 splits (the SDP initializers take 15-25 s a
-solve on 149 triples on the shared machine). (The reference figures in the design notes: Wu et al.'s code under
+half. The full version has 5 splits (the joint SDP initializer took 0.2-0.6 s
+a solve on 149 triples in the last run on the shared machine). (The reference figures in the design notes: Wu et al.'s code under
 Octave, median 0.62–0.67 deg and 1.05–1.08 mm.)
 
 The correspondence-free initializers (``prob1``, ``prob2``) are left out: they
