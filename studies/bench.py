@@ -40,11 +40,13 @@ def _time(fn, min_total=0.3, min_reps=5, max_reps=200):
         t0 = time.process_time()
         fn()
         times.append(time.process_time() - t0)
-    return float(np.median(times))
+    # The median is the figure; the minimum is what the machine does without interference from other
+    # processes on the shared host (the lower bound that Python's timeit documentation recommends).
+    return float(np.median(times)), float(np.min(times))
 
 
 def run(sizes=SIZES, methods=None, refiners=REFINERS, seed=0, quick=False):
-    """Rows ``(kind, name, n, seconds)``; ``kind`` is 'initializer' or 'refiner'."""
+    """Rows ``(kind, name, n, (median, min) seconds)``; ``kind`` is 'initializer', 'refiner' or 'pipeline'."""
     from relax.calibrate import calibrate
     from relax.refine import refine
     from relax.registry import get_initializer, initializers
@@ -74,14 +76,18 @@ def run(sizes=SIZES, methods=None, refiners=REFINERS, seed=0, quick=False):
     return rows
 
 
+def _cell(t):
+    return f"{1e3 * t[0]:.3f} ({1e3 * t[1]:.3f})"
+
+
 def format_rows(rows):
     sizes = sorted({r[2] for r in rows})
     keys = list(dict.fromkeys((r[0], r[1]) for r in rows))
     table = {(r[0], r[1], r[2]): r[3] for r in rows}
-    head = f"{'':12s} {'method':12s}" + "".join(f"{'n = ' + str(n):>14s}" for n in sizes)
-    lines = [head + "   (ms CPU, median, one thread)"]
+    head = f"{'':12s} {'method':12s}" + "".join(f"{'n = ' + str(n):>18s}" for n in sizes)
+    lines = [head + "   (ms CPU, one thread: median (minimum))"]
     for kind, name in keys:
-        cells = "".join(f"{1e3 * table[(kind, name, n)]:14.3f}" if (kind, name, n) in table else f"{'-':>14s}"
+        cells = "".join(f"{_cell(table[(kind, name, n)]):>18s}" if (kind, name, n) in table else f"{'-':>18s}"
                         for n in sizes)
         lines.append(f"{kind:12s} {name:12s}{cells}")
     return "\n".join(lines)
