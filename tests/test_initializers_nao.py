@@ -27,7 +27,13 @@ least squares fitted to the held-out half (in sample) leaves a median of
 0.679 deg there, the ML fit to all 298 triples 0.700 deg, and even minimising
 the held-out median itself over R_X, R_Y, R_Z (Nelder-Mead, restarts) only
 reaches 0.654-0.659 deg. What remains is the tracker's own noise in the held-out
-B, not calibration error.
+B, not calibration error. On split 2 the ML refiner fitted to the held-out
+half itself (in sample) leaves 0.677 deg there
+(:func:`test_split_2_ml_target_is_below_its_own_in_sample_fit`): the ML
+objective weighs rotations against translations through the lever arms, and
+its own optimum for those 149 triples misses the rotation target; the
+rotation-only two-stage objective reaches 0.629 deg on split 2 but 0.672 deg on
+split 1.
 """
 import warnings
 
@@ -113,3 +119,13 @@ def test_split_1_target_is_below_its_own_in_sample_fit():
         everything = held_out(calibrate(data, init="wu"), held)
     assert in_sample["median_rotation_deg"] > TARGET_DEG  # measured 0.679
     assert everything["median_rotation_deg"] > TARGET_DEG  # measured 0.700
+
+
+def test_split_2_ml_target_is_below_its_own_in_sample_fit():
+    # The ML objective's own optimum for split 2's held-out half, fitted to that half, misses the
+    # rotation target there: what the refiner estimates from the other half cannot be expected to.
+    _, held = load_nao().split(0.5, rng=2)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        in_sample = held_out(calibrate(held, init="wu"), held)
+    assert in_sample["median_rotation_deg"] > TARGET_DEG  # measured 0.677
