@@ -358,8 +358,11 @@ def daniilidis(M, N, *, quaternions=None):
     """
     _check_motions(M, N)
     m, n = dual_quaternion_from_matrix(M), dual_quaternion_from_matrix(N)
-    flip = np.sum(_aligned_quaternions(M, N, quaternions)[1] * n[:, :4], axis=-1) < 0
-    n = np.where(flip[:, None], -n, n)
+    # Both real parts take the aligned signs: the caller's quaternions may follow another sign rule
+    # than the conversion at w = 0 (exact half-turns), and a pair of mixed signs contradicts the rest.
+    qm, qn = _aligned_quaternions(M, N, quaternions)
+    m = np.where((np.sum(qm * m[:, :4], axis=-1) < 0)[:, None], -m, m)
+    n = np.where((np.sum(qn * n[:, :4], axis=-1) < 0)[:, None], -n, n)
     a, b, ad, bd = m[:, 1:4], n[:, 1:4], m[:, 5:8], n[:, 5:8]
     p = M.shape[0]
     S = np.zeros((p, 6, 8))
@@ -407,4 +410,4 @@ def solve_hand_eye(M, N, method="tsai", quaternions=None):
         solver = HAND_EYE_SOLVERS[method]
     except KeyError:
         raise ValueError(f"Expected `hand_eye` to be one of {sorted(HAND_EYE_SOLVERS)}, got {method!r}") from None
-    return solver(M, N, quaternions=quaternions)
+    return solver(M, N) if quaternions is None else solver(M, N, quaternions=quaternions)

@@ -214,3 +214,21 @@ def test_least_squares_takes_lstsq_when_ill_conditioned():
     np.testing.assert_array_equal(x, np.linalg.lstsq(L, r, rcond=None)[0])
     L[:, 2] = L[:, 0]
     assert _least_squares(L.T @ L, r @ L, lambda: (L, r))[1] == 2
+
+
+@pytest.mark.parametrize("method", sorted(HAND_EYE_SOLVERS))
+def test_exact_half_turn_motions_with_the_poses_quaternions(method):
+    # Motions of exactly 180 degrees (w = 0): the quaternions built from the poses may take the other
+    # sign than the matrix conversion, and every solver must still recover Z exactly (Daniilidis,
+    # which uses the signs of both real parts, did not before it re-aligned them).
+    rng = np.random.default_rng(0)
+    Z = make_transform(exp_so3(0.7 * np.array([0.3, 0.2, 1.0]) / np.linalg.norm([0.3, 0.2, 1.0])),
+                       np.array([0.1, -0.05, 0.2]))
+    base = make_transform(exp_so3(np.array([0.1, 0.2, 0.3])), rng.normal(size=3))
+    axes = np.array([[1, 0, 0], [0, 1, 0], [0, 0, 1], [1, 1, 0], [0, 1, 1], [1, 0, 1]], float)
+    C = np.stack([base] + [base @ make_transform(exp_so3(np.pi * a / np.linalg.norm(a)), 0.1 * rng.normal(size=3))
+                           for a in axes[1:]])
+    B = inverse_transform(Z) @ C @ Z  # C_j^-1 C_i Z = Z B_j^-1 B_i
+    M, N, q = hand_eye_motions(C, B, quaternions=True)
+    Zh = HAND_EYE_SOLVERS[method](M, N, quaternions=q)
+    assert np.abs(Zh - Z).max() < 1e-9
