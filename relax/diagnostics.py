@@ -37,7 +37,7 @@ from .so3 import log_so3
 from .translation import DegenerateMotionError
 
 __all__ = [
-    "DegeneracyWarning", "InconsistentDataWarning", "Finding", "MotionSpread", "IdentifiabilityReport",
+    "DegeneracyWarning", "InconsistentDataWarning", "ConvergenceWarning", "Finding", "MotionSpread", "IdentifiabilityReport",
     "motion_spread", "analyze_motions", "linearised", "check_motions", "check_consistency",
     "check_magnitudes", "describe_null_space", "min_measurements", "predicted_precision", "PLAUSIBLE_NOISE", "AXIS_TOL_DEG", "WEAK_AXIS_DEG", "RANK_RTOL",
 ]

@@ -130,6 +130,8 @@ _EARLY_DECREMENT = 1.0
 #: also runs from the start's chordal (Frobenius) refinement and keeps the likelier end. Noisy data
 #: from a closed form start at about 1 degree; 30 is far beyond any tracker's or robot's noise.
 FAR_START_DEG = 30.0
+#: 6 n - 18 residual degrees of freedom must at least match the 4 variances of ``"ABC"``.
+_ABC_MIN_MEASUREMENTS = 4
 #: Variance steps that change none of them by more than this fraction are linear enough for the weighting
 #: to follow them to first order; larger ones are repeated at the same X, Y, Z, up to _VARIANCE_PASSES.
 _LINEAR_STEP = 0.1
@@ -273,6 +275,7 @@ class _Tangent:
         self.w = None if sw is None else sw**2
         self.leverage = None
         self.components = None
+        self.floor = None  # B's variances stay above a fixed fraction of their first estimate
         # what the residuals need of A, B, C (inverses, adjoints): once per data set
         self.tdata = tdata or _TangentData(data.A, data.B, data.C)
 
@@ -353,7 +356,10 @@ class _Tangent:
                 S_emp = _empirical(r, self._absorbed(J, b.Hinv))
             s = _trace_start(S_emp, w)
             t = _ComponentTerms(s, f, w)
-            self.components = _scoring_step(t.fisher(), t.score_terms(S_emp), _floor(s))
+            # Fixed for the whole fit: a floor relative to each step's own variances would let B's
+            # shrink by 1e-6 per step, to zero over a few steps where the data cannot separate them.
+            self.floor = _floor(s)
+            self.components = _scoring_step(t.fisher(), t.score_terms(S_emp), self.floor)
             passes = 1
         t = _ComponentTerms(self.components, f, w)
         for _ in range(passes):
@@ -398,6 +404,8 @@ class _Tangent:
         of Z) and can cycle with X, Y, Z; scoring does not.
         """
         s, n = t.s, len(r)
+        if self.floor is None:  # components given from outside: the floor from them
+            self.floor = _floor(s)
         self._information(t, J)
         self.terms = t
         U = t.U
@@ -417,9 +425,9 @@ class _Tangent:
         del Xk, Xwk
         B = A @ t.Hinv
         traces = 0.5 * B.reshape(4, -1) @ B.swapaxes(1, 2).reshape(4, -1).T  # tr(A_k H^-1 A_l H^-1) / 2
-        new = _solve_admissible(s, score, Hs - traces)
+        new = _solve_admissible(s, score, Hs - traces, self.floor)
         if new is None or (np.abs(new - s) > _LINEAR_STEP * s).any():
-            new = _scoring_step(F, q, _floor(s))
+            new = _scoring_step(F, q, self.floor)
         self.components = new
         self._coupling = (c, Hs, F)
         return new - s, A, c, Ur
@@ -548,14 +556,14 @@ class _Frobenius:
 
 # -- the hand-rolled manifold LM ---------------------------------------------------------------------
 
-def _solve_admissible(s, score, information):
-    """s + information^-1 score where the information is positive definite and the result admissible (B's
-    variances positive, A's and C's non-negative); else None."""
+def _solve_admissible(s, score, information, floor):
+    """s + information^-1 score where the information is positive definite and the result admissible (at
+    or above ``floor``: B's variances positive, A's and C's non-negative); else None."""
     step = _solve_positive(information, score)
     if step is None:
         return None
     new = s + step
-    return new if (new[:2] > 0).all() and (new[2:] >= 0).all() else None
+    return new if (new >= floor).all() and (new[:2] > 0).all() else None
 
 
 def _solve_positive(A, b):
@@ -617,9 +625,11 @@ def _manifold_lm(problem, T0, free, max_nfev, unit_variance, raw0=None):
             # direction): then it lowers the cost at the current weights too, and it is at most twice
             # the Gauss-Newton step; otherwise (far from the optimum) the plain step.
             Kf = K[ix]
-            Ci = dtrtri(dpotrf(H, lower=1, clean=1)[0], lower=1)[0]
-            if dsyevd(Ci @ Kf @ Ci.T, compute_v=0)[0][-1] < 0.5:
-                curvature = H - Kf
+            ch, info = dpotrf(H, lower=1, clean=1)
+            if info == 0:  # else H is not positive definite, its factor partial: the plain step
+                Ci = dtrtri(ch, lower=1)[0]
+                if dsyevd(Ci @ Kf @ Ci.T, compute_v=0)[0][-1] < 0.5:
+                    curvature = H - Kf
         damped = curvature + lam * np.diag(D)
         step = _solve_positive(damped, -g)
         if step is None:
@@ -774,7 +784,21 @@ def refine(data: CalibrationData, estimate: Estimate, objective="ml", noise=None
     Estimate
         ``method`` is ``"<initial>+<objective>"``; diagnostics hold the
         evaluations, initial and final cost, the stop reason and, for ``"ml"``,
-        the noise scales used (``diagnostics["noise"]``, estimated or given).
+        the noise scales used (``diagnostics["noise"]``, estimated or given)
+        and, from a far start (see the module docstring), ``far_start``: the
+        start's median residual rotation, the two routes' scores and which end
+        was kept.
+
+    Raises
+    ------
+    ValueError
+        Bad arguments, fewer than 3 measurements, or ``noise="ABC"`` with fewer
+        than 4 (``"auto"`` then stays with B's scales).
+
+    Warns
+    -----
+    ConvergenceWarning
+        When the refiner stops at ``max_nfev`` before its stop rule is met.
     """
     if objective not in OBJECTIVES:
         raise ValueError(f"Expected `objective` to be one of {OBJECTIVES}, got {objective!r}")
@@ -792,22 +816,33 @@ def refine(data: CalibrationData, estimate: Estimate, objective="ml", noise=None
     t0 = time.perf_counter()
     T0 = np.stack(estimate.transforms)
     sw = _measurement_weights(weights, data.n)
+    used = _used(sw, data.n)
+    if noise == "ABC" and used < _ABC_MIN_MEASUREMENTS:
+        raise ValueError(f"Expected at least {_ABC_MIN_MEASUREMENTS} joint measurements to estimate A's and C's "
+                         f"noise with `noise='ABC'` (6 n - 18 residual degrees of freedom for 4 variances), "
+                         f"got {used}")
     run = functools.partial(_refine_from, data, noise=noise, length_scale=length_scale, max_nfev=max_nfev,
                             sw=sw, solver=solver)
     Ts, diag, problem = run(T0, objective)
     if objective == "ml":
-        far = _median_residual_angle(data, T0)
+        far = _median_residual_angle(data, T0, sw)
         if far > FAR_START_DEG:
             # The tangent residuals' log map wraps at 180 degrees, so far from the optimum their
             # landscape has false minima that the chordal (Frobenius) one lacks, and vice versa
             # (studies: basin). From such a start both routes are taken and the likelier end kept.
-            Tc = run(T0, "frobenius")[0]
-            alt = run(Tc, "ml")
-            nll = [_profiled_nll(data, T, sw) for T in (Ts, alt[0])]
-            if nll[1] < nll[0]:
+            chordal = run(T0, "frobenius")
+            alt = run(chordal[0], "ml")
+            if isinstance(noise, NoiseModel):  # one fixed weighting: the costs compare directly
+                score = [diag["cost"], alt[1]["cost"]]
+            else:  # scales estimated (B's, or also A's and C's): B's profiled likelihood compares them
+                score = [_profiled_nll(data, T, sw) for T in (Ts, alt[0])]
+            nfev = diag["nfev"] + chordal[1]["nfev"] + alt[1]["nfev"]
+            kept = "chordal" if score[1] < score[0] else "start"
+            if kept == "chordal":
                 Ts, diag, problem = alt
-            diag["far_start"] = {"median_residual_deg": far, "profiled_nll": nll,
-                                 "kept": "start" if nll[0] <= nll[1] else "chordal"}
+            diag["nfev"] = nfev  # all three runs
+            diag["far_start"] = {"median_residual_deg": far, "score": score, "kept": kept,
+                                 "score_kind": "cost" if isinstance(noise, NoiseModel) else "profiled_nll"}
     if not diag["converged"]:
         warnings.warn(f"The refiner stopped before converging ({diag['message']}, {diag['nfev']} evaluations): "
                       f"the estimate may not be the optimum; raise `max_nfev` or check the data",
@@ -823,10 +858,16 @@ def refine(data: CalibrationData, estimate: Estimate, objective="ml", noise=None
                     diagnostics=diag, initial=estimate)
 
 
-def _median_residual_angle(data, Ts):
-    """Median rotation angle (degrees) of the tangent residuals at ``Ts`` (3, 4, 4)."""
+def _used(sw, n):
+    """Measurements with a positive weight."""
+    return n if sw is None else int(np.count_nonzero(sw))
+
+
+def _median_residual_angle(data, Ts, sw=None):
+    """Median rotation angle (degrees) of the tangent residuals at ``Ts`` (3, 4, 4), over the weighted rows."""
     r = tangent_residuals(data.A, data.B, data.C, *Ts, jacobian=False)[0]
-    return float(np.degrees(np.median(np.linalg.norm(r[:, :3], axis=1))))
+    angles = np.linalg.norm(r[:, :3], axis=1)
+    return float(np.degrees(np.median(angles if sw is None else angles[sw > 0])))
 
 
 def _profiled_nll(data, Ts, sw=None):
@@ -852,7 +893,7 @@ def _refine_from(data, T0, objective, noise, length_scale, max_nfev, sw, solver)
         # B's scales first (cheap); A and C rotation scales only where the residuals ask for them.
         stat = problem.early_score if diag["status"] == 5 else problem.abc_score(Ts)
         diag["abc_score"] = stat
-        if stat > ABC_SCORE_THRESHOLD:
+        if stat > ABC_SCORE_THRESHOLD and _used(sw, data.n) >= _ABC_MIN_MEASUREMENTS:
             first = diag
             kw = {"raw0": problem.last[1]} if solver == "manifold" and problem.last[0] is Ts else {}
             tested = problem.tested

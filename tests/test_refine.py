@@ -356,7 +356,25 @@ def test_far_start_keeps_the_likelier_of_the_direct_and_chordal_routes():
     out = refine(cal, kron)
     far = out.diagnostics["far_start"]
     assert far["median_residual_deg"] > FAR_START_DEG
-    assert far["kept"] == "chordal" and far["profiled_nll"][1] < far["profiled_nll"][0]
+    assert far["kept"] == "chordal" and far["score_kind"] == "profiled_nll" and far["score"][1] < far["score"][0]
     assert max(e[0] for e in pose_errors(out, ref).values()) < 1e-6
     # A start near the optimum takes one route only.
     assert "far_start" not in refine(cal, ref).diagnostics
+
+
+def test_abc_needs_four_measurements_and_keeps_b_variances_positive():
+    sim = fixed_design(6, seed=2)
+    rng = np.random.default_rng(2)
+    data = noisy_data(sim, ABC, rng)
+    start = perturbed_start(sim.truth, rng)
+    with pytest.raises(ValueError, match="at least 4 joint measurements"):
+        refine(data, start, noise="ABC", weights=np.r_[np.ones(3), np.zeros(3)])
+    # Six measurements cannot separate four variances well; B's stayed positive only by a floor fixed
+    # for the whole fit (a floor relative to each step's own variances let them reach zero here).
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        out = refine(data, start, noise="ABC")
+    NoiseModel(B=out.diagnostics["noise"]["B"])  # raises unless strictly positive
+    assert min(out.diagnostics["noise"]["B"]) > 0
