@@ -32,6 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .se3 import _inverse_translation
 from .so3 import hat
 
 __all__ = [
@@ -107,11 +108,6 @@ def _model_variances(noise):
     return np.array([br, bt + at + ct, ar, cr])
 
 
-def _inverse_translations(T):
-    """Translations (..., 3) of the inverses of transforms (..., 4, 4): ``-R^T t``."""
-    return -np.einsum("...ji,...j->...i", T[..., :3, :3], T[..., :3, 3])
-
-
 def variance_components(A, X, Z, B_pred) -> np.ndarray:
     r"""Per-measurement covariance of a unit variance of each of :data:`COMPONENTS`, shape (4, n, 6, 6).
 
@@ -172,8 +168,8 @@ class _Factors:
     def at(cls, X, Z, B_pred):
         r"""At the estimate: the translations of :math:`(X\hat B_i)^{-1} = \hat B_i^{-1}X^{-1}` and of
         :math:`Z^{-1}`."""
-        return cls.from_translations(_inverse_translations(np.asarray(X, dtype=float) @ B_pred),
-                                     _inverse_translations(np.asarray(Z, dtype=float)))
+        return cls.from_translations(_inverse_translation(np.asarray(X, dtype=float) @ B_pred),
+                                     _inverse_translation(np.asarray(Z, dtype=float)))
 
     @classmethod
     def from_components(cls, G):

@@ -41,8 +41,12 @@ def make_transform(R, t):
 def inverse_transform(T):
     """Inverse of rigid transforms, using ``R^T`` (no general 4x4 inverse)."""
     T = np.asarray(T, dtype=float)
-    Rt = np.swapaxes(T[..., :3, :3], -1, -2)
-    return make_transform(Rt, -np.einsum("...ij,...j->...i", Rt, T[..., :3, 3]))
+    return make_transform(np.swapaxes(T[..., :3, :3], -1, -2), _inverse_translation(T))
+
+
+def _inverse_translation(T):
+    """Translations (..., 3) of the inverses of transforms (..., 4, 4): ``-R^T t``."""
+    return -np.einsum("...ji,...j->...i", T[..., :3, :3], T[..., :3, 3])
 
 
 def exp_se3(xi):

@@ -159,7 +159,8 @@ def _power_series(th2, coefficients):
 
 def _jac_inv_closed(th):
     r""":math:`c(\theta)` of :func:`jac_right_inv_so3` in closed form (for :math:`\theta^2 \ge` ``_SERIES_TH2``)."""
-    return 1.0 / th**2 - (1 + np.cos(th)) / (2 * th * np.sin(th))
+    # (1 + cos) / sin = cot(theta / 2): no cancellation of two vanishing terms near pi
+    return 1.0 / th**2 - 1.0 / (2 * th * np.tan(th / 2))
 
 
 def _jac_inv_coefficient(th2):
