@@ -3,8 +3,8 @@
 Run as ``python -m studies.bench`` or ``axbycz bench``. BLAS is limited to one
 thread (the environment variables are set before numpy is imported), and the
 clock is the process's CPU time (:func:`time.process_time`), so the figures are
-single-core times that other load on the machine does not inflate. Each figure is the median over repeated calls
-on the paper's simulated data (two Puma560, Table 2 noise, 30 hand-eye
+single-core times that other load on the machine inflates less than wall time. Each cell is the median
+and, in brackets, the minimum over repeated calls on the paper's simulated data (two Puma560, Table 2 noise, 30 hand-eye
 measurements). Initializer rows time the registered function alone; the
 ``pipeline`` row times the default ``calibrate(data)`` (dq, the default
 refiner and the diagnostics).
@@ -32,7 +32,7 @@ REFINERS = {
 }
 
 
-def _time(fn, min_total=0.3, min_reps=5, max_reps=200):
+def cpu_time(fn, min_total=0.3, min_reps=5, max_reps=200):
     fn()  # warm-up (imports, caches, compiled problems)
     times = []
     t_start = time.process_time()
@@ -62,17 +62,17 @@ def run(sizes=SIZES, methods=None, refiners=REFINERS, seed=0, quick=False):
             # The initializer alone, as registered: calibrate() adds its data checks (timed below).
             init = get_initializer(name).load()
             try:
-                t = _time(lambda: init(data), **kw)
+                t = cpu_time(lambda: init(data), **kw)
             except ValueError as exc:  # e.g. a method that needs data this set lacks
                 print(f"  skipped {name} at n = {n}: {exc}")
                 continue
             rows.append(("initializer", name, n, t))
         start = calibrate(data, init="dq", refine=False)
         for name, options in refiners.items():
-            rows.append(("refiner", name, n, _time(lambda: refine(data, start, **options), **kw)))
+            rows.append(("refiner", name, n, cpu_time(lambda: refine(data, start, **options), **kw)))
         # What a user's default call costs end to end: dq, the default refiner, and the identifiability
         # and consistency diagnostics.
-        rows.append(("pipeline", "calibrate", n, _time(lambda: calibrate(data), **kw)))
+        rows.append(("pipeline", "calibrate", n, cpu_time(lambda: calibrate(data), **kw)))
     return rows
 
 

@@ -6,13 +6,9 @@ the Table 2 levels as standard deviations), from a start 0.5 deg and 5 mm per ax
 """
 from __future__ import annotations
 
-import os
+from .bench import cpu_time  # first: it sets one BLAS thread before numpy is loaded
 
-os.environ["OPENBLAS_NUM_THREADS"] = "1"  # single-core figures, whatever the caller's environment
-
-import time  # noqa: E402
-
-import numpy as np  # noqa: E402
+import numpy as np  # noqa: E402  (isort: skip)
 
 
 def _start_near(truth, rng):
@@ -23,15 +19,6 @@ def _start_near(truth, rng):
     xi[:, :3] = np.radians(0.5) * rng.choice([-1, 1], (3, 3))
     xi[:, 3:] = 0.005 * rng.choice([-1, 1], (3, 3))
     return Estimate(*(T @ exp_se3(x) for T, x in zip(truth, xi)), method="near")
-
-
-def _cpu(fn, reps):
-    times = []
-    for _ in range(reps):
-        t0 = time.process_time()
-        out = fn()
-        times.append(time.process_time() - t0)
-    return min(times), out
 
 
 def main(sizes=(30, 120, 1000)):
@@ -50,8 +37,10 @@ def main(sizes=(30, 120, 1000)):
             for name, kw in ((f"estimated (auto → {estimated})", {}), ("given", {"noise": noise_model(nz)})):
                 cells = []
                 for solver in ("manifold", "scipy"):
-                    t, out = _cpu(lambda: refine(d, start, solver=solver, **kw), 4 if n >= 1000 else 9)
-                    cells += [f"{1e3 * t:.3g} ms", str(out.diagnostics["nfev"])]
+                    reps = 4 if n >= 1000 else 9
+                    t = cpu_time(lambda: refine(d, start, solver=solver, **kw), min_reps=reps, max_reps=reps)[1]
+                    nfev = refine(d, start, solver=solver, **kw).diagnostics["nfev"]
+                    cells += [f"{1e3 * t:.3g} ms", str(nfev)]
                 print(f"| {n} | {label} | {name} | " + " | ".join(cells) + " |", flush=True)
 
 
