@@ -175,7 +175,16 @@ class _Factors:
     def from_components(cls, G):
         """From components (4, n, 6, 6) of :func:`variance_components`: each :math:`G_k = g_k g_k^\\top` has
         the identity as its rotation (translation, for k = 1) block, so g_k is that block's columns of G_k."""
+        G = np.asarray(G, dtype=float)
+        if G.ndim != 4 or G.shape[0] != 4 or G.shape[2:] != (6, 6):
+            raise ValueError(f"Expected `G` to have shape (4, n, 6, 6), got {G.shape}")
         g = np.concatenate([G[0][..., :3], G[1][..., 3:], G[2][..., :3], G[3][..., :3]], axis=-1)
+        # The public functions take any G of this shape; the factorisation holds only for the
+        # structure variance_components gives, so anything else is refused rather than misread.
+        parts = g.reshape(g.shape[0], 6, 4, 3)
+        if not np.allclose(np.einsum("nikc,njkc->knij", parts, parts), G, rtol=1e-10, atol=1e-12):
+            raise ValueError("Expected `G` from relax.noise.variance_components (G_k = g_k g_k^T with an "
+                             "identity block), got other matrices")
         return cls(g, np.ascontiguousarray(g[:, 3:, 6:9]), np.ascontiguousarray(g[:, 3:, 9:12]))
 
     def covariances(self, s):
