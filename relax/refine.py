@@ -823,15 +823,14 @@ def refine(data: CalibrationData, estimate: Estimate, objective="ml", noise=None
                          f"got {used}")
     run = functools.partial(_refine_from, data, noise=noise, length_scale=length_scale, max_nfev=max_nfev,
                             sw=sw, solver=solver)
-    Ts, diag, problem = run(T0, objective)
+    Ts, diag, problem, far = run(T0, objective)
     if objective == "ml":
-        far = _median_residual_angle(data, T0, sw)
         if far > FAR_START_DEG:
             # The tangent residuals' log map wraps at 180 degrees, so far from the optimum their
             # landscape has false minima that the chordal (Frobenius) one lacks, and vice versa
             # (studies: basin). From such a start both routes are taken and the likelier end kept.
             chordal = run(T0, "frobenius")
-            alt = run(chordal[0], "ml")
+            alt = run(chordal[0], "ml")[:3]
             if isinstance(noise, NoiseModel):  # one fixed weighting: the costs compare directly
                 score = [diag["cost"], alt[1]["cost"]]
             else:  # scales estimated (B's, or also A's and C's): B's profiled likelihood compares them
@@ -863,9 +862,8 @@ def _used(sw, n):
     return n if sw is None else int(np.count_nonzero(sw))
 
 
-def _median_residual_angle(data, Ts, sw=None):
-    """Median rotation angle (degrees) of the tangent residuals at ``Ts`` (3, 4, 4), over the weighted rows."""
-    r = tangent_residuals(data.A, data.B, data.C, *Ts, jacobian=False)[0]
+def _median_residual_angle(r, sw=None):
+    """Median rotation angle (degrees) of tangent residuals ``r`` (n, 6), over the weighted rows."""
     angles = np.linalg.norm(r[:, :3], axis=1)
     return float(np.degrees(np.median(angles if sw is None else angles[sw > 0])))
 
@@ -878,7 +876,8 @@ def _profiled_nll(data, Ts, sw=None):
 
 
 def _refine_from(data, T0, objective, noise, length_scale, max_nfev, sw, solver):
-    """One refinement from ``T0`` (3, 4, 4): ``(Ts, diagnostics, problem)``."""
+    """One refinement from ``T0`` (3, 4, 4): ``(Ts, diagnostics, problem, start)``, ``start`` the median
+    residual rotation (degrees) at ``T0`` for ``"ml"`` (else None)."""
     free = np.ones(18, bool)
     if objective == "ml":
         problem = _Tangent(data, noise, sw)
@@ -888,7 +887,17 @@ def _refine_from(data, T0, objective, noise, length_scale, max_nfev, sw, solver)
         problem = _Frobenius(data, sw, rotation_only=True)
         free = np.tile(np.r_[np.ones(3, bool), np.zeros(3, bool)], 3)
     solve = functools.partial(_manifold_lm, unit_variance=objective == "ml") if solver == "manifold" else _scipy
-    Ts, diag = solve(problem, T0, free, max_nfev)
+    start, kw0 = None, {}
+    if objective == "ml":
+        # The solver's first evaluation, read here too for how far the start is (no extra evaluation).
+        raw0 = problem.evaluate(T0)
+        start = _median_residual_angle(raw0[0], sw)
+        if solver == "manifold":
+            kw0 = {"raw0": raw0}
+    # raw0 is the first of the max_nfev evaluations
+    Ts, diag = solve(problem, T0, free, max_nfev - 1 if kw0 else max_nfev, **kw0)
+    if kw0:
+        diag["nfev"] += 1
     if objective == "ml" and noise == "auto":
         # B's scales first (cheap); A and C rotation scales only where the residuals ask for them.
         stat = problem.early_score if diag["status"] == 5 else problem.abc_score(Ts)
@@ -903,4 +912,4 @@ def _refine_from(data, T0, objective, noise, length_scale, max_nfev, sw, solver)
             diag["nfev"] += first["nfev"]
             diag["initial_cost"] = first["initial_cost"]
             diag["abc_score"] = stat
-    return Ts, diag, problem
+    return Ts, diag, problem, start
