@@ -5,6 +5,8 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from .jsonio import to_jsonable
+
 __all__ = ["Estimate"]
 
 
@@ -52,7 +54,7 @@ class Estimate:
             "Y": np.asarray(self.Y).tolist(),
             "Z": np.asarray(self.Z).tolist(),
             "wall_time_s": float(self.wall_time),
-            "diagnostics": _jsonable(self.diagnostics),
+            "diagnostics": to_jsonable(self.diagnostics),
         }
         if self.initial is not None:
             out["initial"] = self.initial.to_dict()
@@ -60,17 +62,3 @@ class Estimate:
 
     def __repr__(self):
         return f"Estimate(method={self.method!r}, wall_time={self.wall_time:.3g} s)"
-
-
-def _jsonable(obj):
-    if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    if isinstance(obj, (np.floating, np.integer, np.bool_)):
-        return obj.item()
-    if isinstance(obj, float) and not np.isfinite(obj):
-        return str(obj)
-    return obj

@@ -13,7 +13,6 @@ CPU time of the process is printed too).
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
 import time
@@ -23,6 +22,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # before numpy: small batche
 import numpy as np  # noqa: E402
 
 from relax.estimate import Estimate  # noqa: E402
+from relax.jsonio import dumps  # noqa: E402
 from relax.refine import refine  # noqa: E402
 from studies.simulate import TABLE2, simulate  # noqa: E402
 from uncertainty.posterior import MOVES, sample_posterior  # noqa: E402
@@ -51,7 +51,7 @@ def main(argv=None):
     args = p.parse_args(argv)
     rows = [bench(m, s, max_steps=args.max_steps) for m in args.moves.split(",") for s in range(args.repeat)]
     if args.json:
-        print(json.dumps(rows, indent=2))
+        print(dumps(rows, indent=2))
         return 0
     print(f"{'moves':<11} {'seed':>4} {'walk':>4} {'steps':>6} {'tau':>7} {'acc':>5} {'ESS':>7} {'wall s':>7} "
           f"{'cpu s':>6} {'ESS/s':>7} {'var/Laplace':>12}  target: ESS >= 2000 within 30 s")

@@ -18,6 +18,8 @@ from pathlib import Path
 
 import pandas as pd
 
+from relax.jsonio import dump
+
 from .commands.study import discover, run_one
 from .runner import RECORDS
 
@@ -201,7 +203,7 @@ def main(argv=None):
                       "out_arg": os.path.relpath(results),
                       "load_average": [round(load0, 1), round(os.getloadavg()[0], 1)]}
         results.mkdir(parents=True, exist_ok=True)
-        runs_file.write_text(json.dumps(runs, indent=1, default=str))
+        dump(runs, runs_file, indent=1)
         print(f"{name}: {runs[name]['wall_s']:.0f} s", flush=True)
     print(f"wrote {write_page(results, Path(args.page), runs)}")
     return 0

@@ -23,7 +23,6 @@ module-level function (it is pickled to the worker processes).
 from __future__ import annotations
 
 import json
-import math
 import os
 import time
 import zlib
@@ -33,6 +32,8 @@ from pathlib import Path
 from typing import Callable
 
 import numpy as np
+
+from relax.jsonio import dumps, nan_to_none, to_jsonable
 
 __all__ = ["Study", "GRID_KEYS", "TIMING_COLUMNS", "RECORDS", "write_table", "run_study", "load_table", "trial_seed", "task_key"]
 
@@ -65,7 +66,7 @@ def trial_seed(seed, scenario, size, noise, trial, share_sizes=False) -> np.rand
 
 def task_key(config) -> str:
     """The identity of a task in the stored records."""
-    return json.dumps([config[k] for k in GRID_KEYS])
+    return dumps([config[k] for k in GRID_KEYS])
 
 
 @dataclass(frozen=True)
@@ -138,20 +139,8 @@ def _execute(trial, config, seed, share_sizes):
     if isinstance(rows, dict):
         rows = [rows]
     grid = {k: config[k] for k in GRID_KEYS}
-    return {"key": task_key(config), "task_s": wall, "rows": [{**grid, **_plain(r)} for r in rows]}
-
-
-def _plain(row):
-    out = {}
-    for k, v in row.items():
-        if isinstance(v, (np.floating, np.integer, np.bool_)):
-            v = v.item()
-        elif isinstance(v, np.ndarray):
-            v = v.tolist()
-        if isinstance(v, float) and not math.isfinite(v):
-            v = None if math.isnan(v) else v
-        out[str(k)] = v
-    return out
+    rows = [{**grid, **to_jsonable(r, nan_to_none)} for r in rows]
+    return {"key": task_key(config), "task_s": wall, "rows": rows}
 
 
 def _read_records(path) -> dict:
@@ -187,7 +176,7 @@ class _Store:
         self.fh = open(path, "a")
 
     def add(self, record):
-        self.fh.write(json.dumps(record, allow_nan=True) + "\n")
+        self.fh.write(dumps(record) + "\n")
         self.fh.flush()
         os.fsync(self.fh.fileno())
 

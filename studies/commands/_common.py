@@ -1,12 +1,12 @@
 """Helpers shared by the subcommands: loading input files, writing outputs safely."""
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
 
 from relax.io import load, load_nao
+from relax.jsonio import dumps
 
 BUILTIN = {"nao": load_nao}
 
@@ -62,12 +62,4 @@ def check_writable(path, force=False):
 
 
 def print_json(obj):
-    print(json.dumps(obj, indent=2, default=_default))
-
-
-def _default(o):
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    if isinstance(o, (np.floating, np.integer, np.bool_)):
-        return o.item()
-    return str(o)
+    print(dumps(obj, indent=2))

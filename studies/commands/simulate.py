@@ -1,11 +1,8 @@
 """``axbycz simulate --out FILE``: a simulated data set of the paper's section 3.1."""
 from __future__ import annotations
 
-import json
-
-import numpy as np
-
 from relax.io import save
+from relax.jsonio import dump
 
 from ..simulate import TABLE2, simulate
 from ._common import check_writable
@@ -39,6 +36,6 @@ def run(args):
     sim = simulate(n=args.n, m=args.m, noise=noise, rng=args.seed)
     save(sim.data, out, overwrite=True)
     if truth_out:
-        truth_out.write_text(json.dumps({k: np.asarray(T).tolist() for k, T in zip("XYZ", sim.truth)}, indent=2))
+        dump(dict(zip("XYZ", sim.truth)), truth_out, indent=2)
     print(f"wrote {out} ({args.n} joint + {args.m} hand-eye measurements, seed {args.seed})")
     return 0
