@@ -70,7 +70,7 @@ class Encoder(json.JSONEncoder):
 
 
 def dumps(obj, **kwargs) -> str:
-    """``json.dumps`` with :class:`Encoder`; ``kwargs`` as for :func:`json.dumps` (e.g. ``indent``)."""
+    """``json.dumps`` with :class:`Encoder`; ``kwargs`` as for :func:`json.dumps` (``indent``)."""
     return json.dumps(obj, cls=Encoder, **kwargs)
 
 

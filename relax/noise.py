@@ -80,6 +80,32 @@ class NoiseModel:
             object.__setattr__(model, key, None if value is None else (float(value[0]), float(value[1])))
         return model
 
+    def to_dict(self) -> dict:
+        """JSON-ready form, read back by :meth:`from_dict`.
+
+        Returns
+        -------
+        dict
+            ``{"B": [rotation, translation], "A": [...] or None, "C": [...] or None}``, per-axis
+            standard deviations in rad and m.
+        """
+        pairs = {"B": self.B, "A": self.A, "C": self.C}
+        return {key: None if pair is None else list(pair) for key, pair in pairs.items()}
+
+    @classmethod
+    def from_dict(cls, record) -> NoiseModel:
+        """The model of a :meth:`to_dict` record, checked as by ``__init__``.
+
+        Parameters
+        ----------
+        record : mapping
+            With ``"B"`` and optionally ``"A"``, ``"C"`` (rad, m); other keys (the refiner's
+            ``diagnostics["noise"]`` has more) are ignored.
+        """
+        if "B" not in record:
+            raise ValueError(f"Expected `record` to have the key 'B' (rad, m), got keys {sorted(record)}")
+        return cls(B=tuple(record["B"]), A=record.get("A"), C=record.get("C"))
+
     @property
     def b_only(self) -> bool:
         return self.A is None and self.C is None

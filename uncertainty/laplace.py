@@ -17,9 +17,11 @@ from __future__ import annotations
 
 import numpy as np
 
+from relax.contracts import NOISE_UNITS, noise_model
 from relax.noise import NoiseModel
 from relax.refine import estimate_noise_scales
 from relax.residuals import predict_B, tangent_residuals
+from relax.units import m_to_mm, rad_to_deg
 
 __all__ = [
     "fisher_information", "laplace_covariance", "cramer_rao_bound", "summarize_covariance", "bound_report",
@@ -65,9 +67,9 @@ def laplace_covariance(data, estimate, noise: NoiseModel | None = None) -> np.nd
 
 def recorded_noise(data, estimate) -> NoiseModel:
     """The noise model the ML refiner used (``estimate.diagnostics['noise']``), else scales from the residuals."""
-    rec = estimate.diagnostics.get("noise") if hasattr(estimate, "diagnostics") else None
-    if rec:
-        return NoiseModel(B=tuple(rec["B"]), A=rec.get("A"), C=rec.get("C"))
+    recorded = noise_model(estimate) if hasattr(estimate, "diagnostics") else None
+    if recorded is not None:
+        return recorded
     r = tangent_residuals(data.A, data.B, data.C, *estimate.transforms, jacobian=False)[0]
     return NoiseModel(B=estimate_noise_scales(r))
 
@@ -112,12 +114,11 @@ def bound_report(data, estimate, noise: NoiseModel | None = None) -> dict:
     for name, part in summarize_covariance(crb).items():
         summary[name] = {
             "rotation_sq_rad2": part["rotation_sq"], "translation_sq_m2": part["translation_sq"],
-            "rotation_rms_deg": float(np.degrees(np.sqrt(part["rotation_sq"]))),
-            "translation_rms_mm": float(1e3 * np.sqrt(part["translation_sq"])),
+            "rotation_rms_deg": float(rad_to_deg(np.sqrt(part["rotation_sq"]))),
+            "translation_rms_mm": float(m_to_mm(np.sqrt(part["translation_sq"]))),
         }
     return {
         "covariance": crb.tolist(), "parameters": list(PARAMETER_NAMES),
-        "noise": {"B": list(noise.B), "A": None if noise.A is None else list(noise.A),
-                  "C": None if noise.C is None else list(noise.C), "units": "rad, m (per-axis standard deviations)"},
+        "noise": {**noise.to_dict(), "units": NOISE_UNITS},
         "summary": summary,
     }

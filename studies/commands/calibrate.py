@@ -5,6 +5,7 @@ import sys
 import warnings
 
 from relax.calibrate import calibrate
+from relax.contracts import ConsistencyRecord
 from relax.diagnostics import InconsistentDataWarning, check_magnitudes
 from relax.metrics import b_errors, summarize_b_errors
 from relax.refine import OBJECTIVES
@@ -47,7 +48,7 @@ def run(args):
         est = calibrate(data, init=args.init, refine=not args.no_refine, objective=args.objective,
                         init_options=opts, robust=args.robust, noise=noise_from_args(args))
     summary = summarize_b_errors(b_errors(data.A, data.B, data.C, *est.transforms))
-    cons = est.diagnostics.get("consistency", {"consistent": True})
+    cons: ConsistencyRecord = est.diagnostics["consistency"]
     if not cons["consistent"]:
         figures = f"RMS residuals {cons['rms_rotation_deg']:.4g} deg, {cons['rms_translation_mm']:.4g} mm"
         if not args.accept_inconsistent:
