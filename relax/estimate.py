@@ -25,7 +25,9 @@ class Estimate:
         ``initial.wall_time``).
     diagnostics : dict
         Method-specific: iterations, singular values, cost, stop reason,
-        certificate, warnings.
+        certificate, warnings. The keys other layers read (noise, consistency,
+        identifiability, inliers, robust, init, far_start, certificate) are
+        documented, with their types, in :mod:`relax.contracts`.
     initial : Estimate or None
         The estimate this one was refined from.
     """

@@ -11,6 +11,7 @@ import numpy as np
 from .residuals import predict_B
 from .se3 import inverse_transform
 from .so3 import rotation_angle
+from .units import m_to_mm, rad_to_deg
 
 __all__ = ["euler_zyx", "b_errors", "pose_errors", "summarize_b_errors", "held_out_errors"]
 
@@ -50,8 +51,8 @@ def b_errors(A, B, C, X, Y, Z):
 
 def summarize_b_errors(errors) -> dict:
     """Median and RMS of :func:`b_errors` in degrees and millimetres."""
-    ang = np.degrees(errors["angle"])
-    dist = 1e3 * errors["distance"]
+    ang = rad_to_deg(errors["angle"])
+    dist = m_to_mm(errors["distance"])
     return {
         "median_rotation_deg": float(np.median(ang)),
         "median_translation_mm": float(np.median(dist)),

@@ -17,6 +17,7 @@ import numpy as np
 from relax.calibrate import calibrate
 from relax.metrics import b_errors, pose_errors
 from relax.refine import refine
+from relax.units import m_to_mm, rad_to_deg
 
 from .simulate import TABLE2, Noise, simulate
 
@@ -38,13 +39,14 @@ def trial(seed, sizes=SIZES, init="dq", objective="ml", noise=TABLE2, n_test=100
         e1 = refine(data, e0, objective=objective)
         for est in (e0, e1):
             err = b_errors(test.data.A, test.data.B, test.data.C, *est.transforms)
-            mean_abs = np.r_[np.degrees(np.abs(err["euler"]).mean(0)), 1e3 * np.abs(err["translation"]).mean(0)]
+            mean_abs = np.r_[rad_to_deg(np.abs(err["euler"]).mean(0)),
+                             m_to_mm(np.abs(err["translation"]).mean(0))]
             pe = pose_errors(est, sim.truth)
             row = {"seed": seed, "n": n, "method": est.method, "time_ms": 1e3 * est.wall_time}
             row.update(dict(zip(COMPONENTS, mean_abs)))
             for k in "XYZ":
-                row[f"{k}_rot_deg"] = float(np.degrees(pe[k][0]))
-                row[f"{k}_trans_mm"] = 1e3 * pe[k][1]
+                row[f"{k}_rot_deg"] = float(rad_to_deg(pe[k][0]))
+                row[f"{k}_trans_mm"] = m_to_mm(pe[k][1])
             rows.append(row)
     return rows
 

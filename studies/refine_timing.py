@@ -14,9 +14,10 @@ import numpy as np  # noqa: E402  (isort: skip)
 def _start_near(truth, rng):
     from relax.estimate import Estimate
     from relax.se3 import exp_se3
+    from relax.units import deg_to_rad
 
     xi = np.zeros((3, 6))
-    xi[:, :3] = np.radians(0.5) * rng.choice([-1, 1], (3, 3))
+    xi[:, :3] = deg_to_rad(0.5) * rng.choice([-1, 1], (3, 3))
     xi[:, 3:] = 0.005 * rng.choice([-1, 1], (3, 3))
     return Estimate(*(T @ exp_se3(x) for T, x in zip(truth, xi)), method="near")
 

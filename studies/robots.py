@@ -5,6 +5,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from relax.units import deg_to_rad
+
 __all__ = ["DHRobot", "puma560"]
 
 
@@ -72,13 +74,13 @@ def puma560() -> DHRobot:
     parameters reported for the PUMA 560 robot", ICRA 1994.
     https://doi.org/10.1109/ROBOT.1994.351360
     """
-    deg = np.pi / 180
     return DHRobot(
         name="Puma560",
         a=np.array([0.0, 0.4318, 0.0203, 0.0, 0.0, 0.0]),
         d=np.array([0.0, 0.0, 0.15005, 0.4318, 0.0, 0.0]),
         alpha=np.array([np.pi / 2, 0.0, -np.pi / 2, np.pi / 2, -np.pi / 2, 0.0]),
-        qlim=deg * np.array([[-160, 160], [-45, 225], [-225, 45], [-110, 170], [-100, 100], [-266, 266]]),
+        qlim=deg_to_rad(np.array([[-160, 160], [-45, 225], [-225, 45], [-110, 170], [-100, 100],
+                                  [-266, 266]])),
     )
 
 

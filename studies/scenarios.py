@@ -57,6 +57,7 @@ from relax.noise import NoiseModel
 from relax.residuals import predict_B
 from relax.se3 import make_transform
 from relax.so3 import exp_so3, project_so3
+from relax.units import deg_to_rad, mm_to_m
 
 from .robots import panda, puma560, ur5
 from .simulate import TABLE2, Noise, perturb, simulate
@@ -65,8 +66,6 @@ __all__ = [
     "Draw", "SCENARIOS", "draw", "restore_signs", "EXPERIMENT_TRUTH", "POLARIS_NOISE", "WU2016_NOISE",
     "WU2016_TRUTH", "in_view", "noise_model", "wu2016_noise_model",
 ]
-
-_DEG, _MM = np.pi / 180, 1e-3
 
 
 @dataclass(frozen=True, eq=False)
@@ -157,9 +156,12 @@ WU2016_TRUTH = (
 #: Wu et al.'s three noise levels: maxima of the rotation angle [rad] and translation length [m]
 #: of each perturbation, for A, B, C.
 WU2016_NOISE = {
-    "small": {"A": (0.025 * _DEG, 0.1 * _MM), "B": (0.05 * _DEG, 0.2 * _MM), "C": (0.025 * _DEG, 0.1 * _MM)},
-    "medium": {"A": (0.1 * _DEG, 0.5 * _MM), "B": (0.2 * _DEG, 1.0 * _MM), "C": (0.1 * _DEG, 0.5 * _MM)},
-    "big": {"A": (0.25 * _DEG, 1.0 * _MM), "B": (0.5 * _DEG, 2.0 * _MM), "C": (0.25 * _DEG, 1.0 * _MM)},
+    "small": {"A": (deg_to_rad(0.025), mm_to_m(0.1)), "B": (deg_to_rad(0.05), mm_to_m(0.2)),
+              "C": (deg_to_rad(0.025), mm_to_m(0.1))},
+    "medium": {"A": (deg_to_rad(0.1), mm_to_m(0.5)), "B": (deg_to_rad(0.2), mm_to_m(1.0)),
+               "C": (deg_to_rad(0.1), mm_to_m(0.5))},
+    "big": {"A": (deg_to_rad(0.25), mm_to_m(1.0)), "B": (deg_to_rad(0.5), mm_to_m(2.0)),
+            "C": (deg_to_rad(0.25), mm_to_m(1.0))},
 }
 
 _WU_QA = np.array([0.0, np.pi / 3, -5 * np.pi / 6, 0.0, -np.pi / 4, 0.0])
@@ -278,12 +280,12 @@ EXPERIMENT_TRUTH = tuple(make_transform(restore_signs(r), t) for r, t in _PRINTE
 
 #: Tracker noise typical of an NDI Polaris (Vega: 0.12 mm RMS volumetric accuracy) for a marker
 #: array, and robot kinematic noise; Gaussian standard deviations per axis (rotation rad, translation m).
-POLARIS_NOISE = Noise(A=(0.02 * _DEG, 0.05 * _MM), B=(0.1 * _DEG, 0.1 * _MM), C=(0.02 * _DEG, 0.05 * _MM),
-                      distribution="gaussian")
+POLARIS_NOISE = Noise(A=(deg_to_rad(0.02), mm_to_m(0.05)), B=(deg_to_rad(0.1), mm_to_m(0.1)),
+                      C=(deg_to_rad(0.02), mm_to_m(0.05)), distribution="gaussian")
 
 #: The modelled measurement volume: depth along the tracker's -z axis [m], half-angle of the cone,
 #: and the largest angle between the tool's z axis and the line of sight back to the tracker.
-VIEW = {"near": 0.95, "far": 2.4, "half_angle": 25 * _DEG, "facing": 60 * _DEG}
+VIEW = {"near": 0.95, "far": 2.4, "half_angle": deg_to_rad(25), "facing": deg_to_rad(60)}
 
 
 def in_view(B, view=VIEW):

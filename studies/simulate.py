@@ -8,12 +8,11 @@ import numpy as np
 from relax.data import CalibrationData
 from relax.residuals import predict_B
 from relax.se3 import exp_se3, make_transform
+from relax.units import deg_to_rad, mm_to_m
 
 from .robots import puma560
 
 __all__ = ["Noise", "TABLE2", "PAPER_TRUTH", "Simulation", "simulate", "perturb"]
-
-_DEG, _MM = np.pi / 180, 1e-3
 
 
 def _rz(c, s, t):
@@ -50,7 +49,8 @@ class Noise:
 
 
 #: Table 2 of the paper: +-0.25 deg / 0.25 mm on A and C, +-0.5 deg / 0.5 mm on B, uniform.
-TABLE2 = Noise(A=(0.25 * _DEG, 0.25 * _MM), B=(0.5 * _DEG, 0.5 * _MM), C=(0.25 * _DEG, 0.25 * _MM))
+TABLE2 = Noise(A=(deg_to_rad(0.25), mm_to_m(0.25)), B=(deg_to_rad(0.5), mm_to_m(0.5)),
+               C=(deg_to_rad(0.25), mm_to_m(0.25)))
 
 
 def perturb(T, level, distribution, rng):

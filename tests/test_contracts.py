@@ -63,8 +63,9 @@ def test_calibrate_diagnostics_conform(sim, mode):
         assert (key in est.diagnostics) == present, key
 
 
-def test_sdp_initializer_diagnostics_conform(sim):
-    est = _calibrate(sim.data, init="sdp")
+@pytest.mark.parametrize("init", ["sdp", "sdp-xy"])
+def test_sdp_initializer_diagnostics_conform(sim, init):
+    est = _calibrate(sim.data, init=init)
     assert conformance_errors(est.diagnostics["init"], CertificateDiagnostics) == []
 
 

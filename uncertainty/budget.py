@@ -34,12 +34,12 @@ import numpy as np
 
 from relax.data import CalibrationData
 from relax.so3 import hat
+from relax.units import MM_PER_M
 
 from .posterior import Posterior, draws_to_transforms
 
 __all__ = ["FRAMES", "ASSUMPTIONS", "Budget", "accuracy_budget", "predict_point", "point_jacobian"]
 
-_MM = 1e3
 
 #: Frames a target point may be given in, with their meaning.
 FRAMES = {
@@ -213,14 +213,14 @@ def accuracy_budget(posterior: Posterior, data: CalibrationData, target, frame="
     X, Y, Z = posterior.estimate.transforms
     pts = predict_point(Xs, Ys, Zs, data.A, data.C, p, frame)
     ref = predict_point(X[None], Y[None], Z[None], data.A, data.C, p, frame)[0]
-    e = (pts - ref[None]) * _MM  # (S, n, 3)
+    e = (pts - ref[None]) * MM_PER_M  # (S, n, 3)
     radial = np.linalg.norm(e, axis=2)
     a = (1 - level) / 2
     per_pose = np.stack([np.quantile(radial, level, axis=0), np.sqrt(np.mean(radial**2, axis=0)),
                          np.linalg.norm(e.mean(axis=0), axis=1)], -1)
     axis = np.moveaxis(np.quantile(e, [a, 1 - a], axis=0), 0, -1)  # (n, 3, 2)
     w = int(np.argmax(per_pose[:, 0]))
-    Jw = point_jacobian(X, Y, Z, data.A[w:w + 1], data.C[w:w + 1], p, frame)[0] * _MM
+    Jw = point_jacobian(X, Y, Z, data.A[w:w + 1], data.C[w:w + 1], p, frame)[0] * MM_PER_M
     linear = _radial_quantile_gaussian(Jw @ posterior.laplace @ Jw.T, level, rng)
     calib = float(per_pose[w, 0])
     return Budget(target=tuple(float(v) for v in p), frame=frame, per_pose=per_pose, axis_95=axis,

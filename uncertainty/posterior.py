@@ -62,12 +62,12 @@ from relax.noise import NoiseModel
 from relax.refine import estimate_noise_scales, refine
 from relax.residuals import tangent_residuals
 from relax.se3 import exp_se3, inverse_transform, log_se3
+from relax.units import DEG_PER_RAD, MM_PER_M, m_to_mm, rad_to_deg
 
 from .laplace import PARAMETER_NAMES, laplace_covariance
 
 __all__ = ["Posterior", "PosteriorModel", "sample_posterior", "draws_to_transforms", "laplace_independence_move", "MOVES"]
 
-_DEG, _MM = 180.0 / np.pi, 1e3
 _LOG_SIGMA_BOUNDS = (np.log(1e-9), np.log(1e3))
 #: Named move mixtures accepted by :func:`sample_posterior`.
 MOVES = ("laplace-de", "de", "stretch")
@@ -381,8 +381,9 @@ class Posterior:
         lo, hi = np.quantile(self.samples, [a, 1 - a], axis=0)
         out = []
         for k, name in enumerate(self.names[:18]):
-            f = _DEG if name.split(".")[1][0] == "w" else _MM
-            out.append({"name": name, "unit": "deg" if f == _DEG else "mm", "mean": f * self.mean[k],
+            f = DEG_PER_RAD if name.split(".")[1][0] == "w" else MM_PER_M
+            unit = "deg" if f == DEG_PER_RAD else "mm"
+            out.append({"name": name, "unit": unit, "mean": f * self.mean[k],
                         "sd": f * np.sqrt(self.cov[k, k]), "lower": f * lo[k], "upper": f * hi[k]})
         return out
 
@@ -404,8 +405,9 @@ class Posterior:
         }
         if self.noise_samples is not None:
             q = np.quantile(self.noise_samples, [0.025, 0.5, 0.975], axis=0)
-            out["noise_B"] = {"sigma_rotation_deg": (q[:, 0] * _DEG).tolist(),
-                              "sigma_translation_mm": (q[:, 1] * _MM).tolist(), "quantiles": [0.025, 0.5, 0.975]}
+            out["noise_B"] = {"sigma_rotation_deg": rad_to_deg(q[:, 0]).tolist(),
+                              "sigma_translation_mm": m_to_mm(q[:, 1]).tolist(),
+                              "quantiles": [0.025, 0.5, 0.975]}
         return out
 
     def to_arviz(self):

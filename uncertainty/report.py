@@ -16,12 +16,13 @@ from pathlib import Path
 
 import numpy as np
 
+from relax.units import DEG_PER_RAD, MM_PER_M, m_to_mm, rad_to_deg
+
 from .budget import FRAMES, Budget
 from .posterior import Posterior
 
 __all__ = ["write_report", "posterior_predictive", "MODEL_ASSUMPTIONS"]
 
-_DEG, _MM = 180.0 / np.pi, 1e3
 
 #: The model's assumptions, printed in every report.
 MODEL_ASSUMPTIONS = (
@@ -46,7 +47,7 @@ def _png(fig):
 
 
 def _units(names):
-    return np.array([_DEG if n.split(".")[1][0] == "w" else _MM for n in names])
+    return np.array([DEG_PER_RAD if n.split(".")[1][0] == "w" else MM_PER_M for n in names])
 
 
 def _corner(samples, names, title, max_points=4000):
@@ -128,13 +129,15 @@ def _residual_plots(posterior, data):
     r = posterior.model(data).residuals_at_mode
     fig, axes = plt.subplots(2, 2, figsize=(11, 6))
     idx = np.arange(data.n)
-    axes[0, 0].plot(idx, np.linalg.norm(r[:, :3], axis=1) * _DEG, ".", ms=4)
+    axes[0, 0].plot(idx, np.linalg.norm(r[:, :3], axis=1) * DEG_PER_RAD, ".", ms=4)
     axes[0, 0].set_ylabel("rotation residual [deg]")
-    axes[0, 1].plot(idx, np.linalg.norm(r[:, 3:], axis=1) * _MM, ".", ms=4, color="tab:orange")
+    axes[0, 1].plot(idx, np.linalg.norm(r[:, 3:], axis=1) * MM_PER_M, ".", ms=4, color="tab:orange")
     axes[0, 1].set_ylabel("translation residual [mm]")
     for ax in axes[0]:
         ax.set_xlabel("measurement")
-    for ax, block, unit, f in ((axes[1, 0], slice(0, 3), "deg", _DEG), (axes[1, 1], slice(3, 6), "mm", _MM)):
+    panels = ((axes[1, 0], slice(0, 3), "deg", DEG_PER_RAD),
+              (axes[1, 1], slice(3, 6), "mm", MM_PER_M))
+    for ax, block, unit, f in panels:
         comp = r[:, block] * f
         ax.hist(comp.ravel(), bins=30, density=True, alpha=0.6, label="residual components")
         s = np.sqrt(np.mean(comp**2))
@@ -152,7 +155,7 @@ def _ppc_plot(obs, rep):
 
     fig, axes = plt.subplots(1, 2, figsize=(11, 4))
     out = []
-    for k, (ax, unit, f) in enumerate(zip(axes, ("deg", "mm"), (_DEG, _MM))):
+    for k, (ax, unit, f) in enumerate(zip(axes, ("deg", "mm"), (DEG_PER_RAD, MM_PER_M))):
         o, r = obs[:, k] * f, rep[:, k] * f
         p = float(np.mean(r >= o))
         out.append(p)
@@ -178,7 +181,7 @@ def _budget_plot(posterior, data, budget):
     pts = predict_point(*Ts, data.A[w:w + 1], data.C[w:w + 1], budget.target, budget.frame)[:, 0]
     ref = predict_point(*(T[None] for T in posterior.estimate.transforms), data.A[w:w + 1], data.C[w:w + 1],
                         budget.target, budget.frame)[0, 0]
-    e = np.linalg.norm(pts - ref, axis=1) * _MM
+    e = np.linalg.norm(pts - ref, axis=1) * MM_PER_M
     fig, axes = plt.subplots(1, 2, figsize=(11, 3.8))
     axes[0].hist(e, bins=40, alpha=0.7)
     axes[0].axvline(budget.calibration_95, color="k", ls="--", label=f"95 %: {budget.calibration_95:.3f} mm")
@@ -198,7 +201,7 @@ def _table(header, rows):
 
 
 def _matrix_html(T):
-    rows = [[f"{v:.6f}" for v in T[i, :3]] + [f"{_MM * T[i, 3]:.3f} mm"] for i in range(3)]
+    rows = [[f"{v:.6f}" for v in T[i, :3]] + [f"{MM_PER_M * T[i, 3]:.3f} mm"] for i in range(3)]
     return _table(["r1", "r2", "r3", "t"], rows)
 
 
@@ -248,12 +251,16 @@ def write_report(posterior: Posterior, data, budget: Budget, out, title="Calibra
     parts.append("</div>")
     if posterior.noise_samples is not None:
         q = np.quantile(posterior.noise_samples, [0.025, 0.5, 0.975], axis=0)
-        parts.append(f"<p>Noise of B (estimated; median and 95 % interval): rotation {q[1, 0] * _DEG:.4f} deg "
-                     f"[{q[0, 0] * _DEG:.4f}, {q[2, 0] * _DEG:.4f}], translation {q[1, 1] * _MM:.4f} mm "
-                     f"[{q[0, 1] * _MM:.4f}, {q[2, 1] * _MM:.4f}] per axis.</p>")
+        deg, mm = rad_to_deg(q[:, 0]), m_to_mm(q[:, 1])
+        parts.append(f"<p>Noise of B (estimated; median and 95 % interval): "
+                     f"rotation {deg[1]:.4f} deg [{deg[0]:.4f}, {deg[2]:.4f}], "
+                     f"translation {mm[1]:.4f} mm "
+                     f"[{mm[0]:.4f}, {mm[2]:.4f}] per axis.</p>")
     elif posterior.noise is not None:
         nz = posterior.noise
-        txt = ", ".join(f"{k}: {v[0] * _DEG:.4f} deg, {v[1] * _MM:.4f} mm" for k, v in (("B", nz.B), ("A", nz.A), ("C", nz.C)) if v)
+        sources = (("B", nz.B), ("A", nz.A), ("C", nz.C))
+        txt = ", ".join(f"{k}: {rad_to_deg(v[0]):.4f} deg, {m_to_mm(v[1]):.4f} mm"
+                        for k, v in sources if v)
         parts.append(f"<p>Noise fixed by the user (per-axis standard deviations): {html.escape(txt)}.</p>")
     parts.append("<h2>95 % credible intervals</h2>")
     lap_sd = np.sqrt(np.diag(posterior.laplace)) * f
@@ -263,7 +270,8 @@ def write_report(posterior: Posterior, data, budget: Budget, out, title="Calibra
     parts.append("<p class='small'>Coordinates of the right perturbation X = X_hat exp(delta): w = rotation (about "
                  "the transform's own axes), v = translation.</p>")
     parts.append("<h2>Accuracy budget</h2>")
-    parts.append(f"<p>Target point ({', '.join(f'{_MM * v:.2f}' for v in budget.target)}) mm in frame "
+    target_mm = ", ".join(f"{v:.2f}" for v in m_to_mm(budget.target))
+    parts.append(f"<p>Target point ({target_mm}) mm in frame "
                  f"<b>{html.escape(budget.frame)}</b>: {html.escape(FRAMES[budget.frame])}; position in the navigation "
                  f"robot's base {{B1}} at each of the {data.n} measured configurations ({budget.draws} posterior draws).</p>")
     parts.append(_table(["term", "95 % bound [mm]"], [(lab, f"{v:.4f}") for lab, v in budget.rows()]))

@@ -20,12 +20,12 @@ from relax.residuals import predict_B
 from relax.registry import initializers
 from relax.se3 import exp_se3, inverse_transform
 from relax.so3 import rotation_angle
+from relax.units import deg_to_rad, m_to_mm, rad_to_deg
 
 from ..scenarios import draw
 
 __all__ = ["methods", "applicable", "parse_method", "method_trial", "per_sample_trial", "b_error_samples", "SUCCESS"]
 
-_DEG, _MM = 180 / np.pi, 1e3
 
 #: A refinement counts as a success when every rotation error is below 1 degree and every
 #: translation error below 10 mm (the errors at the studies' noise are about 100 times smaller).
@@ -93,10 +93,10 @@ def b_error_samples(test, X, Y, Z, B_true=None):
     d_euler = (d_euler + np.pi) % (2 * np.pi) - np.pi
     dt = P[:, :3, 3] - B[:, :3, 3]
     E = inverse_transform(B) @ P
-    out = {f"{a}_deg": _DEG * d_euler[:, k] for k, a in enumerate(("alpha", "beta", "gamma"))}
-    out.update({f"{a}_mm": _MM * dt[:, k] for k, a in enumerate("xyz")})
-    out["rotation_deg"] = _DEG * rotation_angle(E[:, :3, :3])
-    out["translation_mm"] = _MM * np.linalg.norm(dt, axis=1)
+    out = {f"{a}_deg": rad_to_deg(d_euler[:, k]) for k, a in enumerate(("alpha", "beta", "gamma"))}
+    out.update({f"{a}_mm": m_to_mm(dt[:, k]) for k, a in enumerate("xyz")})
+    out["rotation_deg"] = rad_to_deg(rotation_angle(E[:, :3, :3]))
+    out["translation_mm"] = m_to_mm(np.linalg.norm(dt, axis=1))
     return out
 
 
@@ -106,7 +106,7 @@ def _perturbed_truth(truth, size_deg, rng):
     for k in range(3):
         w = rng.standard_normal(3)
         v = rng.standard_normal(3)
-        xi[k, :3] = np.radians(size_deg) * w / np.linalg.norm(w)
+        xi[k, :3] = deg_to_rad(size_deg) * w / np.linalg.norm(w)
         xi[k, 3:] = 0.01 * size_deg * v / np.linalg.norm(v)
     return tuple(T @ exp_se3(x) for T, x in zip(truth, xi))
 
@@ -135,8 +135,8 @@ def _crb_row(d, hand_eye=False):
     s = summarize_covariance(cramer_rao_bound(A, C, d.truth, d.noise))
     row = {"ok": True, "error": ""}
     for k in "XYZ":
-        row[f"{k}_rot_deg"] = _DEG * np.sqrt(s[k]["rotation_sq"])
-        row[f"{k}_trans_mm"] = _MM * np.sqrt(s[k]["translation_sq"])
+        row[f"{k}_rot_deg"] = rad_to_deg(np.sqrt(s[k]["rotation_sq"]))
+        row[f"{k}_trans_mm"] = m_to_mm(np.sqrt(s[k]["translation_sq"]))
     return row
 
 
@@ -152,10 +152,11 @@ def _summary(est, d):
     if d.truth is not None:
         errs = pose_errors(est, d.truth)
         for k, (r, t) in errs.items():
-            row[f"{k}_rot_deg"] = _DEG * r
-            row[f"{k}_trans_mm"] = _MM * t
-        row["success"] = bool(max(errs[k][0] for k in "XYZ") * _DEG < SUCCESS["rotation_deg"]
-                              and max(errs[k][1] for k in "XYZ") * _MM < SUCCESS["translation_mm"])
+            row[f"{k}_rot_deg"] = rad_to_deg(r)
+            row[f"{k}_trans_mm"] = m_to_mm(t)
+        worst_deg = rad_to_deg(max(errs[k][0] for k in "XYZ"))
+        worst_mm = m_to_mm(max(errs[k][1] for k in "XYZ"))
+        row["success"] = bool(worst_deg < SUCCESS["rotation_deg"] and worst_mm < SUCCESS["translation_mm"])
     return row
 
 

@@ -48,6 +48,7 @@ from relax.noise import NoiseModel
 from relax.refine import refine
 from relax.registry import get_initializer, initializers
 from relax.se3 import exp_se3
+from relax.units import deg_to_rad, mm_to_m
 from uncertainty.laplace import cramer_rao_bound, summarize_covariance
 
 from ..runner import Study, run_study
@@ -63,12 +64,11 @@ __all__ = [
     "bound_parts", "ratio_spread", "trial", "summarize", "run",
 ]
 
-_DEG, _MM = np.pi / 180, 1e-3
 
 #: The six columns of every error vector: rotation [rad^2] and translation [m^2] of X, Y, Z.
 PARTS = tuple(f"{T}_{p}" for T in "XYZ" for p in ("rotation", "translation"))
 #: Noise on B only, Gaussian (the DESIGN's reference measurement).
-B_ONLY = Noise(B=(0.2 * _DEG, 0.5 * _MM), distribution="gaussian")
+B_ONLY = Noise(B=(deg_to_rad(0.2), mm_to_m(0.5)), distribution="gaussian")
 #: The paper's Table 2 levels on A, B and C as Gaussian standard deviations.
 ABC = Noise(A=TABLE2.A, B=TABLE2.B, C=TABLE2.C, distribution="gaussian")
 _FIXED = {"fixed-b": B_ONLY, "fixed-abc": ABC}
@@ -100,7 +100,7 @@ def noisy_data(sim, noise: Noise, rng) -> CalibrationData:
     return CalibrationData(p(d.A, noise.A), p(d.B, noise.B), p(d.C, noise.C), name=d.name, **he)
 
 
-def perturbed_start(truth, rng, rotation=2 * _DEG, translation=20 * _MM) -> Estimate:
+def perturbed_start(truth, rng, rotation=deg_to_rad(2), translation=mm_to_m(20)) -> Estimate:
     """The truth, each of X, Y, Z right-perturbed by Gaussian (rotation, translation) per axis."""
     xi = rng.standard_normal((3, 6)) * np.repeat([rotation, translation], 3)
     Ts = np.stack(truth) @ exp_se3(xi)

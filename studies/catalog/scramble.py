@@ -56,6 +56,7 @@ from relax.io import load_nao
 from relax.metrics import b_errors, pose_errors
 from relax.refine import refine
 from relax.registry import get_initializer, initializers
+from relax.units import m_to_mm, rad_to_deg
 
 from ..runner import Study, run_study
 from ..scramble import scramble, simulate_held_still
@@ -70,7 +71,6 @@ FREE = ("prob1", "prob2")
 FULL = {"percent": (0, 20, 40, 60, 80, 100), "trials": 6}
 QUICK = {"percent": (0, 50, 100), "trials": 2}
 _NAO_FOLDS = 3
-_DEG, _MM = 180 / np.pi, 1e3
 
 
 def methods() -> tuple:
@@ -128,12 +128,14 @@ def trial(config, rng):
     rows = []
     for variant, est in ests:
         e = b_errors(A, B, C, *est.transforms)
-        row = {"variant": variant, "ok": True, "error": "", "b_rotation_deg": float(np.median(e["angle"]) * _DEG),
-               "b_translation_mm": float(np.median(e["distance"]) * _MM), "time_s": float(est.wall_time)}
+        row = {"variant": variant, "ok": True, "error": "",
+               "b_rotation_deg": float(rad_to_deg(np.median(e["angle"]))),
+               "b_translation_mm": float(m_to_mm(np.median(e["distance"]))),
+               "time_s": float(est.wall_time)}
         if config["scenario"] == "sim":
             for name, (rot, tr) in pose_errors(est, sim.truth).items():
-                row[f"{name}_rotation_deg"] = rot * _DEG
-                row[f"{name}_translation_mm"] = tr * _MM
+                row[f"{name}_rotation_deg"] = rad_to_deg(rot)
+                row[f"{name}_translation_mm"] = m_to_mm(tr)
         rows.append(row)
     return rows
 

@@ -38,6 +38,8 @@ from pathlib import Path
 
 import numpy as np
 
+from relax.contracts import CertificateDiagnostics
+
 from ..runner import Study, run_study
 from . import _plots
 
@@ -52,7 +54,7 @@ HAND_EYE = 30
 
 
 def _relaxation_row(name, est):
-    d = est.diagnostics
+    d: CertificateDiagnostics = est.diagnostics
     return {"method": name, "certified": bool(d["certified"]), "gap": d["gap"], "gap_relative": d["gap_relative"],
             "rotation_cost": d["refined_cost"], "lower_bound": d["lower_bound"], "status": d["status"],
             "interior_point": bool(d.get("interior_point", True)), "fallback": "fallback" in d,

@@ -3,10 +3,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import numpy as np
-
 from relax.io import load, load_nao
 from relax.jsonio import dumps
+from relax.units import deg_to_rad, mm_to_m
 
 BUILTIN = {"nao": load_nao}
 
@@ -36,7 +35,7 @@ def noise_from_args(args):
             rot, trans = (float(v) for v in text.split(","))
         except ValueError:
             raise ValueError(f"Expected `--noise-{src}` as ROT_DEG,TRANS_MM (two numbers), got {text!r}") from None
-        pairs[src] = (np.radians(rot), 1e-3 * trans)
+        pairs[src] = (deg_to_rad(rot), mm_to_m(trans))
     if not pairs:
         return None
     if "B" not in pairs:

@@ -5,6 +5,8 @@ from pathlib import Path
 
 import numpy as np
 
+from relax.units import mm_to_m
+
 from .posterior import add_sampler_arguments, sample
 
 NAME = "report"
@@ -32,7 +34,7 @@ def _target(text):
         raise ValueError(f"Expected `--target` as X,Y,Z in millimetres (three numbers), got {text!r}") from None
     if v.shape != (3,) or not np.all(np.isfinite(v)):
         raise ValueError(f"Expected `--target` as X,Y,Z in millimetres (three numbers), got {text!r}")
-    return v * 1e-3
+    return mm_to_m(v)
 
 
 def run(args):
