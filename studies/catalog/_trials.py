@@ -156,7 +156,8 @@ def _summary(est, d):
             row[f"{k}_trans_mm"] = m_to_mm(t)
         worst_deg = rad_to_deg(max(errs[k][0] for k in "XYZ"))
         worst_mm = m_to_mm(max(errs[k][1] for k in "XYZ"))
-        row["success"] = bool(worst_deg < SUCCESS["rotation_deg"] and worst_mm < SUCCESS["translation_mm"])
+        row["success"] = bool(worst_deg < SUCCESS["rotation_deg"]
+                              and worst_mm < SUCCESS["translation_mm"])
     return row
 
 
