@@ -94,7 +94,7 @@ from scipy.linalg.lapack import dposv, dpotrf, dpotri, dsyevd, dtrtri
 from scipy.optimize import least_squares
 
 from .data import CalibrationData
-from .diagnostics import ConvergenceWarning
+from .errors import ConvergenceWarning
 from .estimate import Estimate
 from .noise import (
     NoiseModel, _ComponentTerms, _empirical, _Factors, _floor, _model_variances, _score_statistic,

@@ -11,13 +11,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from .errors import DegenerateMotionError
 from .se3 import make_transform
 
-__all__ = ["solve_translations", "DegenerateMotionError"]
-
-
-class DegenerateMotionError(ValueError):
-    """The measurements do not determine the unknowns (too few or degenerate motions)."""
+__all__ = ["solve_translations"]
 
 
 def solve_translations(A, B, C, RX, RY, RZ, rcond=1e-10):

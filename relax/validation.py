@@ -6,6 +6,7 @@ import warnings
 
 import numpy as np
 
+from .errors import ReorthonormalisedWarning
 from .so3 import project_so3
 
 __all__ = ["check_transforms", "check_transform", "ORTHO_WARN_TOL", "ORTHO_REFUSE_TOL"]
@@ -15,10 +16,6 @@ ORTHO_WARN_TOL = 1e-9
 #: Above this deviation a rotation is refused.
 ORTHO_REFUSE_TOL = 1e-3
 _BOTTOM_TOL = 1e-9
-
-
-class ReorthonormalisedWarning(UserWarning):
-    """Some rotations deviated from orthonormality and were projected onto SO(3)."""
 
 
 def _as_float_array(value, name):

@@ -18,6 +18,7 @@ import numpy as np
 import pytest
 
 from relax.calibrate import calibrate
+from relax.information import fisher_information
 from relax.refine import refine
 from relax.residuals import predict_B, tangent_residuals
 from relax.se3 import exp_se3, inverse_transform, log_se3
@@ -27,7 +28,7 @@ from studies.catalog.efficiency import (
 )
 from studies.simulate import Noise
 from uncertainty.laplace import (
-    PARAMETER_NAMES, cramer_rao_bound, fisher_information, laplace_covariance, summarize_covariance,
+    PARAMETER_NAMES, cramer_rao_bound, laplace_covariance, summarize_covariance,
 )
 
 N_DESIGN = 40

@@ -1,4 +1,4 @@
-r"""Fisher information, the Laplace approximation and the Cramér–Rao bound.
+r"""The Laplace approximation and the Cramér–Rao bound: the inverse Fisher information.
 
 Parameters are the 18 right-perturbation coordinates
 :math:`(\delta_X, \delta_Y, \delta_Z)`, each ``(omega, v)``: the order of every
@@ -9,7 +9,7 @@ Parameters are the 18 right-perturbation coordinates
 
     \mathcal I = \sum_i J_i^\top \Sigma_i^{-1} J_i ,
 
-the Cramér–Rao bound is :math:`\mathcal I^{-1}` evaluated at the truth with
+the Fisher information (:func:`relax.information.fisher_information`), the Cramér–Rao bound is :math:`\mathcal I^{-1}` evaluated at the truth with
 noise-free measurements, and the Laplace approximation is the same expression
 evaluated at the (maximum-likelihood) estimate on the measured data.
 """
@@ -17,27 +17,18 @@ from __future__ import annotations
 
 import numpy as np
 
+from relax.information import fisher_information, recorded_noise
 from relax.noise import NoiseModel
-from relax.refine import estimate_noise_scales
-from relax.residuals import predict_B, tangent_residuals
+from relax.residuals import predict_B
 
 __all__ = [
-    "fisher_information", "laplace_covariance", "cramer_rao_bound", "summarize_covariance", "bound_report",
-    "recorded_noise", "PARAMETER_NAMES",
+    "laplace_covariance", "cramer_rao_bound", "summarize_covariance", "bound_report", "PARAMETER_NAMES",
 ]
 
 #: Names of the 18 coordinates, in order.
 PARAMETER_NAMES = tuple(
     f"{T}.{c}" for T in "XYZ" for c in ("wx", "wy", "wz", "vx", "vy", "vz")
 )
-
-
-def fisher_information(A, B, C, X, Y, Z, noise: NoiseModel) -> np.ndarray:
-    """Fisher information (18, 18) of the tangent-residual model at (X, Y, Z)."""
-    _, J, P = tangent_residuals(A, B, C, X, Y, Z)
-    L = noise.whitening(A, X, Z, P)
-    W = (L @ J).reshape(-1, 18)
-    return W.T @ W
 
 
 def _invert(info, what):
@@ -61,15 +52,6 @@ def laplace_covariance(data, estimate, noise: NoiseModel | None = None) -> np.nd
     if noise is None:
         noise = recorded_noise(data, estimate)
     return _invert(fisher_information(data.A, data.B, data.C, X, Y, Z, noise), "Laplace approximation")
-
-
-def recorded_noise(data, estimate) -> NoiseModel:
-    """The noise model the ML refiner used (``estimate.diagnostics['noise']``), else scales from the residuals."""
-    rec = estimate.diagnostics.get("noise") if hasattr(estimate, "diagnostics") else None
-    if rec:
-        return NoiseModel(B=tuple(rec["B"]), A=rec.get("A"), C=rec.get("C"))
-    r = tangent_residuals(data.A, data.B, data.C, *estimate.transforms, jacobian=False)[0]
-    return NoiseModel(B=estimate_noise_scales(r))
 
 
 def cramer_rao_bound(A, C, truth, noise: NoiseModel) -> np.ndarray:

@@ -1,0 +1,61 @@
+r"""Fisher information of the tangent-residual model, and the noise model an estimate was fitted under.
+
+Parameters are the 18 right-perturbation coordinates :math:`(\delta_X, \delta_Y, \delta_Z)`, each
+``(omega, v)``: the order of every 18x18 matrix in this project. With whitened residuals
+:math:`L_i r_i` (see :mod:`relax.noise`) the Fisher information is
+
+.. math::
+
+    \mathcal I = \sum_i J_i^\top \Sigma_i^{-1} J_i .
+
+It lives in the core because the identifiability checks predict precision from it; the Laplace
+approximation and the Cramér–Rao bound (:mod:`uncertainty.laplace`) invert it.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .noise import NoiseModel
+from .refine import estimate_noise_scales
+from .residuals import tangent_residuals
+
+__all__ = ["fisher_information", "recorded_noise"]
+
+
+def fisher_information(A, B, C, X, Y, Z, noise: NoiseModel) -> np.ndarray:
+    """Fisher information of the tangent-residual model at (X, Y, Z).
+
+    Parameters
+    ----------
+    A, B, C : ndarray, shape (n, 4, 4)
+    X, Y, Z : ndarray, shape (4, 4)
+    noise : NoiseModel
+
+    Returns
+    -------
+    ndarray, shape (18, 18)
+    """
+    _, J, P = tangent_residuals(A, B, C, X, Y, Z)
+    L = noise.whitening(A, X, Z, P)
+    W = (L @ J).reshape(-1, 18)
+    return W.T @ W
+
+
+def recorded_noise(data, estimate) -> NoiseModel:
+    """The noise model the ML refiner used (``estimate.diagnostics['noise']``), else scales from the residuals.
+
+    Parameters
+    ----------
+    data : CalibrationData
+    estimate : Estimate
+
+    Returns
+    -------
+    NoiseModel
+    """
+    rec = estimate.diagnostics.get("noise") if hasattr(estimate, "diagnostics") else None
+    if rec:
+        return NoiseModel(B=tuple(rec["B"]), A=rec.get("A"), C=rec.get("C"))
+    r = tangent_residuals(data.A, data.B, data.C, *estimate.transforms, jacobian=False)[0]
+    return NoiseModel(B=estimate_noise_scales(r))
