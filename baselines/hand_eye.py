@@ -21,11 +21,18 @@ from functools import lru_cache
 import numpy as np
 
 from relax.dual_quaternion import dual_quaternion_from_matrix, matrix_from_dual_quaternion
-from relax.quaternion import (matrix_from_quaternion, quaternion_conjugate, quaternion_from_matrix, quaternion_left_matrix,
-                              quaternion_multiply, quaternion_of_nearest_rotation, quaternion_right_matrix)
+from relax.errors import DegenerateMotionError
+from relax.quaternion import (
+    matrix_from_quaternion,
+    quaternion_conjugate,
+    quaternion_from_matrix,
+    quaternion_left_matrix,
+    quaternion_multiply,
+    quaternion_of_nearest_rotation,
+    quaternion_right_matrix,
+)
 from relax.se3 import inverse_transform, make_transform
 from relax.so3 import hat, project_so3
-from relax.translation import DegenerateMotionError
 
 __all__ = ["hand_eye_motions", "solve_hand_eye", "tsai_lenz", "park_martin", "daniilidis", "HAND_EYE_SOLVERS"]
 

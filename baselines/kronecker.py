@@ -47,12 +47,13 @@ import warnings
 import numpy as np
 from scipy.linalg import eigh
 
-from relax.diagnostics import DegeneracyWarning
+from relax.errors import DegeneracyWarning, DegenerateMotionError
 from relax.estimate import Estimate
+from relax.registry import Initializer, Requirements
 from relax.so3 import project_so3
-from relax.translation import DegenerateMotionError, solve_translations
+from relax.translation import solve_translations
 
-__all__ = ["kronecker_initializer", "kronecker_rotations", "MIN_MEASUREMENTS"]
+__all__ = ["kronecker_initializer", "kronecker_rotations", "MIN_MEASUREMENTS", "INITIALIZER"]
 
 #: 9 equations per measurement, 90 unknowns up to scale: 89 rows, so 10 measurements.
 MIN_MEASUREMENTS = 10
@@ -182,3 +183,13 @@ def kronecker_initializer(data, **options) -> Estimate:
     RX, RY, RZ, diag = kronecker_rotations(A[:, :3, :3], B[:, :3, :3], C[:, :3, :3])
     X, Y, Z = solve_translations(A, B, C, RX, RY, RZ)
     return Estimate(X, Y, Z, method="kron", wall_time=time.perf_counter() - t0, diagnostics=diag)
+
+
+#: The ``"kron"`` entry of the initializer registry (entry point ``axbycz.initializers``).
+INITIALIZER = Initializer(
+    "kron", kronecker_initializer,
+    "Kronecker-product closed form (one null vector, rank-one split) for the rotations, then linear "
+    "least squares for the translations",
+    "G. Wang et al., IEEE T-RO 37(4):1172-1185, 2021. https://doi.org/10.1109/TRO.2020.3043688",
+    Requirements(min_measurements=MIN_MEASUREMENTS),
+)

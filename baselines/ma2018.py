@@ -83,12 +83,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from relax.errors import DegenerateMotionError
 from relax.estimate import Estimate
+from relax.registry import Initializer, Requirements
 from relax.residuals import frobenius_residuals
 from relax.se3 import adjoint, exp_se3, inverse_transform, make_transform
 from relax.se3_mean import inverse_covariance, se3_mean_covariance
 from relax.so3 import hat, rotation_angle
-from relax.translation import DegenerateMotionError
 
 __all__ = [
     "prob1_initializer",
@@ -97,6 +98,8 @@ __all__ = [
     "batch_candidates",
     "group_statistics",
     "SIGN_MATRICES",
+    "PROB1",
+    "PROB2",
 ]
 
 #: The eight diagonal sign matrices diag(±1, ±1, ±1) of the eigenvector ambiguity.
@@ -237,14 +240,6 @@ def _mean_equation_cost(stats, X, Y, Z, translation_weight):
     return cost
 
 
-def _require(data, kinds, method):
-    names = {"A": "an A-fixed (hand-eye) group `A_he, B_he, C_he`", "C": "a C-fixed group `A_fc, B_fc, C_fc`",
-             "B": "a B-fixed group `A_fb, B_fb, C_fb`"}
-    missing = [names[k] for k in kinds if not data.has_held_still(k)]
-    if missing:
-        raise ValueError(f"Initializer {method!r} needs {' and '.join(missing)}; this data set has none")
-
-
 def _estimate(data, method, X, Y, Z, diag, t0, refine_iterative, refine_options, stats_all):
     est = Estimate(X, Y, Z, method, time.perf_counter() - t0, diag)
     if not refine_iterative:
@@ -289,7 +284,7 @@ def prob1_initializer(data, groups_A=None, groups_C=None, translation_weight=1.5
         spread about three axes.
     """
     t0 = time.perf_counter()
-    _require(data, "AC", "prob1")
+    PROB1.check(data)
     sa = group_statistics(data, "A", groups_A, noise)
     sc = group_statistics(data, "C", groups_C, noise)
     Zc, zinfo = batch_candidates(sa, "C stream of the A-fixed group")
@@ -336,7 +331,7 @@ def prob2_initializer(data, groups_A=None, groups_C=None, groups_B=None, transla
         ``method`` "prob2" (or "prob2+ruan").
     """
     t0 = time.perf_counter()
-    _require(data, "ACB", "prob2")
+    PROB2.check(data)
     sa = group_statistics(data, "A", groups_A, noise)
     sc = group_statistics(data, "C", groups_C, noise)
     sb = group_statistics(data, "B", groups_B, noise)
@@ -358,6 +353,21 @@ def prob2_initializer(data, groups_A=None, groups_C=None, groups_B=None, transla
 
 
 # --- Ruan's iterative refinement --------------------------------------------------------
+
+
+#: Correspondence-free: the joint measurements are not used, only the held-still groups.
+PROB1 = Initializer(
+    "prob1", prob1_initializer,
+    "Correspondence-free: SE(3) means and covariances of an A-fixed and a C-fixed group",
+    "Q. Ma et al., Autonomous Robots 42, 2018. https://doi.org/10.1007/s10514-018-9744-8",
+    Requirements(min_measurements=0, held_still=("A", "C")),
+)
+PROB2 = Initializer(
+    "prob2", prob2_initializer,
+    "Correspondence-free: as prob1 with a third, B-fixed group",
+    "Q. Ma et al., Autonomous Robots 42, 2018. https://doi.org/10.1007/s10514-018-9744-8",
+    Requirements(min_measurements=0, held_still=("A", "C", "B")),
+)
 
 
 def _ad_generators():

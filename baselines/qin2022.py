@@ -33,15 +33,19 @@ import time
 import numpy as np
 
 from relax.dual_quaternion import dual_quaternion_from_matrix, matrix_from_dual_quaternion
+from relax.errors import DegenerateMotionError
 from relax.estimate import Estimate
 from relax.quaternion import quaternion_left_matrix, quaternion_right_matrix
+from relax.registry import Initializer, Requirements
 from relax.se3 import inverse_transform
-from relax.translation import DegenerateMotionError
 from relax.validation import check_transform
 
 from .hand_eye import _robot_world_quaternions, hand_eye_motions, solve_hand_eye
 
-__all__ = ["dual_quaternion_initializer", "solve_xy_dual_quaternion", "z_from_hand_eye_group"]
+__all__ = [
+    "dual_quaternion_initializer", "solve_xy_dual_quaternion", "z_from_hand_eye_group", "z0",
+    "INITIALIZER", "MIN_MEASUREMENTS",
+]
 
 MIN_MEASUREMENTS = 3
 
@@ -191,3 +195,13 @@ def dual_quaternion_initializer(data, hand_eye="tsai", Z=None) -> Estimate:
     X, Y, diag = solve_xy_dual_quaternion(data.A, data.B, data.C, Z)
     diag["Z0"] = source
     return Estimate(X, Y, Z, method="dq", wall_time=time.perf_counter() - t0, diagnostics=diag)
+
+
+#: The ``"dq"`` entry of the initializer registry (entry point ``axbycz.initializers``).
+INITIALIZER = Initializer(
+    "dq", dual_quaternion_initializer,
+    "Z0 by hand-eye calibration, then X0, Y0 from the dual-quaternion null space",
+    "Y. Qin et al., Sensors 22(5):1861, 2022. https://doi.org/10.3390/s22051861",
+    Requirements(min_measurements=MIN_MEASUREMENTS, held_still=("A",), motion_groups=("A",),
+                 given_Z=True),
+)

@@ -47,6 +47,7 @@ import time
 
 import numpy as np
 
+from relax.errors import DegenerateMotionError
 from relax.estimate import Estimate
 from relax.quaternion import (
     matrix_from_quaternion,
@@ -55,12 +56,13 @@ from relax.quaternion import (
     quaternion_multiply,
     quaternion_right_matrix,
 )
+from relax.registry import Initializer, Requirements
 from relax.residuals import frobenius_residuals
 from relax.se3 import make_transform
 from relax.so3 import exp_so3, rotation_angle
-from relax.translation import DegenerateMotionError, solve_translations
+from relax.translation import solve_translations
 
-__all__ = ["wu_initializer", "wu_closed_form", "wu_iterate", "MIN_MEASUREMENTS"]
+__all__ = ["wu_initializer", "wu_closed_form", "wu_iterate", "MIN_MEASUREMENTS", "INITIALIZER"]
 
 #: 4 equations per measurement for 20 unknowns up to scale: 19 rows, so 5 measurements.
 MIN_MEASUREMENTS = 5
@@ -244,3 +246,12 @@ def wu_initializer(data, max_iterations=100, tol=1e-10, **options) -> Estimate:
     RX, RY, RZ, info = wu_iterate(RA, RB, RC, *R0[:3], tol=tol, max_iterations=int(max_iterations))
     X, Y, Z = solve_translations(A, B, C, RX, RY, RZ)
     return Estimate(X, Y, Z, method="wu", wall_time=time.perf_counter() - t0, diagnostics={**R0[3], **info})
+
+
+#: The ``"wu"`` entry of the initializer registry (entry point ``axbycz.initializers``).
+INITIALIZER = Initializer(
+    "wu", wu_initializer,
+    "Quaternion closed form with sign enumeration, iterative rotation refinement, translation solve",
+    "L. Wu et al., IEEE T-RO 32(2):413-428, 2016. https://doi.org/10.1109/TRO.2016.2530079",
+    Requirements(min_measurements=MIN_MEASUREMENTS),
+)

@@ -6,13 +6,15 @@ units) are in ``docs/conventions.md``.
 """
 from .calibrate import calibrate
 from .data import CalibrationData
+from .errors import (ConvergenceWarning, DegeneracyWarning, DegenerateMotionError, InconsistentDataWarning,
+                     ReorthonormalisedWarning, SDPWarning)
 from .estimate import Estimate
 from .io import load, load_nao, save
 from .metrics import b_errors, pose_errors, summarize_b_errors
 from .noise import NoiseModel
+from .quality import DataReport, check_data
 from .refine import refine
-from .registry import get_initializer, initializers, register_initializer
-from .translation import DegenerateMotionError
+from .registry import Initializer, Requirements, get_initializer, initializers, register_initializer
 
 __all__ = [
     "calibrate",
@@ -29,5 +31,14 @@ __all__ = [
     "get_initializer",
     "initializers",
     "register_initializer",
+    "Initializer",
+    "Requirements",
+    "check_data",
+    "DataReport",
     "DegenerateMotionError",
+    "DegeneracyWarning",
+    "InconsistentDataWarning",
+    "ConvergenceWarning",
+    "ReorthonormalisedWarning",
+    "SDPWarning",
 ]

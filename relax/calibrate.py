@@ -7,14 +7,13 @@ import warnings
 import numpy as np
 
 from .data import CalibrationData
-from .diagnostics import (DegeneracyWarning, InconsistentDataWarning, analyze_motions, check_consistency,
-                          check_motions, predicted_precision)
+from .diagnostics import analyze_motions, check_consistency, check_motions, predicted_precision
+from .errors import DegeneracyWarning, DegenerateMotionError, InconsistentDataWarning
 from .estimate import Estimate
 from .noise import NoiseModel
 from .refine import refine as _refine
 from .registry import get_initializer
 from .robust import robust_refine
-from .translation import DegenerateMotionError
 
 __all__ = ["calibrate"]
 
@@ -58,27 +57,28 @@ def calibrate(data: CalibrationData, init="dq", refine=True, objective="ml", noi
 
     Raises
     ------
+    ValueError
+        When the data lack a held-still group the initializer declared
+        (:class:`relax.registry.Requirements`).
     DegenerateMotionError
-        When the motions leave part of X, Y, Z undetermined; the message says
-        which (see :mod:`relax.diagnostics`).
+        When there are fewer joint measurements than the initializer declared, or
+        the motions leave part of X, Y, Z undetermined; the message says which
+        (see :mod:`relax.diagnostics`).
     """
     if not isinstance(data, CalibrationData):
         raise ValueError(f"Expected `data` to be a CalibrationData, got {type(data).__name__}")
     spec = get_initializer(init)
-    if spec.needs_hand_eye and not data.has_hand_eye:
-        raise ValueError(
-            f"Initializer {init!r} needs a hand-eye group (measurements with the navigation robot "
-            f"held still: `A_he`, `B_he`, `C_he`), and this data set has none"
-        )
+    groups = spec.requirements.motion_groups
     if robust is not None and (not refine or objective != "ml"):
         raise ValueError(f"Expected `robust` with refine=True and objective='ml', got refine={refine}, "
                          f"objective={objective!r}")
     t0 = time.perf_counter()
     try:
-        est = spec.load()(data, **(init_options or {}))
+        spec.check(data)
+        est = spec(data, **(init_options or {}))
     except DegenerateMotionError as exc:
         report = analyze_motions(data)
-        found = [f.message for f in report.errors(spec.needs_hand_eye)]
+        found = [f.message for f in report.errors(groups)]
         if not found:
             raise
         raise DegenerateMotionError(f"{exc}; {'; '.join(found)}") from exc
@@ -90,7 +90,7 @@ def calibrate(data: CalibrationData, init="dq", refine=True, objective="ml", noi
         return est.with_(diagnostics={**est.diagnostics, "consistency": _consistency(data, est, model)})
     # The refiner needs the joint measurements to determine X, Y, Z, whatever the initializer: say what
     # they leave undetermined rather than return an arbitrary point of a flat valley.
-    ident = check_motions(data, needs_hand_eye=spec.needs_hand_eye, estimate=est, noise=model)
+    ident = check_motions(data, motion_groups=groups, estimate=est, noise=model)
     if robust is not None:
         out = robust_refine(data, est, robust, init=init, init_options=init_options, noise=model)
         inliers = out.diagnostics["inliers"]

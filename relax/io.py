@@ -19,9 +19,9 @@ from pathlib import Path
 import numpy as np
 
 from .data import HELD_STILL, CalibrationData
+from .errors import ReorthonormalisedWarning
 from .quaternion import matrix_from_quaternion, quaternion_from_matrix
 from .se3 import make_transform
-from .errors import ReorthonormalisedWarning
 
 __all__ = ["load", "save", "load_csv", "save_csv", "load_npz", "save_npz", "load_nao"]
 

@@ -1,102 +1,172 @@
-"""Initializers by name.
+"""Initializers by name: a plug-in registry filled from the ``axbycz.initializers`` entry points.
 
-Every initializer has the signature ``(data, **options) -> Estimate``. The
-built-in ones live in :mod:`baselines` (and the SDP relaxations in
-:mod:`relax`) and are imported on first use, so ``relax`` imports no sibling
-package at module level.
+Every initializer has the signature ``(data, **options) -> Estimate`` and is described by an
+:class:`Initializer`: its function, a summary, a reference and its declared
+:class:`Requirements`. Packages publish theirs as entry points in their ``pyproject.toml``::
+
+    [project.entry-points."axbycz.initializers"]
+    dq = "baselines.qin2022:INITIALIZER"
+
+each naming an :class:`Initializer` object defined next to the method. Entry points rather than
+registration on import, because they need no import to be found: ``calibrate(data, init="dq")``
+works for a user who imported ``relax`` alone, a third-party package joins by being installed,
+and the core never names a method's module. The entry points are read on the first lookup;
+:func:`register_initializer` adds one at run time (a notebook, a test).
+
+The core reads only the declared requirements (:meth:`Requirements.check`, and
+``motion_groups`` in the identifiability checks), never a method's name or its module.
 """
+
 from __future__ import annotations
 
-import importlib
-import importlib.util
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from importlib.metadata import entry_points
 from typing import Callable
 
-__all__ = ["Initializer", "register_initializer", "get_initializer", "initializers"]
+from .errors import DegenerateMotionError
+
+__all__ = [
+    "Initializer", "Requirements", "register_initializer", "get_initializer", "initializers",
+    "refresh", "ENTRY_POINT_GROUP", "HELD_STILL",
+]
+
+#: The entry-point group initializers are published under.
+ENTRY_POINT_GROUP = "axbycz.initializers"
+#: The held-still groups (named by the constant measurement, as in :mod:`relax.data`), in words.
+HELD_STILL = {
+    "A": "a hand-eye group (measurements with the navigation robot held still: `A_he`, `B_he`, `C_he`)",
+    "C": "a C-fixed group (measurements with the operation robot held still: `A_fc`, `B_fc`, `C_fc`)",
+    "B": "a B-fixed group (measurements with the tool held still in the tracker: `A_fb`, `B_fb`, "
+         "`C_fb`)",
+}
+
+
+@dataclass(frozen=True)
+class Requirements:
+    """What an initializer needs of a data set, declared when it is registered.
+
+    Attributes
+    ----------
+    min_measurements : int
+        Fewest joint measurements it accepts (each gives six equations for 18 unknowns).
+    held_still : tuple of str
+        Held-still groups that must be present (``"A"``, ``"C"``, ``"B"``, see :mod:`relax.data`).
+    motion_groups : tuple of str
+        Held-still groups whose relative motions it solves a hand-eye problem from: the
+        motion-spread findings about them (:mod:`relax.diagnostics`) are errors for it.
+    given_Z : bool
+        It accepts option ``Z`` in place of the Z it computes from the held-still groups alone
+        (so a consensus stage over subsets of joint measurements computes that Z once).
+    """
+
+    min_measurements: int = 3
+    held_still: tuple[str, ...] = ()
+    motion_groups: tuple[str, ...] = ()
+    given_Z: bool = False
+
+    def __post_init__(self):
+        unknown = sorted(set(self.held_still + self.motion_groups) - set(HELD_STILL))
+        if unknown:
+            raise ValueError(f"Expected held-still groups among {sorted(HELD_STILL)}, got {unknown}")
+
+    def missing(self, data, kinds=None):
+        """The held-still groups of ``kinds`` (default ``held_still``) that ``data`` lacks."""
+        return [k for k in (self.held_still if kinds is None else kinds) if not data.has_held_still(k)]
+
+    def check(self, data, name):
+        """Raise when ``data`` lacks what initializer ``name`` declared.
+
+        Raises
+        ------
+        ValueError
+            A required held-still group is missing (each missing group named).
+        DegenerateMotionError
+            Fewer than ``min_measurements`` joint measurements.
+        """
+        missing = [HELD_STILL[k] for k in self.missing(data)]
+        if missing:
+            raise ValueError(f"Initializer {name!r} needs {' and '.join(missing)}, "
+                             f"and this data set has none")
+        if data.n < self.min_measurements:
+            raise DegenerateMotionError(f"Expected at least {self.min_measurements} joint "
+                                        f"measurements for init {name!r}, got {data.n}")
 
 
 @dataclass(frozen=True)
 class Initializer:
+    """A named initializer: ``function(data, **options) -> Estimate`` with what it needs."""
+
     name: str
-    target: str | Callable  # "module:function" or the function itself
+    function: Callable
     summary: str
     reference: str
-    needs_hand_eye: bool = False
+    requirements: Requirements = field(default_factory=Requirements)
 
-    @property
-    def available(self) -> bool:
-        """Whether the implementing module can be found (optional methods may be absent)."""
-        if callable(self.target):
-            return True
-        module = self.target.partition(":")[0]
-        try:
-            return importlib.util.find_spec(module) is not None
-        except ModuleNotFoundError:
-            return False
+    def __call__(self, data, **options):
+        return self.function(data, **options)
 
-    def load(self) -> Callable:
-        if callable(self.target):
-            return self.target
-        module, _, attr = self.target.partition(":")
-        return getattr(importlib.import_module(module), attr)
+    def check(self, data):
+        """:meth:`Requirements.check` under this initializer's name."""
+        self.requirements.check(data, self.name)
 
 
 _REGISTRY: dict[str, Initializer] = {}
+_entry_points_read = False
 
 
-def register_initializer(name, target, summary, reference, needs_hand_eye=False, replace=False):
-    """Register an initializer under ``name`` (``target``: a callable or ``"module:function"``)."""
-    if name in _REGISTRY and not replace:
-        raise ValueError(f"An initializer named {name!r} is already registered")
-    _REGISTRY[name] = Initializer(name, target, summary, reference, needs_hand_eye)
+def _from_entry_point(ep):
+    spec = ep.load()
+    if not isinstance(spec, Initializer) or spec.name != ep.name:
+        raise ValueError(f"Expected entry point {ep.name!r} ({ep.value}) to name an Initializer "
+                         f"called {ep.name!r}, got {spec!r}")
+    return spec
+
+
+def refresh():
+    """Read the entry points again (after installing a plug-in into a running interpreter).
+
+    A name registered already (by :func:`register_initializer` or an earlier read) is kept.
+    """
+    global _entry_points_read
+    for ep in entry_points(group=ENTRY_POINT_GROUP):
+        if ep.name in _REGISTRY:
+            continue
+        try:
+            _REGISTRY[ep.name] = _from_entry_point(ep)
+        except ImportError:  # an optional method whose dependencies are not installed
+            continue
+    _entry_points_read = True
+
+
+def _registry():
+    if not _entry_points_read:
+        refresh()
+    return _REGISTRY
+
+
+def register_initializer(spec: Initializer, replace=False):
+    """Register ``spec`` under ``spec.name``.
+
+    Raises
+    ------
+    ValueError
+        When the name is taken and ``replace`` is False.
+    """
+    if not isinstance(spec, Initializer):
+        raise ValueError(f"Expected `spec` to be an Initializer, got {type(spec).__name__}")
+    if spec.name in _registry() and not replace:
+        raise ValueError(f"An initializer named {spec.name!r} is already registered")
+    _REGISTRY[spec.name] = spec
 
 
 def get_initializer(name) -> Initializer:
-    spec = _REGISTRY.get(name)
-    if spec is None or not spec.available:
+    """The initializer registered as ``name``."""
+    spec = _registry().get(name)
+    if spec is None:
         raise ValueError(f"Expected `init` to be one of {sorted(initializers())}, got {name!r}")
     return spec
 
 
 def initializers() -> dict[str, Initializer]:
-    """The registered initializers whose implementation is available, by name."""
-    return {k: v for k, v in _REGISTRY.items() if v.available}
-
-
-register_initializer(
-    "dq", "baselines.qin2022:dual_quaternion_initializer",
-    "Z0 by hand-eye calibration, then X0, Y0 from the dual-quaternion null space",
-    "Y. Qin et al., Sensors 22(5):1861, 2022. https://doi.org/10.3390/s22051861",
-    needs_hand_eye=True,
-)
-register_initializer(
-    "kron", "baselines.kronecker:kronecker_initializer",
-    "Kronecker-product closed form (one null vector, rank-one split) for the rotations, then linear least squares for the translations",
-    "G. Wang et al., IEEE T-RO 37(4):1172-1185, 2021. https://doi.org/10.1109/TRO.2020.3043688",
-)
-register_initializer(
-    "wu", "baselines.wu2016:wu_initializer",
-    "Quaternion closed form with sign enumeration, iterative rotation refinement, translation solve",
-    "L. Wu et al., IEEE T-RO 32(2):413-428, 2016. https://doi.org/10.1109/TRO.2016.2530079",
-)
-register_initializer(
-    "sdp", "relax.sdp:joint_sdp_initializer",
-    "SDP relaxation of the joint rotation problem (certifiable), then translations and refinement",
-    "Shor relaxation; cf. Giamou et al., RA-L 4(2), 2019 and Wise et al., MFI 2020",
-)
-register_initializer(
-    "sdp-xy", "relax.sdp:conditional_sdp_initializer",
-    "Z0 by hand-eye calibration, then an SDP relaxation for the rotations of X and Y (certifiable)",
-    "Shor relaxation; cf. Giamou et al., RA-L 4(2), 2019. https://doi.org/10.1109/LRA.2019.2893612",
-    needs_hand_eye=True,
-)
-register_initializer(
-    "prob1", "baselines.ma2018:prob1_initializer",
-    "Correspondence-free: SE(3) means and covariances of an A-fixed and a C-fixed group",
-    "Q. Ma et al., Autonomous Robots 42, 2018. https://doi.org/10.1007/s10514-018-9744-8",
-)
-register_initializer(
-    "prob2", "baselines.ma2018:prob2_initializer",
-    "Correspondence-free: as prob1 with a third, B-fixed group",
-    "Q. Ma et al., Autonomous Robots 42, 2018. https://doi.org/10.1007/s10514-018-9744-8",
-)
+    """The registered initializers, by name."""
+    return dict(_registry())

@@ -48,13 +48,11 @@ https://doi.org/10.1006/cviu.1999.0832
 """
 from __future__ import annotations
 
-import inspect
 import time
 
 import numpy as np
 from scipy.stats import chi2
 
-from .diagnostics import min_measurements
 from .estimate import Estimate
 from .noise import NoiseModel
 from .refine import refine
@@ -217,12 +215,12 @@ def consensus(data, init="dq", init_options=None, subset_size=None, max_trials=3
     data : CalibrationData
     init : str
         A correspondence-based registered initializer, run on each subset
-        (the hand-eye group, if any, is kept whole; an initializer that accepts
-        a given ``Z`` and needs the hand-eye group gets its Z0 computed once).
+        (the held-still groups, if any, are kept whole; an initializer that
+        declares ``given_Z`` gets its Z0 computed once).
     init_options : dict, optional
     subset_size : int, optional
         Measurements per subset; default one more than the initializer's
-        ``MIN_MEASUREMENTS`` (3 if it declares none).
+        declared ``min_measurements``.
     max_trials, min_trials : int
     confidence : float
         Stop once a subset of inliers has been drawn with this probability,
@@ -243,13 +241,12 @@ def consensus(data, init="dq", init_options=None, subset_size=None, max_trials=3
     """
     t0 = time.perf_counter()
     rng = np.random.default_rng(rng)
-    spec = get_initializer(init)
-    fn = spec.load()
+    fn = get_initializer(init)
     opts = dict(init_options or {})
-    if spec.needs_hand_eye and "Z" not in opts and "Z" in inspect.signature(fn).parameters:
-        opts["Z"] = fn(data, **opts).Z  # Z0 comes from the hand-eye group alone: the same in every subset
+    if fn.requirements.given_Z and "Z" not in opts:
+        opts["Z"] = fn(data, **opts).Z  # Z0 comes from the held-still groups alone: the same in every subset
     n = data.n
-    s = subset_size or min_measurements(init) + 1
+    s = subset_size or fn.requirements.min_measurements + 1
     if not 1 <= s < n:
         raise ValueError(f"Expected `subset_size` between 1 and n - 1 = {n - 1}, got {s}")
     ref = tuple(noise.B) if noise is not None else None

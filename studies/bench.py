@@ -60,7 +60,7 @@ def run(sizes=SIZES, methods=None, refiners=REFINERS, seed=0, quick=False):
         data = simulate(n=n, m=30, rng=seed).data
         for name in names:
             # The initializer alone, as registered: calibrate() adds its data checks (timed below).
-            init = get_initializer(name).load()
+            init = get_initializer(name).function
             try:
                 t = cpu_time(lambda: init(data), **kw)
             except ValueError as exc:  # e.g. a method that needs data this set lacks

@@ -23,12 +23,23 @@ from relax.refine import refine
 from relax.residuals import predict_B, tangent_residuals
 from relax.se3 import exp_se3, inverse_transform, log_se3
 from studies.catalog.efficiency import (
-    ABC, B_ONLY, PARTS, bound_parts, fixed_design, noise_model, noisy_data, perturbed_start, ratio_spread,
+    ABC,
+    B_ONLY,
+    PARTS,
+    bound_parts,
+    fixed_design,
+    noise_model,
+    noisy_data,
+    perturbed_start,
+    ratio_spread,
     squared_errors,
 )
 from studies.simulate import Noise
 from uncertainty.laplace import (
-    PARAMETER_NAMES, cramer_rao_bound, laplace_covariance, summarize_covariance,
+    PARAMETER_NAMES,
+    cramer_rao_bound,
+    laplace_covariance,
+    summarize_covariance,
 )
 
 N_DESIGN = 40

@@ -6,8 +6,9 @@ import numpy as np
 import pytest
 
 from relax import CalibrationData, DegenerateMotionError, calibrate
-from relax.diagnostics import (DegeneracyWarning, InconsistentDataWarning, analyze_motions, check_consistency,
-                               check_magnitudes, check_motions, linearised, motion_spread)
+from relax.diagnostics import (analyze_motions, check_consistency, check_magnitudes, check_motions, linearised,
+                               motion_spread)
+from relax.errors import DegeneracyWarning, InconsistentDataWarning
 from relax.noise import NoiseModel
 from relax.residuals import predict_B
 from relax.se3 import exp_se3, make_transform
@@ -165,8 +166,8 @@ def test_hand_eye_group_on_one_axis_is_an_error_only_for_its_solvers():
     A, C = random_poses(n, rng), random_poses(n, rng)
     data = CalibrationData(A, predict_B(A, C, X, Y, Z), C, A_he, predict_B(A_he, C_he, X, Y, Z), C_he)
     with pytest.raises(DegenerateMotionError, match="hand-eye"):
-        check_motions(data, needs_hand_eye=True)
-    check_motions(data, needs_hand_eye=False)  # a solver that ignores the group can proceed
+        check_motions(data, motion_groups=("A",))
+    check_motions(data, motion_groups=())  # a solver that ignores the group can proceed
     with pytest.raises(DegenerateMotionError, match="hand-eye step"):
         calibrate(data, init="dq")
 

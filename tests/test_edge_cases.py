@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from relax import CalibrationData, DegenerateMotionError, calibrate, pose_errors
-from relax.diagnostics import DegeneracyWarning, linearised, min_measurements, motion_spread
+from relax.diagnostics import linearised, motion_spread
+from relax.errors import DegeneracyWarning
 from relax.noise import NoiseModel
 from relax.registry import get_initializer, initializers
 from relax.residuals import predict_B
@@ -65,7 +66,7 @@ def test_truth_rotations_near_180_and_identity(init, label):
     truth = (make_transform(rot([1, 2, 3], th), [0.1, -0.2, 0.3]),
              make_transform(rot([-2, 1, 0.5], th), [1.0, 0.5, -0.2]),
              make_transform(rot([0, 0, 1], th), [0.02, 0.05, 0.1]))
-    n = max(12, min_measurements(init))
+    n = max(12, get_initializer(init).requirements.min_measurements)
     data = case(truth, n, rng)
     assert max_error(calibrate(data, init=init, refine=False), truth) < TOL
     assert max_error(calibrate(data, init=init), truth) < 1e-9
@@ -93,7 +94,7 @@ LINEAR_AT_HALF_TURNS = {"kron", "wu"}
 def test_motions_of_exactly_180_deg(init):
     """Every A and C a half-turn (about random axes): the largest-pivot conversions must not lose the sign."""
     rng = np.random.default_rng(1)
-    n = max(12, min_measurements(init))
+    n = max(12, get_initializer(init).requirements.min_measurements)
     ax = rng.normal(size=(2, n, 3))
     A = make_transform(exp_so3(np.pi * ax[0] / np.linalg.norm(ax[0], axis=1, keepdims=True)), rng.normal(size=(n, 3)))
     C = make_transform(exp_so3(np.pi * ax[1] / np.linalg.norm(ax[1], axis=1, keepdims=True)), rng.normal(size=(n, 3)))
@@ -117,7 +118,7 @@ def test_n_at_the_minimum_and_below(init):
     """
     rng = np.random.default_rng(2)
     truth = tuple(random_transforms(rng, 3, length=1.0))
-    k = min_measurements(init)
+    k = get_initializer(init).requirements.min_measurements
     data = case(truth, k, rng)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
@@ -133,7 +134,7 @@ def test_n_at_the_minimum_and_below(init):
             calibrate(small, init=init)
 
 
-@pytest.mark.parametrize("init", [i for i in INITS if get_initializer(i).needs_hand_eye])
+@pytest.mark.parametrize("init", [i for i in INITS if "A" in get_initializer(i).requirements.held_still])
 def test_hand_eye_group_at_its_minimum(init):
     """Z0 needs two relative motions about distinct axes: three still-pose measurements, not two."""
     rng = np.random.default_rng(3)
@@ -164,7 +165,7 @@ def test_one_measurement_repeated_is_degenerate(init):
     rng = np.random.default_rng(5)
     truth = tuple(random_transforms(rng, 3, length=1.0))
     data = case(truth, 1, rng)
-    k = max(12, min_measurements(init))
+    k = max(12, get_initializer(init).requirements.min_measurements)
     same = CalibrationData(np.repeat(data.A, k, 0), np.repeat(data.B, k, 0), np.repeat(data.C, k, 0),
                            data.A_he, data.B_he, data.C_he)
     with pytest.raises(DegenerateMotionError):
@@ -177,7 +178,7 @@ def test_tiny_and_huge_translation_scales(init, scale):
     """Millimetre- and kilometre-sized set-ups, noise-free: exact to the same relative precision."""
     rng = np.random.default_rng(6)
     truth = tuple(random_transforms(rng, 3, length=scale))
-    n = max(12, min_measurements(init))
+    n = max(12, get_initializer(init).requirements.min_measurements)
     A, C = random_transforms(rng, n, length=scale), random_transforms(rng, n, length=scale)
     data = case(truth, n, rng, A=A, C=C)
     assert max_error(calibrate(data, init=init, refine=False), truth, length=scale) < TOL

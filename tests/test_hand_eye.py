@@ -17,14 +17,21 @@ motions are exactly ours, pair for pair.
 import numpy as np
 import pytest
 
-from baselines.hand_eye import (HAND_EYE_SOLVERS, _least_squares, _robot_world_quaternions, hand_eye_motions,
-                                robot_world_rotations, solve_hand_eye, tsai_lenz)
+from baselines.hand_eye import (
+    HAND_EYE_SOLVERS,
+    _least_squares,
+    _robot_world_quaternions,
+    hand_eye_motions,
+    robot_world_rotations,
+    solve_hand_eye,
+    tsai_lenz,
+)
 from relax.calibrate import calibrate
+from relax.errors import DegenerateMotionError
 from relax.metrics import pose_errors
-from relax.se3 import exp_se3, inverse_transform, make_transform
 from relax.quaternion import quaternion_from_matrix, quaternion_of_nearest_rotation
+from relax.se3 import exp_se3, inverse_transform, make_transform
 from relax.so3 import exp_so3, project_so3
-from relax.translation import DegenerateMotionError
 from studies.simulate import TABLE2, Noise, perturb, simulate
 
 cv2 = pytest.importorskip("cv2")

@@ -5,12 +5,12 @@ import pytest
 from baselines.kronecker import MIN_MEASUREMENTS, _gram, _system, kronecker_initializer
 from relax.calibrate import calibrate
 from relax.data import CalibrationData
+from relax.errors import DegenerateMotionError
 from relax.metrics import pose_errors
 from relax.registry import initializers
 from relax.residuals import predict_B
 from relax.se3 import make_transform
 from relax.so3 import exp_so3
-from relax.translation import DegenerateMotionError
 from studies.simulate import PAPER_TRUTH, TABLE2, Noise, simulate
 
 
@@ -30,7 +30,7 @@ def one_axis_data(n=20, rng=0):
 
 def test_registered():
     assert "kron" in initializers()
-    assert not initializers()["kron"].needs_hand_eye
+    assert "A" not in initializers()["kron"].requirements.held_still
 
 
 def test_gram_matches_the_stacked_system():
@@ -106,7 +106,7 @@ def test_poorly_separated_null_vector_warns_on_nao():
     # says it is unreliable; at Table 2 noise on the Puma560 design the gap is about 100.
     import warnings
 
-    from relax.diagnostics import DegeneracyWarning
+    from relax.errors import DegeneracyWarning
     from relax.io import load_nao
 
     with pytest.warns(DegeneracyWarning, match="poorly separated"):

@@ -3,15 +3,20 @@ import numpy as np
 import pytest
 
 from baselines.ma2018 import (
-    SIGN_MATRICES, _covariance_residual, batch_candidates, group_statistics, prob1_initializer,
-    prob2_initializer, ruan_refinement,
+    SIGN_MATRICES,
+    _covariance_residual,
+    batch_candidates,
+    group_statistics,
+    prob1_initializer,
+    prob2_initializer,
+    ruan_refinement,
 )
 from relax import calibrate
 from relax.data import CalibrationData
+from relax.errors import DegenerateMotionError
 from relax.io import load_nao
 from relax.metrics import b_errors, pose_errors, summarize_b_errors
 from relax.se3 import adjoint, exp_se3, inverse_transform
-from relax.translation import DegenerateMotionError
 from studies.scramble import scramble, simulate_held_still
 from studies.simulate import Noise
 

@@ -5,9 +5,9 @@ import pytest
 from baselines.hand_eye import hand_eye_motions, tsai_lenz
 from baselines.qin2022 import dual_quaternion_initializer, solve_xy_dual_quaternion
 from relax import CalibrationData, calibrate, load_nao, pose_errors, refine
+from relax.errors import DegenerateMotionError
 from relax.metrics import b_errors, euler_zyx, held_out_errors
 from relax.se3 import exp_se3, inverse_transform
-from relax.translation import DegenerateMotionError
 from studies.robots import puma560
 from studies.simulate import PAPER_TRUTH, TABLE2, Noise, simulate
 

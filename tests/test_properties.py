@@ -11,8 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from relax import CalibrationData, calibrate, pose_errors
-from relax.diagnostics import min_measurements
-from relax.registry import initializers
+from relax.registry import get_initializer, initializers
 from relax.residuals import predict_B
 from relax.se3 import exp_se3, inverse_transform
 from studies.simulate import perturb
@@ -62,12 +61,12 @@ sizes = st.integers(6, 24)
 
 
 def sizes_for(init, span=18):
-    lo = max(6, min_measurements(init))
+    lo = max(6, get_initializer(init).requirements.min_measurements)
     return st.integers(lo, lo + span)
 
 
 #: The smallest n that every tested initializer accepts (for the tests that run all of them).
-N_ALL = max([6] + [min_measurements(i) for i in INITS])
+N_ALL = max([6] + [get_initializer(i).requirements.min_measurements for i in INITS])
 sizes_all = st.integers(N_ALL, N_ALL + 18)
 
 

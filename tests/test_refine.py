@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from relax.data import CalibrationData
-from relax.diagnostics import ConvergenceWarning
+from relax.errors import ConvergenceWarning
 from relax.estimate import Estimate
 from relax.noise import NoiseModel, component_score_test, fit_variance_components, variance_components
 from relax.refine import OBJECTIVES, estimate_noise_scales, refine

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from relax import CalibrationData, calibrate, pose_errors
-from relax.diagnostics import InconsistentDataWarning
+from relax.errors import InconsistentDataWarning
 from relax.noise import NoiseModel
 from relax.robust import (INLIER_CHI2, TUNING, consensus, irls, loss_weights, model_whitened_norms, robust_refine,
                           robust_scales)

@@ -6,13 +6,22 @@ import numpy as np
 import pytest
 
 import relax
+from baselines.sdp_xy import conditional_sdp_initializer
 from relax import CalibrationData, pose_errors, refine
+from relax.errors import DegenerateMotionError, SDPWarning
 from relax.estimate import Estimate
-from relax.sdp import SDPWarning, certify_rotations, conditional_sdp_initializer, joint_sdp_initializer
-from relax.sdp import certificate, conditional, initializers, joint, lift, solver
+from relax.sdp import (
+    certificate,
+    certify_rotations,
+    conditional,
+    initializers,
+    joint,
+    joint_sdp_initializer,
+    lift,
+    solver,
+)
 from relax.se3 import exp_se3
 from relax.so3 import exp_so3
-from relax.translation import DegenerateMotionError
 from studies.simulate import TABLE2, Noise, simulate
 
 

@@ -12,6 +12,7 @@ from baselines.wu2016 import (
 )
 from relax.calibrate import calibrate
 from relax.data import CalibrationData
+from relax.errors import DegenerateMotionError
 from relax.estimate import Estimate
 from relax.metrics import pose_errors
 from relax.quaternion import quaternion_multiply
@@ -20,7 +21,6 @@ from relax.registry import initializers
 from relax.residuals import predict_B
 from relax.se3 import make_transform
 from relax.so3 import exp_so3, rotation_angle
-from relax.translation import DegenerateMotionError
 from studies.simulate import PAPER_TRUTH, TABLE2, Noise, simulate
 
 
@@ -31,7 +31,7 @@ def max_errors(est, truth):
 
 def test_registered():
     assert "wu" in initializers()
-    assert not initializers()["wu"].needs_hand_eye
+    assert "A" not in initializers()["wu"].requirements.held_still
 
 
 def test_right_operator_is_the_bilinear_product():

@@ -2,8 +2,9 @@
 
 - :func:`joint_sdp_initializer` (``"sdp"``): all three rotations, no hand-eye group
   (quaternion-tensor lift, :mod:`relax.sdp.joint`).
-- :func:`conditional_sdp_initializer` (``"sdp-xy"``): R_X, R_Y given Z from the
-  hand-eye group (Shor relaxation, :mod:`relax.sdp.conditional`).
+- :func:`conditional_sdp`: R_X, R_Y given Z0 from the caller (Shor relaxation,
+  :mod:`relax.sdp.conditional`); ``"sdp-xy"`` (:mod:`baselines.sdp_xy`) supplies the
+  hand-eye group's Z0.
 - :func:`certify_rotations`: is a given estimate's rotation cost globally
   optimal? (:mod:`relax.sdp.aposteriori`).
 
@@ -12,7 +13,6 @@ Lower bounds are always recomputed from multipliers by
 """
 from .aposteriori import certify_rotations
 from .certificate import COST_FLOOR, DEFAULT_TOL
-from .initializers import SDPWarning, conditional_sdp_initializer, joint_sdp_initializer
+from .initializers import conditional_sdp, joint_sdp_initializer
 
-__all__ = ["joint_sdp_initializer", "conditional_sdp_initializer", "certify_rotations", "SDPWarning",
-           "DEFAULT_TOL", "COST_FLOOR"]
+__all__ = ["joint_sdp_initializer", "conditional_sdp", "certify_rotations", "DEFAULT_TOL", "COST_FLOOR"]

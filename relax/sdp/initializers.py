@@ -1,4 +1,7 @@
-r"""The ``"sdp"`` and ``"sdp-xy"`` initializers: relaxation, rounding, refinement, certificate, fall-back.
+r"""The ``"sdp"`` initializer and the conditional relaxation behind ``"sdp-xy"``.
+
+``"sdp-xy"`` itself is registered from :mod:`baselines.sdp_xy`, which supplies the hand-eye Z0
+step that :func:`conditional_sdp` takes from its caller.
 
 Pipeline (both): reduce the data to the fixed-size cost matrix, solve the
 relaxation, round (leading eigenvector, projection to SO(3)), refine the
@@ -23,23 +26,28 @@ import warnings
 import numpy as np
 
 from ..data import CalibrationData
+from ..errors import DegenerateMotionError, SDPWarning
 from ..estimate import Estimate
-from ..translation import DegenerateMotionError, solve_translations
+from ..refine import refine
+from ..registry import Initializer, Requirements, initializers
+from ..translation import solve_translations
 from . import lift
 from .certificate import DEFAULT_TOL, conditional_certificate, joint_certificate, summarize
-from .conditional import (conditional_cost_matrix, constraint_matrices, cost_matrix_19, newton_xy,
-                          solve_conditional, stack)
+from .conditional import (
+    conditional_cost_matrix,
+    constraint_matrices,
+    cost_matrix_19,
+    newton_xy,
+    solve_conditional,
+    stack,
+)
 from .joint import solve_joint
 from .solver import SOLVED, single_thread
 
-__all__ = ["joint_sdp_initializer", "conditional_sdp_initializer", "SDPWarning", "MIN_MEASUREMENTS"]
+__all__ = ["joint_sdp_initializer", "conditional_sdp", "MIN_MEASUREMENTS", "INITIALIZER"]
 
 MIN_MEASUREMENTS = 3
 COST = "sum_i ||R_A R_X R_B - R_Y R_C R_Z||_F^2 (rotation cost)"
-
-
-class SDPWarning(UserWarning):
-    """The relaxation gave no certificate, or a fall-back was used."""
 
 
 def _check(data, name):
@@ -52,13 +60,11 @@ def _check(data, name):
 
 def _fallback(name, data, options):
     """Run a registered fall-back initializer, or explain why not."""
-    from ..registry import initializers  # the registry is light; baselines load only on use
-
     available = initializers()
     if name not in available:
         return None, f"fall-back {name!r} is not registered"
     try:
-        return available[name].load()(data, **options), None
+        return available[name](data, **options), None
     except (ValueError, ImportError, np.linalg.LinAlgError) as exc:
         return None, f"fall-back {name!r} failed: {exc}"
 
@@ -85,8 +91,6 @@ def _finish(diag, tol, n, refined_cost, bound):
 
 def _refine_joint(data, RX, RY, RZ):
     """Local refinement of the rotation cost (the shared refiner's two-stage objective)."""
-    from ..refine import refine
-
     X, Y, Z = solve_translations(data.A, data.B, data.C, RX, RY, RZ)
     out = refine(data, Estimate(X, Y, Z, method="sdp"), objective="two-stage")
     return out.transforms, out.diagnostics
@@ -161,18 +165,17 @@ def joint_sdp_initializer(data, method="certify", tol=DEFAULT_TOL, fallback="kro
 # --- conditional ----------------------------------------------------------------------------
 
 
-def conditional_sdp_initializer(data, hand_eye="tsai", Z=None, tol=DEFAULT_TOL, fallback="dq"):
-    """R_X, R_Y from the conditional relaxation given Z (from the hand-eye group, or given).
+def conditional_sdp(data, z_step, tol=DEFAULT_TOL, fallback="dq"):
+    """R_X, R_Y from the conditional relaxation given the caller's Z0.
 
     Parameters
     ----------
     data : CalibrationData
-        Needs the hand-eye group unless ``Z`` is given.
-    hand_eye : str
-        Hand-eye solver for Z0 (:data:`baselines.hand_eye.HAND_EYE_SOLVERS`).
-    Z : ndarray, shape (4, 4), optional
-        Use this Z's rotation instead of Z0 (the translations of all three
-        transforms are then solved by least squares).
+    z_step : callable
+        ``z_step(data) -> (Z, source)``: Z0 (ndarray, shape (4, 4)), whose rotation is kept
+        (the translations of all three transforms are then solved by least squares), and a
+        word for where it came from (recorded as ``diagnostics["Z0"]``). Run after the
+        measurement count is checked, inside the timed section.
     tol : float
         Relative gap accepted as a certificate.
     fallback : str or None
@@ -186,9 +189,7 @@ def conditional_sdp_initializer(data, hand_eye="tsai", Z=None, tol=DEFAULT_TOL, 
     """
     _check(data, "sdp-xy")
     t0 = time.perf_counter()
-    from baselines.qin2022 import z0  # relax imports no sibling at module level
-
-    Z, source = z0(data, Z, hand_eye, "sdp-xy")
+    Z, source = z_step(data)
     RZ = Z[:3, :3]
     n = data.n
     K = conditional_cost_matrix(data.A, data.B, data.C, RZ)
@@ -228,3 +229,12 @@ def conditional_sdp_initializer(data, hand_eye="tsai", Z=None, tol=DEFAULT_TOL, 
     refined_cost = lift.rotation_cost(data.A, data.B, data.C, RX, RY, RZ)
     _finish(diag, tol, n, refined_cost, max(bound, cert["lower_bound"]))
     return Estimate(X, Y, Zt, method="sdp-xy", wall_time=time.perf_counter() - t0, diagnostics=diag)
+
+
+#: The ``"sdp"`` entry of the initializer registry (entry point ``axbycz.initializers``).
+INITIALIZER = Initializer(
+    "sdp", joint_sdp_initializer,
+    "SDP relaxation of the joint rotation problem (certifiable), then translations and refinement",
+    "Shor relaxation; cf. Giamou et al., RA-L 4(2), 2019 and Wise et al., MFI 2020",
+    Requirements(min_measurements=MIN_MEASUREMENTS),
+)

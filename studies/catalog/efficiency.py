@@ -173,11 +173,11 @@ def trial(config, rng) -> list[dict]:
             r["error"] = error
         rows.append(r)
 
-    if spec.needs_hand_eye and not data.has_hand_eye:
+    if spec.requirements.missing(data, spec.requirements.motion_groups):
         return rows
     t0 = time.perf_counter()
     try:
-        est = spec.load()(data)
+        est = spec.function(data)
     except ValueError as exc:  # a method's failure on a draw is a result (a failure rate), not a crash
         for v in VARIANTS:
             row(v, None, 0.0, str(exc))
@@ -273,15 +273,6 @@ def _scenario_grid(quick):
     return blocks
 
 
-def _loadable(name):
-    """Whether a registered initializer imports (a module may be present while still incomplete)."""
-    try:
-        get_initializer(name).load()
-    except (ImportError, AttributeError):
-        return False
-    return True
-
-
 def run(out, quick=False, seed=0, jobs=1, scheduler=None, progress=True) -> dict:
     """Run the study; write ``efficiency_trials.csv``, ``efficiency.csv`` and ``efficiency.png`` under ``out``.
 
@@ -292,7 +283,7 @@ def run(out, quick=False, seed=0, jobs=1, scheduler=None, progress=True) -> dict
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    methods = tuple(name for name in sorted(initializers()) if _loadable(name))
+    methods = tuple(sorted(initializers()))
     tables = []
     for b, (scen, sizes, levels, trials) in enumerate(_scenario_grid(quick)):
         study = Study(name=f"efficiency-{b}", trial=trial, scenarios=scen, methods=methods, sizes=sizes,

@@ -55,7 +55,7 @@ from relax.data import CalibrationData
 from relax.io import load_nao
 from relax.metrics import b_errors, pose_errors
 from relax.refine import refine
-from relax.registry import get_initializer, initializers
+from relax.registry import HELD_STILL, get_initializer, initializers
 
 from ..runner import Study, run_study
 from ..scramble import scramble, simulate_held_still
@@ -81,12 +81,13 @@ def methods() -> tuple:
 def _estimates(init, data):
     """``[(variant, Estimate)]``: the initializer raw and refined (Ruan's, or the shared ML refiner)."""
     if init in FREE:
-        est = get_initializer(init).load()(data, refine_iterative=True)
+        est = get_initializer(init).function(data, refine_iterative=True)
         return [("", est.initial), ("ruan", est)]
     spec = get_initializer(init)
-    if spec.needs_hand_eye and not data.has_hand_eye:
-        raise ValueError(f"Initializer {init!r} needs a hand-eye group")
-    raw = spec.load()(data)
+    missing = spec.requirements.missing(data, spec.requirements.motion_groups)
+    if missing:
+        raise ValueError(f"Initializer {init!r} needs {' and '.join(HELD_STILL[k] for k in missing)}")
+    raw = spec.function(data)
     return [("", raw), ("ml", refine(data, raw))]
 
 

@@ -84,7 +84,7 @@ def trial(config, rng):
                 continue
             t0 = time.perf_counter()
             try:
-                est = refine(d, available[name].load()(d), objective="two-stage")
+                est = refine(d, available[name].function(d), objective="two-stage")
             except ValueError as exc:  # a closed form that fails is a result (DegenerateMotionError included)
                 rows.append({"method": f"{name}+two-stage", "failed": str(exc).splitlines()[0]})
                 continue

@@ -5,7 +5,8 @@ import sys
 import warnings
 
 from relax.calibrate import calibrate
-from relax.diagnostics import InconsistentDataWarning, check_magnitudes
+from relax.diagnostics import check_magnitudes
+from relax.errors import InconsistentDataWarning
 from relax.metrics import b_errors, summarize_b_errors
 from relax.refine import OBJECTIVES
 from relax.registry import initializers

@@ -1,7 +1,7 @@
 """``axbycz methods``: the registered initializers with their references."""
 from __future__ import annotations
 
-from relax.registry import initializers
+from relax.registry import HELD_STILL, initializers
 
 NAME = "methods"
 HELP = "list the initializers with their references"
@@ -14,6 +14,6 @@ def add_arguments(p):
 
 def run(args):
     for name, spec in sorted(initializers().items()):
-        need = " [needs a hand-eye group]" if spec.needs_hand_eye else ""
+        need = "".join(f" [needs {HELD_STILL[k].split(' (')[0]}]" for k in spec.requirements.held_still)
         print(f"{name:8s} {spec.summary}{need}\n         {spec.reference}")
     return 0

@@ -1,4 +1,4 @@
-r"""Identifiability, degeneracy and consistency checks for :math:`A_i X B_i = Y C_i Z`.
+r"""Identifiability: what the motions determine of :math:`A_i X B_i = Y C_i Z`.
 
 Two kinds of analysis, both cheap (one residual evaluation, one SVD):
 
@@ -19,11 +19,12 @@ perturbations :math:`(\delta_X, \delta_Y, \delta_Z)`, rows whitened by the
 noise scales and columns equilibrated, is decomposed by the SVD; directions
 with relative singular value below :data:`RANK_RTOL` are not observable and
 are described in words (which of X, Y, Z, rotation or translation, along
-which direction in which frame).
+which direction in which frame). :func:`predicted_precision` turns the Fisher
+information into standard deviations along each block's principal directions.
 
-After a fit, :func:`check_consistency` compares the residuals with the noise
-that is plausible (given, or :data:`PLAUSIBLE_NOISE`), so that data which no
-X, Y, Z explains is reported, never returned as a confident answer.
+Findings about a held-still group carry its kind (``Finding.group``); they
+concern only the initializers that solve from that group's motions
+(``Requirements.motion_groups`` in :mod:`relax.registry`).
 """
 from __future__ import annotations
 
@@ -32,14 +33,17 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .residuals import tangent_residuals
-from .so3 import log_so3
-from .translation import DegenerateMotionError
+from ..errors import DegeneracyWarning, DegenerateMotionError
+from ..information import fisher_information, recorded_noise
+from ..residuals import tangent_residuals
+from ..so3 import log_so3
+from ..units import DEG_PER_RAD, MM_PER_M, m_to_mm, rad_to_deg
+from .findings import Finding
 
 __all__ = [
-    "DegeneracyWarning", "InconsistentDataWarning", "ConvergenceWarning", "Finding", "MotionSpread", "IdentifiabilityReport",
-    "motion_spread", "analyze_motions", "linearised", "check_motions", "check_consistency",
-    "check_magnitudes", "describe_null_space", "min_measurements", "predicted_precision", "PLAUSIBLE_NOISE", "AXIS_TOL_DEG", "WEAK_AXIS_DEG", "RANK_RTOL",
+    "MotionSpread", "IdentifiabilityReport", "motion_spread", "analyze_motions", "linearised",
+    "check_motions", "describe_null_space", "predicted_precision", "AXIS_TOL_DEG", "WEAK_AXIS_DEG",
+    "RANK_RTOL", "COND_WARN", "ANISOTROPY_WARN",
 ]
 
 #: Off-axis rotation spread (RMS, degrees) below which motions count as sharing one axis: robot and tracker
@@ -52,49 +56,12 @@ WEAK_AXIS_DEG = 3.0
 RANK_RTOL = 1e-8
 #: Condition number above which the linearised problem is reported as ill-conditioned.
 COND_WARN = 1e6
-#: Per-axis standard deviations (rotation rad, translation m) of the residual that are still plausible
-#: for robot kinematics plus an optical tracker when no noise model is given: 1 deg and 5 mm.
-PLAUSIBLE_NOISE = (np.radians(1.0), 5e-3)
-#: Residuals whose median exceeds this multiple of the plausible median are inconsistent.
-CONSISTENCY_FACTOR = 3.0
-#: Median of the norm of a 3-vector of independent unit normals, sqrt(chi2_3.ppf(0.5)).
-_MEDIAN_NORM3 = 1.5381722544
-#: The same for six normals, sqrt(chi2_6.ppf(0.5)).
-_MEDIAN_NORM6 = 2.3126004038
-#: Translations larger than this (metres) cannot be real robot or tracker poses.
-MAX_TRANSLATION_M = 1e4
 
 _FRAMES = {"X": "{F1}", "Y": "{B1}", "Z": "{F2}"}
 _ROBOTS = {
     "A": ("navigation robot", "X", "{F1}"),
     "C": ("operation robot", "Z", "{F2}"),
 }
-
-
-class DegeneracyWarning(UserWarning):
-    """Some part of X, Y, Z is only weakly determined by the motions."""
-
-
-class InconsistentDataWarning(UserWarning):
-    """No X, Y, Z explains the data within plausible noise."""
-
-
-class ConvergenceWarning(UserWarning):
-    """The refiner stopped at its evaluation cap, before its stop rule was met."""
-
-
-@dataclass(frozen=True)
-class Finding:
-    """One diagnostic: ``level`` ``"error"`` (cannot be determined), ``"warning"`` or ``"note"``.
-
-    ``needs_hand_eye`` marks findings that concern only solvers using the
-    hand-eye group (the Z0 step).
-    """
-
-    level: str
-    what: str
-    message: str
-    needs_hand_eye: bool = False
 
 
 @dataclass(frozen=True)
@@ -134,14 +101,18 @@ class IdentifiabilityReport:
     null_space: np.ndarray | None = None
     precision: dict | None = None
 
-    def errors(self, hand_eye=True):
-        return [f for f in self.findings if f.level == "error" and (hand_eye or not f.needs_hand_eye)]
+    def relevant(self, motion_groups=("A",)):
+        """The findings that concern a solver using the held-still groups ``motion_groups``."""
+        return [f for f in self.findings if f.applies(motion_groups)]
 
-    def warnings(self, hand_eye=True):
-        return [f for f in self.findings if f.level == "warning" and (hand_eye or not f.needs_hand_eye)]
+    def errors(self, motion_groups=("A",)):
+        return [f for f in self.relevant(motion_groups) if f.level == "error"]
 
-    def notes(self, hand_eye=True):
-        return [f for f in self.findings if f.level == "note" and (hand_eye or not f.needs_hand_eye)]
+    def warnings(self, motion_groups=("A",)):
+        return [f for f in self.relevant(motion_groups) if f.level == "warning"]
+
+    def notes(self, motion_groups=("A",)):
+        return [f for f in self.relevant(motion_groups) if f.level == "note"]
 
     def to_dict(self):
         out = {
@@ -168,7 +139,7 @@ def motion_spread(T) -> MotionSpread:
     n = T.shape[0]
     rot, axes = _principal(log_so3(np.swapaxes(T[:1, :3, :3], 1, 2) @ T[:, :3, :3]))
     tr, _ = _principal(T[:, :3, 3] - T[:, :3, 3].mean(axis=0))
-    return MotionSpread(np.degrees(rot), axes, 1e3 * tr, n)
+    return MotionSpread(rad_to_deg(rot), axes, m_to_mm(tr), n)
 
 
 def _principal(w):
@@ -186,6 +157,7 @@ def _fmt(v):
 
 
 def _spread_findings(key, sp, tol_deg, weak_deg, he=False):
+    group = "A" if he else None
     robot, unknown, frame = _ROBOTS[key]
     label = f"the hand-eye group's {robot}" if he else f"the {robot}"
     if he:
@@ -196,14 +168,14 @@ def _spread_findings(key, sp, tol_deg, weak_deg, he=False):
     if sp.n < 2 or sp.rotation_deg[0] < tol_deg:
         msg = (f"{label} ({key}) does not rotate (largest rotation spread {sp.rotation_deg[0]:.3g} deg RMS): "
                + (consequence if he else f"{unknown}'s translation is not determined (only its sum with Y's)"))
-        out.append(Finding("error", f"{unknown}.translation", msg, he))
+        out.append(Finding("error", f"{unknown}.translation", msg, group))
     elif sp.rotation_deg[1] < tol_deg:
         axis = _fmt(sp.axes[0])
         msg = (f"{label}'s rotations ({key}) share one axis, {axis} in its flange frame {frame} "
                f"(off-axis spread {sp.rotation_deg[1]:.3g} deg RMS): "
                + (consequence + " (its rotation about and translation along that axis)" if he
                   else f"{unknown}'s translation along it is not determined"))
-        out.append(Finding("error", f"{unknown}.translation", msg, he))
+        out.append(Finding("error", f"{unknown}.translation", msg, group))
     elif sp.rotation_deg[1] < weak_deg:
         axis = _fmt(sp.axes[0])
         msg = (f"{label}'s rotations ({key}) nearly share one axis, {axis} in {frame} "
@@ -211,7 +183,7 @@ def _spread_findings(key, sp, tol_deg, weak_deg, he=False):
                + ("Z0 from the hand-eye step rests on small rotations" if he
                   else f"{unknown}'s translation along it rests on small rotations"))
         # Whether that matters depends on n and the noise: the predicted precision decides (a note here).
-        out.append(Finding("note", f"{unknown}.translation", msg, he))
+        out.append(Finding("note", f"{unknown}.translation", msg, group))
     return out
 
 
@@ -253,31 +225,16 @@ def analyze_motions(data, tol_deg=AXIS_TOL_DEG, weak_deg=WEAK_AXIS_DEG) -> Ident
             rep.spreads[f"C_he[{int(g)}]"] = sp
         # Hand-eye calibration needs two distinct axes over all pairs of all groups: use the best group's
         # spread as a lower bound and pool the rotation vectors for the decision.
-        w = np.concatenate([np.degrees(log_so3(np.swapaxes(data.C_he[data.he_group == g][:1, :3, :3], 1, 2)
+        w = np.concatenate([rad_to_deg(log_so3(np.swapaxes(data.C_he[data.he_group == g][:1, :3, :3], 1, 2)
                                                 @ data.C_he[data.he_group == g][:, :3, :3])) for g in groups])
         s, axes = _principal(w)
         pooled = MotionSpread(s, axes, np.zeros(3), len(w))
         if len(w) < 3:
             rep.findings.append(Finding("error", "Z0", f"the hand-eye group has {len(w)} measurement(s): at least 3 "
-                                        "(two relative motions about distinct axes) are needed for Z0", True))
+                                        "(two relative motions about distinct axes) are needed for Z0", "A"))
         else:
             rep.findings += _spread_findings("C", pooled, tol_deg, weak_deg, he=True)
     return rep
-
-
-def min_measurements(init, default=3) -> int:
-    """The fewest joint measurements initializer ``init`` accepts: its module's ``MIN_MEASUREMENTS``, else ``default``.
-
-    ``default`` is 3: each measurement gives six equations for the 18 unknowns.
-    """
-    import importlib
-    import inspect
-
-    from .registry import get_initializer
-
-    fn = get_initializer(init).load()
-    module = inspect.getmodule(fn) or importlib.import_module(fn.__module__)
-    return int(getattr(module, "MIN_MEASUREMENTS", default))
 
 
 def _noise_scales(estimate, noise, r):
@@ -385,7 +342,7 @@ def predicted_precision(data, estimate, noise=None, ratio=ANISOTROPY_WARN):
     r"""Predicted standard deviations of X, Y, Z along their principal directions, with findings.
 
     From the inverse Fisher information :math:`(\sum_i J_i^\top\Sigma_i^{-1}J_i)^{-1}` at ``estimate``
-    (:func:`uncertainty.laplace.fisher_information`), under ``noise`` or the model the refiner recorded.
+    (:func:`relax.information.fisher_information`), under ``noise`` or the model the refiner recorded.
     Each rotation and translation block is rotated into its parent frame; a block whose worst direction is
     ``ratio`` times less precise than its best is poorly determined along it (a warning naming the direction
     and both standard deviations).
@@ -397,8 +354,6 @@ def predicted_precision(data, estimate, noise=None, ratio=ANISOTROPY_WARN):
         "translation_axes": (3, 3)}, ...}``, descending, axes as rows.
     findings : list of Finding
     """
-    from uncertainty.laplace import fisher_information, recorded_noise  # lazily: relax imports no sibling at load
-
     model = noise if noise is not None else recorded_noise(data, estimate)
     Ts = estimate.transforms
     info = fisher_information(data.A, data.B, data.C, *Ts, model)
@@ -410,7 +365,7 @@ def predicted_precision(data, estimate, noise=None, ratio=ANISOTROPY_WARN):
     for b, name in enumerate("XYZ"):
         R = np.asarray(Ts[b])[:3, :3]
         entry = {}
-        for j, (kind, unit, scale) in enumerate((("rotation", "deg", np.degrees(1.0)), ("translation", "mm", 1e3))):
+        for j, (kind, unit, scale) in enumerate((("rotation", "deg", DEG_PER_RAD), ("translation", "mm", MM_PER_M))):
             S = R @ cov[6 * b + 3 * j: 6 * b + 3 * j + 3, 6 * b + 3 * j: 6 * b + 3 * j + 3] @ R.T
             lam, V = np.linalg.eigh(S)
             sd = scale * np.sqrt(np.maximum(lam[::-1], 0.0))
@@ -431,15 +386,16 @@ def _message(findings):
     return "; ".join(f.message for f in findings)
 
 
-def check_motions(data, needs_hand_eye=True, estimate=None, noise=None, warn=True) -> IdentifiabilityReport:
+def check_motions(data, motion_groups=("A",), estimate=None, noise=None, warn=True) -> IdentifiabilityReport:
     """Analyse motions (and the linearised problem at ``estimate``); raise on what cannot be determined.
 
     Parameters
     ----------
     data : CalibrationData
-    needs_hand_eye : bool
-        Whether the solver uses the hand-eye group: the group's findings are errors for such a solver and
-        are left out otherwise (a solver that ignores the group can proceed).
+    motion_groups : tuple of str
+        The held-still groups whose motions the solver uses (``Requirements.motion_groups``): their
+        findings are errors for such a solver and are left out otherwise (a solver that ignores a
+        group can proceed).
     estimate : Estimate, optional
         Also check the linearised problem there.
     noise : NoiseModel, optional
@@ -456,105 +412,12 @@ def check_motions(data, needs_hand_eye=True, estimate=None, noise=None, warn=Tru
         lin = linearised(data, estimate, noise)
         rep.singular_values, rep.condition, rep.null_space = lin.singular_values, lin.condition, lin.null_space
         # A spread finding already names what the null space is; keep the linearised one only when new.
-        spread_errors = [f for f in rep.errors(needs_hand_eye) if not f.needs_hand_eye]
+        spread_errors = [f for f in rep.errors(motion_groups) if f.group is None]
         rep.findings += [f for f in lin.findings if not (spread_errors and f.level == "error")]
-    errors = rep.errors(needs_hand_eye)
+    errors = rep.errors(motion_groups)
     if errors:
         raise DegenerateMotionError(f"Degenerate motions: {_message(errors)}")
     if warn:
-        for f in rep.warnings(needs_hand_eye):
+        for f in rep.warnings(motion_groups):
             warnings.warn(f.message, DegeneracyWarning, stacklevel=3)
     return rep
-
-
-def check_consistency(data, estimate, noise=None, plausible=PLAUSIBLE_NOISE, factor=CONSISTENCY_FACTOR,
-                      inliers=None) -> dict:
-    r"""Whether the residuals at ``estimate`` are within plausible noise.
-
-    With a noise model, each residual is whitened by its propagated covariance
-    (:meth:`relax.noise.NoiseModel.whitening`) and the median whitened norm of
-    the (inlier) measurements is compared with ``factor`` times the median of
-    :math:`\chi_6`. Without one, the median rotation and translation residual
-    norms are compared with ``factor`` times :math:`1.538\,\sigma` (the median
-    norm of three independent normals) for the per-axis ``plausible`` deviations.
-
-    Parameters
-    ----------
-    data : CalibrationData
-    estimate : Estimate or (X, Y, Z)
-    noise : NoiseModel, optional
-    plausible : (float, float)
-        Per-axis (rad, m) residual deviations still plausible when ``noise`` is None.
-    factor : float
-    inliers : ndarray of bool, shape (n,), optional
-        Judge only these (a robust fit's inliers); fewer than half inliers is inconsistent by itself.
-
-    Returns
-    -------
-    dict
-        ``consistent`` (bool), ``median_rotation_deg``, ``median_translation_mm``, ``rms_rotation_deg``,
-        ``rms_translation_mm``, ``limit_rotation_deg``, ``limit_translation_mm``, ``inlier_fraction``,
-        ``message``.
-    """
-    Ts = estimate.transforms if hasattr(estimate, "transforms") else tuple(estimate)
-    r = tangent_residuals(data.A, data.B, data.C, *Ts, jacobian=False)[0]
-    rot, tr = np.linalg.norm(r[:, :3], axis=1), np.linalg.norm(r[:, 3:], axis=1)
-    use = np.ones(data.n, bool) if inliers is None else np.asarray(inliers, bool)
-    frac = float(use.mean())
-    if not use.any():  # no inliers at all: judge (and report) the residuals of every measurement
-        use = np.ones(data.n, bool)
-    med_r, med_t = float(np.median(rot[use])), float(np.median(tr[use]))
-    out = {
-        "median_rotation_deg": float(np.degrees(med_r)),
-        "median_translation_mm": 1e3 * med_t,
-        "rms_rotation_deg": float(np.degrees(np.sqrt(np.mean(rot**2)))),
-        "rms_translation_mm": float(1e3 * np.sqrt(np.mean(tr**2))),
-        "inlier_fraction": frac,
-        "noise": "given" if noise is not None else "plausible default",
-    }
-    why = []
-    if frac < 0.5:
-        why.append(f"only {100 * frac:.0f}% of the measurements are inliers")
-    if noise is not None:
-        # Each residual whitened by its own propagated covariance: e^2 ~ chi^2_6 under the model.
-        _, _, P = tangent_residuals(data.A, data.B, data.C, *Ts, jacobian=False)
-        L = noise.whitening(data.A, Ts[0], Ts[2], P)
-        e = np.linalg.norm(np.einsum("nij,nj->ni", L, r), axis=1)
-        med_e = float(np.median(e[use]))
-        lim_e = factor * _MEDIAN_NORM6
-        out.update(median_whitened=med_e, limit_whitened=lim_e)
-        if med_e > lim_e:
-            why.append(f"median residuals {out['median_rotation_deg']:.3g} deg and {out['median_translation_mm']:.3g} "
-                       f"mm are {med_e / _MEDIAN_NORM6:.3g} times what the given noise explains (limit {factor:g})")
-    else:
-        lim = factor * _MEDIAN_NORM3 * np.asarray(plausible, dtype=float)
-        out.update(limit_rotation_deg=float(np.degrees(lim[0])), limit_translation_mm=float(1e3 * lim[1]))
-        if med_r > lim[0] or med_t > lim[1]:
-            why.append(f"median residuals {out['median_rotation_deg']:.3g} deg and {out['median_translation_mm']:.3g} "
-                       f"mm exceed the plausible {out['limit_rotation_deg']:.3g} deg and "
-                       f"{out['limit_translation_mm']:.3g} mm")
-    ok = not why
-    out["consistent"] = ok
-    if ok:
-        out["message"] = "residuals within plausible noise"
-    else:
-        out["message"] = ("no X, Y, Z fits these data: " + "; ".join(why)
-                          + " (check frame conventions and units with `axbycz check`, and row correspondence)")
-    return out
-
-
-def check_magnitudes(data, limit=MAX_TRANSLATION_M):
-    """Refuse translations no robot or tracker can produce (larger than ``limit`` metres).
-
-    Raises
-    ------
-    ValueError
-        Naming the array and its largest translation.
-    """
-    arrays = [("A", data.A), ("B", data.B), ("C", data.C)]
-    if data.has_hand_eye:
-        arrays += [("A_he", data.A_he), ("B_he", data.B_he), ("C_he", data.C_he)]
-    for name, T in arrays:
-        big = float(np.abs(T[:, :3, 3]).max())
-        if big > limit:
-            raise ValueError(f"Expected `{name}` translations in metres below {limit:g}, got up to {big:.3g}")

@@ -1,0 +1,51 @@
+"""Diagnostics of a calibration data set, one module per question.
+
+- :mod:`relax.diagnostics.identifiability`: what do the motions determine? Motion spreads,
+  the linearised rank check and its null space, predicted precision (:func:`check_motions`).
+- :mod:`relax.diagnostics.consistency`: can any X, Y, Z explain the data as given? Residuals
+  against plausible noise, magnitudes, units and frame conventions.
+- :mod:`relax.diagnostics.findings`: the :class:`Finding` both report.
+
+The warnings they issue are in :mod:`relax.errors`; the whole data-quality report that
+``axbycz check`` prints is :func:`relax.quality.check_data` (it runs a calibration, which uses
+these checks).
+"""
+
+from .consistency import (
+    BETTER,
+    CONSISTENCY_FACTOR,
+    MAX_TRANSLATION_M,
+    MM_SUSPECT,
+    PLAUSIBLE_NOISE,
+    attempt,
+    check_consistency,
+    check_conventions,
+    check_magnitudes,
+    check_units,
+    inverted,
+    median_residuals,
+)
+from .findings import LEVELS, Finding
+from .identifiability import (
+    ANISOTROPY_WARN,
+    AXIS_TOL_DEG,
+    COND_WARN,
+    RANK_RTOL,
+    WEAK_AXIS_DEG,
+    IdentifiabilityReport,
+    MotionSpread,
+    analyze_motions,
+    check_motions,
+    describe_null_space,
+    linearised,
+    motion_spread,
+    predicted_precision,
+)
+
+__all__ = [
+    "Finding", "LEVELS", "MotionSpread", "IdentifiabilityReport", "motion_spread", "analyze_motions",
+    "linearised", "check_motions", "describe_null_space", "predicted_precision", "check_consistency",
+    "check_magnitudes", "check_units", "check_conventions", "inverted", "median_residuals", "attempt",
+    "PLAUSIBLE_NOISE", "CONSISTENCY_FACTOR", "MAX_TRANSLATION_M", "MM_SUSPECT", "BETTER",
+    "AXIS_TOL_DEG", "WEAK_AXIS_DEG", "RANK_RTOL", "COND_WARN", "ANISOTROPY_WARN",
+]

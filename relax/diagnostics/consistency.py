@@ -1,0 +1,253 @@
+r"""Consistency: whether the data, as given, can be explained by some X, Y, Z.
+
+After a fit, :func:`check_consistency` compares the residuals with the noise
+that is plausible (given, or :data:`PLAUSIBLE_NOISE`), so that data which no
+X, Y, Z explains is reported, never returned as a confident answer. Before
+one, :func:`check_magnitudes` refuses translations no robot can produce and
+:func:`check_units` flags translations that look like millimetres. The usual
+cause of inconsistent data being a different frame convention,
+:func:`check_conventions` repeats a calibration with A, B and C inverted in
+every combination and says when one fits much better.
+"""
+
+from __future__ import annotations
+
+import itertools
+import warnings
+
+import numpy as np
+
+from ..data import CalibrationData
+from ..residuals import tangent_residuals
+from ..se3 import inverse_transform
+from ..units import deg_to_rad, m_to_mm, rad_to_deg
+from .findings import Finding
+
+__all__ = [
+    "check_consistency", "check_magnitudes", "check_units", "check_conventions", "inverted",
+    "median_residuals", "attempt", "PLAUSIBLE_NOISE", "CONSISTENCY_FACTOR", "MAX_TRANSLATION_M",
+    "MM_SUSPECT", "BETTER",
+]
+
+#: Per-axis standard deviations (rotation rad, translation m) of the residual that are still plausible
+#: for robot kinematics plus an optical tracker when no noise model is given: 1 deg and 5 mm.
+PLAUSIBLE_NOISE = (deg_to_rad(1.0), 5e-3)
+#: Residuals whose median exceeds this multiple of the plausible median are inconsistent.
+CONSISTENCY_FACTOR = 3.0
+#: Median of the norm of a 3-vector of independent unit normals, sqrt(chi2_3.ppf(0.5)).
+_MEDIAN_NORM3 = 1.5381722544
+#: The same for six normals, sqrt(chi2_6.ppf(0.5)).
+_MEDIAN_NORM6 = 2.3126004038
+#: Translations larger than this (metres) cannot be real robot or tracker poses.
+MAX_TRANSLATION_M = 1e4
+#: A median translation (in the file's units) above this is implausible in metres and likely millimetres.
+MM_SUSPECT = 20.0
+#: Another convention "fits much better" when both its median residuals are below this fraction.
+BETTER = 0.2
+
+
+def check_consistency(data, estimate, noise=None, plausible=PLAUSIBLE_NOISE, factor=CONSISTENCY_FACTOR,
+                      inliers=None) -> dict:
+    r"""Whether the residuals at ``estimate`` are within plausible noise.
+
+    With a noise model, each residual is whitened by its propagated covariance
+    (:meth:`relax.noise.NoiseModel.whitening`) and the median whitened norm of
+    the (inlier) measurements is compared with ``factor`` times the median of
+    :math:`\chi_6`. Without one, the median rotation and translation residual
+    norms are compared with ``factor`` times :math:`1.538\,\sigma` (the median
+    norm of three independent normals) for the per-axis ``plausible`` deviations.
+
+    Parameters
+    ----------
+    data : CalibrationData
+    estimate : Estimate or (X, Y, Z)
+    noise : NoiseModel, optional
+    plausible : (float, float)
+        Per-axis (rad, m) residual deviations still plausible when ``noise`` is None.
+    factor : float
+    inliers : ndarray of bool, shape (n,), optional
+        Judge only these (a robust fit's inliers); fewer than half inliers is inconsistent by itself.
+
+    Returns
+    -------
+    dict
+        ``consistent`` (bool), ``median_rotation_deg``, ``median_translation_mm``, ``rms_rotation_deg``,
+        ``rms_translation_mm``, ``limit_rotation_deg``, ``limit_translation_mm``, ``inlier_fraction``,
+        ``message``.
+    """
+    Ts = estimate.transforms if hasattr(estimate, "transforms") else tuple(estimate)
+    r = tangent_residuals(data.A, data.B, data.C, *Ts, jacobian=False)[0]
+    rot, tr = np.linalg.norm(r[:, :3], axis=1), np.linalg.norm(r[:, 3:], axis=1)
+    use = np.ones(data.n, bool) if inliers is None else np.asarray(inliers, bool)
+    frac = float(use.mean())
+    if not use.any():  # no inliers at all: judge (and report) the residuals of every measurement
+        use = np.ones(data.n, bool)
+    med_r, med_t = float(np.median(rot[use])), float(np.median(tr[use]))
+    out = {
+        "median_rotation_deg": float(rad_to_deg(med_r)),
+        "median_translation_mm": float(m_to_mm(med_t)),
+        "rms_rotation_deg": float(rad_to_deg(np.sqrt(np.mean(rot**2)))),
+        "rms_translation_mm": float(m_to_mm(np.sqrt(np.mean(tr**2)))),
+        "inlier_fraction": frac,
+        "noise": "given" if noise is not None else "plausible default",
+    }
+    why = []
+    if frac < 0.5:
+        why.append(f"only {100 * frac:.0f}% of the measurements are inliers")
+    if noise is not None:
+        # Each residual whitened by its own propagated covariance: e^2 ~ chi^2_6 under the model.
+        _, _, P = tangent_residuals(data.A, data.B, data.C, *Ts, jacobian=False)
+        L = noise.whitening(data.A, Ts[0], Ts[2], P)
+        e = np.linalg.norm(np.einsum("nij,nj->ni", L, r), axis=1)
+        med_e = float(np.median(e[use]))
+        lim_e = factor * _MEDIAN_NORM6
+        out.update(median_whitened=med_e, limit_whitened=lim_e)
+        if med_e > lim_e:
+            why.append(f"median residuals {out['median_rotation_deg']:.3g} deg and {out['median_translation_mm']:.3g} "
+                       f"mm are {med_e / _MEDIAN_NORM6:.3g} times what the given noise explains (limit {factor:g})")
+    else:
+        lim = factor * _MEDIAN_NORM3 * np.asarray(plausible, dtype=float)
+        out.update(limit_rotation_deg=float(rad_to_deg(lim[0])), limit_translation_mm=float(m_to_mm(lim[1])))
+        if med_r > lim[0] or med_t > lim[1]:
+            why.append(f"median residuals {out['median_rotation_deg']:.3g} deg and {out['median_translation_mm']:.3g} "
+                       f"mm exceed the plausible {out['limit_rotation_deg']:.3g} deg and "
+                       f"{out['limit_translation_mm']:.3g} mm")
+    ok = not why
+    out["consistent"] = ok
+    if ok:
+        out["message"] = "residuals within plausible noise"
+    else:
+        out["message"] = ("no X, Y, Z fits these data: " + "; ".join(why)
+                          + " (check frame conventions and units with `axbycz check`, and row correspondence)")
+    return out
+
+
+def check_magnitudes(data, limit=MAX_TRANSLATION_M):
+    """Refuse translations no robot or tracker can produce (larger than ``limit`` metres).
+
+    Raises
+    ------
+    ValueError
+        Naming the array and its largest translation.
+    """
+    arrays = [("A", data.A), ("B", data.B), ("C", data.C)]
+    if data.has_hand_eye:
+        arrays += [("A_he", data.A_he), ("B_he", data.B_he), ("C_he", data.C_he)]
+    for name, T in arrays:
+        big = float(np.abs(T[:, :3, 3]).max())
+        if big > limit:
+            raise ValueError(f"Expected `{name}` translations in metres below {limit:g}, got up to {big:.3g}")
+
+
+def check_units(data, limit=MM_SUSPECT) -> list:
+    """Flag A, B or C whose translations look like millimetres (median norm above ``limit``).
+
+    Parameters
+    ----------
+    data : CalibrationData
+    limit : float
+        Median translation norm, in the data's units, implausible in metres.
+
+    Returns
+    -------
+    list of Finding
+        One ``"error"`` finding (``what="units"``) per suspect array; empty when plausible.
+    """
+    out = []
+    for key in ("A", "B", "C"):
+        med = float(np.median(np.linalg.norm(getattr(data, key)[:, :3, 3], axis=1)))
+        if med > limit:
+            out.append(Finding("error", "units",
+                               f"translations of {key} look like millimetres (median |t| = {med:.4g}); "
+                               f"the file format expects metres: divide them by 1000"))
+    return out
+
+
+def inverted(data, which) -> CalibrationData:
+    """``data`` with the measurements named in ``which`` (a subset of ``"ABC"``) inverted.
+
+    The held-still groups' A, B, C are inverted with the joint ones.
+    """
+    def inv(key, T):
+        return inverse_transform(T) if key[0] in which and T is not None else T
+
+    return CalibrationData(
+        inv("A", data.A), inv("B", data.B), inv("C", data.C),
+        inv("A", data.A_he), inv("B", data.B_he), inv("C", data.C_he), data.he_group, data.name,
+    )
+
+
+def median_residuals(data, estimate):
+    """Median rotation (deg) and translation (mm) residual norms at ``estimate``, and the residuals.
+
+    Returns
+    -------
+    rotation_deg, translation_mm : float
+    r : ndarray, shape (n, 6)
+        Tangent residuals (rad, m).
+    """
+    r = tangent_residuals(data.A, data.B, data.C, *estimate.transforms, jacobian=False)[0]
+    return (float(rad_to_deg(np.median(np.linalg.norm(r[:, :3], axis=1)))),
+            float(m_to_mm(np.median(np.linalg.norm(r[:, 3:], axis=1)))), r)
+
+
+def attempt(solve, data):
+    """Run ``solve(data)`` quietly.
+
+    Returns
+    -------
+    estimate : Estimate or None
+    error : str or None
+        The first line of the message when it raised ``ValueError`` or ``LinAlgError``.
+    warnings : list of str
+        The messages of the warnings it issued.
+    """
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            est = solve(data)
+        except (ValueError, np.linalg.LinAlgError) as exc:
+            return None, str(exc).splitlines()[0] if str(exc) else type(exc).__name__, []
+    return est, None, [str(w.message) for w in caught]
+
+
+def check_conventions(data, solve, base, better=BETTER):
+    """Median residuals for every inversion of A, B, C, and the best one if it fits much better.
+
+    Parameters
+    ----------
+    data : CalibrationData
+    solve : callable
+        ``solve(data) -> Estimate``, the calibration to repeat (for example
+        ``functools.partial(relax.calibrate, init="dq")``).
+    base : (float, float)
+        Median rotation (deg) and translation (mm) residuals of the data as given.
+    better : float
+        Another convention fits much better when both its medians are below this fraction of ``base``.
+
+    Returns
+    -------
+    rows : list of dict
+        Per inversion ``convention`` (``"inverted A, C"``, ...) and ``median_rotation_deg``,
+        ``median_translation_mm``, or ``error`` when it does not solve.
+    best : dict or None
+        The row that fits much better, if any.
+    """
+    rows = []
+    for k in range(1, 4):
+        for which in itertools.combinations("ABC", k):
+            est, err, _ = attempt(solve, inverted(data, which))
+            tag = "inverted " + ", ".join(which)
+            if est is None:
+                rows.append({"convention": tag, "error": err})
+                continue
+            med_r, med_t, _ = median_residuals(inverted(data, which), est)
+            rows.append({"convention": tag, "median_rotation_deg": med_r, "median_translation_mm": med_t})
+    fits = [r for r in rows if "error" not in r]
+    best = None
+    if fits:
+        cand = min(fits, key=lambda r: r["median_rotation_deg"] / max(base[0], 1e-12)
+                   + r["median_translation_mm"] / max(base[1], 1e-12))
+        if cand["median_rotation_deg"] < better * base[0] and cand["median_translation_mm"] < better * base[1]:
+            best = cand
+    return rows, best
