@@ -46,9 +46,11 @@ def conditional_sdp_initializer(data, hand_eye="tsai", Z=None, tol=DEFAULT_TOL, 
 
 #: The ``"sdp-xy"`` entry of the initializer registry (entry point ``axbycz.initializers``).
 INITIALIZER = Initializer(
-    "sdp-xy", conditional_sdp_initializer,
+    "sdp-xy",
+    conditional_sdp_initializer,
     "Z0 by hand-eye calibration, then an SDP relaxation for the rotations of X and Y (certifiable)",
     "Shor relaxation; cf. Giamou et al., RA-L 4(2), 2019. https://doi.org/10.1109/LRA.2019.2893612",
-    Requirements(min_measurements=MIN_MEASUREMENTS, held_still=("A",), motion_groups=("A",),
-                 given_Z=True),
+    Requirements(
+        min_measurements=MIN_MEASUREMENTS, held_still=("A",), motion_groups=("A",), given_Z=True
+    ),
 )

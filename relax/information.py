@@ -1,4 +1,4 @@
-r"""Fisher information of the tangent-residual model, and the noise model an estimate was fitted under.
+r"""Fisher information of the tangent-residual model, and the noise model behind an estimate.
 
 Parameters are the 18 right-perturbation coordinates :math:`(\delta_X, \delta_Y, \delta_Z)`, each
 ``(omega, v)``: the order of every 18x18 matrix in this project. With whitened residuals
@@ -43,7 +43,7 @@ def fisher_information(A, B, C, X, Y, Z, noise: NoiseModel) -> np.ndarray:
 
 
 def recorded_noise(data, estimate) -> NoiseModel:
-    """The noise model the ML refiner used (``estimate.diagnostics['noise']``), else scales from the residuals.
+    """The noise model the ML refiner used (``diagnostics['noise']``), else one from residuals.
 
     Parameters
     ----------

@@ -1,4 +1,4 @@
-"""The data-quality report: every check of :mod:`relax.diagnostics` on one data set, with a calibration.
+"""The data-quality report: the checks of :mod:`relax.diagnostics` on a data set, and a fit.
 
 :func:`check_data` is what ``axbycz check`` prints. It lives beside :mod:`relax.diagnostics` rather
 than in it because it runs :func:`relax.calibrate`, which itself uses the diagnostics.
@@ -12,8 +12,16 @@ from functools import partial
 import numpy as np
 
 from .calibrate import calibrate
-from .diagnostics import (Finding, IdentifiabilityReport, analyze_motions, attempt, check_conventions,
-                          check_magnitudes, check_units, median_residuals)
+from .diagnostics import (
+    Finding,
+    IdentifiabilityReport,
+    analyze_motions,
+    attempt,
+    check_conventions,
+    check_magnitudes,
+    check_units,
+    median_residuals,
+)
 from .registry import get_initializer
 from .units import m_to_mm, rad_to_deg
 
@@ -39,7 +47,7 @@ class DataReport:
         ``error``, or ``method``, median residuals (deg, mm), ``consistency``, ``scales``,
         ``predicted_sd`` and ``expected_noise``.
     outliers : list of dict or None
-        Per suspected outlier its ``index`` and residual (deg, mm); None when the calibration failed.
+        Per suspected outlier its ``index`` and residual (deg, mm); None when calibration failed.
     conventions : list of dict
         :func:`relax.diagnostics.check_conventions`'s rows.
     findings : list of Finding
@@ -68,18 +76,28 @@ class DataReport:
         return not self.problems
 
     def to_dict(self):
-        out = {"init": self.init, "counts": self.counts, "motions": self.motions.to_dict(),
-               "units": self.units, "calibration": self.calibration}
+        out = {
+            "init": self.init,
+            "counts": self.counts,
+            "motions": self.motions.to_dict(),
+            "units": self.units,
+            "calibration": self.calibration,
+        }
         if self.outliers is not None:
             out["outliers"] = self.outliers
-        out.update(conventions=self.conventions, problems=self.problems, notes=self.notes, ok=self.ok)
+        out.update(
+            conventions=self.conventions, problems=self.problems, notes=self.notes, ok=self.ok
+        )
         return out
 
 
 def _counts(data):
     he = data.has_hand_eye
-    return {"joint": data.n, "hand_eye": int(data.A_he.shape[0]) if he else 0,
-            "hand_eye_groups": int(np.unique(data.he_group).size) if he else 0}
+    return {
+        "joint": data.n,
+        "hand_eye": int(data.A_he.shape[0]) if he else 0,
+        "hand_eye_groups": int(np.unique(data.he_group).size) if he else 0,
+    }
 
 
 def _calibration(data, est, noise):
@@ -89,30 +107,47 @@ def _calibration(data, est, noise):
     inl = np.asarray(est.diagnostics.get("inliers", np.ones(data.n, bool)), bool)
     out_idx = np.flatnonzero(~inl)
     cal = {
-        "method": est.method, "median_rotation_deg": med_r, "median_translation_mm": med_t,
-        "consistency": cons, "scales": est.diagnostics.get("robust", {}).get("scales"),
+        "method": est.method,
+        "median_rotation_deg": med_r,
+        "median_translation_mm": med_t,
+        "consistency": cons,
+        "scales": est.diagnostics.get("robust", {}).get("scales"),
         "predicted_sd": est.diagnostics.get("identifiability", {}).get("predicted_sd"),
         "expected_noise": None if noise is None else {"B": noise.B, "A": noise.A, "C": noise.C},
     }
-    outliers = [{"index": int(i), "rotation_deg": float(rad_to_deg(np.linalg.norm(r[i, :3]))),
-                 "translation_mm": float(m_to_mm(np.linalg.norm(r[i, 3:])))} for i in out_idx]
+    outliers = [
+        {
+            "index": int(i),
+            "rotation_deg": float(rad_to_deg(np.linalg.norm(r[i, :3]))),
+            "translation_mm": float(m_to_mm(np.linalg.norm(r[i, 3:]))),
+        }
+        for i in out_idx
+    ]
     found = []
     if cons and not cons.get("consistent", True):
         found.append(Finding("error", "consistency", cons["message"]))
     if out_idx.size:
         listed = ", ".join(map(str, out_idx[:_LISTED])) + (" ..." if out_idx.size > _LISTED else "")
-        found.append(Finding("note", "outliers",
-                             f"{out_idx.size} of {data.n} measurements suspected as outliers (rows of the "
-                             f"joint group, from 0): {listed}"))
+        found.append(
+            Finding(
+                "note",
+                "outliers",
+                f"{out_idx.size} of {data.n} measurements suspected as outliers (rows of the "
+                f"joint group, from 0): {listed}",
+            )
+        )
     return cal, outliers, found
 
 
 def _convention_finding(better, base, calibrated):
     as_given = f" against {base[0]:.3g} deg, {base[1]:.3g} mm as given" if calibrated else ""
-    return Finding("error", "convention",
-                   f"the data fit much better with {better['convention']}: median residuals "
-                   f"{better['median_rotation_deg']:.3g} deg, {better['median_translation_mm']:.3g} mm"
-                   f"{as_given} (this file's frames may follow the other convention)")
+    return Finding(
+        "error",
+        "convention",
+        f"the data fit much better with {better['convention']}: median residuals "
+        f"{better['median_rotation_deg']:.3g} deg, {better['median_translation_mm']:.3g} mm"
+        f"{as_given} (this file's frames may follow the other convention)",
+    )
 
 
 def check_data(data, init, noise=None, robust="consensus+huber") -> DataReport:
@@ -144,8 +179,12 @@ def check_data(data, init, noise=None, robust="consensus+huber") -> DataReport:
     findings = motions.relevant(groups)
     units = check_units(data)
     findings += units
-    rep = DataReport(init, _counts(data), motions,
-                     [f.message for f in units] or ["translations are plausible in metres"])
+    rep = DataReport(
+        init,
+        _counts(data),
+        motions,
+        [f.message for f in units] or ["translations are plausible in metres"],
+    )
     est, err, caught = attempt(partial(calibrate, init=init, noise=noise, robust=robust), data)
     base = (np.inf, np.inf)
     if est is None:
@@ -157,7 +196,9 @@ def check_data(data, init, noise=None, robust="consensus+huber") -> DataReport:
         seen = {f.message for f in findings}
         findings += [Finding("warning", "calibration", m) for m in caught if m not in seen]
         base = (rep.calibration["median_rotation_deg"], rep.calibration["median_translation_mm"])
-    rep.conventions, better = check_conventions(data, partial(calibrate, init=init, noise=noise), base)
+    rep.conventions, better = check_conventions(
+        data, partial(calibrate, init=init, noise=noise), base
+    )
     if better is not None:
         findings.append(_convention_finding(better, base, est is not None))
     rep.findings = findings

@@ -19,25 +19,33 @@ The core reads only the declared requirements (:meth:`Requirements.check`, and
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from importlib.metadata import entry_points
-from typing import Callable
 
 from .errors import DegenerateMotionError
 
 __all__ = [
-    "Initializer", "Requirements", "register_initializer", "get_initializer", "initializers",
-    "refresh", "ENTRY_POINT_GROUP", "HELD_STILL",
+    "Initializer",
+    "Requirements",
+    "register_initializer",
+    "get_initializer",
+    "initializers",
+    "refresh",
+    "ENTRY_POINT_GROUP",
+    "HELD_STILL",
 ]
 
 #: The entry-point group initializers are published under.
 ENTRY_POINT_GROUP = "axbycz.initializers"
 #: The held-still groups (named by the constant measurement, as in :mod:`relax.data`), in words.
 HELD_STILL = {
-    "A": "a hand-eye group (measurements with the navigation robot held still: `A_he`, `B_he`, `C_he`)",
-    "C": "a C-fixed group (measurements with the operation robot held still: `A_fc`, `B_fc`, `C_fc`)",
+    "A": "a hand-eye group (measurements with the navigation robot held still: "
+    "`A_he`, `B_he`, `C_he`)",
+    "C": "a C-fixed group (measurements with the operation robot held still: "
+    "`A_fc`, `B_fc`, `C_fc`)",
     "B": "a B-fixed group (measurements with the tool held still in the tracker: `A_fb`, `B_fb`, "
-         "`C_fb`)",
+    "`C_fb`)",
 }
 
 
@@ -67,11 +75,15 @@ class Requirements:
     def __post_init__(self):
         unknown = sorted(set(self.held_still + self.motion_groups) - set(HELD_STILL))
         if unknown:
-            raise ValueError(f"Expected held-still groups among {sorted(HELD_STILL)}, got {unknown}")
+            raise ValueError(
+                f"Expected held-still groups among {sorted(HELD_STILL)}, got {unknown}"
+            )
 
     def missing(self, data, kinds=None):
         """The held-still groups of ``kinds`` (default ``held_still``) that ``data`` lacks."""
-        return [k for k in (self.held_still if kinds is None else kinds) if not data.has_held_still(k)]
+        return [
+            k for k in (self.held_still if kinds is None else kinds) if not data.has_held_still(k)
+        ]
 
     def check(self, data, name):
         """Raise when ``data`` lacks what initializer ``name`` declared.
@@ -85,11 +97,14 @@ class Requirements:
         """
         missing = [HELD_STILL[k] for k in self.missing(data)]
         if missing:
-            raise ValueError(f"Initializer {name!r} needs {' and '.join(missing)}, "
-                             f"and this data set has none")
+            raise ValueError(
+                f"Initializer {name!r} needs {' and '.join(missing)}, and this data set has none"
+            )
         if data.n < self.min_measurements:
-            raise DegenerateMotionError(f"Expected at least {self.min_measurements} joint "
-                                        f"measurements for init {name!r}, got {data.n}")
+            raise DegenerateMotionError(
+                f"Expected at least {self.min_measurements} joint "
+                f"measurements for init {name!r}, got {data.n}"
+            )
 
 
 @dataclass(frozen=True)
@@ -117,8 +132,10 @@ _entry_points_read = False
 def _from_entry_point(ep):
     spec = ep.load()
     if not isinstance(spec, Initializer) or spec.name != ep.name:
-        raise ValueError(f"Expected entry point {ep.name!r} ({ep.value}) to name an Initializer "
-                         f"called {ep.name!r}, got {spec!r}")
+        raise ValueError(
+            f"Expected entry point {ep.name!r} ({ep.value}) to name an Initializer "
+            f"called {ep.name!r}, got {spec!r}"
+        )
     return spec
 
 

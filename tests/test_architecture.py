@@ -50,7 +50,11 @@ def _targets(tree, module, is_package, packages):
             yield from (f"{base}.{alias.name}" for alias in node.names)
         elif isinstance(node, ast.Constant) and isinstance(node.value, str):
             m = _MODULE_STRING.match(node.value)
-            if m and m.group(1).split(".")[0] in packages and (":" in node.value or "." in node.value):
+            if (
+                m
+                and m.group(1).split(".")[0] in packages
+                and (":" in node.value or "." in node.value)
+            ):
                 yield m.group(1)
 
 
@@ -68,8 +72,14 @@ def import_graph(root, packages=LAYERS):
         for target in _targets(tree, name, is_package, packages):
             # "pkg.mod.attr" names the module "pkg.mod": take the longest known prefix.
             parts = target.split(".")
-            hit = next((".".join(parts[:k]) for k in range(len(parts), 0, -1)
-                        if ".".join(parts[:k]) in modules), None)
+            hit = next(
+                (
+                    ".".join(parts[:k])
+                    for k in range(len(parts), 0, -1)
+                    if ".".join(parts[:k]) in modules
+                ),
+                None,
+            )
             if hit is None or hit == name:
                 continue
             if is_package and hit.startswith(name + "."):
@@ -82,8 +92,12 @@ def import_graph(root, packages=LAYERS):
 def upward_imports(graph, layers=LAYERS):
     """``(importer, imported)`` pairs where a lower layer imports a higher one."""
     rank = {pkg: k for k, pkg in enumerate(layers)}
-    return sorted((a, b) for a, targets in graph.items() for b in targets
-                  if rank[a.split(".")[0]] < rank[b.split(".")[0]])
+    return sorted(
+        (a, b)
+        for a, targets in graph.items()
+        for b in targets
+        if rank[a.split(".")[0]] < rank[b.split(".")[0]]
+    )
 
 
 def cycles(graph):
@@ -143,33 +157,43 @@ def _write(root, files):
 
 
 def test_the_checker_reports_an_upward_import_and_a_cycle(tmp_path):
-    _write(tmp_path, {
-        "relax/__init__.py": "from .a import f\n",
-        "relax/a.py": "def f():\n    from baselines import m  # lazy, upward\n    return m\n",
-        "relax/b.py": "from . import c\n",
-        "relax/c.py": "import relax.b\n",
-        "relax/d.py": 'import importlib\nX = importlib.import_module("uncertainty.u")\n',
-        "relax/e.py": 'TARGET = "studies.s:run"\n',
-        "baselines/__init__.py": "",
-        "baselines/m.py": "from relax.a import f\n",
-        "uncertainty/__init__.py": "",
-        "uncertainty/u.py": "",
-        "studies/__init__.py": "",
-        "studies/s.py": "from ..relax import a\n",
-    })
+    _write(
+        tmp_path,
+        {
+            "relax/__init__.py": "from .a import f\n",
+            "relax/a.py": "def f():\n    from baselines import m  # lazy, upward\n    return m\n",
+            "relax/b.py": "from . import c\n",
+            "relax/c.py": "import relax.b\n",
+            "relax/d.py": 'import importlib\nX = importlib.import_module("uncertainty.u")\n',
+            "relax/e.py": 'TARGET = "studies.s:run"\n',
+            "baselines/__init__.py": "",
+            "baselines/m.py": "from relax.a import f\n",
+            "uncertainty/__init__.py": "",
+            "uncertainty/u.py": "",
+            "studies/__init__.py": "",
+            "studies/s.py": "from ..relax import a\n",
+        },
+    )
     g = import_graph(tmp_path)
-    assert upward_imports(g) == [("relax.a", "baselines"), ("relax.a", "baselines.m"),
-                                 ("relax.d", "uncertainty.u"), ("relax.e", "studies.s")]
+    assert upward_imports(g) == [
+        ("relax.a", "baselines"),
+        ("relax.a", "baselines.m"),
+        ("relax.d", "uncertainty.u"),
+        ("relax.e", "studies.s"),
+    ]
     # relax.a -> baselines.m -> relax.a (through a lazy import), and relax.b <-> relax.c
     assert cycles(g) == [["baselines.m", "relax.a"], ["relax.b", "relax.c"]]
 
 
 def test_a_package_reexporting_its_submodules_is_no_cycle(tmp_path):
-    _write(tmp_path, {
-        "relax/__init__.py": "from .a import f\nfrom .b import g\n",
-        "relax/a.py": "from .b import g\ndef f():\n    return g\n",
-        "relax/b.py": "import relax.a as _a\ng = 1\n",
-    })
+    _write(
+        tmp_path,
+        {
+            "relax/__init__.py": "from .a import f\nfrom .b import g\n",
+            "relax/a.py": "from .b import g\ndef f():\n    return g\n",
+            "relax/b.py": "import relax.a as _a\ng = 1\n",
+        },
+    )
     g = import_graph(tmp_path, packages=("relax",))
     assert g["relax"] == set()
     assert cycles(g) == [["relax.a", "relax.b"]]

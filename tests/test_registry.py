@@ -37,7 +37,8 @@ def test_a_third_party_initializer_registers_and_calibrates(tmp_path, monkeypatc
         "def oracle(data, truth=None):\n"
         "    return Estimate(*truth, method='oracle')\n"
         "SPEC = Initializer('oracle', oracle, 'returns the given truth', 'a test',\n"
-        "                   Requirements(min_measurements=4))\n")
+        "                   Requirements(min_measurements=4))\n"
+    )
     dist = tmp_path / "oracle_plugin-1.0.dist-info"
     dist.mkdir()
     (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: oracle-plugin\nVersion: 1.0\n")
@@ -50,7 +51,9 @@ def test_a_third_party_initializer_registers_and_calibrates(tmp_path, monkeypatc
         est = calibrate(sim.data, init="oracle", init_options={"truth": sim.truth})
         assert est.initial.method == "oracle"
         assert max(np.abs(est.X - sim.truth[0]).max(), np.abs(est.Z - sim.truth[2]).max()) < 1e-2
-        with pytest.raises(DegenerateMotionError, match="at least 4 joint measurements for init 'oracle'"):
+        with pytest.raises(
+            DegenerateMotionError, match="at least 4 joint measurements for init 'oracle'"
+        ):
             calibrate(sim.data.subset([0, 1, 2]), init="oracle", init_options={"truth": sim.truth})
     finally:
         relax.registry._REGISTRY.pop("oracle", None)
@@ -58,8 +61,13 @@ def test_a_third_party_initializer_registers_and_calibrates(tmp_path, monkeypatc
 
 
 def test_register_at_run_time_and_refuse_a_taken_name():
-    spec = Initializer("runtime-oracle", _truth_initializer, "returns the given truth", "a test",
-                       Requirements(held_still=("C",)))
+    spec = Initializer(
+        "runtime-oracle",
+        _truth_initializer,
+        "returns the given truth",
+        "a test",
+        Requirements(held_still=("C",)),
+    )
     relax.register_initializer(spec)
     try:
         sim = simulate(10, 10, rng=1)
@@ -82,7 +90,9 @@ def test_declared_requirements_are_enforced(name):
     for kind in req.held_still:
         # the hand-eye group alone, or no group at all when the hand-eye group is the one tested
         groups = () if kind == "A" else (d.A_he, d.B_he, d.C_he)
-        with pytest.raises(ValueError, match=f"{name!r} needs .*{re.escape(HELD_STILL[kind].split(' (')[0])}"):
+        with pytest.raises(
+            ValueError, match=f"{name!r} needs .*{re.escape(HELD_STILL[kind].split(' (')[0])}"
+        ):
             calibrate(CalibrationData(d.A, d.B, d.C, *groups), init=name)
     if req.min_measurements > 0:
         few = d.subset(np.arange(req.min_measurements - 1))

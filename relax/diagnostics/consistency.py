@@ -24,9 +24,18 @@ from ..units import deg_to_rad, m_to_mm, rad_to_deg
 from .findings import Finding
 
 __all__ = [
-    "check_consistency", "check_magnitudes", "check_units", "check_conventions", "inverted",
-    "median_residuals", "attempt", "PLAUSIBLE_NOISE", "CONSISTENCY_FACTOR", "MAX_TRANSLATION_M",
-    "MM_SUSPECT", "BETTER",
+    "check_consistency",
+    "check_magnitudes",
+    "check_units",
+    "check_conventions",
+    "inverted",
+    "median_residuals",
+    "attempt",
+    "PLAUSIBLE_NOISE",
+    "CONSISTENCY_FACTOR",
+    "MAX_TRANSLATION_M",
+    "MM_SUSPECT",
+    "BETTER",
 ]
 
 #: Per-axis standard deviations (rotation rad, translation m) of the residual that are still plausible
@@ -46,8 +55,9 @@ MM_SUSPECT = 20.0
 BETTER = 0.2
 
 
-def check_consistency(data, estimate, noise=None, plausible=PLAUSIBLE_NOISE, factor=CONSISTENCY_FACTOR,
-                      inliers=None) -> dict:
+def check_consistency(
+    data, estimate, noise=None, plausible=PLAUSIBLE_NOISE, factor=CONSISTENCY_FACTOR, inliers=None
+) -> dict:
     r"""Whether the residuals at ``estimate`` are within plausible noise.
 
     With a noise model, each residual is whitened by its propagated covariance
@@ -103,22 +113,32 @@ def check_consistency(data, estimate, noise=None, plausible=PLAUSIBLE_NOISE, fac
         lim_e = factor * _MEDIAN_NORM6
         out.update(median_whitened=med_e, limit_whitened=lim_e)
         if med_e > lim_e:
-            why.append(f"median residuals {out['median_rotation_deg']:.3g} deg and {out['median_translation_mm']:.3g} "
-                       f"mm are {med_e / _MEDIAN_NORM6:.3g} times what the given noise explains (limit {factor:g})")
+            why.append(
+                f"median residuals {out['median_rotation_deg']:.3g} deg and {out['median_translation_mm']:.3g} "
+                f"mm are {med_e / _MEDIAN_NORM6:.3g} times what the given noise explains (limit {factor:g})"
+            )
     else:
         lim = factor * _MEDIAN_NORM3 * np.asarray(plausible, dtype=float)
-        out.update(limit_rotation_deg=float(rad_to_deg(lim[0])), limit_translation_mm=float(m_to_mm(lim[1])))
+        out.update(
+            limit_rotation_deg=float(rad_to_deg(lim[0])),
+            limit_translation_mm=float(m_to_mm(lim[1])),
+        )
         if med_r > lim[0] or med_t > lim[1]:
-            why.append(f"median residuals {out['median_rotation_deg']:.3g} deg and {out['median_translation_mm']:.3g} "
-                       f"mm exceed the plausible {out['limit_rotation_deg']:.3g} deg and "
-                       f"{out['limit_translation_mm']:.3g} mm")
+            why.append(
+                f"median residuals {out['median_rotation_deg']:.3g} deg and {out['median_translation_mm']:.3g} "
+                f"mm exceed the plausible {out['limit_rotation_deg']:.3g} deg and "
+                f"{out['limit_translation_mm']:.3g} mm"
+            )
     ok = not why
     out["consistent"] = ok
     if ok:
         out["message"] = "residuals within plausible noise"
     else:
-        out["message"] = ("no X, Y, Z fits these data: " + "; ".join(why)
-                          + " (check frame conventions and units with `axbycz check`, and row correspondence)")
+        out["message"] = (
+            "no X, Y, Z fits these data: "
+            + "; ".join(why)
+            + " (check frame conventions and units with `axbycz check`, and row correspondence)"
+        )
     return out
 
 
@@ -136,7 +156,9 @@ def check_magnitudes(data, limit=MAX_TRANSLATION_M):
     for name, T in arrays:
         big = float(np.abs(T[:, :3, 3]).max())
         if big > limit:
-            raise ValueError(f"Expected `{name}` translations in metres below {limit:g}, got up to {big:.3g}")
+            raise ValueError(
+                f"Expected `{name}` translations in metres below {limit:g}, got up to {big:.3g}"
+            )
 
 
 def check_units(data, limit=MM_SUSPECT) -> list:
@@ -157,9 +179,14 @@ def check_units(data, limit=MM_SUSPECT) -> list:
     for key in ("A", "B", "C"):
         med = float(np.median(np.linalg.norm(getattr(data, key)[:, :3, 3], axis=1)))
         if med > limit:
-            out.append(Finding("error", "units",
-                               f"translations of {key} look like millimetres (median |t| = {med:.4g}); "
-                               f"the file format expects metres: divide them by 1000"))
+            out.append(
+                Finding(
+                    "error",
+                    "units",
+                    f"translations of {key} look like millimetres (median |t| = {med:.4g}); "
+                    f"the file format expects metres: divide them by 1000",
+                )
+            )
     return out
 
 
@@ -168,12 +195,19 @@ def inverted(data, which) -> CalibrationData:
 
     The held-still groups' A, B, C are inverted with the joint ones.
     """
+
     def inv(key, T):
         return inverse_transform(T) if key[0] in which and T is not None else T
 
     return CalibrationData(
-        inv("A", data.A), inv("B", data.B), inv("C", data.C),
-        inv("A", data.A_he), inv("B", data.B_he), inv("C", data.C_he), data.he_group, data.name,
+        inv("A", data.A),
+        inv("B", data.B),
+        inv("C", data.C),
+        inv("A", data.A_he),
+        inv("B", data.B_he),
+        inv("C", data.C_he),
+        data.he_group,
+        data.name,
     )
 
 
@@ -187,8 +221,11 @@ def median_residuals(data, estimate):
         Tangent residuals (rad, m).
     """
     r = tangent_residuals(data.A, data.B, data.C, *estimate.transforms, jacobian=False)[0]
-    return (float(rad_to_deg(np.median(np.linalg.norm(r[:, :3], axis=1)))),
-            float(m_to_mm(np.median(np.linalg.norm(r[:, 3:], axis=1)))), r)
+    return (
+        float(rad_to_deg(np.median(np.linalg.norm(r[:, :3], axis=1)))),
+        float(m_to_mm(np.median(np.linalg.norm(r[:, 3:], axis=1)))),
+        r,
+    )
 
 
 def attempt(solve, data):
@@ -242,12 +279,22 @@ def check_conventions(data, solve, base, better=BETTER):
                 rows.append({"convention": tag, "error": err})
                 continue
             med_r, med_t, _ = median_residuals(inverted(data, which), est)
-            rows.append({"convention": tag, "median_rotation_deg": med_r, "median_translation_mm": med_t})
+            rows.append(
+                {"convention": tag, "median_rotation_deg": med_r, "median_translation_mm": med_t}
+            )
     fits = [r for r in rows if "error" not in r]
     best = None
     if fits:
-        cand = min(fits, key=lambda r: r["median_rotation_deg"] / max(base[0], 1e-12)
-                   + r["median_translation_mm"] / max(base[1], 1e-12))
-        if cand["median_rotation_deg"] < better * base[0] and cand["median_translation_mm"] < better * base[1]:
+        cand = min(
+            fits,
+            key=lambda r: (
+                r["median_rotation_deg"] / max(base[0], 1e-12)
+                + r["median_translation_mm"] / max(base[1], 1e-12)
+            ),
+        )
+        if (
+            cand["median_rotation_deg"] < better * base[0]
+            and cand["median_translation_mm"] < better * base[1]
+        ):
             best = cand
     return rows, best

@@ -26,6 +26,7 @@ Findings about a held-still group carry its kind (``Finding.group``); they
 concern only the initializers that solve from that group's motions
 (``Requirements.motion_groups`` in :mod:`relax.registry`).
 """
+
 from __future__ import annotations
 
 import warnings
@@ -41,9 +42,19 @@ from ..units import DEG_PER_RAD, MM_PER_M, m_to_mm, rad_to_deg
 from .findings import Finding
 
 __all__ = [
-    "MotionSpread", "IdentifiabilityReport", "motion_spread", "analyze_motions", "linearised",
-    "check_motions", "describe_null_space", "predicted_precision", "AXIS_TOL_DEG", "WEAK_AXIS_DEG",
-    "RANK_RTOL", "COND_WARN", "ANISOTROPY_WARN",
+    "MotionSpread",
+    "IdentifiabilityReport",
+    "motion_spread",
+    "analyze_motions",
+    "linearised",
+    "check_motions",
+    "describe_null_space",
+    "predicted_precision",
+    "AXIS_TOL_DEG",
+    "WEAK_AXIS_DEG",
+    "RANK_RTOL",
+    "COND_WARN",
+    "ANISOTROPY_WARN",
 ]
 
 #: Off-axis rotation spread (RMS, degrees) below which motions count as sharing one axis: robot and tracker
@@ -86,8 +97,12 @@ class MotionSpread:
     n: int
 
     def to_dict(self):
-        return {"rotation_deg": self.rotation_deg.tolist(), "axes": self.axes.tolist(),
-                "translation_mm": self.translation_mm.tolist(), "n": self.n}
+        return {
+            "rotation_deg": self.rotation_deg.tolist(),
+            "axes": self.axes.tolist(),
+            "translation_mm": self.translation_mm.tolist(),
+            "n": self.n,
+        }
 
 
 @dataclass
@@ -117,7 +132,9 @@ class IdentifiabilityReport:
     def to_dict(self):
         out = {
             "spreads": {k: v.to_dict() for k, v in self.spreads.items()},
-            "findings": [{"level": f.level, "what": f.what, "message": f.message} for f in self.findings],
+            "findings": [
+                {"level": f.level, "what": f.what, "message": f.message} for f in self.findings
+            ],
         }
         if self.singular_values is not None:
             out["singular_values"] = self.singular_values.tolist()
@@ -152,7 +169,9 @@ def _principal(w):
 
 def _fmt(v):
     v = np.asarray(v, dtype=float)
-    v = v * np.sign(v[np.argmax(np.abs(v))])  # an axis has no sign: show its largest component positive
+    v = v * np.sign(
+        v[np.argmax(np.abs(v))]
+    )  # an axis has no sign: show its largest component positive
     return "(" + ", ".join(f"{x:.3f}" for x in v + 0.0) + ")"
 
 
@@ -166,22 +185,38 @@ def _spread_findings(key, sp, tol_deg, weak_deg, he=False):
         consequence = None
     out = []
     if sp.n < 2 or sp.rotation_deg[0] < tol_deg:
-        msg = (f"{label} ({key}) does not rotate (largest rotation spread {sp.rotation_deg[0]:.3g} deg RMS): "
-               + (consequence if he else f"{unknown}'s translation is not determined (only its sum with Y's)"))
+        msg = (
+            f"{label} ({key}) does not rotate (largest rotation spread {sp.rotation_deg[0]:.3g} deg RMS): "
+            + (
+                consequence
+                if he
+                else f"{unknown}'s translation is not determined (only its sum with Y's)"
+            )
+        )
         out.append(Finding("error", f"{unknown}.translation", msg, group))
     elif sp.rotation_deg[1] < tol_deg:
         axis = _fmt(sp.axes[0])
-        msg = (f"{label}'s rotations ({key}) share one axis, {axis} in its flange frame {frame} "
-               f"(off-axis spread {sp.rotation_deg[1]:.3g} deg RMS): "
-               + (consequence + " (its rotation about and translation along that axis)" if he
-                  else f"{unknown}'s translation along it is not determined"))
+        msg = (
+            f"{label}'s rotations ({key}) share one axis, {axis} in its flange frame {frame} "
+            f"(off-axis spread {sp.rotation_deg[1]:.3g} deg RMS): "
+            + (
+                consequence + " (its rotation about and translation along that axis)"
+                if he
+                else f"{unknown}'s translation along it is not determined"
+            )
+        )
         out.append(Finding("error", f"{unknown}.translation", msg, group))
     elif sp.rotation_deg[1] < weak_deg:
         axis = _fmt(sp.axes[0])
-        msg = (f"{label}'s rotations ({key}) nearly share one axis, {axis} in {frame} "
-               f"(off-axis spread only {sp.rotation_deg[1]:.3g} deg RMS): "
-               + ("Z0 from the hand-eye step rests on small rotations" if he
-                  else f"{unknown}'s translation along it rests on small rotations"))
+        msg = (
+            f"{label}'s rotations ({key}) nearly share one axis, {axis} in {frame} "
+            f"(off-axis spread only {sp.rotation_deg[1]:.3g} deg RMS): "
+            + (
+                "Z0 from the hand-eye step rests on small rotations"
+                if he
+                else f"{unknown}'s translation along it rests on small rotations"
+            )
+        )
         # Whether that matters depends on n and the noise: the predicted precision decides (a note here).
         out.append(Finding("note", f"{unknown}.translation", msg, group))
     return out
@@ -205,14 +240,24 @@ def analyze_motions(data, tol_deg=AXIS_TOL_DEG, weak_deg=WEAK_AXIS_DEG) -> Ident
     """
     rep = IdentifiabilityReport()
     if data.n < 3:
-        rep.findings.append(Finding(
-            "error", "count", f"only {data.n} joint measurement(s): at least 3 are needed to determine X, Y, Z "
-            f"(each gives 6 equations for 18 unknowns)"))
+        rep.findings.append(
+            Finding(
+                "error",
+                "count",
+                f"only {data.n} joint measurement(s): at least 3 are needed to determine X, Y, Z "
+                f"(each gives 6 equations for 18 unknowns)",
+            )
+        )
     elif data.n == 3:
-        rep.findings.append(Finding(
-            "warning", "count", "only 3 joint measurements: their 18 equations for the 18 unknowns of X, Y, Z leave "
-            "no redundancy (unless Z comes from the hand-eye group), so the residuals cannot reveal a bad "
-            "measurement and other exact solutions may exist"))
+        rep.findings.append(
+            Finding(
+                "warning",
+                "count",
+                "only 3 joint measurements: their 18 equations for the 18 unknowns of X, Y, Z leave "
+                "no redundancy (unless Z comes from the hand-eye group), so the residuals cannot reveal a bad "
+                "measurement and other exact solutions may exist",
+            )
+        )
     for key in ("A", "C"):
         sp = motion_spread(getattr(data, key))
         rep.spreads[key] = sp
@@ -225,13 +270,29 @@ def analyze_motions(data, tol_deg=AXIS_TOL_DEG, weak_deg=WEAK_AXIS_DEG) -> Ident
             rep.spreads[f"C_he[{int(g)}]"] = sp
         # Hand-eye calibration needs two distinct axes over all pairs of all groups: use the best group's
         # spread as a lower bound and pool the rotation vectors for the decision.
-        w = np.concatenate([rad_to_deg(log_so3(np.swapaxes(data.C_he[data.he_group == g][:1, :3, :3], 1, 2)
-                                                @ data.C_he[data.he_group == g][:, :3, :3])) for g in groups])
+        w = np.concatenate(
+            [
+                rad_to_deg(
+                    log_so3(
+                        np.swapaxes(data.C_he[data.he_group == g][:1, :3, :3], 1, 2)
+                        @ data.C_he[data.he_group == g][:, :3, :3]
+                    )
+                )
+                for g in groups
+            ]
+        )
         s, axes = _principal(w)
         pooled = MotionSpread(s, axes, np.zeros(3), len(w))
         if len(w) < 3:
-            rep.findings.append(Finding("error", "Z0", f"the hand-eye group has {len(w)} measurement(s): at least 3 "
-                                        "(two relative motions about distinct axes) are needed for Z0", "A"))
+            rep.findings.append(
+                Finding(
+                    "error",
+                    "Z0",
+                    f"the hand-eye group has {len(w)} measurement(s): at least 3 "
+                    "(two relative motions about distinct axes) are needed for Z0",
+                    "A",
+                )
+            )
         else:
             rep.findings += _spread_findings("C", pooled, tol_deg, weak_deg, he=True)
     return rep
@@ -263,7 +324,7 @@ def describe_null_space(N, transforms, rtol=0.1):
     for b, name in enumerate("XYZ"):
         R = np.asarray(transforms[b])[:3, :3]
         for j, kind in enumerate(("rotation about", "translation along")):
-            M = N[:, 6 * b + 3 * j: 6 * b + 3 * j + 3] @ R.T  # directions in the parent frame
+            M = N[:, 6 * b + 3 * j : 6 * b + 3 * j + 3] @ R.T  # directions in the parent frame
             U, s, Vt = np.linalg.svd(M)
             k = int(np.sum(s > rtol * scale))
             if k == 0:
@@ -319,17 +380,25 @@ def linearised(data, estimate, noise=None, rtol=RANK_RTOL) -> IdentifiabilityRep
         N /= np.linalg.norm(N, axis=1, keepdims=True)
         rep.null_space = N
         parts = describe_null_space(N, Ts)
-        rep.findings.append(Finding(
-            "error", "linearised",
-            f"the linearised problem has {int(null.sum())} unobservable direction(s): "
-            f"{'; '.join(parts) or 'mixed'} not determined by these motions"))
+        rep.findings.append(
+            Finding(
+                "error",
+                "linearised",
+                f"the linearised problem has {int(null.sum())} unobservable direction(s): "
+                f"{'; '.join(parts) or 'mixed'} not determined by these motions",
+            )
+        )
     elif rep.condition > COND_WARN:
         v = Vt[-1] / col
         parts = describe_null_space(v / np.linalg.norm(v), Ts)
-        rep.findings.append(Finding(
-            "warning", "linearised",
-            f"the linearised problem is ill-conditioned (condition number {rep.condition:.3g}): "
-            f"{'; '.join(parts)} poorly determined"))
+        rep.findings.append(
+            Finding(
+                "warning",
+                "linearised",
+                f"the linearised problem is ill-conditioned (condition number {rep.condition:.3g}): "
+                f"{'; '.join(parts)} poorly determined",
+            )
+        )
     return rep
 
 
@@ -365,19 +434,25 @@ def predicted_precision(data, estimate, noise=None, ratio=ANISOTROPY_WARN):
     for b, name in enumerate("XYZ"):
         R = np.asarray(Ts[b])[:3, :3]
         entry = {}
-        for j, (kind, unit, scale) in enumerate((("rotation", "deg", DEG_PER_RAD), ("translation", "mm", MM_PER_M))):
-            S = R @ cov[6 * b + 3 * j: 6 * b + 3 * j + 3, 6 * b + 3 * j: 6 * b + 3 * j + 3] @ R.T
+        for j, (kind, unit, scale) in enumerate(
+            (("rotation", "deg", DEG_PER_RAD), ("translation", "mm", MM_PER_M))
+        ):
+            S = R @ cov[6 * b + 3 * j : 6 * b + 3 * j + 3, 6 * b + 3 * j : 6 * b + 3 * j + 3] @ R.T
             lam, V = np.linalg.eigh(S)
             sd = scale * np.sqrt(np.maximum(lam[::-1], 0.0))
             entry[f"{kind}_{unit}"] = sd
             entry[f"{kind}_axes"] = V[:, ::-1].T
             if sd[0] > ratio * max(sd[2], 1e-300):
                 along = "about" if j == 0 else "along"
-                findings.append(Finding(
-                    "warning", f"{name}.{kind}",
-                    f"{name}'s {kind} {along} {_fmt(V[:, -1])} in {_FRAMES[name]} is poorly determined by these "
-                    f"motions: predicted standard deviation {sd[0]:.3g} {unit}, against {sd[2]:.3g} {unit} in the "
-                    f"best direction"))
+                findings.append(
+                    Finding(
+                        "warning",
+                        f"{name}.{kind}",
+                        f"{name}'s {kind} {along} {_fmt(V[:, -1])} in {_FRAMES[name]} is poorly determined by these "
+                        f"motions: predicted standard deviation {sd[0]:.3g} {unit}, against {sd[2]:.3g} {unit} in the "
+                        f"best direction",
+                    )
+                )
         precision[name] = entry
     return precision, findings
 
@@ -386,7 +461,9 @@ def _message(findings):
     return "; ".join(f.message for f in findings)
 
 
-def check_motions(data, motion_groups=("A",), estimate=None, noise=None, warn=True) -> IdentifiabilityReport:
+def check_motions(
+    data, motion_groups=("A",), estimate=None, noise=None, warn=True
+) -> IdentifiabilityReport:
     """Analyse motions (and the linearised problem at ``estimate``); raise on what cannot be determined.
 
     Parameters
@@ -410,7 +487,11 @@ def check_motions(data, motion_groups=("A",), estimate=None, noise=None, warn=Tr
     rep = analyze_motions(data)
     if estimate is not None and data.n >= 3:
         lin = linearised(data, estimate, noise)
-        rep.singular_values, rep.condition, rep.null_space = lin.singular_values, lin.condition, lin.null_space
+        rep.singular_values, rep.condition, rep.null_space = (
+            lin.singular_values,
+            lin.condition,
+            lin.null_space,
+        )
         # A spread finding already names what the null space is; keep the linearised one only when new.
         spread_errors = [f for f in rep.errors(motion_groups) if f.group is None]
         rep.findings += [f for f in lin.findings if not (spread_errors and f.level == "error")]
