@@ -63,9 +63,10 @@ def _relaxation_row(name, est):
 
 def trial(config, rng):
     """One data set: both relaxations and LM from each registered closed form (rows per method)."""
+    from baselines.sdp_xy import conditional_sdp_initializer
     from relax.refine import refine
     from relax.registry import initializers
-    from relax.sdp import conditional_sdp_initializer, joint_sdp_initializer
+    from relax.sdp import joint_sdp_initializer
     from relax.sdp.lift import rotation_cost
 
     from ..simulate import TABLE2, simulate
@@ -86,7 +87,7 @@ def trial(config, rng):
                 continue
             t0 = time.perf_counter()
             try:
-                est = refine(d, available[name].load()(d), objective="two-stage")
+                est = refine(d, available[name].function(d), objective="two-stage")
             except ValueError as exc:  # a closed form that fails is a result (DegenerateMotionError included)
                 rows.append({"method": f"{name}+two-stage", "failed": str(exc).splitlines()[0]})
                 continue

@@ -6,7 +6,8 @@ import warnings
 
 from relax.calibrate import calibrate
 from relax.contracts import ConsistencyRecord
-from relax.diagnostics import InconsistentDataWarning, check_magnitudes
+from relax.diagnostics import check_magnitudes
+from relax.errors import InconsistentDataWarning
 from relax.metrics import b_errors, summarize_b_errors
 from relax.refine import OBJECTIVES
 from relax.registry import initializers
