@@ -10,7 +10,7 @@ from .estimate import Estimate
 from .io import load, load_nao, save
 from .metrics import b_errors, pose_errors, summarize_b_errors
 from .noise import NoiseModel
-from .refine import refine
+from .refiner import refine
 from .registry import get_initializer, initializers, register_initializer
 from .translation import DegenerateMotionError
 

@@ -11,7 +11,7 @@ from .diagnostics import (DegeneracyWarning, InconsistentDataWarning, analyze_mo
                           check_motions, predicted_precision)
 from .estimate import Estimate
 from .noise import NoiseModel
-from .refine import refine as _refine
+from .refiner import refine as _refine
 from .registry import get_initializer
 from .robust import robust_refine
 from .translation import DegenerateMotionError

@@ -9,7 +9,7 @@ r"""Robust estimation: Huber and Cauchy losses by reweighting, and a consensus s
     w_{\mathrm{Huber}}(e) = \min(1, c/e), \qquad
     w_{\mathrm{Cauchy}}(e) = \frac{1}{1 + (e/c)^2},
 
-and the shared refiner (:func:`relax.refine.refine`, objective ``"ml"``)
+and the shared refiner (:func:`relax.refiner.refine`, objective ``"ml"``)
 minimises :math:`\sum_i w_i e_i^2`; iterating to a fixed point of the weights
 (iteratively reweighted least squares) minimises :math:`\sum_i \rho(e_i)`.
 When no noise model is given, the scales are estimated robustly each
@@ -57,7 +57,7 @@ from scipy.stats import chi2
 from .diagnostics import min_measurements
 from .estimate import Estimate
 from .noise import NoiseModel
-from .refine import refine
+from .refiner import refine
 from .registry import get_initializer
 from .residuals import tangent_residuals
 

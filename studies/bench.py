@@ -48,7 +48,7 @@ def cpu_time(fn, min_total=0.3, min_reps=5, max_reps=200):
 def run(sizes=SIZES, methods=None, refiners=REFINERS, seed=0, quick=False):
     """Rows ``(kind, name, n, (median, min) seconds)``; ``kind`` is 'initializer', 'refiner' or 'pipeline'."""
     from relax.calibrate import calibrate
-    from relax.refine import refine
+    from relax.refiner import refine
     from relax.registry import get_initializer, initializers
 
     from .simulate import simulate

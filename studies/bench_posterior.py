@@ -23,7 +23,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # before numpy: small batche
 import numpy as np  # noqa: E402
 
 from relax.estimate import Estimate  # noqa: E402
-from relax.refine import refine  # noqa: E402
+from relax.refiner import refine  # noqa: E402
 from studies.simulate import TABLE2, simulate  # noqa: E402
 from uncertainty.posterior import MOVES, sample_posterior  # noqa: E402
 

@@ -16,7 +16,7 @@ import numpy as np
 
 from relax.calibrate import calibrate
 from relax.metrics import b_errors, pose_errors
-from relax.refine import refine
+from relax.refiner import refine
 
 from .simulate import TABLE2, Noise, simulate
 

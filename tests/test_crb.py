@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 from relax.calibrate import calibrate
-from relax.refine import refine
+from relax.refiner import refine
 from relax.residuals import predict_B, tangent_residuals
 from relax.se3 import exp_se3, inverse_transform, log_se3
 from studies.catalog.efficiency import (

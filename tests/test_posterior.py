@@ -6,7 +6,7 @@ import pytest
 
 from relax.estimate import Estimate
 from relax.noise import NoiseModel
-from relax.refine import refine
+from relax.refiner import refine
 from relax.residuals import tangent_residuals
 from relax.se3 import exp_se3
 from studies.simulate import TABLE2, Noise, simulate
@@ -143,7 +143,7 @@ def _non_gaussian_case():
 
 def test_default_moves_sample_a_non_gaussian_posterior():
     """Few measurements, large noise: emcee's draws agree with an importance-sampling reference."""
-    from relax.refine import refine as _refine
+    from relax.refiner import refine as _refine
     sim, est = _non_gaussian_case()
     a = sample_posterior(sim.data, est, rng=1)
     model = PosteriorModel(sim.data, _refine(sim.data, est, noise="B"))

@@ -1,19 +1,25 @@
 """The shared refiner: its residual, Jacobian and whitening math, the solvers, the stop rules, the scales."""
-import importlib
-
 import numpy as np
 import pytest
 
 from relax.data import CalibrationData
 from relax.diagnostics import ConvergenceWarning
 from relax.estimate import Estimate
-from relax.noise import NoiseModel, component_score_test, fit_variance_components, variance_components
-from relax.refine import OBJECTIVES, estimate_noise_scales, refine
+from relax.noise import NoiseModel
+from relax.refiner import (
+    OBJECTIVES,
+    component_score_test,
+    estimate_noise_scales,
+    fit_variance_components,
+    refine,
+    variance_components,
+)
+from relax.refiner.frobenius import FrobeniusProblem
+from relax.refiner.tangent import TangentProblem
 from relax.residuals import predict_B, tangent_residuals
 from relax.se3 import exp_se3, inverse_transform, log_se3
 from studies.catalog.efficiency import ABC, B_ONLY, fixed_design, noise_model, noisy_data, perturbed_start
 
-refine_module = importlib.import_module("relax.refine")
 DEG, MM = np.pi / 180, 1e-3
 
 
@@ -46,7 +52,7 @@ def _fd_jacobian(f, Ts, h=1e-6):
 def test_whitened_jacobian_matches_finite_differences(noise):
     rng = np.random.default_rng(1)
     data, Ts = _problem(rng)
-    problem = refine_module._Tangent(data, noise, None)
+    problem = TangentProblem(data, noise, None)
     raw = problem.evaluate(Ts)
     problem.reweight(Ts, raw)  # whitening held fixed at Ts, as in one LM step
     r, J = problem.weigh(raw)
@@ -57,7 +63,7 @@ def test_whitened_jacobian_matches_finite_differences(noise):
 def test_frobenius_jacobian_matches_finite_differences():
     rng = np.random.default_rng(2)
     data, Ts = _problem(rng)
-    problem = refine_module._Frobenius(data, None, length_scale=0.3)
+    problem = FrobeniusProblem(data, None, length_scale=0.3)
     r, J = problem.weigh(problem.evaluate(Ts))
     fd = _fd_jacobian(lambda T: problem.weigh(problem.evaluate(T))[0], Ts)
     assert np.allclose(J, fd, atol=1e-6 * np.abs(J).max())
@@ -280,7 +286,7 @@ def test_coupling_of_estimated_scales_matches_finite_differences():
     sim = fixed_design(40, m=0, seed=0)
     data = noisy_data(sim, ABC, rng)
     Ts = np.stack(refine(data, perturbed_start(sim.truth, rng), noise=noise_model(ABC)).transforms)
-    problem = refine_module._Tangent(data, "ABC", None)
+    problem = TangentProblem(data, "ABC", None)
     raw = problem.evaluate(Ts)
     for _ in range(10):  # the variances at their fixed point for these X, Y, Z
         problem.reweight(Ts, raw)
@@ -301,7 +307,7 @@ def test_coupling_of_estimated_scales_matches_finite_differences():
 
     def variances(T):
         """The re-estimated variances at T, iterated to their fixed point."""
-        p = refine_module._Tangent(data, "ABC", None)
+        p = TangentProblem(data, "ABC", None)
         p.components, p.noise = s.copy(), problem.noise
         raw_T = p.evaluate(T)
         for _ in range(10):
@@ -314,7 +320,7 @@ def test_coupling_of_estimated_scales_matches_finite_differences():
         d[k] = 1e-5
         cols.append((variances(Ts @ exp_se3(d.reshape(3, 6))) - variances(Ts @ exp_se3(-d.reshape(3, 6)))) / 2e-5)
     ds = np.stack(cols, axis=1)
-    from relax.noise import component_hessian
+    from relax.refiner import component_hessian
 
     Hs = component_hessian(s, G, r, problem.D)
     pred = np.linalg.solve(Hs, c.T)
@@ -346,7 +352,7 @@ def test_far_start_keeps_the_likelier_of_the_direct_and_chordal_routes():
     from relax.calibrate import calibrate
     from relax.io import load_nao
     from relax.metrics import pose_errors
-    from relax.refine import FAR_START_DEG
+    from relax.refiner import FAR_START_DEG
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # NAO's head rotations nearly share one axis

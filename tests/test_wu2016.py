@@ -15,7 +15,7 @@ from relax.data import CalibrationData
 from relax.estimate import Estimate
 from relax.metrics import pose_errors
 from relax.quaternion import quaternion_multiply
-from relax.refine import refine
+from relax.refiner import refine
 from relax.registry import initializers
 from relax.residuals import predict_B
 from relax.se3 import make_transform

@@ -26,7 +26,7 @@ from scipy.stats import binom, norm
 
 from relax.estimate import Estimate
 from relax.noise import NoiseModel
-from relax.refine import refine
+from relax.refiner import refine
 from relax.se3 import inverse_transform, log_se3
 
 from .laplace import PARAMETER_NAMES, laplace_covariance

@@ -18,7 +18,7 @@ from __future__ import annotations
 import numpy as np
 
 from relax.noise import NoiseModel
-from relax.refine import estimate_noise_scales
+from relax.refiner import estimate_noise_scales
 from relax.residuals import predict_B, tangent_residuals
 
 __all__ = [

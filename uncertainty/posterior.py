@@ -59,7 +59,7 @@ from relax.calibrate import calibrate
 from relax.data import CalibrationData
 from relax.estimate import Estimate
 from relax.noise import NoiseModel
-from relax.refine import estimate_noise_scales, refine
+from relax.refiner import estimate_noise_scales, refine
 from relax.residuals import tangent_residuals
 from relax.se3 import exp_se3, inverse_transform, log_se3
 

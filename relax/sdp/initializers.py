@@ -85,7 +85,7 @@ def _finish(diag, tol, n, refined_cost, bound):
 
 def _refine_joint(data, RX, RY, RZ):
     """Local refinement of the rotation cost (the shared refiner's two-stage objective)."""
-    from ..refine import refine
+    from ..refiner import refine
 
     X, Y, Z = solve_translations(data.A, data.B, data.C, RX, RY, RZ)
     out = refine(data, Estimate(X, Y, Z, method="sdp"), objective="two-stage")

@@ -15,7 +15,7 @@ import numpy as np
 from relax.calibrate import calibrate
 from relax.estimate import Estimate
 from relax.metrics import euler_zyx, pose_errors
-from relax.refine import OBJECTIVES, refine
+from relax.refiner import OBJECTIVES, refine
 from relax.residuals import predict_B
 from relax.registry import initializers
 from relax.se3 import exp_se3, inverse_transform

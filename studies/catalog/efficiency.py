@@ -45,7 +45,7 @@ from relax.data import CalibrationData
 from relax.estimate import Estimate
 from relax.metrics import pose_errors
 from relax.noise import NoiseModel
-from relax.refine import refine
+from relax.refiner import refine
 from relax.registry import get_initializer, initializers
 from relax.se3 import exp_se3
 from uncertainty.laplace import cramer_rao_bound, summarize_covariance

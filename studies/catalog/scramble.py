@@ -54,7 +54,7 @@ import numpy as np
 from relax.data import CalibrationData
 from relax.io import load_nao
 from relax.metrics import b_errors, pose_errors
-from relax.refine import refine
+from relax.refiner import refine
 from relax.registry import get_initializer, initializers
 
 from ..runner import Study, run_study

@@ -61,7 +61,7 @@ def _relaxation_row(name, est):
 
 def trial(config, rng):
     """One data set: both relaxations and LM from each registered closed form (rows per method)."""
-    from relax.refine import refine
+    from relax.refiner import refine
     from relax.registry import initializers
     from relax.sdp import conditional_sdp_initializer, joint_sdp_initializer
     from relax.sdp.lift import rotation_cost

@@ -7,7 +7,7 @@ import warnings
 from relax.calibrate import calibrate
 from relax.diagnostics import InconsistentDataWarning, check_magnitudes
 from relax.metrics import b_errors, summarize_b_errors
-from relax.refine import OBJECTIVES
+from relax.refiner import OBJECTIVES
 from relax.registry import initializers
 from relax.robust import ROBUST
 
