@@ -1,5 +1,6 @@
 """Cholesky solves and Gauss–Newton steps by LAPACK directly (numpy's wrappers cost more than the
 18 x 18 work), shared by the refiner's solvers and the variance-component steps."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -26,7 +27,8 @@ def solve_positive(A, b):
 
 
 def newton_step(H, g):
-    """Gauss–Newton step ``-H^-1 g`` and the inverse information (pseudo-inverse when rank-deficient).
+    """Gauss–Newton step ``-H^-1 g`` and the inverse information (pseudo-inverse when
+    rank-deficient).
 
     Parameters
     ----------

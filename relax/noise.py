@@ -32,7 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .variance import _Factors, _model_variances
+from .variance.components import _Factors, _model_variances
 
 __all__ = ["NoiseModel"]
 

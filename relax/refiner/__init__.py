@@ -94,6 +94,7 @@ References
 ----------
 See :mod:`relax.refiner.lm` (damping update) and :mod:`relax.refiner.scales` (MM).
 """
+
 from ..variance import (
     COMPONENTS,
     component_hessian,
@@ -109,8 +110,20 @@ from .scales import estimate_noise_scales
 from .tangent import ABC_SCORE_THRESHOLD
 
 __all__ = [
-    "refine", "OBJECTIVES", "SOLVERS", "NOISE_ESTIMATES", "DEFAULT_NOISE", "ABC_SCORE_THRESHOLD",
-    "FAR_START_DEG", "estimate_noise_scales", "StopReason", "Problem", "COMPONENTS",
-    "variance_components", "fit_variance_components", "component_score_test",
-    "component_information", "component_hessian",
+    "refine",
+    "OBJECTIVES",
+    "SOLVERS",
+    "NOISE_ESTIMATES",
+    "DEFAULT_NOISE",
+    "ABC_SCORE_THRESHOLD",
+    "FAR_START_DEG",
+    "estimate_noise_scales",
+    "StopReason",
+    "Problem",
+    "COMPONENTS",
+    "variance_components",
+    "fit_variance_components",
+    "component_score_test",
+    "component_information",
+    "component_hessian",
 ]

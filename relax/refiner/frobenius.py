@@ -5,6 +5,7 @@ r"""The ``"frobenius"`` and ``"two-stage"`` problems: chordal residuals at a fix
 section 2.3: rotations by LM on :math:`R_A R_X R_B - R_Y R_C R_Z`, then translations by the linear
 least squares of eqs. 22–24.
 """
+
 from __future__ import annotations
 
 import numpy as np

@@ -12,6 +12,7 @@ References
 K. Madsen, H. B. Nielsen, O. Tingleff, *Methods for non-linear least squares problems*, 2nd ed.,
 DTU, 2004, section 3.2 (damping update).
 """
+
 from __future__ import annotations
 
 import enum
@@ -157,9 +158,18 @@ def manifold_lm(problem, T0, max_nfev, raw0=None):
             if lam > 1e12:
                 status = StopReason.DAMPING_EXHAUSTED
                 break
-    info = {"nfev": nfev, "njev": nfev, "iterations": iterations, "initial_cost": initial_cost,
-            "cost": cost, "status": int(status), "message": status.message,
-            "converged": status > 0, "decrement": decrement, "solver": "manifold"}
+    info = {
+        "nfev": nfev,
+        "njev": nfev,
+        "iterations": iterations,
+        "initial_cost": initial_cost,
+        "cost": cost,
+        "status": int(status),
+        "message": status.message,
+        "converged": status > 0,
+        "decrement": decrement,
+        "solver": "manifold",
+    }
     return SolverResult(Ts, info)
 
 

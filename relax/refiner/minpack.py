@@ -5,6 +5,7 @@ weighting moves with the iterate (estimated scales, A and C noise) it is re-weig
 passes until the cost settles. The manifold solver (:mod:`relax.refiner.lm`) reaches the same
 optimum (``tests/test_refine.py``).
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -42,8 +43,14 @@ def _lm_on_se3(residual, T0, free, max_nfev):
 
     x0 = np.zeros(int(free.sum()))
     sol = least_squares(
-        lambda x: evaluate(x)[0], x0, jac=lambda x: evaluate(x)[1], method="lm",
-        xtol=_TOL, ftol=_TOL, gtol=_TOL, max_nfev=max_nfev,
+        lambda x: evaluate(x)[0],
+        x0,
+        jac=lambda x: evaluate(x)[1],
+        method="lm",
+        xtol=_TOL,
+        ftol=_TOL,
+        gtol=_TOL,
+        max_nfev=max_nfev,
     )
     r0 = evaluate(x0)[0]
     Ts = evaluate(sol.x)[2]

@@ -13,6 +13,7 @@ on the iterate (estimated noise scales) also override :meth:`Problem.reweight`,
 :attr:`Problem.fixed_weighting` and, where forming the normal equations directly is cheaper,
 :meth:`Problem.normal_equations` and :meth:`Problem.cost`.
 """
+
 from __future__ import annotations
 
 import abc
@@ -56,8 +57,9 @@ class Problem(abc.ABC):
         """Weighted residuals (m,) and Jacobian (m, 18) (None unless ``jacobian``) at the current
         weighting, for :meth:`evaluate`'s ``raw``."""
 
-    def reweight(self, Ts, raw):
-        """Set the weighting at an accepted iterate ``Ts`` with residuals ``raw`` (default: fixed)."""
+    def reweight(self, Ts, raw):  # noqa: B027 (optional: a fixed weighting needs nothing here)
+        """Set the weighting at an accepted iterate ``Ts`` with residuals ``raw`` (default: the
+        weighting is fixed)."""
 
     def normal_equations(self, raw):
         r"""Gauss–Newton information (18, 18), gradient (18,) and cost at the current weighting:

@@ -1,4 +1,5 @@
 """:func:`refine`: argument checks, the routes from a start, and the far-start logic."""
+
 from __future__ import annotations
 
 import time
@@ -71,8 +72,16 @@ class Route:
     start_deg: float | None = None
 
 
-def refine(data: CalibrationData, estimate: Estimate, objective="ml", noise=None, length_scale=1.0,
-           max_nfev=200, weights=None, solver="manifold") -> Estimate:
+def refine(
+    data: CalibrationData,
+    estimate: Estimate,
+    objective="ml",
+    noise=None,
+    length_scale=1.0,
+    max_nfev=200,
+    weights=None,
+    solver="manifold",
+) -> Estimate:
     """Refine any estimate of X, Y, Z with Levenberg–Marquardt.
 
     Parameters
@@ -131,23 +140,34 @@ def refine(data: CalibrationData, estimate: Estimate, objective="ml", noise=None
     sw = _measurement_weights(weights, data.n)
     used = _used(sw, data.n)
     if noise == "ABC" and used < _ABC_MIN_MEASUREMENTS:
-        raise ValueError(f"Expected at least {_ABC_MIN_MEASUREMENTS} joint measurements to estimate "
-                         f"A's and C's noise with `noise='ABC'` (6 n - 18 residual degrees of "
-                         f"freedom for 4 variances), got {used}")
+        raise ValueError(
+            f"Expected at least {_ABC_MIN_MEASUREMENTS} joint measurements to estimate "
+            f"A's and C's noise with `noise='ABC'` (6 n - 18 residual degrees of "
+            f"freedom for 4 variances), got {used}"
+        )
     options = _Options(data, noise, length_scale, max_nfev, sw, solver)
     route = _refine_from(options, T0, objective)
     if objective == "ml" and route.start_deg > FAR_START_DEG:
         route = _far_start(options, T0, route)
     diag = route.diagnostics
     if not diag["converged"]:
-        warnings.warn(f"The refiner stopped before converging ({diag['message']}, {diag['nfev']} "
-                      f"evaluations): the estimate may not be the optimum; raise `max_nfev` or "
-                      f"check the data", ConvergenceWarning, stacklevel=2)
+        warnings.warn(
+            f"The refiner stopped before converging ({diag['message']}, {diag['nfev']} "
+            f"evaluations): the estimate may not be the optimum; raise `max_nfev` or "
+            f"check the data",
+            ConvergenceWarning,
+            stacklevel=2,
+        )
     diag.update(route.problem.diagnostics())
     diag["objective"] = objective
     Ts = route.problem.complete(route.Ts)
-    return Estimate(*Ts, method=f"{estimate.method}+{objective}", wall_time=time.perf_counter() - t0,
-                    diagnostics=diag, initial=estimate)
+    return Estimate(
+        *Ts,
+        method=f"{estimate.method}+{objective}",
+        wall_time=time.perf_counter() - t0,
+        diagnostics=diag,
+        initial=estimate,
+    )
 
 
 def _checked(data, objective, noise, solver):
@@ -158,9 +178,12 @@ def _checked(data, objective, noise, solver):
         raise ValueError(f"Expected `solver` to be one of {SOLVERS}, got {solver!r}")
     if noise is None:
         noise = DEFAULT_NOISE
-    if not isinstance(noise, NoiseModel) and not (isinstance(noise, str) and noise in NOISE_ESTIMATES):
-        raise ValueError(f"Expected `noise` to be a NoiseModel, one of {NOISE_ESTIMATES} or None, "
-                         f"got {noise!r}")
+    if not isinstance(noise, NoiseModel) and not (
+        isinstance(noise, str) and noise in NOISE_ESTIMATES
+    ):
+        raise ValueError(
+            f"Expected `noise` to be a NoiseModel, one of {NOISE_ESTIMATES} or None, got {noise!r}"
+        )
     if data.n < 3:
         raise ValueError(f"Expected at least 3 joint measurements to refine X, Y, Z, got {data.n}")
     return noise
@@ -183,8 +206,12 @@ def _far_start(options, T0, direct):
     kept = "chordal" if score[1] < score[0] else "start"
     route = alt if kept == "chordal" else direct
     route.diagnostics["nfev"] = nfev  # all three runs
-    route.diagnostics["far_start"] = {"median_residual_deg": direct.start_deg, "score": score,
-                                      "kept": kept, "score_kind": "cost" if fixed else "profiled_nll"}
+    route.diagnostics["far_start"] = {
+        "median_residual_deg": direct.start_deg,
+        "score": score,
+        "kept": kept,
+        "score_kind": "cost" if fixed else "profiled_nll",
+    }
     return Route(route.Ts, route.diagnostics, route.problem)
 
 
@@ -194,8 +221,9 @@ def _measurement_weights(weights, n):
         return None
     w = np.asarray(weights, dtype=float)
     if w.shape != (n,) or not np.all(np.isfinite(w)) or np.any(w < 0):
-        raise ValueError(f"Expected `weights` to be {n} finite non-negative numbers, got shape "
-                         f"{w.shape}")
+        raise ValueError(
+            f"Expected `weights` to be {n} finite non-negative numbers, got shape {w.shape}"
+        )
     if np.count_nonzero(w) < 3:
         raise ValueError(f"Expected at least 3 positive `weights`, got {np.count_nonzero(w)}")
     return np.sqrt(w)

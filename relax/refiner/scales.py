@@ -13,6 +13,7 @@ References
 D. R. Hunter, K. Lange, "A tutorial on MM algorithms", The American Statistician
 58(1):30–37, 2004. https://doi.org/10.1198/0003130042836
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -71,8 +72,10 @@ def profiled_scales(sums, n_params=18, leverage=None):
     """:func:`estimate_noise_scales` from :func:`sums_of_squares`."""
     ss_r, ss_t, count = sums
     h_r, h_t = (n_params / 2.0, n_params / 2.0) if leverage is None else leverage
-    return (max(np.sqrt(ss_r / max(count - h_r, 1.0)), _SCALE_FLOOR),
-            max(np.sqrt(ss_t / max(count - h_t, 1.0)), _SCALE_FLOOR))
+    return (
+        max(np.sqrt(ss_r / max(count - h_r, 1.0)), _SCALE_FLOOR),
+        max(np.sqrt(ss_t / max(count - h_t, 1.0)), _SCALE_FLOOR),
+    )
 
 
 def gram(J, sw=None):

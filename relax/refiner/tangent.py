@@ -4,8 +4,9 @@ Each residual :math:`r_i = \log(B_i^{-1}\hat B_i)^\vee` is weighted by
 :math:`W_i = \Sigma_i^{-1}` (:mod:`relax.refiner.weighting`). With estimated scales the
 weighting is reset at every accepted iterate: B's scales to their profiled values
 (:mod:`relax.refiner.scales`), or, with ``"ABC"``, the four variances of
-:data:`relax.variance.COMPONENTS` by a step of :class:`relax.variance.VarianceFit`.
+:data:`relax.variance.COMPONENTS` by a step of :class:`relax.variance.steps.VarianceFit`.
 """
+
 from __future__ import annotations
 
 from typing import NamedTuple
@@ -13,9 +14,10 @@ from typing import NamedTuple
 import numpy as np
 
 from ..noise import NoiseModel
-from ..residuals import _TangentData, _tangent_residuals
+from ..residuals import _tangent_residuals, _TangentData
 from ..units import m_to_mm, rad_to_deg
-from ..variance import ScoreTest, VarianceFit, _Factors, _model_variances, absorbed, score_test_at
+from ..variance.components import _Factors, _model_variances
+from ..variance.steps import VarianceFit, absorbed, score_test_at
 from .problem import Problem
 from .scales import estimate_noise_scales, gram, leverage, profiled_scales, sums_of_squares
 from .weighting import Dense, Diagonal, Linearized
@@ -57,7 +59,7 @@ class TangentProblem(Problem):
         With ``"ABC"``: B's scales to start the variances from (default: from the residuals).
     tdata : relax.residuals._TangentData, optional
         What the residuals need of A, B, C, where formed already for this data.
-    tested : relax.variance.ScoreTest, optional
+    tested : relax.variance.steps.ScoreTest, optional
         A score test taken at the start (its terms are reused by the first variance step).
     """
 
@@ -104,7 +106,7 @@ class TangentProblem(Problem):
             grams = gram(J, self.sw)
             self.noise = NoiseModel._trusted(B=self._profiled_b(sums_of_squares(r, self.w), grams))
         if self.noise.b_only:
-            self.weighting = Diagonal(np.repeat(1.0 / np.square(self.noise.B), 3), self.w, grams)
+            self.weighting = self._diagonal(grams)
         else:
             W = _Factors.at(Ts[0], Ts[2], P).inverse(_model_variances(self.noise))
             self.weighting = Dense(W if self.w is None else W * self.w[:, None, None])
@@ -164,15 +166,21 @@ class TangentProblem(Problem):
         return self._early_score > 2 * ABC_SCORE_THRESHOLD
 
     def diagnostics(self):
-        """``{"noise": ...}``: the scales used (estimated or given), per-axis standard deviations."""
+        """``{"noise": ...}``: the scales used (estimated or given), per-axis standard
+        deviations."""
         n = self.noise
-        return {"noise": {
-            "B": list(n.B), "A": None if n.A is None else list(n.A),
-            "C": None if n.C is None else list(n.C),
-            "estimated": self.estimated, "estimated_components": self.mode,
-            "units": "rad, m (per-axis standard deviations)",
-            "B_rotation_deg": float(rad_to_deg(n.B[0])), "B_translation_mm": float(m_to_mm(n.B[1])),
-        }}
+        return {
+            "noise": {
+                "B": list(n.B),
+                "A": None if n.A is None else list(n.A),
+                "C": None if n.C is None else list(n.C),
+                "estimated": self.estimated,
+                "estimated_components": self.mode,
+                "units": "rad, m (per-axis standard deviations)",
+                "B_rotation_deg": float(rad_to_deg(n.B[0])),
+                "B_translation_mm": float(m_to_mm(n.B[1])),
+            }
+        }
 
     # -- A's and C's noise: the score test and the escalation ("auto") -----------------------------
 
@@ -181,10 +189,12 @@ class TangentProblem(Problem):
         (:func:`relax.variance.component_score_test`)."""
         if self._last is not None and self._last.Ts is Ts:
             raw = self._last.raw
-            H = self.normal_equations(raw)[0]  # the information at B's scales, as the solver used it
+            H = self.normal_equations(raw)[
+                0
+            ]  # the information at B's scales, as the solver used it
         else:
             raw = self.evaluate(Ts)
-            H = Diagonal(np.repeat(1.0 / np.square(self.noise.B), 3), self.w).normal(raw)[0]
+            H = self._diagonal().normal(raw)[0]
         w = np.ones(len(raw[0])) if self.w is None else self.w
         # what the fit of A's and C's scales starts from at the same residuals
         self._tested = score_test_at(raw, Ts[0], Ts[2], H, self.noise.B, w)
@@ -202,8 +212,9 @@ class TangentProblem(Problem):
     def with_components(self):
         """The ``"ABC"`` problem on the same data, starting from this fit's B scales (and its score
         test's terms)."""
-        return TangentProblem(self.data, "ABC", self.sw, start=self.noise, tdata=self.tdata,
-                              tested=self._tested)
+        return TangentProblem(
+            self.data, "ABC", self.sw, start=self.noise, tdata=self.tdata, tested=self._tested
+        )
 
     # -- the variances (``"ABC"``) ---------------------------------------------------------------
 
@@ -229,7 +240,8 @@ class TangentProblem(Problem):
         return absorbed(self._last.raw[1], self.variances.terms.Hinv)
 
     def _fit_components(self, Ts, raw):
-        """B rotation, (all) translation, A and C rotation variances at Ts; returns the weighting."""
+        """B rotation, (all) translation, A and C rotation variances at Ts; returns the
+        weighting."""
         tested = self._tested if self._tested is not None and self._tested.raw is raw else None
         r, J, P = raw
         factors = tested.factors if tested else _Factors.at(Ts[0], Ts[2], P)
@@ -242,8 +254,9 @@ class TangentProblem(Problem):
         else:
             weighting = Dense(t.W if self.w is None else t.W * self.w[:, None, None])
         s = np.sqrt(self.variances.components)
-        self.noise = NoiseModel._trusted(B=(s[0], s[1]), A=(s[2], 0.0) if s[2] > 0 else None,
-                                         C=(s[3], 0.0) if s[3] > 0 else None)
+        self.noise = NoiseModel._trusted(
+            B=(s[0], s[1]), A=(s[2], 0.0) if s[2] > 0 else None, C=(s[3], 0.0) if s[3] > 0 else None
+        )
         return weighting
 
     # -- B's scales ------------------------------------------------------------------------------
@@ -257,6 +270,10 @@ class TangentProblem(Problem):
         for _ in range(1 if self.leverage is not None else 2):
             self.leverage = leverage(grams, profiled_scales(sums, leverage=self.leverage))
         return profiled_scales(sums, leverage=self.leverage)
+
+    def _diagonal(self, grams=None):
+        """The weighting of B's scales alone (``grams``: of :func:`~relax.refiner.scales.gram`)."""
+        return Diagonal(np.repeat(1.0 / np.square(self.noise.B), 3), self.w, grams)
 
     def _whitening(self):
         """The factors L_i of the current weighting: (1 or n, 6) diagonal, or (n, 6, 6)."""

@@ -1,4 +1,5 @@
-r"""How the ``"ml"`` problem weights its tangent residuals: :math:`W_i = \Sigma_i^{-1}` per measurement.
+r"""How the ``"ml"`` problem weights its tangent residuals: :math:`W_i = \Sigma_i^{-1}` per
+measurement.
 
 Each weighting gives the Gauss–Newton information, gradient and cost from the raw residuals
 ``(r (n, 6), J (n, 6, 18), B_pred)`` (:meth:`normal`) and the cost alone (:meth:`cost`), formed
@@ -6,6 +7,7 @@ from :math:`W_i` directly (no whitening factor): :class:`Diagonal` for B-only no
 :class:`Dense` for one matrix per measurement, :class:`Linearized` for the variances of a small
 variance step followed to first order.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -14,7 +16,8 @@ __all__ = ["Diagonal", "Dense", "Linearized"]
 
 
 class Diagonal:
-    """The weighting of B-only noise: W = diag(lam), the same for every measurement (times its weight).
+    """The weighting of B-only noise: W = diag(lam), the same for every measurement (times its
+    weight).
 
     Parameters
     ----------
@@ -81,9 +84,9 @@ class Linearized:
 
     Parameters
     ----------
-    t : relax.variance._ComponentTerms
+    t : relax.variance.components._ComponentTerms
         At s, with its information ``H``.
-    step : relax.variance.VarianceStep
+    step : relax.variance.steps.VarianceStep
         The step :math:`\Delta s` and its terms, formed at ``raw``.
     raw : tuple
         The residuals the step was formed at.
@@ -102,7 +105,8 @@ class Linearized:
         return float(t.w @ rWr)
 
     def normal(self, raw):
-        """Information (18, 18), gradient (18,) and cost (from the step's terms at its residuals)."""
+        """Information (18, 18), gradient (18,) and cost (from the step's terms at its
+        residuals)."""
         if raw is not self.raw:
             W = self.t.W - (self.t.U * self.d12) @ self.t.U.swapaxes(1, 2)
             return Dense(W * self.t.w[:, None, None]).normal(raw)
