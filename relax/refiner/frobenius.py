@@ -44,8 +44,9 @@ class FrobeniusProblem(Problem):
     def weigh(self, raw, jacobian=True):
         r, J = raw
         if self.sw is not None:
-            r, J = r * self.sw[:, None], J * self.sw[:, None, None]
-        return r.ravel(), J.reshape(-1, 18)
+            r = r * self.sw[:, None]
+            J = J * self.sw[:, None, None] if jacobian else None
+        return r.ravel(), J.reshape(-1, 18) if jacobian else None
 
     def diagnostics(self):
         return {"length_scale": self.length_scale}

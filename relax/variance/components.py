@@ -181,6 +181,8 @@ class _ComponentTerms:
             self.W = factors.inverse(self.s)
             self.U = self.W @ g
         self.M = g.swapaxes(1, 2) @ self.U
+        # the information in X, Y, Z at these variances and its inverse, where a step forms them
+        self.H = self.Hinv = None
 
     def fisher(self):
         r""":math:`F_{kl} = \tfrac12\sum_i w_i \operatorname{tr}(W_i G_{k,i} W_i G_{l,i})`, shape
