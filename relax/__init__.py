@@ -13,7 +13,7 @@ from .io import load, load_nao, save
 from .metrics import b_errors, pose_errors, summarize_b_errors
 from .noise import NoiseModel
 from .quality import DataReport, check_data
-from .refine import refine
+from .refiner import refine
 from .registry import Initializer, Requirements, get_initializer, initializers, register_initializer
 
 __all__ = [

@@ -11,7 +11,7 @@ from .diagnostics import analyze_motions, check_consistency, check_motions, pred
 from .errors import DegeneracyWarning, DegenerateMotionError, InconsistentDataWarning
 from .estimate import Estimate
 from .noise import NoiseModel
-from .refine import refine as _refine
+from .refiner import refine as _refine
 from .registry import get_initializer
 from .robust import robust_refine
 

@@ -18,7 +18,7 @@ import numpy as np
 
 from .contracts import noise_model
 from .noise import NoiseModel
-from .refine import estimate_noise_scales
+from .refiner import estimate_noise_scales
 from .residuals import tangent_residuals
 
 __all__ = ["fisher_information", "recorded_noise"]

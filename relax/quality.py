@@ -12,6 +12,7 @@ from functools import partial
 import numpy as np
 
 from .calibrate import calibrate
+from .contracts import inlier_flags
 from .diagnostics import (
     Finding,
     IdentifiabilityReport,
@@ -103,8 +104,8 @@ def _counts(data):
 def _calibration(data, est, noise):
     """The calibration's numbers, its outliers (as dicts) and the findings about them."""
     med_r, med_t, r = median_residuals(data, est)
-    cons = est.diagnostics.get("consistency", {})
-    inl = np.asarray(est.diagnostics.get("inliers", np.ones(data.n, bool)), bool)
+    cons = est.diagnostics["consistency"]
+    inl = inlier_flags(est, data.n)
     out_idx = np.flatnonzero(~inl)
     cal = {
         "method": est.method,
@@ -113,7 +114,7 @@ def _calibration(data, est, noise):
         "consistency": cons,
         "scales": est.diagnostics.get("robust", {}).get("scales"),
         "predicted_sd": est.diagnostics.get("identifiability", {}).get("predicted_sd"),
-        "expected_noise": None if noise is None else {"B": noise.B, "A": noise.A, "C": noise.C},
+        "expected_noise": None if noise is None else noise.to_dict(),
     }
     outliers = [
         {

@@ -9,7 +9,7 @@ r"""Robust estimation: Huber and Cauchy losses by reweighting, and a consensus s
     w_{\mathrm{Huber}}(e) = \min(1, c/e), \qquad
     w_{\mathrm{Cauchy}}(e) = \frac{1}{1 + (e/c)^2},
 
-and the shared refiner (:func:`relax.refine.refine`, objective ``"ml"``)
+and the shared refiner (:func:`relax.refiner.refine`, objective ``"ml"``)
 minimises :math:`\sum_i w_i e_i^2`; iterating to a fixed point of the weights
 (iteratively reweighted least squares) minimises :math:`\sum_i \rho(e_i)`.
 When no noise model is given, the scales are estimated robustly each
@@ -53,9 +53,10 @@ import time
 import numpy as np
 from scipy.stats import chi2
 
+from .contracts import noise_model
 from .estimate import Estimate
 from .noise import NoiseModel
-from .refine import refine
+from .refiner import refine
 from .registry import get_initializer
 from .residuals import tangent_residuals
 
@@ -115,8 +116,7 @@ def _model_of(est, noise):
     """The given noise model, else the one the refiner estimated for ``est``."""
     if noise is not None:
         return noise
-    rec = est.diagnostics["noise"]
-    return NoiseModel(B=tuple(rec["B"]), A=rec.get("A"), C=rec.get("C"))
+    return noise_model(est)
 
 
 def _working_model(data, Ts, noise):

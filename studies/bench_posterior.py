@@ -23,7 +23,7 @@ import numpy as np  # noqa: E402
 
 from relax.estimate import Estimate  # noqa: E402
 from relax.jsonio import dumps  # noqa: E402
-from relax.refine import refine  # noqa: E402
+from relax.refiner import refine  # noqa: E402
 from studies.simulate import TABLE2, simulate  # noqa: E402
 from uncertainty.posterior import MOVES, sample_posterior  # noqa: E402
 

@@ -34,6 +34,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..contracts import noise_model
 from ..errors import DegeneracyWarning, DegenerateMotionError
 from ..information import fisher_information, recorded_noise
 from ..residuals import tangent_residuals
@@ -301,9 +302,9 @@ def analyze_motions(data, tol_deg=AXIS_TOL_DEG, weak_deg=WEAK_AXIS_DEG) -> Ident
 def _noise_scales(estimate, noise, r):
     if noise is not None:
         return np.asarray(noise.B, dtype=float)
-    rec = getattr(estimate, "diagnostics", {}).get("noise") if estimate is not None else None
-    if rec and "B" in rec:
-        return np.asarray(rec["B"], dtype=float)
+    recorded = noise_model(estimate) if estimate is not None else None
+    if recorded is not None:
+        return np.asarray(recorded.B, dtype=float)
     # Without a noise model the rows are scaled by nominal tracker noise (1 mrad, 1 mm); only the
     # ratio of rotation to translation scale matters for the rank, and columns are equilibrated.
     return np.array([1e-3, 1e-3])

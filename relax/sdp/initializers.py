@@ -28,7 +28,7 @@ import numpy as np
 from ..data import CalibrationData
 from ..errors import DegenerateMotionError, SDPWarning
 from ..estimate import Estimate
-from ..refine import refine
+from ..refiner import refine
 from ..registry import Initializer, Requirements, initializers
 from ..translation import solve_translations
 from . import lift

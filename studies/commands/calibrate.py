@@ -9,7 +9,7 @@ from relax.contracts import ConsistencyRecord
 from relax.diagnostics import check_magnitudes
 from relax.errors import InconsistentDataWarning
 from relax.metrics import b_errors, summarize_b_errors
-from relax.refine import OBJECTIVES
+from relax.refiner import OBJECTIVES
 from relax.registry import initializers
 from relax.robust import ROBUST
 
