@@ -14,6 +14,7 @@ below 180 degrees, but near 180 degrees noise flips one sign of a pair, and such
 a pair then contradicts all the others (a 0.6 degree error of Tsai's Z0 in one
 Puma560 simulation, 0.05 degrees after the alignment).
 """
+
 from __future__ import annotations
 
 from functools import lru_cache
@@ -34,7 +35,14 @@ from relax.quaternion import (
 from relax.se3 import inverse_transform, make_transform
 from relax.so3 import hat, project_so3
 
-__all__ = ["hand_eye_motions", "solve_hand_eye", "tsai_lenz", "park_martin", "daniilidis", "HAND_EYE_SOLVERS"]
+__all__ = [
+    "hand_eye_motions",
+    "solve_hand_eye",
+    "tsai_lenz",
+    "park_martin",
+    "daniilidis",
+    "HAND_EYE_SOLVERS",
+]
 
 
 def hand_eye_motions(C, B, group=None, quaternions=False):
@@ -88,7 +96,9 @@ def _check_motions(M, N, min_pairs=2):
         if T.ndim != 3 or T.shape[1:] != (4, 4):
             raise ValueError(f"Expected `{name}` to have shape (p, 4, 4), got {T.shape}")
     if M.shape[0] != N.shape[0]:
-        raise ValueError(f"Expected `M` and `N` to hold the same number of motions, got {M.shape[0]} and {N.shape[0]}")
+        raise ValueError(
+            f"Expected `M` and `N` to hold the same number of motions, got {M.shape[0]} and {N.shape[0]}"
+        )
     if M.shape[0] < min_pairs:
         raise DegenerateMotionError(
             f"Expected at least {min_pairs} relative motions for hand-eye calibration, got {M.shape[0]}"
@@ -138,7 +148,9 @@ def _translation(M, N, RZ):
     rhs = (N[:, :3, 3] @ RZ.T - M[:, :3, 3]).reshape(-1)
     t, rank = _least_squares(lhs.T @ lhs, rhs @ lhs, lambda: (lhs, rhs))
     if rank < 3:
-        raise DegenerateMotionError("Expected rotations about at least two distinct axes to determine Z's translation")
+        raise DegenerateMotionError(
+            "Expected rotations about at least two distinct axes to determine Z's translation"
+        )
     return t
 
 
@@ -172,7 +184,12 @@ def _robot_world_linear(RA, RB):
     """The sign-fixed leading singular pair of :func:`robot_world_rotations` as (2, 3, 3), before projection."""
     n = RA.shape[0]
     # S[(a, i), (b, j)] = sum_n RB[n, b, a] RA[n, j, i], as one (9 x n) @ (n x 9) product.
-    S = (RB.reshape(n, 9).T @ RA.reshape(n, 9)).reshape(3, 3, 3, 3).transpose(1, 3, 0, 2).reshape(9, 9)
+    S = (
+        (RB.reshape(n, 9).T @ RA.reshape(n, 9))
+        .reshape(3, 3, 3, 3)
+        .transpose(1, 3, 0, 2)
+        .reshape(9, 9)
+    )
     U, _, Vt = np.linalg.svd(S)
     RXY = np.stack([U[:, 0], Vt[0]]).reshape(2, 3, 3).transpose(0, 2, 1)  # undo column-major vec
     sign = np.sign(np.linalg.det(RXY[0])) or 1.0
@@ -208,7 +225,9 @@ def _aligned_quaternions(M, N, quaternions=None):
     else:
         qm, qn = quaternions
         if qm.shape != (p, 4) or qn.shape != (p, 4):
-            raise ValueError(f"Expected `quaternions` of shape ({p}, 4) each, got {qm.shape} and {qn.shape}")
+            raise ValueError(
+                f"Expected `quaternions` of shape ({p}, 4) each, got {qm.shape} and {qn.shape}"
+            )
     # (q_M q_Z) . (q_Z q_N) = q_M^T W q_N with W = Q_R(q_Z)^T Q_L(q_Z): one 4x4 for all pairs.
     W = quaternion_right_matrix(qz).T @ quaternion_left_matrix(qz)
     agree = np.sum((qm @ W) * qn, axis=-1) >= 0
@@ -263,10 +282,14 @@ def tsai_lenz(M, N, _rotated=False, *, quaternions=None):
     ss = gram[:3, :3] + ab + ab.T + gram[3:, 3:]  # sum s s^T
     normal = np.trace(ss) * np.eye(3) - ss
     moment = 2.0 * np.array([ab[2, 1] - ab[1, 2], ab[0, 2] - ab[2, 0], ab[1, 0] - ab[0, 1]])
-    p, rank = _least_squares(normal, moment, lambda: (hat(a + b).reshape(-1, 3), (b - a).reshape(-1)))
+    p, rank = _least_squares(
+        normal, moment, lambda: (hat(a + b).reshape(-1, 3), (b - a).reshape(-1))
+    )
     if rank < 3:
         if np.linalg.svd(a, compute_uv=False)[1] < 1e-9 * max(np.abs(a).max(), 1e-300) or _rotated:
-            raise DegenerateMotionError("Expected rotations about at least two distinct axes for hand-eye calibration")
+            raise DegenerateMotionError(
+                "Expected rotations about at least two distinct axes for hand-eye calibration"
+            )
         # The motions are spread, so Z is a half-turn: its Gibbs vector is infinite (every a + b
         # is parallel to Z's axis). Solve for Z' = Z T0^-1 instead, T0 the sign-free estimate of
         # R_Z, which is far from a half-turn: M Z' = Z' (T0 N T0^-1).
@@ -324,7 +347,9 @@ def park_martin(M, N, *, quaternions=None):
     K = beta.T @ alpha
     w, V = np.linalg.eigh(K.T @ K)
     if w[0] <= 1e-12 * w[-1]:
-        raise DegenerateMotionError("Expected rotations about at least two distinct axes for hand-eye calibration")
+        raise DegenerateMotionError(
+            "Expected rotations about at least two distinct axes for hand-eye calibration"
+        )
     RZ = (V / np.sqrt(w)) @ V.T @ K.T
     return make_transform(RZ, _translation(M, N, RZ))
 
@@ -416,5 +441,7 @@ def solve_hand_eye(M, N, method="tsai", quaternions=None):
     try:
         solver = HAND_EYE_SOLVERS[method]
     except KeyError:
-        raise ValueError(f"Expected `hand_eye` to be one of {sorted(HAND_EYE_SOLVERS)}, got {method!r}") from None
+        raise ValueError(
+            f"Expected `hand_eye` to be one of {sorted(HAND_EYE_SOLVERS)}, got {method!r}"
+        ) from None
     return solver(M, N) if quaternions is None else solver(M, N, quaternions=quaternions)

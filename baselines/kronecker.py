@@ -39,6 +39,7 @@ C. F. Van Loan, N. Pitsianis, "Approximation with Kronecker products", in
 Linear Algebra for Large Scale and Real-Time Applications, Springer, 1993.
 https://doi.org/10.1007/978-94-015-8196-7_17
 """
+
 from __future__ import annotations
 
 import time
@@ -138,7 +139,9 @@ def kronecker_rotations(RA, RB, RC):
     RX = v[:9].reshape(3, 3).T  # undo the column-major vec
     scale = np.cbrt(np.linalg.det(RX))
     if abs(scale) < 1e-12:
-        raise DegenerateMotionError("Expected the null vector's R_X block to be invertible, got a singular one")
+        raise DegenerateMotionError(
+            "Expected the null vector's R_X block to be invertible, got a singular one"
+        )
     W = v[9:].reshape(9, 9) / scale
     U, s, Vt = np.linalg.svd(W)
     RY, RZ = U[:, 0].reshape(3, 3), s[0] * Vt[0].reshape(3, 3)
@@ -150,9 +153,14 @@ def kronecker_rotations(RA, RB, RC):
             f"The Kronecker system's null vector is poorly separated (second smallest singular value only "
             f"{gap:.3g} times the smallest, expected >= {MIN_NULL_SPACE_GAP:g}): the measurements' rotations "
             f"barely determine R_X, R_Y, R_Z, and the closed form is unreliable",
-            DegeneracyWarning, stacklevel=3,
+            DegeneracyWarning,
+            stacklevel=3,
         )
-    diag = {"singular_values": sv.tolist(), "null_space_gap": gap, "rank_one_ratio": float(s[1] / s[0])}
+    diag = {
+        "singular_values": sv.tolist(),
+        "null_space_gap": gap,
+        "rank_one_ratio": float(s[1] / s[0]),
+    }
     return project_so3(RX / scale), project_so3(RY), project_so3(RZ), diag
 
 
@@ -187,7 +195,8 @@ def kronecker_initializer(data, **options) -> Estimate:
 
 #: The ``"kron"`` entry of the initializer registry (entry point ``axbycz.initializers``).
 INITIALIZER = Initializer(
-    "kron", kronecker_initializer,
+    "kron",
+    kronecker_initializer,
     "Kronecker-product closed form (one null vector, rank-one split) for the rotations, then linear "
     "least squares for the translations",
     "G. Wang et al., IEEE T-RO 37(4):1172-1185, 2021. https://doi.org/10.1109/TRO.2020.3043688",

@@ -76,6 +76,7 @@ M. K. Ackerman, G. S. Chirikjian, "A probabilistic solution to the AX=XB
 problem: sensor calibration without correspondence", Geometric Science of
 Information, LNCS 8085, 2013. https://doi.org/10.1007/978-3-642-40020-9_77
 """
+
 from __future__ import annotations
 
 import time
@@ -103,7 +104,9 @@ __all__ = [
 ]
 
 #: The eight diagonal sign matrices diag(±1, ±1, ±1) of the eigenvector ambiguity.
-SIGN_MATRICES = np.array([np.diag([a, b, c]) for a in (1, -1) for b in (1, -1) for c in (1, -1)], dtype=float)
+SIGN_MATRICES = np.array(
+    [np.diag([a, b, c]) for a in (1, -1) for b in (1, -1) for c in (1, -1)], dtype=float
+)
 
 _REFERENCE = "Ma et al., Autonomous Robots 42, 2018, https://doi.org/10.1007/s10514-018-9744-8"
 #: Smallest accepted ratio of the smallest to the largest eigenvalue of a rotation covariance.
@@ -165,15 +168,35 @@ def group_statistics(data, kind, groups=None, noise=None):
         if kind == "A":  # C_i Z = (Y^-1 A X) B_i
             gs = GroupStats(kind, g, len(A), MA, MC, SC, MB, SB, (MA, MB, MC))
         elif kind == "C":  # A_i X = (Y C Z) B_i^-1
-            gs = GroupStats(kind, g, len(A), MC, MA, SA, inverse_transform(MB), inverse_covariance(MB, SB),
-                            (MA, MB, MC))
+            gs = GroupStats(
+                kind,
+                g,
+                len(A),
+                MC,
+                MA,
+                SA,
+                inverse_transform(MB),
+                inverse_covariance(MB, SB),
+                (MA, MB, MC),
+            )
         else:  # A_i^-1 Y = (X B Z^-1) C_i^-1
-            gs = GroupStats(kind, g, len(A), MB, inverse_transform(MA), inverse_covariance(MA, SA),
-                            inverse_transform(MC), inverse_covariance(MC, SC), (MA, MB, MC))
+            gs = GroupStats(
+                kind,
+                g,
+                len(A),
+                MB,
+                inverse_transform(MA),
+                inverse_covariance(MA, SA),
+                inverse_transform(MC),
+                inverse_covariance(MC, SC),
+                (MA, MB, MC),
+            )
         out.append(gs)
     if groups is not None and len(out) != len(set(groups)):
         have = [g for g, *_ in data.held_still(kind)]
-        raise ValueError(f"Expected `groups` of the {kind}-fixed group among {have}, got {list(groups)}")
+        raise ValueError(
+            f"Expected `groups` of the {kind}-fixed group among {have}, got {list(groups)}"
+        )
     return out
 
 
@@ -235,8 +258,11 @@ def _mean_equation_cost(stats, X, Y, Z, translation_weight):
         L = A @ X @ B
         R = Y @ C @ Z
         D = inverse_transform(R) @ L
-        cost = cost + rotation_angle(D[..., :3, :3]) + translation_weight * np.linalg.norm(
-            L[..., :3, 3] - R[..., :3, 3], axis=-1)
+        cost = (
+            cost
+            + rotation_angle(D[..., :3, :3])
+            + translation_weight * np.linalg.norm(L[..., :3, 3] - R[..., :3, 3], axis=-1)
+        )
     return cost
 
 
@@ -246,11 +272,26 @@ def _estimate(data, method, X, Y, Z, diag, t0, refine_iterative, refine_options,
         return est
     t1 = time.perf_counter()
     (X, Y, Z), info = ruan_refinement(stats_all, X, Y, Z, **(refine_options or {}))
-    return Estimate(X, Y, Z, method + "+ruan", time.perf_counter() - t1, {**diag, "refinement": info}, initial=est)
+    return Estimate(
+        X,
+        Y,
+        Z,
+        method + "+ruan",
+        time.perf_counter() - t1,
+        {**diag, "refinement": info},
+        initial=est,
+    )
 
 
-def prob1_initializer(data, groups_A=None, groups_C=None, translation_weight=1.5, noise=None,
-                      refine_iterative=False, refine_options=None) -> Estimate:
+def prob1_initializer(
+    data,
+    groups_A=None,
+    groups_C=None,
+    translation_weight=1.5,
+    noise=None,
+    refine_iterative=False,
+    refine_options=None,
+) -> Estimate:
     r"""Ma et al.'s Prob1: Z from the A-fixed group, X from the C-fixed group, Y from the means.
 
     Parameters
@@ -300,23 +341,49 @@ def prob1_initializer(data, groups_A=None, groups_C=None, translation_weight=1.5
         Ys.append(A @ X_ @ B @ inverse_transform(Z_) @ inverse_transform(C))
     Ys = np.stack(Ys, axis=2)
     if Ys.shape[2] > 1:
-        means = np.stack([se3_mean_covariance(Ys[i, j], validate=False)[0]
-                          for i in range(Ys.shape[0]) for j in range(Ys.shape[1])]).reshape(Ys.shape[:2] + (1, 4, 4))
+        means = np.stack(
+            [
+                se3_mean_covariance(Ys[i, j], validate=False)[0]
+                for i in range(Ys.shape[0])
+                for j in range(Ys.shape[1])
+            ]
+        ).reshape(Ys.shape[:2] + (1, 4, 4))
         Ys = np.concatenate([Ys, means], axis=2)
     cost = _mean_equation_cost(sa + sc, X_[:, :, None], Ys, Z_[:, :, None], translation_weight)
     i, j, k = np.unravel_index(np.argmin(cost), cost.shape)
     diag = {
         "reference": _REFERENCE,
-        "groups_A": [s.group for s in sa], "groups_C": [s.group for s in sc],
+        "groups_A": [s.group for s in sa],
+        "groups_C": [s.group for s in sc],
         "candidate_costs": np.sort(cost.ravel()).tolist(),
-        "Z_candidates": zinfo, "X_candidates": xinfo,
+        "Z_candidates": zinfo,
+        "X_candidates": xinfo,
         "chosen": {"X": int(i), "Z": int(j), "Y_from": int(k)},
     }
-    return _estimate(data, "prob1", Xc[i], Ys[i, j, k], Zc[j], diag, t0, refine_iterative, refine_options, sa + sc)
+    return _estimate(
+        data,
+        "prob1",
+        Xc[i],
+        Ys[i, j, k],
+        Zc[j],
+        diag,
+        t0,
+        refine_iterative,
+        refine_options,
+        sa + sc,
+    )
 
 
-def prob2_initializer(data, groups_A=None, groups_C=None, groups_B=None, translation_weight=1.8, noise=None,
-                      refine_iterative=False, refine_options=None) -> Estimate:
+def prob2_initializer(
+    data,
+    groups_A=None,
+    groups_C=None,
+    groups_B=None,
+    translation_weight=1.8,
+    noise=None,
+    refine_iterative=False,
+    refine_options=None,
+) -> Estimate:
     r"""Ma et al.'s Prob2: Z, X and Y each from the covariances of its own held-still group.
 
     As :func:`prob1_initializer`, with a third, B-fixed group (``A_fb, B_fb,
@@ -338,18 +405,24 @@ def prob2_initializer(data, groups_A=None, groups_C=None, groups_B=None, transla
     Zc, zinfo = batch_candidates(sa, "C stream of the A-fixed group")
     Xc, xinfo = batch_candidates(sc, "A stream of the C-fixed group")
     Yc, yinfo = batch_candidates(sb, "inverted A stream of the B-fixed group")
-    cost = _mean_equation_cost(sa + sc + sb, Xc[:, None, None], Yc[None, :, None], Zc[None, None, :],
-                               translation_weight)
+    cost = _mean_equation_cost(
+        sa + sc + sb, Xc[:, None, None], Yc[None, :, None], Zc[None, None, :], translation_weight
+    )
     i, j, k = np.unravel_index(np.argmin(cost), cost.shape)
     diag = {
         "reference": _REFERENCE,
-        "groups_A": [s.group for s in sa], "groups_C": [s.group for s in sc], "groups_B": [s.group for s in sb],
+        "groups_A": [s.group for s in sa],
+        "groups_C": [s.group for s in sc],
+        "groups_B": [s.group for s in sb],
         "candidate_costs": np.sort(cost.ravel()).tolist(),
-        "Z_candidates": zinfo, "X_candidates": xinfo, "Y_candidates": yinfo,
+        "Z_candidates": zinfo,
+        "X_candidates": xinfo,
+        "Y_candidates": yinfo,
         "chosen": {"X": int(i), "Y": int(j), "Z": int(k)},
     }
-    return _estimate(data, "prob2", Xc[i], Yc[j], Zc[k], diag, t0, refine_iterative, refine_options,
-                     sa + sc + sb)
+    return _estimate(
+        data, "prob2", Xc[i], Yc[j], Zc[k], diag, t0, refine_iterative, refine_options, sa + sc + sb
+    )
 
 
 # --- Ruan's iterative refinement --------------------------------------------------------
@@ -357,13 +430,15 @@ def prob2_initializer(data, groups_A=None, groups_C=None, groups_B=None, transla
 
 #: Correspondence-free: the joint measurements are not used, only the held-still groups.
 PROB1 = Initializer(
-    "prob1", prob1_initializer,
+    "prob1",
+    prob1_initializer,
     "Correspondence-free: SE(3) means and covariances of an A-fixed and a C-fixed group",
     "Q. Ma et al., Autonomous Robots 42, 2018. https://doi.org/10.1007/s10514-018-9744-8",
     Requirements(min_measurements=0, held_still=("A", "C")),
 )
 PROB2 = Initializer(
-    "prob2", prob2_initializer,
+    "prob2",
+    prob2_initializer,
     "Correspondence-free: as prob1 with a third, B-fixed group",
     "Q. Ma et al., Autonomous Robots 42, 2018. https://doi.org/10.1007/s10514-018-9744-8",
     Requirements(min_measurements=0, held_still=("A", "C", "B")),
@@ -408,7 +483,7 @@ def _stacked(stats, Ts, covariance_weight):
         rc, Jc = _covariance_residual(s, Ts[_UNKNOWN[s.kind]])
         J18 = np.zeros((36, 18))
         u = _UNKNOWN[s.kind]
-        J18[:, 6 * u:6 * u + 6] = Jc
+        J18[:, 6 * u : 6 * u + 6] = Jc
         rs.append(covariance_weight * rc)
         Js.append(covariance_weight * J18)
     return np.concatenate(rs), np.concatenate(Js)
@@ -446,7 +521,7 @@ def ruan_refinement(stats, X, Y, Z, max_iter=100, tol=1e-10, covariance_weight=1
         xi, _, rank, _ = np.linalg.lstsq(J, -r, rcond=None)
         step = 1.0
         while True:  # halve a step that would increase the cost (Gauss–Newton overshoot)
-            trial = [T @ exp_se3(step * xi[6 * k:6 * k + 6]) for k, T in enumerate(Ts)]
+            trial = [T @ exp_se3(step * xi[6 * k : 6 * k + 6]) for k, T in enumerate(Ts)]
             r2, J2 = _stacked(stats, trial, covariance_weight)
             if 0.5 * r2 @ r2 <= costs[-1] or step < 1e-6:
                 break
@@ -459,6 +534,11 @@ def ruan_refinement(stats, X, Y, Z, max_iter=100, tol=1e-10, covariance_weight=1
         if steps[-1] < tol:
             converged = True
             break
-    info = {"iterations": len(steps), "cost": costs, "step_norm": steps, "converged": converged,
-            "rank": int(rank) if rank is not None else None}
+    info = {
+        "iterations": len(steps),
+        "cost": costs,
+        "step_norm": steps,
+        "converged": converged,
+        "rank": int(rank) if rank is not None else None,
+    }
     return tuple(Ts), info

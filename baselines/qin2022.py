@@ -26,6 +26,7 @@ of the hand-eye, flange-tool and robot-robot relationship in dual-robot
 collaboration systems", Sensors 22(5):1861, 2022.
 https://doi.org/10.3390/s22051861
 """
+
 from __future__ import annotations
 
 import time
@@ -43,8 +44,12 @@ from relax.validation import check_transform
 from .hand_eye import _robot_world_quaternions, hand_eye_motions, solve_hand_eye
 
 __all__ = [
-    "dual_quaternion_initializer", "solve_xy_dual_quaternion", "z_from_hand_eye_group", "z0",
-    "INITIALIZER", "MIN_MEASUREMENTS",
+    "dual_quaternion_initializer",
+    "solve_xy_dual_quaternion",
+    "z_from_hand_eye_group",
+    "z0",
+    "INITIALIZER",
+    "MIN_MEASUREMENTS",
 ]
 
 MIN_MEASUREMENTS = 3
@@ -68,14 +73,19 @@ def z0(data, Z=None, hand_eye="tsai", init="dq"):
     if Z is not None:
         return check_transform(Z, "Z"), "given"
     if not data.has_hand_eye:
-        raise ValueError(f"Expected a hand-eye group (`A_he`, `B_he`, `C_he`) for init {init!r}, or a given `Z`")
+        raise ValueError(
+            f"Expected a hand-eye group (`A_he`, `B_he`, `C_he`) for init {init!r}, or a given `Z`"
+        )
     return z_from_hand_eye_group(data, hand_eye), hand_eye
 
 
 def _combine(v1, v2):
     """The unit dual quaternions ``eta1 v1 + eta2 v2`` satisfying eqs. 15–16 (least squares over X and Y)."""
     P = np.stack([v1, v2])  # (2, 16): blocks q_X, q'_X, q_Y, q'_Y
-    real, dual = P.reshape(2, 2, 2, 4)[:, :, 0].reshape(2, 8), P.reshape(2, 2, 2, 4)[:, :, 1].reshape(2, 8)
+    real, dual = (
+        P.reshape(2, 2, 2, 4)[:, :, 0].reshape(2, 8),
+        P.reshape(2, 2, 2, 4)[:, :, 1].reshape(2, 8),
+    )
     # Orthogonality of real and dual parts, X's plus Y's: eta^T Q eta = 0.
     Q = real @ dual.T
     Q = 0.5 * (Q + Q.T)
@@ -108,7 +118,11 @@ def _stacked_equations(qa, qm):
     Rm, Rmd = quaternion_right_matrix(qm[..., :4]), quaternion_right_matrix(qm[..., 4:])
     zero = np.zeros_like(La)
     return np.concatenate(
-        [np.concatenate([La, zero, -Rm, zero], axis=-1), np.concatenate([Lad, La, -Rmd, -Rm], axis=-1)], axis=-2
+        [
+            np.concatenate([La, zero, -Rm, zero], axis=-1),
+            np.concatenate([Lad, La, -Rmd, -Rm], axis=-1),
+        ],
+        axis=-2,
     )
 
 
@@ -143,7 +157,9 @@ def solve_xy_dual_quaternion(A, B, C, Z):
     """
     n = A.shape[0]
     if n < MIN_MEASUREMENTS:
-        raise DegenerateMotionError(f"Expected at least {MIN_MEASUREMENTS} joint measurements for X0, Y0, got {n}")
+        raise DegenerateMotionError(
+            f"Expected at least {MIN_MEASUREMENTS} joint measurements for X0, Y0, got {n}"
+        )
     Mt = C @ Z @ inverse_transform(B)
     dq = dual_quaternion_from_matrix(np.concatenate([A, Mt]))  # one conversion for both stacks
     qa, qm = dq[:n], dq[n:]
@@ -199,9 +215,11 @@ def dual_quaternion_initializer(data, hand_eye="tsai", Z=None) -> Estimate:
 
 #: The ``"dq"`` entry of the initializer registry (entry point ``axbycz.initializers``).
 INITIALIZER = Initializer(
-    "dq", dual_quaternion_initializer,
+    "dq",
+    dual_quaternion_initializer,
     "Z0 by hand-eye calibration, then X0, Y0 from the dual-quaternion null space",
     "Y. Qin et al., Sensors 22(5):1861, 2022. https://doi.org/10.3390/s22051861",
-    Requirements(min_measurements=MIN_MEASUREMENTS, held_still=("A",), motion_groups=("A",),
-                 given_Z=True),
+    Requirements(
+        min_measurements=MIN_MEASUREMENTS, held_still=("A",), motion_groups=("A",), given_Z=True
+    ),
 )

@@ -41,6 +41,7 @@ tool-flange, and robot-robot calibration for comanipulation by solving the
 AXB = YCZ problem", IEEE T-RO 32(2):413–428, 2016.
 https://doi.org/10.1109/TRO.2016.2530079
 """
+
 from __future__ import annotations
 
 import time
@@ -81,7 +82,9 @@ def _sign_patterns(m):
 def _right_operator(qC):
     """``W_C`` (m, 4, 16): ``q_Y q_C q_Z = W_C vec(q_Y q_Z^T)``, index ``4 a + b``."""
     E = np.eye(4)
-    P = quaternion_multiply(quaternion_multiply(E[None, :, None, :], qC[:, None, None, :]), E[None, None, :, :])
+    P = quaternion_multiply(
+        quaternion_multiply(E[None, :, None, :], qC[:, None, None, :]), E[None, None, :, :]
+    )
     return P.reshape(len(qC), 16, 4).transpose(0, 2, 1)
 
 
@@ -89,7 +92,11 @@ def _decode(v):
     """R_X, R_Y, R_Z from null vectors (k, 20)."""
     qX = v[:, :4]
     U, _, Vt = np.linalg.svd(v[:, 4:].reshape(-1, 4, 4))
-    return matrix_from_quaternion(qX), matrix_from_quaternion(U[:, :, 0]), matrix_from_quaternion(Vt[:, 0, :])
+    return (
+        matrix_from_quaternion(qX),
+        matrix_from_quaternion(U[:, :, 0]),
+        matrix_from_quaternion(Vt[:, 0, :]),
+    )
 
 
 def _possible_best(Q, H, m, k):
@@ -175,7 +182,12 @@ def wu_closed_form(RA, RB, RC):
         )
     RX, RY, RZ = _decode(V[:, :, 0])
     # Summed rotation error of each candidate over the measurements used.
-    E = RA[None] @ RX[:, None] @ RB[None] @ np.swapaxes(RY[:, None] @ RC[None] @ RZ[:, None], -1, -2)
+    E = (
+        RA[None]
+        @ RX[:, None]
+        @ RB[None]
+        @ np.swapaxes(RY[:, None] @ RC[None] @ RZ[:, None], -1, -2)
+    )
     err = rotation_angle(E).sum(axis=1)
     k = int(np.argmin(err))
     diag = {
@@ -208,7 +220,10 @@ def wu_iterate(RA, RB, RC, RX, RY, RZ, tol=1e-10, max_iterations=100):
     while it < max_iterations and step > tol:
         r, J = frobenius_residuals(A, B, C, *Ts, rotation_only=True)
         d = np.linalg.lstsq(J[:, :, _ROTATION_COLUMNS].reshape(-1, 9), -r.ravel(), rcond=None)[0]
-        Ts = [make_transform(T[:3, :3] @ exp_so3(dk), np.zeros(3)) for T, dk in zip(Ts, d.reshape(3, 3))]
+        Ts = [
+            make_transform(T[:3, :3] @ exp_so3(dk), np.zeros(3))
+            for T, dk in zip(Ts, d.reshape(3, 3))
+        ]
         step = float(np.linalg.norm(d))
         it += 1
     info = {"iterations": it, "step_norm": step, "converged": bool(step <= tol)}
@@ -234,9 +249,13 @@ def wu_initializer(data, max_iterations=100, tol=1e-10, **options) -> Estimate:
         ``method="wu"``; diagnostics from :func:`wu_closed_form` and :func:`wu_iterate`.
     """
     if options:
-        raise ValueError(f"Expected only `max_iterations` and `tol` as options for init 'wu', got {sorted(options)}")
+        raise ValueError(
+            f"Expected only `max_iterations` and `tol` as options for init 'wu', got {sorted(options)}"
+        )
     if int(max_iterations) != max_iterations or max_iterations < 0:
-        raise ValueError(f"Expected `max_iterations` to be a non-negative integer, got {max_iterations!r}")
+        raise ValueError(
+            f"Expected `max_iterations` to be a non-negative integer, got {max_iterations!r}"
+        )
     if not tol > 0:
         raise ValueError(f"Expected `tol` to be positive, got {tol!r}")
     t0 = time.perf_counter()
@@ -245,12 +264,15 @@ def wu_initializer(data, max_iterations=100, tol=1e-10, **options) -> Estimate:
     R0 = wu_closed_form(RA, RB, RC)
     RX, RY, RZ, info = wu_iterate(RA, RB, RC, *R0[:3], tol=tol, max_iterations=int(max_iterations))
     X, Y, Z = solve_translations(A, B, C, RX, RY, RZ)
-    return Estimate(X, Y, Z, method="wu", wall_time=time.perf_counter() - t0, diagnostics={**R0[3], **info})
+    return Estimate(
+        X, Y, Z, method="wu", wall_time=time.perf_counter() - t0, diagnostics={**R0[3], **info}
+    )
 
 
 #: The ``"wu"`` entry of the initializer registry (entry point ``axbycz.initializers``).
 INITIALIZER = Initializer(
-    "wu", wu_initializer,
+    "wu",
+    wu_initializer,
     "Quaternion closed form with sign enumeration, iterative rotation refinement, translation solve",
     "L. Wu et al., IEEE T-RO 32(2):413-428, 2016. https://doi.org/10.1109/TRO.2016.2530079",
     Requirements(min_measurements=MIN_MEASUREMENTS),

@@ -4,10 +4,17 @@ Solves :math:`A_i X B_i = Y C_i Z` for the hand-eye X, robot-robot Y and
 flange-tool Z transforms. Conventions (frames, quaternion order, perturbation,
 units) are in ``docs/conventions.md``.
 """
+
 from .calibrate import calibrate
 from .data import CalibrationData
-from .errors import (ConvergenceWarning, DegeneracyWarning, DegenerateMotionError, InconsistentDataWarning,
-                     ReorthonormalisedWarning, SDPWarning)
+from .errors import (
+    ConvergenceWarning,
+    DegeneracyWarning,
+    DegenerateMotionError,
+    InconsistentDataWarning,
+    ReorthonormalisedWarning,
+    SDPWarning,
+)
 from .estimate import Estimate
 from .io import load, load_nao, save
 from .metrics import b_errors, pose_errors, summarize_b_errors

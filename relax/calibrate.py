@@ -1,4 +1,5 @@
 """The user-facing entry point: an initializer, then the shared refiner."""
+
 from __future__ import annotations
 
 import time
@@ -18,8 +19,16 @@ from .robust import robust_refine
 __all__ = ["calibrate"]
 
 
-def calibrate(data: CalibrationData, init="dq", refine=True, objective="ml", noise=None,
-              init_options=None, robust=None, **refine_options) -> Estimate:
+def calibrate(
+    data: CalibrationData,
+    init="dq",
+    refine=True,
+    objective="ml",
+    noise=None,
+    init_options=None,
+    robust=None,
+    **refine_options,
+) -> Estimate:
     """Calibrate X, Y, Z from a data set.
 
     Parameters
@@ -70,8 +79,10 @@ def calibrate(data: CalibrationData, init="dq", refine=True, objective="ml", noi
     spec = get_initializer(init)
     groups = spec.requirements.motion_groups
     if robust is not None and (not refine or objective != "ml"):
-        raise ValueError(f"Expected `robust` with refine=True and objective='ml', got refine={refine}, "
-                         f"objective={objective!r}")
+        raise ValueError(
+            f"Expected `robust` with refine=True and objective='ml', got refine={refine}, "
+            f"objective={objective!r}"
+        )
     t0 = time.perf_counter()
     try:
         spec.check(data)
@@ -87,7 +98,9 @@ def calibrate(data: CalibrationData, init="dq", refine=True, objective="ml", noi
     # The checks need a noise model; what the refiner is asked to estimate ("auto", ...) is not one.
     model = noise if isinstance(noise, NoiseModel) else None
     if not refine:
-        return est.with_(diagnostics={**est.diagnostics, "consistency": _consistency(data, est, model)})
+        return est.with_(
+            diagnostics={**est.diagnostics, "consistency": _consistency(data, est, model)}
+        )
     # The refiner needs the joint measurements to determine X, Y, Z, whatever the initializer: say what
     # they leave undetermined rather than return an arbitrary point of a flat valley.
     ident = check_motions(data, motion_groups=groups, estimate=est, noise=model)
@@ -98,15 +111,29 @@ def calibrate(data: CalibrationData, init="dq", refine=True, objective="ml", noi
         out = _refine(data, est, objective=objective, noise=noise, **refine_options)
         inliers = None
     # How precisely the motions determine each part, at the result and under its noise model.
-    used = data if inliers is None else data.subset(np.flatnonzero(inliers)) if inliers.sum() >= 3 else None
-    ident.precision, weak = predicted_precision(used, out, model) if used is not None else (None, [])
+    used = (
+        data
+        if inliers is None
+        else data.subset(np.flatnonzero(inliers))
+        if inliers.sum() >= 3
+        else None
+    )
+    ident.precision, weak = (
+        predicted_precision(used, out, model) if used is not None else (None, [])
+    )
     for f in weak:
         warnings.warn(f.message, DegeneracyWarning, stacklevel=2)
     ident.findings += weak
     consistency = _consistency(data, out, model, inliers)
     # The initializer's diagnostics (certificates, singular values) stay visible at the top level.
-    return out.with_(diagnostics={**out.diagnostics, "init": est.diagnostics, "consistency": consistency,
-                                  "identifiability": ident.to_dict()})
+    return out.with_(
+        diagnostics={
+            **out.diagnostics,
+            "init": est.diagnostics,
+            "consistency": consistency,
+            "identifiability": ident.to_dict(),
+        }
+    )
 
 
 def _consistency(data, est, model, inliers=None):

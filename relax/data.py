@@ -12,6 +12,7 @@ Each group array ``*_group`` numbers the still poses (several may be recorded,
 as in the NAO data); the held-still transform is measured in every row, so it
 may jitter slightly from row to row.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
@@ -98,14 +99,18 @@ class CalibrationData:
         arrays = [getattr(self, k) for k in keys]
         if any(v is not None for v in arrays):
             if any(v is None for v in arrays):
-                raise ValueError(f"Expected all of `{keys[0]}`, `{keys[1]}`, `{keys[2]}` for {what}, got only some")
+                raise ValueError(
+                    f"Expected all of `{keys[0]}`, `{keys[1]}`, `{keys[2]}` for {what}, got only some"
+                )
             first = check_transforms(arrays[0], keys[0])
             m = first.shape[0]
             checked = [first] + [check_transforms(v, k, n=m) for k, v in zip(keys[1:], arrays[1:])]
             g = getattr(self, gkey)
             g = np.zeros(m, dtype=int) if g is None else np.asarray(g)
             if g.shape != (m,) or not np.issubdtype(g.dtype, np.integer):
-                raise ValueError(f"Expected `{gkey}` to be integers of shape ({m},), got {g.dtype} {g.shape}")
+                raise ValueError(
+                    f"Expected `{gkey}` to be integers of shape ({m},), got {g.dtype} {g.shape}"
+                )
             if m and g.min() < 0:
                 raise ValueError(f"Expected `{gkey}` to be non-negative, got {int(g.min())}")
             for key, val in zip(keys + (gkey,), checked + [g.astype(int)]):
@@ -155,15 +160,21 @@ class CalibrationData:
         A = getattr(self, f"A_{sfx}")
         if A is None:
             return []
-        B, C, g = getattr(self, f"B_{sfx}"), getattr(self, f"C_{sfx}"), getattr(self, f"{sfx}_group")
+        B, C, g = (
+            getattr(self, f"B_{sfx}"),
+            getattr(self, f"C_{sfx}"),
+            getattr(self, f"{sfx}_group"),
+        )
         return [(int(k), A[g == k], B[g == k], C[g == k]) for k in np.unique(g)]
 
-    def subset(self, index) -> "CalibrationData":
+    def subset(self, index) -> CalibrationData:
         """The same data set with joint measurements ``index`` only (held-still groups kept)."""
         index = np.asarray(index)
-        return replace(self, A=self.A[index], B=self.B[index], C=self.C[index], metadata=dict(self.metadata))
+        return replace(
+            self, A=self.A[index], B=self.B[index], C=self.C[index], metadata=dict(self.metadata)
+        )
 
-    def split(self, fraction=0.5, rng=None) -> tuple["CalibrationData", "CalibrationData"]:
+    def split(self, fraction=0.5, rng=None) -> tuple[CalibrationData, CalibrationData]:
         """Random split of the joint measurements into (calibration, held-out)."""
         if not 0 < fraction < 1:
             raise ValueError(f"Expected `fraction` in (0, 1), got {fraction}")
@@ -180,7 +191,9 @@ class CalibrationData:
 
 def _suffix(kind):
     if kind not in HELD_STILL:
-        raise ValueError(f"Expected `kind` to be one of 'A', 'B', 'C' (the measurement held still), got {kind!r}")
+        raise ValueError(
+            f"Expected `kind` to be one of 'A', 'B', 'C' (the measurement held still), got {kind!r}"
+        )
     return HELD_STILL[kind][0]
 
 

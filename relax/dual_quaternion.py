@@ -9,6 +9,7 @@ References
 K. Daniilidis, "Hand-eye calibration using dual quaternions", IJRR 18(3),
 1999. https://doi.org/10.1177/02783649922066213
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -71,7 +72,9 @@ def dual_quaternion_multiply(p, q):
 def dual_quaternion_conjugate(dq):
     r""":math:`\hat q^* = q^* + \varepsilon q'^*`; the inverse of a unit dual quaternion."""
     dq = np.asarray(dq, dtype=float)
-    return np.concatenate([quaternion_conjugate(dq[..., :4]), quaternion_conjugate(dq[..., 4:])], -1)
+    return np.concatenate(
+        [quaternion_conjugate(dq[..., :4]), quaternion_conjugate(dq[..., 4:])], -1
+    )
 
 
 def dual_quaternion_norm(dq):

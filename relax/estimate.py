@@ -1,4 +1,5 @@
 """The one result type: an estimate of X, Y, Z with its provenance."""
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
@@ -38,9 +39,9 @@ class Estimate:
     method: str
     wall_time: float = 0.0
     diagnostics: dict = field(default_factory=dict)
-    initial: "Estimate | None" = None
+    initial: Estimate | None = None
 
-    def with_(self, **changes) -> "Estimate":
+    def with_(self, **changes) -> Estimate:
         """A copy with some fields replaced."""
         return replace(self, **changes)
 

@@ -9,6 +9,7 @@ read as a synonym), ``fixed_C`` (operation robot held still) or ``fixed_B``
 (tool held still in the tracker); ``hand_eye:K``, ``fixed_C:K``, ``fixed_B:K``
 name the K-th still pose when there are several. See ``docs/file-formats.md``.
 """
+
 from __future__ import annotations
 
 import csv
@@ -111,20 +112,27 @@ def load_csv(path) -> CalibrationData:
     values = np.empty((len(rows), len(names)))
     for r, row in enumerate(rows, start=2):
         if len(row) != len(header):
-            raise ValueError(f"Expected {len(header)} fields in row {r} of {path.name!r}, got {len(row)}")
+            raise ValueError(
+                f"Expected {len(header)} fields in row {r} of {path.name!r}, got {len(row)}"
+            )
         for k, name in enumerate(names):
             cell = row[col[name]].strip()
             try:
                 values[r - 2, k] = float(cell)
             except ValueError:
-                raise ValueError(f"Expected a number for `{name}` in row {r} of {path.name!r}, got {cell!r}") from None
-    parsed = [_parse_group(row[col["group"]] if "group" in col else "", r) for r, row in enumerate(rows, 2)]
+                raise ValueError(
+                    f"Expected a number for `{name}` in row {r} of {path.name!r}, got {cell!r}"
+                ) from None
+    parsed = [
+        _parse_group(row[col["group"]] if "group" in col else "", r)
+        for r, row in enumerate(rows, 2)
+    ]
     kinds = np.array([k or "" for k, _ in parsed])
     groups = np.array([g for _, g in parsed], dtype=int)
     per = len(fields)
     mats = {}
     for j, m in enumerate("ABC"):
-        v = values[:, j * per:(j + 1) * per]
+        v = values[:, j * per : (j + 1) * per]
         if layout == "quaternion":
             q = v[:, 3:7]
             qn = np.linalg.norm(q, axis=1)
@@ -140,14 +148,18 @@ def load_csv(path) -> CalibrationData:
             mats[m] = np.concatenate([top, np.broadcast_to([0.0, 0, 0, 1], (len(v), 1, 4))], axis=1)
     joint = kinds == ""
     if not joint.any():
-        raise ValueError(f"Expected at least one 'joint' measurement in {path.name!r}, got only held-still rows")
+        raise ValueError(
+            f"Expected at least one 'joint' measurement in {path.name!r}, got only held-still rows"
+        )
     kw = {}
     for kind, (sfx, _) in HELD_STILL.items():
         rows_k = kinds == kind
         if rows_k.any():
             kw.update({f"{m}_{sfx}": mats[m][rows_k] for m in "ABC"})
             kw[f"{sfx}_group"] = groups[rows_k]
-    return CalibrationData(mats["A"][joint], mats["B"][joint], mats["C"][joint], name=path.stem, **kw)
+    return CalibrationData(
+        mats["A"][joint], mats["B"][joint], mats["C"][joint], name=path.stem, **kw
+    )
 
 
 def _rows(A, B, C, label, layout):
@@ -203,7 +215,11 @@ def load_npz(path) -> CalibrationData:
     keys = [f"{m}_{sfx}" for sfx, _ in HELD_STILL.values() for m in "ABC"]
     keys += [f"{sfx}_group" for sfx, _ in HELD_STILL.values()]
     return CalibrationData(
-        arrays["A"], arrays["B"], arrays["C"], **{k: arrays[k] for k in keys if k in arrays}, name=path.stem
+        arrays["A"],
+        arrays["B"],
+        arrays["C"],
+        **{k: arrays[k] for k in keys if k in arrays},
+        name=path.stem,
     )
 
 
@@ -211,7 +227,9 @@ def save_npz(data: CalibrationData, path):
     arrays = dict(A=data.A, B=data.B, C=data.C)
     for kind, (sfx, _) in HELD_STILL.items():
         if data.has_held_still(kind):
-            arrays.update({k: getattr(data, k) for k in (f"A_{sfx}", f"B_{sfx}", f"C_{sfx}", f"{sfx}_group")})
+            arrays.update(
+                {k: getattr(data, k) for k in (f"A_{sfx}", f"B_{sfx}", f"C_{sfx}", f"{sfx}_group")}
+            )
     np.savez(path, **arrays)
 
 
@@ -266,15 +284,32 @@ def load_nao(directory=None) -> CalibrationData:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ReorthonormalisedWarning)
         return CalibrationData(
-            A, B, C, A_he, B_he, C_he, he_group, name="nao_ma2018",
-            metadata={"source": "Ma et al. 2018, ruansp/axbycz_calibration (GPL-3.0)", "reorthonormalised": True},
-            A_fc=A_fc, B_fc=B_fc, C_fc=C_fc, fc_group=fc_group,
+            A,
+            B,
+            C,
+            A_he,
+            B_he,
+            C_he,
+            he_group,
+            name="nao_ma2018",
+            metadata={
+                "source": "Ma et al. 2018, ruansp/axbycz_calibration (GPL-3.0)",
+                "reorthonormalised": True,
+            },
+            A_fc=A_fc,
+            B_fc=B_fc,
+            C_fc=C_fc,
+            fc_group=fc_group,
         )
 
 
 def _nao_groups(f, tag):
     """A, B, C and group ids of a held-still file (cell arrays ``headTf<tag>`` etc., one cell per group)."""
-    cells = {k: np.asarray(f[f"{k}{tag}"], dtype=object).ravel() for k in ("headTf", "tagTf", "handTf")}
+    cells = {
+        k: np.asarray(f[f"{k}{tag}"], dtype=object).ravel() for k in ("headTf", "tagTf", "handTf")
+    }
     A, B, C = (np.concatenate([_cells(g) for g in cells[k]]) for k in ("headTf", "tagTf", "handTf"))
-    group = np.concatenate([np.full(np.asarray(g, dtype=object).size, k) for k, g in enumerate(cells["headTf"])])
+    group = np.concatenate(
+        [np.full(np.asarray(g, dtype=object).size, k) for k, g in enumerate(cells["headTf"])]
+    )
     return A, B, C, group

@@ -4,6 +4,7 @@ The paper (eqs. 26–27) compares :math:`B_{cal} = (A X)^{-1} Y C Z` with the
 measured (or true) B through the differences of their ZYX Euler angles and
 of their translations.
 """
+
 from __future__ import annotations
 
 import numpy as np

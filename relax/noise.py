@@ -26,6 +26,7 @@ arms (the off-diagonal and translation blocks of :math:`\mathrm{Ad}\,E_\omega\,\
 rotation and translation (the latter standing for all three sources) and the
 rotation of A and of C (see ``docs/noise-model.md``).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -42,7 +43,9 @@ def _pair(value, name):
         return None
     v = np.asarray(value, dtype=float)
     if v.shape != (2,) or not np.all(np.isfinite(v)) or np.any(v < 0):
-        raise ValueError(f"Expected `{name}` to be (rotation rad, translation m) >= 0, got {value!r}")
+        raise ValueError(
+            f"Expected `{name}` to be (rotation rad, translation m) >= 0, got {value!r}"
+        )
     return (float(v[0]), float(v[1]))
 
 
@@ -73,7 +76,9 @@ class NoiseModel:
         """From scales the refiner estimated (finite, B positive): the checks of ``__init__`` skipped."""
         model = object.__new__(cls)
         for key, value in (("A", A), ("B", B), ("C", C)):
-            object.__setattr__(model, key, None if value is None else (float(value[0]), float(value[1])))
+            object.__setattr__(
+                model, key, None if value is None else (float(value[0]), float(value[1]))
+            )
         return model
 
     def to_dict(self) -> dict:
@@ -99,7 +104,9 @@ class NoiseModel:
             ``diagnostics["noise"]`` has more) are ignored.
         """
         if "B" not in record:
-            raise ValueError(f"Expected `record` to have the key 'B' (rad, m), got keys {sorted(record)}")
+            raise ValueError(
+                f"Expected `record` to have the key 'B' (rad, m), got keys {sorted(record)}"
+            )
         return cls(B=tuple(record["B"]), A=record.get("A"), C=record.get("C"))
 
     @property

@@ -4,6 +4,7 @@ Every function is vectorised over leading dimensions. Converters to and from
 the scalar-last order used by ROS and :mod:`scipy.spatial.transform` are the
 only place where the other order appears; see ``docs/conventions.md``.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -25,10 +26,24 @@ def _hamilton_tensor():
     """E, shape (4, 4, 4), with ``(p q)_k = sum_ij p_i q_j E[i, j, k]`` (Hamilton, scalar first)."""
     E = np.zeros((4, 4, 4))
     # e_i e_j = sign * e_k for the units e_0 = 1, e_1 = i, e_2 = j, e_3 = k.
-    for i, j, sign, k in ((0, 0, 1, 0), (1, 1, -1, 0), (2, 2, -1, 0), (3, 3, -1, 0),
-                          (0, 1, 1, 1), (1, 0, 1, 1), (2, 3, 1, 1), (3, 2, -1, 1),
-                          (0, 2, 1, 2), (2, 0, 1, 2), (3, 1, 1, 2), (1, 3, -1, 2),
-                          (0, 3, 1, 3), (3, 0, 1, 3), (1, 2, 1, 3), (2, 1, -1, 3)):
+    for i, j, sign, k in (
+        (0, 0, 1, 0),
+        (1, 1, -1, 0),
+        (2, 2, -1, 0),
+        (3, 3, -1, 0),
+        (0, 1, 1, 1),
+        (1, 0, 1, 1),
+        (2, 3, 1, 1),
+        (3, 2, -1, 1),
+        (0, 2, 1, 2),
+        (2, 0, 1, 2),
+        (3, 1, 1, 2),
+        (1, 3, -1, 2),
+        (0, 3, 1, 3),
+        (3, 0, 1, 3),
+        (1, 2, 1, 3),
+        (2, 1, -1, 3),
+    ):
         E[i, j, k] = sign
     return E
 
@@ -36,7 +51,10 @@ def _hamilton_tensor():
 #: The Hamilton product's structure constants E[i, j, k] (see :func:`_hamilton_tensor`).
 _HAMILTON = _hamilton_tensor()
 _PRODUCT = _HAMILTON.reshape(16, 4)  # rows (i, j) of the products p_i q_j
-_OUTER_I, _OUTER_J = np.repeat(np.arange(4), 4), np.tile(np.arange(4), 4)  # p_i q_j at row-major (i, j)
+_OUTER_I, _OUTER_J = (
+    np.repeat(np.arange(4), 4),
+    np.tile(np.arange(4), 4),
+)  # p_i q_j at row-major (i, j)
 #: Q_L(p)[k, j] = sum_i p_i E[i, j, k] and Q_R(q)[k, i] = sum_j q_j E[i, j, k], as (4, 16) maps of p, q.
 _LEFT = _HAMILTON.transpose(0, 2, 1).reshape(4, 16)
 _RIGHT = _HAMILTON.transpose(1, 2, 0).reshape(4, 16)
@@ -227,9 +245,15 @@ def _rotation_map():
     """(16, 9) map from the products q_i q_j (row-major (i, j)) to (R - I) / 2, row-major."""
     # Each entry of (R - I) / 2 as signed products (sign, i, j) of q = (w, x, y, z).
     terms = {
-        (0, 0): ((-1, 2, 2), (-1, 3, 3)), (0, 1): ((1, 1, 2), (-1, 0, 3)), (0, 2): ((1, 1, 3), (1, 0, 2)),
-        (1, 0): ((1, 1, 2), (1, 0, 3)), (1, 1): ((-1, 1, 1), (-1, 3, 3)), (1, 2): ((1, 2, 3), (-1, 0, 1)),
-        (2, 0): ((1, 1, 3), (-1, 0, 2)), (2, 1): ((1, 2, 3), (1, 0, 1)), (2, 2): ((-1, 1, 1), (-1, 2, 2)),
+        (0, 0): ((-1, 2, 2), (-1, 3, 3)),
+        (0, 1): ((1, 1, 2), (-1, 0, 3)),
+        (0, 2): ((1, 1, 3), (1, 0, 2)),
+        (1, 0): ((1, 1, 2), (1, 0, 3)),
+        (1, 1): ((-1, 1, 1), (-1, 3, 3)),
+        (1, 2): ((1, 2, 3), (-1, 0, 1)),
+        (2, 0): ((1, 1, 3), (-1, 0, 2)),
+        (2, 1): ((1, 2, 3), (1, 0, 1)),
+        (2, 2): ((-1, 1, 1), (-1, 2, 2)),
     }
     M = np.zeros((4, 4, 3, 3))
     for (a, b), entry in terms.items():

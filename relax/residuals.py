@@ -4,6 +4,7 @@ Jacobians are with respect to :math:`(\delta_X, \delta_Y, \delta_Z) \in \mathbb 
 where :math:`X \mapsto X\exp(\delta_X^\wedge)` and likewise for Y and Z
 (each block ``(omega, v)``, rotation first).
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -54,7 +55,11 @@ class _TangentData:
     and the adjoints of the inverses of B and C (for the Jacobian)."""
 
     def __init__(self, A, B, C):
-        self.A_inv, self.B_inv, self.C = inverse_transform(A), inverse_transform(B), np.asarray(C, dtype=float)
+        self.A_inv, self.B_inv, self.C = (
+            inverse_transform(A),
+            inverse_transform(B),
+            np.asarray(C, dtype=float),
+        )
         self._ad = None
 
     @property

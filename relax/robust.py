@@ -46,6 +46,7 @@ P. H. S. Torr, A. Zisserman, "MLESAC: a new robust estimator with application
 to estimating image geometry", CVIU 78(1), 2000 (MSAC).
 https://doi.org/10.1006/cviu.1999.0832
 """
+
 from __future__ import annotations
 
 import time
@@ -60,9 +61,19 @@ from .refiner import refine
 from .registry import get_initializer
 from .residuals import tangent_residuals
 
-__all__ = ["LOSSES", "ROBUST", "loss_weights", "robust_scales", "whitened_norms", "model_whitened_norms", "irls",
-           "consensus",
-           "robust_refine", "INLIER_CHI2", "TUNING"]
+__all__ = [
+    "LOSSES",
+    "ROBUST",
+    "loss_weights",
+    "robust_scales",
+    "whitened_norms",
+    "model_whitened_norms",
+    "irls",
+    "consensus",
+    "robust_refine",
+    "INLIER_CHI2",
+    "TUNING",
+]
 
 LOSSES = ("huber", "cauchy")
 #: Values of ``calibrate(robust=...)``.
@@ -127,7 +138,9 @@ def _working_model(data, Ts, noise):
 def _inlier_refit(data, est, inliers, noise, max_nfev, passes=3):
     """ML fit of the inliers alone (weights 0/1), the refiner estimating the noise from them; re-flag, repeat."""
     for _ in range(passes):
-        out = refine(data, est, objective="ml", noise=noise, weights=inliers.astype(float), max_nfev=max_nfev)
+        out = refine(
+            data, est, objective="ml", noise=noise, weights=inliers.astype(float), max_nfev=max_nfev
+        )
         model = _model_of(out, noise)
         flags = model_whitened_norms(data, out.transforms, model) ** 2 <= INLIER_CHI2
         if np.array_equal(flags, inliers) or flags.sum() < 3:
@@ -137,11 +150,26 @@ def _inlier_refit(data, est, inliers, noise, max_nfev, passes=3):
 
 
 def _scales_info(model, estimated):
-    return {"rotation_rad": model.B[0], "translation_m": model.B[1], "A": model.A, "C": model.C,
-            "estimated": estimated}
+    return {
+        "rotation_rad": model.B[0],
+        "translation_m": model.B[1],
+        "A": model.A,
+        "C": model.C,
+        "estimated": estimated,
+    }
 
 
-def irls(data, estimate, loss="huber", noise=None, c=None, max_iter=30, wtol=1e-3, max_nfev=200, final_refit=True):
+def irls(
+    data,
+    estimate,
+    loss="huber",
+    noise=None,
+    c=None,
+    max_iter=30,
+    wtol=1e-3,
+    max_nfev=200,
+    final_refit=True,
+):
     r"""Minimise :math:`\sum_i \rho(e_i)` by reweighting the shared ML refiner.
 
     Parameters
@@ -201,13 +229,32 @@ def irls(data, estimate, loss="huber", noise=None, c=None, max_iter=30, wtol=1e-
         "final_refit": bool(final_refit),
         "wall_time_s": time.perf_counter() - t0,
     }
-    diag = {**out.diagnostics, "robust": {**estimate.diagnostics.get("robust", {}), **info}, "inliers": inliers}
-    return Estimate(*out.transforms, method=f"{estimate.method}+ml[{loss}]", wall_time=time.perf_counter() - t0,
-                    diagnostics=diag, initial=estimate)
+    diag = {
+        **out.diagnostics,
+        "robust": {**estimate.diagnostics.get("robust", {}), **info},
+        "inliers": inliers,
+    }
+    return Estimate(
+        *out.transforms,
+        method=f"{estimate.method}+ml[{loss}]",
+        wall_time=time.perf_counter() - t0,
+        diagnostics=diag,
+        initial=estimate,
+    )
 
 
-def consensus(data, init="dq", init_options=None, subset_size=None, max_trials=300, min_trials=20,
-              confidence=0.999, noise=None, rng=0, max_nfev=200):
+def consensus(
+    data,
+    init="dq",
+    init_options=None,
+    subset_size=None,
+    max_trials=300,
+    min_trials=20,
+    confidence=0.999,
+    noise=None,
+    rng=0,
+    max_nfev=200,
+):
     r"""RANSAC over small subsets with an initializer, least-median scoring, then an inlier refit.
 
     Parameters
@@ -244,7 +291,9 @@ def consensus(data, init="dq", init_options=None, subset_size=None, max_trials=3
     fn = get_initializer(init)
     opts = dict(init_options or {})
     if fn.requirements.given_Z and "Z" not in opts:
-        opts["Z"] = fn(data, **opts).Z  # Z0 comes from the held-still groups alone: the same in every subset
+        opts["Z"] = fn(
+            data, **opts
+        ).Z  # Z0 comes from the held-still groups alone: the same in every subset
     n = data.n
     s = subset_size or fn.requirements.min_measurements + 1
     if not 1 <= s < n:
@@ -275,8 +324,10 @@ def consensus(data, init="dq", init_options=None, subset_size=None, max_trials=3
             eps = float(np.mean(whitened_norms(r, sc) ** 2 <= INLIER_CHI2))
             needed = _trials_needed(eps, s, confidence)
     if best is None:
-        raise ValueError(f"Expected some subset of {s} measurements to be solvable by {init!r}, "
-                         f"but all {trials} failed")
+        raise ValueError(
+            f"Expected some subset of {s} measurements to be solvable by {init!r}, "
+            f"but all {trials} failed"
+        )
     model = noise if noise is not None else NoiseModel(B=robust_scales(best_r))
     e = model_whitened_norms(data, best.transforms, model)
     inliers = e**2 <= INLIER_CHI2
@@ -294,15 +345,27 @@ def consensus(data, init="dq", init_options=None, subset_size=None, max_trials=3
         "inliers": inliers,
         "wall_time_s": t_consensus,
     }
-    diag = {**out.diagnostics, "robust": {"consensus": info, "inliers": inliers, "n_inliers": int(inliers.sum()),
-                                          "scales": _scales_info(model, noise is None)},
-            "inliers": inliers}
-    return Estimate(*out.transforms, method=f"consensus({init})", wall_time=time.perf_counter() - t0,
-                    diagnostics=diag, initial=best)
+    diag = {
+        **out.diagnostics,
+        "robust": {
+            "consensus": info,
+            "inliers": inliers,
+            "n_inliers": int(inliers.sum()),
+            "scales": _scales_info(model, noise is None),
+        },
+        "inliers": inliers,
+    }
+    return Estimate(
+        *out.transforms,
+        method=f"consensus({init})",
+        wall_time=time.perf_counter() - t0,
+        diagnostics=diag,
+        initial=best,
+    )
 
 
 def _trials_needed(eps, s, confidence):
-    good = eps ** s
+    good = eps**s
     if good >= 1.0:
         return 0
     if good <= 0.0:
@@ -310,7 +373,9 @@ def _trials_needed(eps, s, confidence):
     return int(np.ceil(np.log(1.0 - confidence) / np.log(1.0 - good)))
 
 
-def robust_refine(data, estimate, robust, init="dq", init_options=None, noise=None, rng=0, **options):
+def robust_refine(
+    data, estimate, robust, init="dq", init_options=None, noise=None, rng=0, **options
+):
     """Apply ``robust`` (one of :data:`ROBUST`) after ``estimate`` (the initializer's, on all data).
 
     ``"consensus"`` alone returns the inlier refit; ``"consensus+LOSS"`` reweights it with the loss;

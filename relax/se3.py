@@ -10,11 +10,21 @@ References
 T. D. Barfoot, *State Estimation for Robotics*, Cambridge University Press,
 2017, section 7.1. https://doi.org/10.1017/9781316671528
 """
+
 from __future__ import annotations
 
 import numpy as np
 
-from .so3 import _SERIES_TH2, _cross, _jac_coefficients, _jac_inv_coefficient, _power_series, exp_so3, hat, log_so3
+from .so3 import (
+    _SERIES_TH2,
+    _cross,
+    _jac_coefficients,
+    _jac_inv_coefficient,
+    _power_series,
+    exp_so3,
+    hat,
+    log_so3,
+)
 
 __all__ = [
     "make_transform",
@@ -72,7 +82,11 @@ def _log_se3(T):
     # v = J_l(w)^-1 t with J_l(w)^-1 = J_r(-w)^-1 = I - [w]/2 + c [w]^2, applied as cross products
     th2 = np.einsum("...i,...i->...", w, w)
     c = _jac_inv_coefficient(th2)[..., None]
-    v = t - 0.5 * _cross(w, t) + c * (w * np.einsum("...i,...i->...", w, t)[..., None] - th2[..., None] * t)
+    v = (
+        t
+        - 0.5 * _cross(w, t)
+        + c * (w * np.einsum("...i,...i->...", w, t)[..., None] - th2[..., None] * t)
+    )
     return np.concatenate([w, v], axis=-1), th2, c[..., 0]
 
 
@@ -101,10 +115,28 @@ def adjoint(T):
 #: Taylor coefficients in theta^2 of the two further coefficients of :func:`jac_right_inv_se3`,
 #: :math:`a_I = (\sin\theta - \theta)/(2\theta(1 - \cos\theta))` and
 #: :math:`a_P = (\theta + \sin\theta)/(2\theta^3(1 - \cos\theta)) - 2/\theta^4`.
-_SE3_SERIES = np.array([
-    [-1 / 6, -1 / 180, -1 / 5040, -1 / 151200, -1 / 4790016, -691 / 108972864000, -1 / 5337446400],
-    [1 / 360, 1 / 7560, 1 / 201600, 1 / 5987520, 691 / 130767436800, 1 / 6227020800, 3617 / 762187345920000],
-])
+_SE3_SERIES = np.array(
+    [
+        [
+            -1 / 6,
+            -1 / 180,
+            -1 / 5040,
+            -1 / 151200,
+            -1 / 4790016,
+            -691 / 108972864000,
+            -1 / 5337446400,
+        ],
+        [
+            1 / 360,
+            1 / 7560,
+            1 / 201600,
+            1 / 5987520,
+            691 / 130767436800,
+            1 / 6227020800,
+            3617 / 762187345920000,
+        ],
+    ]
+)
 
 
 def jac_right_inv_se3(xi):
@@ -145,7 +177,9 @@ def _se3_coefficients(th2):
     if big.any():
         th = np.sqrt(np.where(big, th2, 1.0))
         sn, cs = np.sin(th), np.cos(th)
-        closed = np.stack([(sn - th) / (2 * th * (1 - cs)), (th + sn) / (2 * th**3 * (1 - cs)) - 2 / th**4], -1)
+        closed = np.stack(
+            [(sn - th) / (2 * th * (1 - cs)), (th + sn) / (2 * th**3 * (1 - cs)) - 2 / th**4], -1
+        )
         a = np.where(big[..., None], closed, a)
     return a
 
@@ -190,11 +224,18 @@ def _jac_right_inv(xi, th2, c, left=False):
     cphi = c[..., None] * phi
     pp = phi[..., :, None] * phi[..., None, :]
     shape = xi.shape[:-1]
-    F = np.concatenate([
-        (1 - c * th2)[..., None], phi, (cphi[..., :, None] * phi[..., None, :]).reshape(shape + (9,)),
-        rho, (rho[..., :, None] * cphi[..., None, :]).reshape(shape + (9,)),
-        (p * a[..., 0])[..., None], ((p * a[..., 1])[..., None, None] * pp).reshape(shape + (9,)),
-    ], axis=-1)
+    F = np.concatenate(
+        [
+            (1 - c * th2)[..., None],
+            phi,
+            (cphi[..., :, None] * phi[..., None, :]).reshape(shape + (9,)),
+            rho,
+            (rho[..., :, None] * cphi[..., None, :]).reshape(shape + (9,)),
+            (p * a[..., 0])[..., None],
+            ((p * a[..., 1])[..., None, None] * pp).reshape(shape + (9,)),
+        ],
+        axis=-1,
+    )
     if left:
         return (F @ _JACOBIAN_BASIS).reshape(shape + (2, 6, 6))
     return (F @ _JACOBIAN_BASIS[:, :36]).reshape(shape + (6, 6))

@@ -38,6 +38,7 @@ X. Pennec, V. Arsigny, "Exponential barycenters of the canonical Cartan
 connection and invariant means on Lie groups", in *Matrix Information
 Geometry*, Springer, 2013. https://doi.org/10.1007/978-3-642-30232-9_7
 """
+
 from __future__ import annotations
 
 import numpy as np

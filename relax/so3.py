@@ -2,6 +2,7 @@
 
 Vectorised over leading dimensions. Rotation vectors are in radians.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -21,7 +22,9 @@ __all__ = [
 
 _SMALL = 1e-6
 #: hat(w) = w @ _HAT reshaped: row j is the flattened generator of axis j.
-_HAT = np.array([[0.0, 0, 0, 0, 0, -1, 0, 1, 0], [0, 0, 1, 0, 0, 0, -1, 0, 0], [0, -1, 0, 1, 0, 0, 0, 0, 0]])
+_HAT = np.array(
+    [[0.0, 0, 0, 0, 0, -1, 0, 1, 0], [0, 0, 1, 0, 0, 0, -1, 0, 0], [0, -1, 0, 1, 0, 0, 0, 0, 0]]
+)
 
 
 def hat(w):
@@ -91,7 +94,10 @@ def log_so3(R):
     k0 = 1.0 + R[..., 0, 0] + R[..., 1, 1] + R[..., 2, 2]
     if (k0 >= 1.0).all():
         w = k0
-        v = np.stack([R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0], R[..., 1, 0] - R[..., 0, 1]], -1)
+        v = np.stack(
+            [R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0], R[..., 1, 0] - R[..., 0, 1]],
+            -1,
+        )
     else:
         q = quaternion_from_matrix(R)  # w >= 0
         w, v = q[..., 0], q[..., 1:]
@@ -145,7 +151,9 @@ def _hat_squared(w, th2):
 
 
 #: Taylor coefficients in theta^2 of :math:`c(\theta) = 1/\theta^2 - (1 + \cos\theta)/(2\theta\sin\theta)`.
-_C_SERIES = np.array([1 / 12, 1 / 720, 1 / 30240, 1 / 1209600, 1 / 47900160, 691 / 1307674368000, 1 / 74724249600])
+_C_SERIES = np.array(
+    [1 / 12, 1 / 720, 1 / 30240, 1 / 1209600, 1 / 47900160, 691 / 1307674368000, 1 / 74724249600]
+)
 #: Below this theta^2 the 7-term series (truncation below 1e-16 relative) replaces closed forms that
 #: lose eps/theta^2 or more to cancellation.
 _SERIES_TH2 = 0.25

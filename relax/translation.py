@@ -7,6 +7,7 @@ From the translation part of :math:`A X B = Y C Z`,
     [R_A,\; -I,\; -R_Y R_C] \begin{bmatrix} t_X \\ t_Y \\ t_Z \end{bmatrix}
     = R_Y t_C - t_A - R_A R_X t_B .
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -30,7 +31,9 @@ def solve_translations(A, B, C, RX, RY, RZ, rcond=1e-10):
     RA, tA = A[:, :3, :3], A[:, :3, 3]
     RC, tC = C[:, :3, :3], C[:, :3, 3]
     tB = B[:, :3, 3]
-    M = np.concatenate([RA, np.broadcast_to(-np.eye(3), (n, 3, 3)), -(RY @ RC)], axis=2).reshape(3 * n, 9)
+    M = np.concatenate([RA, np.broadcast_to(-np.eye(3), (n, 3, 3)), -(RY @ RC)], axis=2).reshape(
+        3 * n, 9
+    )
     rhs = ((RY @ tC[..., None])[..., 0] - tA - (RA @ RX @ tB[..., None])[..., 0]).reshape(-1)
     t, _, rank, sv = np.linalg.lstsq(M, rhs, rcond=None)
     if rank < 9 or sv[-1] < rcond * sv[0]:

@@ -1,5 +1,6 @@
 """Input validation at the boundary: every failure is a ``ValueError`` that
 names the argument, what was expected and what was given."""
+
 from __future__ import annotations
 
 import warnings
@@ -22,7 +23,9 @@ def _as_float_array(value, name):
     try:
         arr = np.array(value, dtype=float)  # a copy: the caller's array is never modified
     except (TypeError, ValueError) as exc:
-        raise ValueError(f"Expected `{name}` to be a numeric array, got {type(value).__name__}: {exc}") from None
+        raise ValueError(
+            f"Expected `{name}` to be a numeric array, got {type(value).__name__}: {exc}"
+        ) from None
     return arr
 
 
@@ -56,18 +59,26 @@ def check_transforms(T, name, n=None, min_count=1):
     if arr.ndim != 3 or arr.shape[1:] != (4, 4):
         raise ValueError(f"Expected `{name}` to have shape (n, 4, 4), got {arr.shape}")
     if n is not None and arr.shape[0] != n:
-        raise ValueError(f"Expected `{name}` to hold {n} transforms (to match the others), got {arr.shape[0]}")
+        raise ValueError(
+            f"Expected `{name}` to hold {n} transforms (to match the others), got {arr.shape[0]}"
+        )
     if arr.shape[0] < min_count:
-        raise ValueError(f"Expected `{name}` to hold at least {min_count} transforms, got {arr.shape[0]}")
+        raise ValueError(
+            f"Expected `{name}` to hold at least {min_count} transforms, got {arr.shape[0]}"
+        )
     bad = ~np.isfinite(arr).all(axis=(1, 2))
     if bad.any():
         i = int(np.argmax(bad))
-        raise ValueError(f"Expected `{name}` to be finite, but `{name}[{i}]` contains {arr[i][~np.isfinite(arr[i])][0]}")
+        raise ValueError(
+            f"Expected `{name}` to be finite, but `{name}[{i}]` contains {arr[i][~np.isfinite(arr[i])][0]}"
+        )
     bottom = arr[:, 3, :]
     bad = np.abs(bottom - [0.0, 0.0, 0.0, 1.0]).max(axis=1) > _BOTTOM_TOL
     if bad.any():
         i = int(np.argmax(bad))
-        raise ValueError(f"Expected the bottom row of `{name}[{i}]` to be (0, 0, 0, 1), got {tuple(bottom[i])}")
+        raise ValueError(
+            f"Expected the bottom row of `{name}[{i}]` to be (0, 0, 0, 1), got {tuple(bottom[i])}"
+        )
     arr[:, 3, :] = [0.0, 0.0, 0.0, 1.0]
     R = arr[:, :3, :3]
     dev = np.abs(np.swapaxes(R, 1, 2) @ R - np.eye(3)).max(axis=(1, 2))

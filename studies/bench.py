@@ -9,6 +9,7 @@ measurements). Initializer rows time the registered function alone; the
 ``pipeline`` row times the default ``calibrate(data)`` (dq, the default
 refiner and the diagnostics).
 """
+
 from __future__ import annotations
 
 import os
@@ -36,7 +37,9 @@ def cpu_time(fn, min_total=0.3, min_reps=5, max_reps=200):
     fn()  # warm-up (imports, caches, compiled problems)
     times = []
     t_start = time.process_time()
-    while len(times) < min_reps or (time.process_time() - t_start < min_total and len(times) < max_reps):
+    while len(times) < min_reps or (
+        time.process_time() - t_start < min_total and len(times) < max_reps
+    ):
         t0 = time.process_time()
         fn()
         times.append(time.process_time() - t0)
@@ -69,7 +72,9 @@ def run(sizes=SIZES, methods=None, refiners=REFINERS, seed=0, quick=False):
             rows.append(("initializer", name, n, t))
         start = calibrate(data, init="dq", refine=False)
         for name, options in refiners.items():
-            rows.append(("refiner", name, n, cpu_time(lambda: refine(data, start, **options), **kw)))
+            rows.append(
+                ("refiner", name, n, cpu_time(lambda: refine(data, start, **options), **kw))
+            )
         # What a user's default call costs end to end: dq, the default refiner, and the identifiability
         # and consistency diagnostics.
         rows.append(("pipeline", "calibrate", n, cpu_time(lambda: calibrate(data), **kw)))
@@ -87,16 +92,22 @@ def format_rows(rows):
     head = f"{'':12s} {'method':12s}" + "".join(f"{'n = ' + str(n):>18s}" for n in sizes)
     lines = [head + "   (ms CPU, one thread: median (minimum))"]
     for kind, name in keys:
-        cells = "".join(f"{_cell(table[(kind, name, n)]):>18s}" if (kind, name, n) in table else f"{'-':>18s}"
-                        for n in sizes)
+        cells = "".join(
+            f"{_cell(table[(kind, name, n)]):>18s}" if (kind, name, n) in table else f"{'-':>18s}"
+            for n in sizes
+        )
         lines.append(f"{kind:12s} {name:12s}{cells}")
     return "\n".join(lines)
 
 
 def main(argv=None):
     p = argparse.ArgumentParser(prog="python -m studies.bench", description=__doc__.splitlines()[0])
-    p.add_argument("--sizes", default=",".join(map(str, SIZES)), help="comma-separated n (default 30,120,1000)")
-    p.add_argument("--methods", default=None, help="comma-separated initializers (default all registered)")
+    p.add_argument(
+        "--sizes", default=",".join(map(str, SIZES)), help="comma-separated n (default 30,120,1000)"
+    )
+    p.add_argument(
+        "--methods", default=None, help="comma-separated initializers (default all registered)"
+    )
     p.add_argument("--quick", action="store_true", help="fewer repetitions")
     args = p.parse_args(argv)
     sizes = tuple(int(s) for s in args.sizes.split(","))

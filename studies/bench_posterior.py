@@ -10,6 +10,7 @@ Run as ``python -m studies.bench_posterior [--moves laplace-de,de,stretch] [--re
 numbers are measured on the machine at hand (shared machines give noisy wall times, so the
 CPU time of the process is printed too).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -17,7 +18,9 @@ import os
 import sys
 import time
 
-os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # before numpy: small batched matrices, threads only cost
+os.environ.setdefault(
+    "OPENBLAS_NUM_THREADS", "1"
+)  # before numpy: small batched matrices, threads only cost
 
 import numpy as np  # noqa: E402
 
@@ -35,31 +38,54 @@ def bench(moves, seed, n=120, max_steps=20000):
     post = sample_posterior(sim.data, est, moves=moves, rng=seed, max_steps=max_steps)
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     ratio = np.diag(post.cov) / np.diag(post.laplace)
-    return {"moves": moves, "seed": seed, "n": n, "walkers": post.walkers, "steps": post.steps,
-            "tau_max": float(post.tau.max()), "tau_median": float(np.median(post.tau)),
-            "acceptance": post.acceptance, "ess": post.ess, "draws": int(len(post.samples)),
-            "converged": post.converged, "wall_s": wall, "cpu_s": cpu, "ess_per_s": post.ess / wall,
-            "var_ratio_min": float(ratio.min()), "var_ratio_max": float(ratio.max())}
+    return {
+        "moves": moves,
+        "seed": seed,
+        "n": n,
+        "walkers": post.walkers,
+        "steps": post.steps,
+        "tau_max": float(post.tau.max()),
+        "tau_median": float(np.median(post.tau)),
+        "acceptance": post.acceptance,
+        "ess": post.ess,
+        "draws": int(len(post.samples)),
+        "converged": post.converged,
+        "wall_s": wall,
+        "cpu_s": cpu,
+        "ess_per_s": post.ess / wall,
+        "var_ratio_min": float(ratio.min()),
+        "var_ratio_max": float(ratio.max()),
+    }
 
 
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--moves", default="laplace-de,de", help=f"comma-separated, of {', '.join(MOVES)}")
+    p.add_argument(
+        "--moves", default="laplace-de,de", help=f"comma-separated, of {', '.join(MOVES)}"
+    )
     p.add_argument("--repeat", type=int, default=3)
     p.add_argument("--max-steps", type=int, default=20000)
     p.add_argument("--json", action="store_true")
     args = p.parse_args(argv)
-    rows = [bench(m, s, max_steps=args.max_steps) for m in args.moves.split(",") for s in range(args.repeat)]
+    rows = [
+        bench(m, s, max_steps=args.max_steps)
+        for m in args.moves.split(",")
+        for s in range(args.repeat)
+    ]
     if args.json:
         print(dumps(rows, indent=2))
         return 0
-    print(f"{'moves':<11} {'seed':>4} {'walk':>4} {'steps':>6} {'tau':>7} {'acc':>5} {'ESS':>7} {'wall s':>7} "
-          f"{'cpu s':>6} {'ESS/s':>7} {'var/Laplace':>12}  target: ESS >= 2000 within 30 s")
+    print(
+        f"{'moves':<11} {'seed':>4} {'walk':>4} {'steps':>6} {'tau':>7} {'acc':>5} {'ESS':>7} {'wall s':>7} "
+        f"{'cpu s':>6} {'ESS/s':>7} {'var/Laplace':>12}  target: ESS >= 2000 within 30 s"
+    )
     for r in rows:
         ok = r["ess"] >= 2000 and r["wall_s"] <= 30
-        print(f"{r['moves']:<11} {r['seed']:>4} {r['walkers']:>4} {r['steps']:>6} {r['tau_max']:>7.2f} "
-              f"{r['acceptance']:>5.2f} {r['ess']:>7.0f} {r['wall_s']:>7.2f} {r['cpu_s']:>6.2f} {r['ess_per_s']:>7.0f} "
-              f"{r['var_ratio_min']:>5.2f}-{r['var_ratio_max']:<5.2f}  {'ok' if ok else 'MISSED'}")
+        print(
+            f"{r['moves']:<11} {r['seed']:>4} {r['walkers']:>4} {r['steps']:>6} {r['tau_max']:>7.2f} "
+            f"{r['acceptance']:>5.2f} {r['ess']:>7.0f} {r['wall_s']:>7.2f} {r['cpu_s']:>6.2f} {r['ess_per_s']:>7.0f} "
+            f"{r['var_ratio_min']:>5.2f}-{r['var_ratio_max']:<5.2f}  {'ok' if ok else 'MISSED'}"
+        )
     return 0
 
 

@@ -4,6 +4,7 @@ Each subcommand is a module of :mod:`studies.commands` defining ``NAME``,
 ``HELP``, ``add_arguments(parser)`` and ``run(args) -> int``; they are found
 automatically, so adding a command touches no shared file.
 """
+
 from __future__ import annotations
 
 import os
@@ -35,7 +36,8 @@ def _commands():
 
 def build_parser():
     parser = argparse.ArgumentParser(
-        prog="axbycz", description="Calibrate dual-robot systems: A X B = Y C Z (hand-eye X, robot-robot Y, flange-tool Z)."
+        prog="axbycz",
+        description="Calibrate dual-robot systems: A X B = Y C Z (hand-eye X, robot-robot Y, flange-tool Z).",
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True

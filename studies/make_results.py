@@ -6,6 +6,7 @@ some) into ``studies/results/NAME`` through the same entry point as
 ``axbycz study NAME``, then writes the page. Studies resume: a second run
 computes only missing trials (``--fresh`` starts over).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -24,8 +25,18 @@ from .commands.study import discover, run_one
 from .runner import RECORDS
 
 #: The studies of the page, in order.
-STUDIES = ("paper-fig2", "paper-fig4-5", "noise", "basin", "timing", "real", "efficiency", "tightness", "coverage",
-           "scramble")
+STUDIES = (
+    "paper-fig2",
+    "paper-fig4-5",
+    "noise",
+    "basin",
+    "timing",
+    "real",
+    "efficiency",
+    "tightness",
+    "coverage",
+    "scramble",
+)
 HERE = Path(__file__).resolve().parent
 
 
@@ -45,54 +56,86 @@ def _tables(name, out):
         s["B translation (mm)"] = s[["x_mm", "y_mm", "z_mm"]].mean(axis=1)
         sizes = [n for n in (10, 30, 60, 120) if n in set(s["size"])] or sorted(set(s["size"]))
         s = s[s["size"].isin(sizes)]
-        piv = s.pivot(index="method", columns="size", values=["B rotation (deg)", "B translation (mm)"])
+        piv = s.pivot(
+            index="method", columns="size", values=["B rotation (deg)", "B translation (mm)"]
+        )
         piv.columns = [f"{a.split(' ')[1]} n={b}" for a, b in piv.columns]
-        return ("Mean |α|,|β|,|γ| (deg) and |x|,|y|,|z| (mm) errors of B_cal on 100 noise-free held-out "
-                "configurations, median over trials:\n\n" + _md_table(piv.reset_index()))
+        return (
+            "Mean |α|,|β|,|γ| (deg) and |x|,|y|,|z| (mm) errors of B_cal on 100 noise-free held-out "
+            "configurations, median over trials:\n\n" + _md_table(piv.reset_index())
+        )
     if name == "paper-fig4-5":
         t = pd.read_csv(out / "table.csv")
         t = t[t["ok"]]
-        g = t.groupby(["method", "size"]).agg(
-            rms_rotation_deg=("rotation_deg", lambda v: float((v**2).mean() ** 0.5)),
-            rms_translation_mm=("translation_mm", lambda v: float((v**2).mean() ** 0.5)),
-            max_translation_mm=("translation_mm", "max")).reset_index()
-        return "Errors of B_cal against the noise-free B over the pool of 100 samples:\n\n" + _md_table(g)
+        g = (
+            t.groupby(["method", "size"])
+            .agg(
+                rms_rotation_deg=("rotation_deg", lambda v: float((v**2).mean() ** 0.5)),
+                rms_translation_mm=("translation_mm", lambda v: float((v**2).mean() ** 0.5)),
+                max_translation_mm=("translation_mm", "max"),
+            )
+            .reset_index()
+        )
+        return (
+            "Errors of B_cal against the noise-free B over the pool of 100 samples:\n\n"
+            + _md_table(g)
+        )
     if name == "noise":
         r = pd.read_csv(out / "rms.csv")
         piv = r.pivot(index="method", columns="noise", values="Y_trans_mm")
         piv.columns = [f"×{c:g}" for c in piv.columns]
         piv2 = r.pivot(index="method", columns="noise", values="X_rot_deg")
         piv2.columns = [f"×{c:g}" for c in piv2.columns]
-        text = ("RMS error of Y's translation (mm) over trials against the noise level (rows `crb`, `crb-all`: the "
-                "bounds for the joint measurements and with the hand-eye group):\n\n"
-                + _md_table(piv.reset_index()) + "\n\nRMS error of X's rotation (deg):\n\n" + _md_table(piv2.reset_index()))
+        text = (
+            "RMS error of Y's translation (mm) over trials against the noise level (rows `crb`, `crb-all`: the "
+            "bounds for the joint measurements and with the hand-eye group):\n\n"
+            + _md_table(piv.reset_index())
+            + "\n\nRMS error of X's rotation (deg):\n\n"
+            + _md_table(piv2.reset_index())
+        )
         wu = out / "wu2016" / "rms.csv"
         if wu.exists():
             w = pd.read_csv(wu)
             piv = w.pivot(index="method", columns="noise", values=["X_rot_deg", "Y_trans_mm"])
-            piv = piv.reindex(columns=[(v, lv) for v in ("X_rot_deg", "Y_trans_mm") for lv in ("small", "medium", "big")])
+            piv = piv.reindex(
+                columns=[
+                    (v, lv)
+                    for v in ("X_rot_deg", "Y_trans_mm")
+                    for lv in ("small", "medium", "big")
+                ]
+            )
             piv.columns = [f"{v} {lv}" for v, lv in piv.columns]
-            text += ("\n\nWu et al. 2016's simulation (n = 30), RMS errors at its three noise levels (bounds: Gaussian "
-                     "noise of the same covariance):\n\n" + _md_table(piv.reset_index()))
+            text += (
+                "\n\nWu et al. 2016's simulation (n = 30), RMS errors at its three noise levels (bounds: Gaussian "
+                "noise of the same covariance):\n\n" + _md_table(piv.reset_index())
+            )
         return text
     if name == "basin":
         return "Success rates:\n\n" + _md_table(pd.read_csv(out / "rates.csv"))
     if name == "timing":
         m = pd.read_csv(out / "median_times.csv")
-        piv = (1e3 * m.pivot(index="method", columns="size", values="time_s"))
+        piv = 1e3 * m.pivot(index="method", columns="size", values="time_s")
         piv.columns = [f"n={c}" for c in piv.columns]
-        return "Median wall time per calibration (ms), initializer plus refiner:\n\n" + _md_table(piv.reset_index())
+        return "Median wall time per calibration (ms), initializer plus refiner:\n\n" + _md_table(
+            piv.reset_index()
+        )
     if name == "real":
-        return ("Held-out errors on the NAO data, median over the random splits of each split's median:\n\n"
-                + _md_table(pd.read_csv(out / "summary.csv")))
+        return (
+            "Held-out errors on the NAO data, median over the random splits of each split's median:\n\n"
+            + _md_table(pd.read_csv(out / "summary.csv"))
+        )
     if name == "efficiency":
         e = pd.read_csv(out / "efficiency.csv")
         e = e[(e["size"] == e["size"].max()) & (e["noise"] == 1.0) & (e["trials"] > e["failed"])]
         cols = [f"{k}_{p}_ratio" for k in "XYZ" for p in ("rotation", "translation")]
-        t = e[["scenario", "variant"] + cols].rename(columns={c: c.replace("_ratio", "") for c in cols})
-        return (f"Mean squared error / Cramér–Rao bound at n = {e['size'].max()}, noise ×1 (the full table with "
-                "standard errors, all n and noise levels: `efficiency.csv`):\n\n"
-                + _md_table(t.sort_values(["scenario", "variant"]), "{:.3g}"))
+        t = e[["scenario", "variant"] + cols].rename(
+            columns={c: c.replace("_ratio", "") for c in cols}
+        )
+        return (
+            f"Mean squared error / Cramér–Rao bound at n = {e['size'].max()}, noise ×1 (the full table with "
+            "standard errors, all n and noise levels: `efficiency.csv`):\n\n"
+            + _md_table(t.sort_values(["scenario", "variant"]), "{:.3g}")
+        )
     # The other studies write their own summary table.
     for table in ("summary.csv", "efficiency.csv", "coverage.csv"):
         if (out / table).exists():
@@ -149,38 +192,70 @@ def write_page(results, page, runs):
             lines += ["*Not run for this page.*", ""]
             continue
         quick = " --quick" if info["quick"] else ""
-        lines += [f"Command: `axbycz study {name}{quick} --out {info['out_arg']} --jobs {info['jobs']}` "
-                  f"({_worker_seconds(out):.0f} s of worker time over all stored trials, some of which may lie outside this grid; last run {info['wall_s']:.0f} s"
-                  + (f", load average {info['load_average'][0]}–{info['load_average'][1]} on the 2 shared cores"
-                     if "load_average" in info else "") + ")."]
+        lines += [
+            f"Command: `axbycz study {name}{quick} --out {info['out_arg']} --jobs {info['jobs']}` "
+            f"({_worker_seconds(out):.0f} s of worker time over all stored trials, some of which may lie outside this grid; last run {info['wall_s']:.0f} s"
+            + (
+                f", load average {info['load_average'][0]}–{info['load_average'][1]} on the 2 shared cores"
+                if "load_average" in info
+                else ""
+            )
+            + ")."
+        ]
         if info["quick"] and name != "paper-fig4-5":
-            lines += ["", "**Quick version.** The full version was not run for this page (too heavy for the shared "
-                      "machine within its time limits); run the command without `--quick` to make it."]
+            lines += [
+                "",
+                "**Quick version.** The full version was not run for this page (too heavy for the shared "
+                "machine within its time limits); run the command without `--quick` to make it.",
+            ]
         skipped = info["summary"].get("not applicable")
         if skipped:
-            lines += ["", "Left out (the scenario lacks the data they need): "
-                      + "; ".join(f"`{k}`: {v}" for k, v in skipped.items())]
+            lines += [
+                "",
+                "Left out (the scenario lacks the data they need): "
+                + "; ".join(f"`{k}`: {v}" for k, v in skipped.items()),
+            ]
         lines += [""]
         figures = info["summary"].get("figures") or sorted(str(p) for p in out.glob("*.png"))
         for fig in figures:
             rel = Path(os.path.relpath(out / Path(fig).name, page.parent))
-            lines += [f"![{name}: {rel.name}]({rel.as_posix()})", "",
-                      f"*{rel.name}, made by `axbycz study {name}{quick}`.*", ""]
+            lines += [
+                f"![{name}: {rel.name}]({rel.as_posix()})",
+                "",
+                f"*{rel.name}, made by `axbycz study {name}{quick}`.*",
+                "",
+            ]
         lines += [_tables(name, out), ""]
     page.write_text("\n".join(lines))
     return page
 
 
 def main(argv=None):
-    p = argparse.ArgumentParser(prog="python -m studies.make_results", description=__doc__.splitlines()[0])
-    p.add_argument("--out", default=str(HERE / "results"), help="results folder (default studies/results)")
-    p.add_argument("--page", default=str(HERE / "RESULTS.md"), help="the page to write (default studies/RESULTS.md)")
+    p = argparse.ArgumentParser(
+        prog="python -m studies.make_results", description=__doc__.splitlines()[0]
+    )
+    p.add_argument(
+        "--out", default=str(HERE / "results"), help="results folder (default studies/results)"
+    )
+    p.add_argument(
+        "--page",
+        default=str(HERE / "RESULTS.md"),
+        help="the page to write (default studies/RESULTS.md)",
+    )
     p.add_argument("--jobs", type=int, default=2)
     p.add_argument("--quick", action="store_true", help="quick versions of every study")
-    p.add_argument("--quick-only", default="", help="comma-separated studies to run in their quick version")
-    p.add_argument("--only", default="", help="comma-separated studies to (re)run; the others are read from disk")
+    p.add_argument(
+        "--quick-only", default="", help="comma-separated studies to run in their quick version"
+    )
+    p.add_argument(
+        "--only",
+        default="",
+        help="comma-separated studies to (re)run; the others are read from disk",
+    )
     p.add_argument("--fresh", action="store_true", help="discard stored trials first")
-    p.add_argument("--page-only", action="store_true", help="only rewrite the page from the results on disk")
+    p.add_argument(
+        "--page-only", action="store_true", help="only rewrite the page from the results on disk"
+    )
     args = p.parse_args(argv)
     results = Path(args.out)
     quick_only = {s for s in args.quick_only.split(",") if s}
@@ -197,11 +272,18 @@ def main(argv=None):
             (out / RECORDS).unlink()
         load0 = os.getloadavg()[0]
         t0 = time.perf_counter()
-        jobs = 1 if name == "timing" else args.jobs  # timings from parallel workers would share the cores
+        jobs = (
+            1 if name == "timing" else args.jobs
+        )  # timings from parallel workers would share the cores
         summary = run_one(found[name], out, quick=quick, seed=0, jobs=jobs)
-        runs[name] = {"quick": quick, "jobs": jobs, "wall_s": time.perf_counter() - t0, "summary": summary,
-                      "out_arg": os.path.relpath(results),
-                      "load_average": [round(load0, 1), round(os.getloadavg()[0], 1)]}
+        runs[name] = {
+            "quick": quick,
+            "jobs": jobs,
+            "wall_s": time.perf_counter() - t0,
+            "summary": summary,
+            "out_arg": os.path.relpath(results),
+            "load_average": [round(load0, 1), round(os.getloadavg()[0], 1)],
+        }
         results.mkdir(parents=True, exist_ok=True)
         dump(runs, runs_file, indent=1)
         print(f"{name}: {runs[name]['wall_s']:.0f} s", flush=True)

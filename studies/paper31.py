@@ -7,6 +7,7 @@ configurations: ``B_cal = (A X)^-1 Y C Z`` against ``B_true`` as ZYX Euler
 angle and xyz translation differences (eqs. 26–27), so that the figures show
 the calibration's error, not the test measurements' noise.
 """
+
 from __future__ import annotations
 
 import csv
@@ -21,7 +22,16 @@ from relax.units import m_to_mm, rad_to_deg
 
 from .simulate import TABLE2, Noise, simulate
 
-__all__ = ["SIZES", "COMPONENTS", "trial", "run", "summarize", "write_csv", "format_table", "plot_figure2"]
+__all__ = [
+    "SIZES",
+    "COMPONENTS",
+    "trial",
+    "run",
+    "summarize",
+    "write_csv",
+    "format_table",
+    "plot_figure2",
+]
 
 SIZES = tuple(range(10, 121, 10))
 COMPONENTS = ("alpha_deg", "beta_deg", "gamma_deg", "x_mm", "y_mm", "z_mm")
@@ -39,8 +49,10 @@ def trial(seed, sizes=SIZES, init="dq", objective="ml", noise=TABLE2, n_test=100
         e1 = refine(data, e0, objective=objective)
         for est in (e0, e1):
             err = b_errors(test.data.A, test.data.B, test.data.C, *est.transforms)
-            mean_abs = np.r_[rad_to_deg(np.abs(err["euler"]).mean(0)),
-                             m_to_mm(np.abs(err["translation"]).mean(0))]
+            mean_abs = np.r_[
+                rad_to_deg(np.abs(err["euler"]).mean(0)),
+                m_to_mm(np.abs(err["translation"]).mean(0)),
+            ]
             pe = pose_errors(est, sim.truth)
             row = {"seed": seed, "n": n, "method": est.method, "time_ms": 1e3 * est.wall_time}
             row.update(dict(zip(COMPONENTS, mean_abs)))
@@ -66,8 +78,14 @@ def summarize(rows):
     for method in dict.fromkeys(r["method"] for r in rows):
         for n in sorted({r["n"] for r in rows}):
             sel = [r for r in rows if r["method"] == method and r["n"] == n]
-            out.append({"method": method, "n": n, "trials": len(sel),
-                        **{k: float(np.median([r[k] for r in sel])) for k in keys}})
+            out.append(
+                {
+                    "method": method,
+                    "n": n,
+                    "trials": len(sel),
+                    **{k: float(np.median([r[k] for r in sel])) for k in keys},
+                }
+            )
     return out
 
 
@@ -103,8 +121,14 @@ def plot_figure2(rows, path):
 
     methods = list(dict.fromkeys(r["method"] for r in rows))
     sizes = sorted({r["n"] for r in rows})
-    labels = {"alpha_deg": "α error (deg)", "beta_deg": "β error (deg)", "gamma_deg": "γ error (deg)",
-              "x_mm": "x error (mm)", "y_mm": "y error (mm)", "z_mm": "z error (mm)"}
+    labels = {
+        "alpha_deg": "α error (deg)",
+        "beta_deg": "β error (deg)",
+        "gamma_deg": "γ error (deg)",
+        "x_mm": "x error (mm)",
+        "y_mm": "y error (mm)",
+        "z_mm": "z error (mm)",
+    }
     colors = ["#9ecae1", "#de2d26", "#31a354", "#756bb1"]
     fig, axes = plt.subplots(2, 3, figsize=(15, 7.5), sharex=True)
     width = 0.8 / len(methods)
@@ -112,7 +136,9 @@ def plot_figure2(rows, path):
         for j, method in enumerate(methods):
             data = [[r[comp] for r in rows if r["method"] == method and r["n"] == n] for n in sizes]
             pos = np.arange(len(sizes)) + (j - (len(methods) - 1) / 2) * width
-            bp = ax.boxplot(data, positions=pos, widths=width * 0.9, patch_artist=True, showfliers=False)
+            bp = ax.boxplot(
+                data, positions=pos, widths=width * 0.9, patch_artist=True, showfliers=False
+            )
             for patch in bp["boxes"]:
                 patch.set_facecolor(colors[j % len(colors)])
             ax.plot([], [], "s", color=colors[j % len(colors)], label=method)
@@ -123,8 +149,10 @@ def plot_figure2(rows, path):
     for ax in axes[1]:
         ax.set_xlabel("training size n")
     axes[0, 0].legend()
-    fig.suptitle("Errors of B_cal = (AX)⁻¹YCZ against B_true on 100 held-out configurations "
-                 "(two Puma560, Table 2 noise; Qin et al. 2022, Fig. 2)")
+    fig.suptitle(
+        "Errors of B_cal = (AX)⁻¹YCZ against B_true on 100 held-out configurations "
+        "(two Puma560, Table 2 noise; Qin et al. 2022, Fig. 2)"
+    )
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

@@ -4,6 +4,7 @@ CPU time with one BLAS thread, minimum of 9 runs (4 at n = 1000), both solvers, 
 or given, on the efficiency study's fixed Puma designs (B-only data: 0.2 deg, 0.5 mm; A, B, C data:
 the Table 2 levels as standard deviations), from a start 0.5 deg and 5 mm per axis off the truth.
 """
+
 from __future__ import annotations
 
 from .bench import cpu_time  # first: it sets one BLAS thread before numpy is loaded
@@ -35,11 +36,16 @@ def main(sizes=(30, 120, 1000)):
             rng = np.random.default_rng(n)
             d = noisy_data(sim, nz, rng)
             start = _start_near(sim.truth, rng)
-            for name, kw in ((f"estimated (auto → {estimated})", {}), ("given", {"noise": noise_model(nz)})):
+            for name, kw in (
+                (f"estimated (auto → {estimated})", {}),
+                ("given", {"noise": noise_model(nz)}),
+            ):
                 cells = []
                 for solver in ("manifold", "scipy"):
                     reps = 4 if n >= 1000 else 9
-                    t = cpu_time(lambda: refine(d, start, solver=solver, **kw), min_reps=reps, max_reps=reps)[1]
+                    t = cpu_time(
+                        lambda: refine(d, start, solver=solver, **kw), min_reps=reps, max_reps=reps
+                    )[1]
                     nfev = refine(d, start, solver=solver, **kw).diagnostics["nfev"]
                     cells += [f"{1e3 * t:.3g} ms", str(nfev)]
                 print(f"| {n} | {label} | {name} | " + " | ".join(cells) + " |", flush=True)

@@ -1,4 +1,5 @@
 """Serial robots from Denavit–Hartenberg parameters: forward kinematics, vectorised over configurations."""
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -79,8 +80,9 @@ def puma560() -> DHRobot:
         a=np.array([0.0, 0.4318, 0.0203, 0.0, 0.0, 0.0]),
         d=np.array([0.0, 0.0, 0.15005, 0.4318, 0.0, 0.0]),
         alpha=np.array([np.pi / 2, 0.0, -np.pi / 2, np.pi / 2, -np.pi / 2, 0.0]),
-        qlim=deg_to_rad(np.array([[-160, 160], [-45, 225], [-225, 45], [-110, 170], [-100, 100],
-                                  [-266, 266]])),
+        qlim=deg_to_rad(
+            np.array([[-160, 160], [-45, 225], [-225, 45], [-110, 170], [-100, 100], [-266, 266]])
+        ),
     )
 
 
@@ -117,8 +119,17 @@ def panda() -> FlangedDHRobot:
         a=np.array([0.0, 0.0, 0.0, 0.0825, -0.0825, 0.0, 0.088]),
         d=np.array([0.333, 0.0, 0.316, 0.0, 0.384, 0.0, 0.0]),
         alpha=np.array([0.0, -np.pi / 2, np.pi / 2, np.pi / 2, -np.pi / 2, np.pi / 2, np.pi / 2]),
-        qlim=np.array([[-2.8973, 2.8973], [-1.7628, 1.7628], [-2.8973, 2.8973], [-3.0718, -0.0698],
-                       [-2.8973, 2.8973], [-0.0175, 3.7525], [-2.8973, 2.8973]]),
+        qlim=np.array(
+            [
+                [-2.8973, 2.8973],
+                [-1.7628, 1.7628],
+                [-2.8973, 2.8973],
+                [-3.0718, -0.0698],
+                [-2.8973, 2.8973],
+                [-0.0175, 3.7525],
+                [-2.8973, 2.8973],
+            ]
+        ),
         modified=True,
         flange=flange,
     )

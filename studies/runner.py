@@ -20,22 +20,33 @@ A trial function has the signature ``trial(config, rng) -> list[dict]``:
 study's ``params``; ``rng`` is a :class:`numpy.random.Generator`. It must be a
 module-level function (it is pickled to the worker processes).
 """
+
 from __future__ import annotations
 
 import json
 import os
 import time
 import zlib
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from itertools import product
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 
 from relax.jsonio import dumps, nan_to_none, to_jsonable
 
-__all__ = ["Study", "GRID_KEYS", "TIMING_COLUMNS", "RECORDS", "write_table", "run_study", "load_table", "trial_seed", "task_key"]
+__all__ = [
+    "Study",
+    "GRID_KEYS",
+    "TIMING_COLUMNS",
+    "RECORDS",
+    "write_table",
+    "run_study",
+    "load_table",
+    "trial_seed",
+    "task_key",
+]
 
 #: Grid columns of every table, in order.
 GRID_KEYS = ("scenario", "method", "size", "noise", "trial")
@@ -108,7 +119,9 @@ class Study:
         for key in ("scenarios", "methods", "sizes", "noise_levels"):
             value = tuple(getattr(self, key))
             if not value:
-                raise ValueError(f"Expected `{key}` of study {self.name!r} to be non-empty, got {value!r}")
+                raise ValueError(
+                    f"Expected `{key}` of study {self.name!r} to be non-empty, got {value!r}"
+                )
             object.__setattr__(self, key, value)
         if int(self.trials) < 1:
             raise ValueError(f"Expected `trials` >= 1, got {self.trials!r}")
@@ -127,12 +140,20 @@ class Study:
         return out
 
     def __len__(self):
-        return len(self.scenarios) * len(self.methods) * len(self.sizes) * len(self.noise_levels) * int(self.trials)
+        return (
+            len(self.scenarios)
+            * len(self.methods)
+            * len(self.sizes)
+            * len(self.noise_levels)
+            * int(self.trials)
+        )
 
 
 def _execute(trial, config, seed, share_sizes):
     """Run one task (in a worker): the trial's rows with the grid columns and the task's time."""
-    ss = trial_seed(seed, config["scenario"], config["size"], config["noise"], config["trial"], share_sizes)
+    ss = trial_seed(
+        seed, config["scenario"], config["size"], config["noise"], config["trial"], share_sizes
+    )
     t0 = time.perf_counter()
     rows = trial(dict(config), np.random.default_rng(ss))
     wall = time.perf_counter() - t0
@@ -200,7 +221,9 @@ def _local(study, todo, jobs):
     from joblib import Parallel, delayed
 
     par = Parallel(n_jobs=jobs, return_as="generator_unordered", batch_size=1)
-    yield from par(delayed(_execute)(study.trial, cfg, study.seed, study.share_sizes) for cfg in todo)
+    yield from par(
+        delayed(_execute)(study.trial, cfg, study.seed, study.share_sizes) for cfg in todo
+    )
 
 
 def _dask(study, todo, scheduler):
@@ -212,8 +235,10 @@ def _dask(study, todo, scheduler):
         ) from None
     client = scheduler if hasattr(scheduler, "submit") else Client(scheduler)
     try:
-        futures = [client.submit(_execute, study.trial, cfg, study.seed, study.share_sizes, pure=False)
-                   for cfg in todo]
+        futures = [
+            client.submit(_execute, study.trial, cfg, study.seed, study.share_sizes, pure=False)
+            for cfg in todo
+        ]
         for fut in as_completed(futures):
             yield fut.result()
     finally:
@@ -266,7 +291,9 @@ def run_study(study: Study, out, jobs=1, scheduler=None, progress=True):
     if bar is not None:
         bar.update(len(configs) - len(todo))
     try:
-        results = _dask(study, todo, scheduler) if scheduler is not None else _local(study, todo, jobs)
+        results = (
+            _dask(study, todo, scheduler) if scheduler is not None else _local(study, todo, jobs)
+        )
         for rec in results:
             store.add(rec)
             done[rec["key"]] = rec

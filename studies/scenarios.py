@@ -43,6 +43,7 @@ published simulation script, https://github.com/drliaowu/AXBYCZ, ``main.m``).
 Q. Ma, Z. Goh, S. Ruan, G. S. Chirikjian, Autonomous Robots 42, 2018.
 https://doi.org/10.1007/s10514-018-9744-8
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -63,8 +64,17 @@ from .robots import panda, puma560, ur5
 from .simulate import TABLE2, Noise, perturb, simulate
 
 __all__ = [
-    "Draw", "SCENARIOS", "draw", "restore_signs", "EXPERIMENT_TRUTH", "POLARIS_NOISE", "WU2016_NOISE",
-    "WU2016_TRUTH", "in_view", "noise_model", "wu2016_noise_model",
+    "Draw",
+    "SCENARIOS",
+    "draw",
+    "restore_signs",
+    "EXPERIMENT_TRUTH",
+    "POLARIS_NOISE",
+    "WU2016_NOISE",
+    "WU2016_TRUTH",
+    "in_view",
+    "noise_model",
+    "wu2016_noise_model",
 ]
 
 
@@ -113,7 +123,9 @@ def _scale(noise):
     try:
         s = float(noise)
     except (TypeError, ValueError):
-        raise ValueError(f"Expected `noise` to be a number (a multiple of the scenario's noise), got {noise!r}") from None
+        raise ValueError(
+            f"Expected `noise` to be a number (a multiple of the scenario's noise), got {noise!r}"
+        ) from None
     if not np.isfinite(s) or s < 0:
         raise ValueError(f"Expected `noise` to be a finite number >= 0, got {noise!r}")
     return s
@@ -132,7 +144,14 @@ def paper31(size, noise, rng, distribution="uniform"):
     nz = TABLE2.scaled(level)
     nz = Noise(nz.A, nz.B, nz.C, distribution)
     sim = simulate(n=max(120, int(size)), m=30, noise=nz, rng=rng)
-    return Draw(_pool(sim, size, "paper31"), sim.data, sim.B_true, sim.truth, noise_model(nz) if level else None, True)
+    return Draw(
+        _pool(sim, size, "paper31"),
+        sim.data,
+        sim.B_true,
+        sim.truth,
+        noise_model(nz) if level else None,
+        True,
+    )
 
 
 def paper31_gaussian(size, noise, rng):
@@ -156,12 +175,21 @@ WU2016_TRUTH = (
 #: Wu et al.'s three noise levels: maxima of the rotation angle [rad] and translation length [m]
 #: of each perturbation, for A, B, C.
 WU2016_NOISE = {
-    "small": {"A": (deg_to_rad(0.025), mm_to_m(0.1)), "B": (deg_to_rad(0.05), mm_to_m(0.2)),
-              "C": (deg_to_rad(0.025), mm_to_m(0.1))},
-    "medium": {"A": (deg_to_rad(0.1), mm_to_m(0.5)), "B": (deg_to_rad(0.2), mm_to_m(1.0)),
-               "C": (deg_to_rad(0.1), mm_to_m(0.5))},
-    "big": {"A": (deg_to_rad(0.25), mm_to_m(1.0)), "B": (deg_to_rad(0.5), mm_to_m(2.0)),
-            "C": (deg_to_rad(0.25), mm_to_m(1.0))},
+    "small": {
+        "A": (deg_to_rad(0.025), mm_to_m(0.1)),
+        "B": (deg_to_rad(0.05), mm_to_m(0.2)),
+        "C": (deg_to_rad(0.025), mm_to_m(0.1)),
+    },
+    "medium": {
+        "A": (deg_to_rad(0.1), mm_to_m(0.5)),
+        "B": (deg_to_rad(0.2), mm_to_m(1.0)),
+        "C": (deg_to_rad(0.1), mm_to_m(0.5)),
+    },
+    "big": {
+        "A": (deg_to_rad(0.25), mm_to_m(1.0)),
+        "B": (deg_to_rad(0.5), mm_to_m(2.0)),
+        "C": (deg_to_rad(0.25), mm_to_m(1.0)),
+    },
 }
 
 _WU_QA = np.array([0.0, np.pi / 3, -5 * np.pi / 6, 0.0, -np.pi / 4, 0.0])
@@ -173,8 +201,12 @@ def _wu_poses(T_std, n, rng):
     u = rng.uniform(-np.pi / 4, np.pi / 4, (n, 2))
     w = rng.uniform(-np.pi, np.pi, n)
     z = np.zeros(n)
-    R = (T_std[:3, :3] @ exp_so3(np.stack([u[:, 0], z, z], -1)) @ exp_so3(np.stack([z, u[:, 1], z], -1))
-         @ exp_so3(np.stack([z, z, w], -1)))
+    R = (
+        T_std[:3, :3]
+        @ exp_so3(np.stack([u[:, 0], z, z], -1))
+        @ exp_so3(np.stack([z, u[:, 1], z], -1))
+        @ exp_so3(np.stack([z, z, w], -1))
+    )
     return make_transform(R, np.broadcast_to(T_std[:3, 3], (n, 3)))
 
 
@@ -194,7 +226,9 @@ def _wu_noise(T, level, rng):
 
 def wu2016(size, noise, rng, m=30, n_test=100):
     if noise not in WU2016_NOISE:
-        raise ValueError(f"Expected `noise` for scenario 'wu2016' to be one of {sorted(WU2016_NOISE)}, got {noise!r}")
+        raise ValueError(
+            f"Expected `noise` for scenario 'wu2016' to be one of {sorted(WU2016_NOISE)}, got {noise!r}"
+        )
     lv = WU2016_NOISE[noise]
     robot = puma560()
     A_std, C_std = robot.fkine(_WU_QA), robot.fkine(_WU_QC)
@@ -208,7 +242,9 @@ def wu2016(size, noise, rng, m=30, n_test=100):
     B_he = predict_B(A_he, C_he, X, Y, Z)
     An, Bn, Cn = (_wu_noise(T, lv[k], rng) for T, k in ((A, "A"), (B, "B"), (C, "C")))
     he = [_wu_noise(T, lv[k], rng) for T, k in ((A_he, "A"), (B_he, "B"), (C_he, "C"))]
-    data = CalibrationData(An[:n], Bn[:n], Cn[:n], A_he=he[0], B_he=he[1], C_he=he[2], name="wu2016")
+    data = CalibrationData(
+        An[:n], Bn[:n], Cn[:n], A_he=he[0], B_he=he[1], C_he=he[2], name="wu2016"
+    )
     test = CalibrationData(An[n:], Bn[n:], Cn[n:], name="wu2016-test")
     return Draw(data, test, B[n:], WU2016_TRUTH, wu2016_noise_model(noise))
 
@@ -233,9 +269,18 @@ def wu2016_noise_model(level) -> NoiseModel:
 # The calibrated X, Y, Z printed at the end of section 3.2, as extracted (signs lost): the rotation
 # entries row-major and the translations [m].
 _PRINTED_32 = {
-    "X": ([0.0224, 0.6975, 0.7162, 0.0053, 0.7165, 0.6976, 0.9997, 0.0118, 0.0197], [0.0444, 0.0838, 0.0391]),
-    "Y": ([0.9999, 0.0043, 0.0131, 0.0042, 1.0000, 0.0070, 0.0132, 0.0069, 0.9999], [2.0005, 0.3546, 0.0361]),
-    "Z": ([0.7798, 0.3858, 0.4931, 0.6261, 0.4729, 0.6200, 0.0060, 0.7921, 0.6103], [0.0603, 0.0134, 0.0409]),
+    "X": (
+        [0.0224, 0.6975, 0.7162, 0.0053, 0.7165, 0.6976, 0.9997, 0.0118, 0.0197],
+        [0.0444, 0.0838, 0.0391],
+    ),
+    "Y": (
+        [0.9999, 0.0043, 0.0131, 0.0042, 1.0000, 0.0070, 0.0132, 0.0069, 0.9999],
+        [2.0005, 0.3546, 0.0361],
+    ),
+    "Z": (
+        [0.7798, 0.3858, 0.4931, 0.6261, 0.4729, 0.6200, 0.0060, 0.7921, 0.6103],
+        [0.0603, 0.0134, 0.0409],
+    ),
 }
 
 
@@ -271,7 +316,9 @@ def restore_signs(magnitudes, tol=2e-3):
         if best is None or key < best[0]:
             best = (key, R)
     if best is None:
-        raise ValueError(f"Expected magnitudes of a rotation matrix (to within {tol}), got {a.tolist()}")
+        raise ValueError(
+            f"Expected magnitudes of a rotation matrix (to within {tol}), got {a.tolist()}"
+        )
     return project_so3(best[1])
 
 
@@ -280,8 +327,12 @@ EXPERIMENT_TRUTH = tuple(make_transform(restore_signs(r), t) for r, t in _PRINTE
 
 #: Tracker noise typical of an NDI Polaris (Vega: 0.12 mm RMS volumetric accuracy) for a marker
 #: array, and robot kinematic noise; Gaussian standard deviations per axis (rotation rad, translation m).
-POLARIS_NOISE = Noise(A=(deg_to_rad(0.02), mm_to_m(0.05)), B=(deg_to_rad(0.1), mm_to_m(0.1)),
-                      C=(deg_to_rad(0.02), mm_to_m(0.05)), distribution="gaussian")
+POLARIS_NOISE = Noise(
+    A=(deg_to_rad(0.02), mm_to_m(0.05)),
+    B=(deg_to_rad(0.1), mm_to_m(0.1)),
+    C=(deg_to_rad(0.02), mm_to_m(0.05)),
+    distribution="gaussian",
+)
 
 #: The modelled measurement volume: depth along the tracker's -z axis [m], half-angle of the cone,
 #: and the largest angle between the tool's z axis and the line of sight back to the tracker.
@@ -299,8 +350,12 @@ def in_view(B, view=VIEW):
     lateral = np.linalg.norm(p[:, :2], axis=1)
     dist = np.linalg.norm(p, axis=1)
     facing = np.einsum("ni,ni->n", B[:, :3, 2], -p) / np.maximum(dist, 1e-12)
-    return ((depth > view["near"]) & (depth < view["far"]) & (lateral < np.tan(view["half_angle"]) * depth)
-            & (facing > np.cos(view["facing"])))
+    return (
+        (depth > view["near"])
+        & (depth < view["far"])
+        & (lateral < np.tan(view["half_angle"]) * depth)
+        & (facing > np.cos(view["facing"]))
+    )
 
 
 def _visible(nav, op, n, rng, A_fixed=None, batch=20000, max_batches=200):
@@ -309,8 +364,11 @@ def _visible(nav, op, n, rng, A_fixed=None, batch=20000, max_batches=200):
     got = []
     have = 0
     for _ in range(max_batches):
-        A = (np.repeat(A_fixed[None], batch, axis=0) if A_fixed is not None
-             else nav.fkine(nav.random_configurations(batch, rng)))
+        A = (
+            np.repeat(A_fixed[None], batch, axis=0)
+            if A_fixed is not None
+            else nav.fkine(nav.random_configurations(batch, rng))
+        )
         C = op.fkine(op.random_configurations(batch, rng))
         B = predict_B(A, C, X, Y, Z)
         ok = in_view(B)
@@ -319,7 +377,9 @@ def _visible(nav, op, n, rng, A_fixed=None, batch=20000, max_batches=200):
         if have >= n:
             break
     else:
-        raise RuntimeError(f"Only {have} of {n} poses with the tool in view after {max_batches} batches")
+        raise RuntimeError(
+            f"Only {have} of {n} poses with the tool in view after {max_batches} batches"
+        )
     A, C, B = (np.concatenate(x)[:n] for x in zip(*got))
     return A, C, B
 
@@ -336,7 +396,9 @@ def experiment32(size, noise, rng, m=30, pool=100):
     An, Bn, Cn = noisy(A, nz.A), noisy(B, nz.B), noisy(C, nz.C)
     he = (noisy(A_he, nz.A), noisy(B_he, nz.B), noisy(C_he, nz.C))
     k = int(size) or n
-    data = CalibrationData(An[:k], Bn[:k], Cn[:k], A_he=he[0], B_he=he[1], C_he=he[2], name="experiment32")
+    data = CalibrationData(
+        An[:k], Bn[:k], Cn[:k], A_he=he[0], B_he=he[1], C_he=he[2], name="experiment32"
+    )
     test = CalibrationData(An, Bn, Cn, name="experiment32-pool")
     return Draw(data, test, B, EXPERIMENT_TRUTH, noise_model(nz) if level else None, True)
 
@@ -355,7 +417,9 @@ def nao(size, noise, rng):
     data = _nao()
     k = int(size) if size else data.n // 2
     if not 3 <= k < data.n:
-        raise ValueError(f"Expected `size` for scenario 'nao' in [3, {data.n - 1}] (or 0 for half), got {size!r}")
+        raise ValueError(
+            f"Expected `size` for scenario 'nao' in [3, {data.n - 1}] (or 0 for half), got {size!r}"
+        )
     train, test = data.split(k / data.n, rng=rng)
     return Draw(train, test)
 

@@ -18,6 +18,7 @@ Q. Ma, Z. Goh, S. Ruan, G. S. Chirikjian, "Probabilistic approaches to the
 AXB=YCZ calibration problem in multi-robot systems", Autonomous Robots 42,
 2018. https://doi.org/10.1007/s10514-018-9744-8
 """
+
 from __future__ import annotations
 
 from dataclasses import replace
@@ -73,7 +74,9 @@ def scramble_index(n, fraction, rng=None, groups=None):
     return perm
 
 
-def scramble(data: CalibrationData, fraction, rng=None, parts=("joint", "A", "C", "B"), streams=None):
+def scramble(
+    data: CalibrationData, fraction, rng=None, parts=("joint", "A", "C", "B"), streams=None
+):
     """A copy of ``data`` with a fraction of its correspondences destroyed.
 
     Parameters
@@ -118,8 +121,16 @@ def scramble(data: CalibrationData, fraction, rng=None, parts=("joint", "A", "C"
     return replace(data, **changes, metadata=meta)
 
 
-def simulate_held_still(m=50, groups=1, kinds=("A", "C", "B"), noise=TABLE2, rng=None, spread=0.35,
-                        truth=PAPER_TRUTH, robots=None) -> Simulation:
+def simulate_held_still(
+    m=50,
+    groups=1,
+    kinds=("A", "C", "B"),
+    noise=TABLE2,
+    rng=None,
+    spread=0.35,
+    truth=PAPER_TRUTH,
+    robots=None,
+) -> Simulation:
     r"""Simulated held-still groups (Ma et al.'s set-up) on two Puma560 robots.
 
     Each still pose holds one measurement constant: ``"A"`` the navigation
@@ -185,7 +196,9 @@ def simulate_held_still(m=50, groups=1, kinds=("A", "C", "B"), noise=TABLE2, rng
             parts.append((A, B, C))
         A, B, C = (np.concatenate([p[k] for p in parts]) for k in range(3))
         joint.append((A, B))
-        noisy = [perturb(T, getattr(noise, s), noise.distribution, rng) for T, s in zip((A, B, C), "ABC")]
+        noisy = [
+            perturb(T, getattr(noise, s), noise.distribution, rng) for T, s in zip((A, B, C), "ABC")
+        ]
         sfx = HELD_STILL[kind][0]
         kw.update({f"{s}_{sfx}": T for s, T in zip("ABC", noisy)})
         kw[f"{sfx}_group"] = np.repeat(np.arange(groups), m)

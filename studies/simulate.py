@@ -1,4 +1,5 @@
 """The paper's simulation (section 3.1): two Puma560 robots, printed X, Y, Z truths, Table 2 noise."""
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -43,14 +44,17 @@ class Noise:
     C: tuple | None = None
     distribution: str = "uniform"
 
-    def scaled(self, factor) -> "Noise":
+    def scaled(self, factor) -> Noise:
         s = lambda p: None if p is None else (p[0] * factor, p[1] * factor)  # noqa: E731
         return Noise(s(self.A), s(self.B), s(self.C), self.distribution)
 
 
 #: Table 2 of the paper: +-0.25 deg / 0.25 mm on A and C, +-0.5 deg / 0.5 mm on B, uniform.
-TABLE2 = Noise(A=(deg_to_rad(0.25), mm_to_m(0.25)), B=(deg_to_rad(0.5), mm_to_m(0.5)),
-               C=(deg_to_rad(0.25), mm_to_m(0.25)))
+TABLE2 = Noise(
+    A=(deg_to_rad(0.25), mm_to_m(0.25)),
+    B=(deg_to_rad(0.5), mm_to_m(0.5)),
+    C=(deg_to_rad(0.25), mm_to_m(0.25)),
+)
 
 
 def perturb(T, level, distribution, rng):
@@ -115,6 +119,7 @@ def simulate(n=120, m=30, noise=TABLE2, rng=None, robots=None, truth=PAPER_TRUTH
         perturb(A, noise.A, noise.distribution, rng),
         perturb(B, noise.B, noise.distribution, rng),
         perturb(C, noise.C, noise.distribution, rng),
-        name="paper-3.1", **kw,
+        name="paper-3.1",
+        **kw,
     )
     return Simulation(data, (X, Y, Z), B, noise)

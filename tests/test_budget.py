@@ -1,4 +1,5 @@
 """Accuracy budget: propagation of the posterior to a target point, bounds, RSS with the tracker."""
+
 import numpy as np
 import pytest
 from scipy.stats import chi2
@@ -19,10 +20,25 @@ def sampled():
 
 def _synthetic_posterior(estimate, samples):
     k = samples.shape[1]
-    return Posterior(estimate=estimate, samples=samples, noise_samples=None, mean=samples.mean(0),
-                     cov=np.cov(samples, rowvar=False), laplace=np.cov(samples, rowvar=False),
-                     tau=np.ones(k), acceptance=1.0, ess=len(samples), steps=1, walkers=1, burn=0, thin=1,
-                     converged=True, wall_time=0.0, mode="fixed", moves="none")
+    return Posterior(
+        estimate=estimate,
+        samples=samples,
+        noise_samples=None,
+        mean=samples.mean(0),
+        cov=np.cov(samples, rowvar=False),
+        laplace=np.cov(samples, rowvar=False),
+        tau=np.ones(k),
+        acceptance=1.0,
+        ess=len(samples),
+        steps=1,
+        walkers=1,
+        burn=0,
+        thin=1,
+        converged=True,
+        wall_time=0.0,
+        mode="fixed",
+        moves="none",
+    )
 
 
 @pytest.mark.parametrize("frame", sorted(FRAMES))
@@ -37,9 +53,13 @@ def test_point_jacobian_matches_finite_differences(frame):
         d = np.zeros(18)
         d[k] = h
         E = exp_se3(d.reshape(3, 6))
-        plus = predict_point((X @ E[0])[None], (Y @ E[1])[None], (Z @ E[2])[None], A, C, p, frame)[0]
+        plus = predict_point((X @ E[0])[None], (Y @ E[1])[None], (Z @ E[2])[None], A, C, p, frame)[
+            0
+        ]
         E = exp_se3(-d.reshape(3, 6))
-        minus = predict_point((X @ E[0])[None], (Y @ E[1])[None], (Z @ E[2])[None], A, C, p, frame)[0]
+        minus = predict_point((X @ E[0])[None], (Y @ E[1])[None], (Z @ E[2])[None], A, C, p, frame)[
+            0
+        ]
         np.testing.assert_allclose((plus - minus) / (2 * h), J[:, :, k], atol=1e-7)
 
 
@@ -51,8 +71,12 @@ def test_predict_point_chains():
     ph = np.append(p, 1)
     got = predict_point(X[None], Y[None], Z[None], A, C, p, "T")[0]
     np.testing.assert_allclose(got, (Y @ C @ Z @ ph)[:, :3], atol=1e-12)
-    np.testing.assert_allclose(predict_point(X[None], Y[None], Z[None], A, C, p, "E")[0], (A @ X @ ph)[:, :3], atol=1e-12)
-    np.testing.assert_allclose(predict_point(X[None], Y[None], Z[None], A, C, p, "B2")[0], np.tile(Y @ ph, (3, 1))[:, :3])
+    np.testing.assert_allclose(
+        predict_point(X[None], Y[None], Z[None], A, C, p, "E")[0], (A @ X @ ph)[:, :3], atol=1e-12
+    )
+    np.testing.assert_allclose(
+        predict_point(X[None], Y[None], Z[None], A, C, p, "B2")[0], np.tile(Y @ ph, (3, 1))[:, :3]
+    )
 
 
 def test_radial_bound_of_a_known_gaussian():
@@ -63,11 +87,15 @@ def test_radial_bound_of_a_known_gaussian():
     rng = np.random.default_rng(0)
     samples = np.zeros((40000, 18))
     samples[:, 9:12] = rng.normal(scale=s, size=(40000, 3))
-    b = accuracy_budget(_synthetic_posterior(est, samples), sim.data, [0.3, -0.1, 0.2], "B2", max_draws=40000)
+    b = accuracy_budget(
+        _synthetic_posterior(est, samples), sim.data, [0.3, -0.1, 0.2], "B2", max_draws=40000
+    )
     expected = np.sqrt(chi2.ppf(0.95, 3)) * s * 1e3
     assert b.calibration_95 == pytest.approx(expected, rel=0.02)
     assert b.linear_95 == pytest.approx(expected, rel=0.03)
-    np.testing.assert_allclose(b.axis_95[0], np.tile([-1.96 * s * 1e3, 1.96 * s * 1e3], (3, 1)), rtol=0.03)
+    np.testing.assert_allclose(
+        b.axis_95[0], np.tile([-1.96 * s * 1e3, 1.96 * s * 1e3], (3, 1)), rtol=0.03
+    )
 
 
 def test_budget_matches_linear_propagation_and_rss(sampled):
@@ -79,10 +107,16 @@ def test_budget_matches_linear_propagation_and_rss(sampled):
     assert b.calibration_95 == pytest.approx(b.linear_95, rel=0.1)
     w = b.worst_pose
     Xs = post.transforms
-    pts = predict_point(*Xs, sim.data.A[w:w + 1], sim.data.C[w:w + 1], tip, "T")[:, 0]
-    J = point_jacobian(*post.estimate.transforms, sim.data.A[w:w + 1], sim.data.C[w:w + 1], tip, "T")[0]
-    np.testing.assert_allclose(np.cov(pts, rowvar=False), J @ post.cov @ J.T, rtol=0.05,
-                               atol=0.02 * np.max(np.diag(J @ post.cov @ J.T)))
+    pts = predict_point(*Xs, sim.data.A[w : w + 1], sim.data.C[w : w + 1], tip, "T")[:, 0]
+    J = point_jacobian(
+        *post.estimate.transforms, sim.data.A[w : w + 1], sim.data.C[w : w + 1], tip, "T"
+    )[0]
+    np.testing.assert_allclose(
+        np.cov(pts, rowvar=False),
+        J @ post.cov @ J.T,
+        rtol=0.05,
+        atol=0.02 * np.max(np.diag(J @ post.cov @ J.T)),
+    )
     assert b.median_calibration_95 <= b.calibration_95
     d = b.to_dict()
     assert d["rule"].startswith("total = sqrt") and len(d["assumptions"]) >= 3

@@ -1,4 +1,5 @@
 """The command line: calibrate, simulate, demo, methods, bench, and one-line errors on bad input."""
+
 import json
 import subprocess
 import sys
@@ -39,7 +40,10 @@ def test_calibrate_human_readable(sim_csv, capsys):
 def test_simulate_writes_and_refuses_to_overwrite(tmp_path, capsys):
     out = tmp_path / "d.npz"
     truth = tmp_path / "t.json"
-    assert main(["simulate", "--out", str(out), "--n", "15", "--m", "5", "--truth-out", str(truth)]) == 0
+    assert (
+        main(["simulate", "--out", str(out), "--n", "15", "--m", "5", "--truth-out", str(truth)])
+        == 0
+    )
     assert out.exists() and len(json.loads(truth.read_text())["X"]) == 4
     before = out.read_bytes()
     assert main(["simulate", "--out", str(out)]) == 2
@@ -51,7 +55,9 @@ def test_demo_small(tmp_path, capsys):
     assert main(["demo", "--out", str(tmp_path / "demo"), "--trials", "2", "--sizes", "10,30"]) == 0
     out = capsys.readouterr().out
     assert "dq+ml" in out and (tmp_path / "demo" / "figure2.png").stat().st_size > 10_000
-    assert main(["demo", "--out", str(tmp_path / "demo"), "--trials", "2", "--sizes", "10"]) == 2  # no overwrite
+    assert (
+        main(["demo", "--out", str(tmp_path / "demo"), "--trials", "2", "--sizes", "10"]) == 2
+    )  # no overwrite
 
 
 def test_methods_lists_references(capsys):
@@ -60,8 +66,12 @@ def test_methods_lists_references(capsys):
 
 
 def test_bench_quick_runs():
-    r = subprocess.run([sys.executable, "-m", "studies.bench", "--sizes", "30", "--methods", "dq", "--quick"],
-                       capture_output=True, text=True, timeout=120)
+    r = subprocess.run(
+        [sys.executable, "-m", "studies.bench", "--sizes", "30", "--methods", "dq", "--quick"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert r.returncode == 0 and "initializer  dq" in r.stdout and "refiner      ml" in r.stdout
 
 
@@ -93,8 +103,12 @@ def test_bad_input_gives_one_line_error_and_nonzero_exit(sim_csv, tmp_path, case
         bad = tmp_path / "bad.npz"
         np.savez(bad, A=sim.data.A, B=sim.data.B[:-1], C=sim.data.C)
         expect = "Expected `B` to hold 40 transforms"
-    r = subprocess.run([sys.executable, "-m", "studies.cli", "calibrate", str(bad)], capture_output=True, text=True,
-                       timeout=120)
+    r = subprocess.run(
+        [sys.executable, "-m", "studies.cli", "calibrate", str(bad)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert r.returncode == 2
     err = r.stderr.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("axbycz: error: ") and expect in err[0], r.stderr

@@ -1,4 +1,5 @@
 """Broken input files into the CLI: one clean line on stderr, a non-zero exit, never a traceback."""
+
 import contextlib
 import io
 import subprocess
@@ -71,14 +72,30 @@ def csv_cases(good):
         "huge translation": (edit_cell(text, 1, "A_tz", "1e300"), "translations in metres"),
         "non-unit quaternion": (edit_cell(text, 2, "B_qw", "3.0"), "unit quaternions"),
         "bad group": (edit_cell(text, 1, "group", "sideways"), "`group`"),
-        "only hand-eye rows": ("\n".join([header] + [ln for ln in text.splitlines()[1:] if ln.startswith("hand_eye")])
-                               + "\n", "at least one 'joint'"),
+        "only hand-eye rows": (
+            "\n".join([header] + [ln for ln in text.splitlines()[1:] if ln.startswith("hand_eye")])
+            + "\n",
+            "at least one 'joint'",
+        ),
     }
 
 
-@pytest.mark.parametrize("case", [
-    "empty", "header only", "wrong columns", "truncated row", "not a number", "NaN", "infinite translation",
-    "huge translation", "non-unit quaternion", "bad group", "only hand-eye rows"])
+@pytest.mark.parametrize(
+    "case",
+    [
+        "empty",
+        "header only",
+        "wrong columns",
+        "truncated row",
+        "not a number",
+        "NaN",
+        "infinite translation",
+        "huge translation",
+        "non-unit quaternion",
+        "bad group",
+        "only hand-eye rows",
+    ],
+)
 @pytest.mark.parametrize("command", ["calibrate", "check"])
 def test_broken_csv(tmp_path, good_csv, case, command):
     text, pattern = csv_cases(good_csv)[case]
@@ -96,11 +113,14 @@ def matrix_csv(tmp_path, R):
     return write(tmp_path, "matrix.csv", "\n".join([header] + rows) + "\n")
 
 
-@pytest.mark.parametrize("R, pattern", [
-    (np.diag([1.0, 1.0, 2.0]), "orthonormal"),
-    (np.diag([1.0, 1.0, -1.0]), "det +1"),
-    (np.ones((3, 3)), "orthonormal"),
-])
+@pytest.mark.parametrize(
+    "R, pattern",
+    [
+        (np.diag([1.0, 1.0, 2.0]), "orthonormal"),
+        (np.diag([1.0, 1.0, -1.0]), "det +1"),
+        (np.ones((3, 3)), "orthonormal"),
+    ],
+)
 def test_non_rotation_matrices(tmp_path, R, pattern):
     rc, _, err = run_main("calibrate", str(matrix_csv(tmp_path, R)))
     assert_clean_error(rc, err, pattern)
@@ -109,12 +129,19 @@ def test_non_rotation_matrices(tmp_path, R, pattern):
 def test_npz_files(tmp_path):
     I4 = np.eye(4)
     cases = {
-        "mismatched counts": (dict(A=np.tile(I4, (5, 1, 1)), B=np.tile(I4, (4, 1, 1)), C=np.tile(I4, (5, 1, 1))),
-                              "to match the others"),
+        "mismatched counts": (
+            dict(A=np.tile(I4, (5, 1, 1)), B=np.tile(I4, (4, 1, 1)), C=np.tile(I4, (5, 1, 1))),
+            "to match the others",
+        ),
         "missing C": (dict(A=np.tile(I4, (5, 1, 1)), B=np.tile(I4, (5, 1, 1))), "missing C"),
-        "wrong shape": (dict(A=np.zeros((5, 3, 4)), B=np.zeros((5, 3, 4)), C=np.zeros((5, 3, 4))), "shape (n, 4, 4)"),
-        "bad bottom row": (dict(A=np.tile(2 * I4, (5, 1, 1)), B=np.tile(I4, (5, 1, 1)), C=np.tile(I4, (5, 1, 1))),
-                           "bottom row"),
+        "wrong shape": (
+            dict(A=np.zeros((5, 3, 4)), B=np.zeros((5, 3, 4)), C=np.zeros((5, 3, 4))),
+            "shape (n, 4, 4)",
+        ),
+        "bad bottom row": (
+            dict(A=np.tile(2 * I4, (5, 1, 1)), B=np.tile(I4, (5, 1, 1)), C=np.tile(I4, (5, 1, 1))),
+            "bottom row",
+        ),
     }
     for name, (arrays, pattern) in cases.items():
         p = tmp_path / f"{name.replace(' ', '_')}.npz"
@@ -127,11 +154,14 @@ def test_npz_files(tmp_path):
     assert_clean_error(*run_main("calibrate", str(trunc))[::2], "readable .npz")
 
 
-@pytest.mark.parametrize("name, content, pattern", [
-    ("garbage.csv", b"\x89PNG\r\n\x1a\n\x00\x00binary", "codec"),
-    ("data.txt", "a,b\n", ".csv or .npz"),
-    ("missing.csv", None, "existing file"),
-])
+@pytest.mark.parametrize(
+    "name, content, pattern",
+    [
+        ("garbage.csv", b"\x89PNG\r\n\x1a\n\x00\x00binary", "codec"),
+        ("data.txt", "a,b\n", ".csv or .npz"),
+        ("missing.csv", None, "existing file"),
+    ],
+)
 def test_other_bad_paths(tmp_path, name, content, pattern):
     p = tmp_path / name if content is None else write(tmp_path, name, content)
     rc, _, err = run_main("calibrate", str(p))
@@ -151,7 +181,9 @@ def test_degenerate_file_gives_the_diagnostic(tmp_path):
     C = make_transform(np.broadcast_to(np.eye(3), (n, 3, 3)), rng.normal(size=(n, 3)))
     A_he = np.repeat(A[:1], 8, axis=0)
     C_he = exp_se3(rng.normal(size=(8, 6)))
-    data = CalibrationData(A, predict_B(A, C, *PAPER_TRUTH), C, A_he, predict_B(A_he, C_he, *PAPER_TRUTH), C_he)
+    data = CalibrationData(
+        A, predict_B(A, C, *PAPER_TRUTH), C, A_he, predict_B(A_he, C_he, *PAPER_TRUTH), C_he
+    )
     p = tmp_path / "still.csv"
     save(data, p)
     rc, _, err = run_main("calibrate", str(p))
@@ -160,8 +192,13 @@ def test_degenerate_file_gives_the_diagnostic(tmp_path):
 
 def test_subprocess_one_line_and_exit_status(tmp_path, good_csv):
     bad = write(tmp_path, "bad.csv", csv_cases(good_csv)["truncated row"][0])
-    proc = subprocess.run([sys.executable, "-m", "studies.cli", "calibrate", str(bad)], capture_output=True,
-                          text=True, cwd=ROOT, timeout=120)
+    proc = subprocess.run(
+        [sys.executable, "-m", "studies.cli", "calibrate", str(bad)],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=120,
+    )
     assert proc.returncode == 2 and proc.stdout == ""
     assert_clean_error(proc.returncode, proc.stderr, "fields in row")
 
@@ -171,14 +208,18 @@ def test_inconsistent_file_exits_non_zero_unless_accepted(tmp_path):
     from relax.se3 import inverse_transform
 
     d = simulate(30, 20, rng=1).data
-    inv = CalibrationData(d.A, inverse_transform(d.B), d.C, d.A_he, inverse_transform(d.B_he), d.C_he)
+    inv = CalibrationData(
+        d.A, inverse_transform(d.B), d.C, d.A_he, inverse_transform(d.B_he), d.C_he
+    )
     p = tmp_path / "inverted_b.csv"
     save(inv, p)
     rc, out, err = run_main("calibrate", str(p))
     assert rc == 1 and out == ""
     assert_clean_error(rc, err, "inconsistent data")
     assert "RMS residuals" in err and "deg" in err and "mm" in err
-    rc, out, err = run_main("calibrate", str(p), "--no-refine")  # the initializer's answer is judged too
+    rc, out, err = run_main(
+        "calibrate", str(p), "--no-refine"
+    )  # the initializer's answer is judged too
     assert rc == 1 and out == "" and "inconsistent data" in err
     rc, out, err = run_main("calibrate", str(p), "--accept-inconsistent")
     assert rc == 0 and "X =" in out and "WARNING: INCONSISTENT DATA" in err
@@ -211,7 +252,9 @@ def test_check_reports_millimetres_and_passes_good_data(tmp_path, good_csv):
 
 def _mutate(text, data):
     """Random edits of a valid file: delete, duplicate or overwrite spans, cut it short."""
-    ops = data.draw(st.lists(st.sampled_from(["delete", "insert", "cut", "replace"]), min_size=1, max_size=4))
+    ops = data.draw(
+        st.lists(st.sampled_from(["delete", "insert", "cut", "replace"]), min_size=1, max_size=4)
+    )
     for op in ops:
         if not text:
             break
@@ -220,11 +263,19 @@ def _mutate(text, data):
         if op == "delete":
             text = text[:i] + text[j:]
         elif op == "insert":
-            text = text[:i] + data.draw(st.text(alphabet=",.-+e0123456789\nnaif", max_size=12)) + text[i:]
+            text = (
+                text[:i]
+                + data.draw(st.text(alphabet=",.-+e0123456789\nnaif", max_size=12))
+                + text[i:]
+            )
         elif op == "cut":
             text = text[:i]
         else:
-            text = text[:i] + data.draw(st.sampled_from(["nan", "1e308", "-", ",", "", "0", "inf", "x"])) + text[j:]
+            text = (
+                text[:i]
+                + data.draw(st.sampled_from(["nan", "1e308", "-", ",", "", "0", "inf", "x"]))
+                + text[j:]
+            )
     return text
 
 
@@ -240,14 +291,18 @@ def _fuzz(tmp_path_factory, good_csv, data):
         assert "Traceback" not in err
 
 
-@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(
+    max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
 @given(data=st.data())
 def test_fuzzed_csv_never_crashes(tmp_path_factory, good_csv, data):
     _fuzz(tmp_path_factory, good_csv, data)
 
 
 @pytest.mark.slow
-@settings(max_examples=400, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(
+    max_examples=400, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
 @given(data=st.data())
 def test_fuzzed_csv_never_crashes_long(tmp_path_factory, good_csv, data):
     _fuzz(tmp_path_factory, good_csv, data)

@@ -5,6 +5,7 @@ posterior; the fast tests accept its two-sided 99.9 % region (``binomial_bounds`
 one the issue's 92-98 %. The squared Mahalanobis distance of the truth is chi-square(18) per
 set (mean 18, sd 6), so its mean over N sets has sd 6 / sqrt(N).
 """
+
 from functools import partial
 
 import numpy as np
@@ -48,8 +49,11 @@ def test_emcee_coverage_fast():
 
 def test_miscalibrated_covariance_is_caught():
     """Negative control: telling the posterior the noise is half its true size fails the check."""
-    half = NoiseModel(B=tuple(0.5 * np.array(known_model().B)), A=tuple(0.5 * np.array(known_model().A)),
-                      C=tuple(0.5 * np.array(known_model().C)))
+    half = NoiseModel(
+        B=tuple(0.5 * np.array(known_model().B)),
+        A=tuple(0.5 * np.array(known_model().A)),
+        C=tuple(0.5 * np.array(known_model().C)),
+    )
     r = coverage_check(partial(draw, n=30), 60, half, "laplace", seed=1)
     assert r.mean_d2 > 18 * 3 and r.rates.mean() < 0.8
 

@@ -14,6 +14,7 @@ standard deviation ``ratio_spread / sqrt(N)``; the fast tests accept 4 of
 those, the slow ones the issue's 10% (B only) and 15% (A, B, C), which are
 more than 4 of those at N = 1200.
 """
+
 import numpy as np
 import pytest
 
@@ -56,9 +57,15 @@ def _draws(nz, draws, seed, objective="ml", given=False, n=N_DESIGN):
         est = refine(data, perturbed_start(sim.truth, rng), objective=objective, noise=model)
         assert est.diagnostics["converged"]
         sq.append(squared_errors(est, sim.truth))
-        tan.append(np.concatenate([log_se3(inverse_transform(T) @ E) for T, E in zip(sim.truth, est.transforms)]))
+        tan.append(
+            np.concatenate(
+                [log_se3(inverse_transform(T) @ E) for T, E in zip(sim.truth, est.transforms)]
+            )
+        )
         if objective == "ml":
-            scales.append({**est.diagnostics["noise"], "abc_score": est.diagnostics.get("abc_score")})
+            scales.append(
+                {**est.diagnostics["noise"], "abc_score": est.diagnostics.get("abc_score")}
+            )
     return np.array(sq), np.array(tan), scales
 
 
@@ -72,6 +79,7 @@ def _ratios(sq, crb):
 
 
 # -- the bound itself ------------------------------------------------------------------------------------
+
 
 def test_fisher_information_matches_finite_differences():
     """The information from the analytic Jacobian against one from central differences of the whitened residual."""
@@ -90,7 +98,10 @@ def test_fisher_information_matches_finite_differences():
     for k in range(18):
         e = np.zeros(18)
         e[k] = h
-        cols.append((whitened(Ts @ exp_se3(e.reshape(3, 6))) - whitened(Ts @ exp_se3(-e.reshape(3, 6)))) / (2 * h))
+        cols.append(
+            (whitened(Ts @ exp_se3(e.reshape(3, 6))) - whitened(Ts @ exp_se3(-e.reshape(3, 6))))
+            / (2 * h)
+        )
     J = np.stack(cols, axis=1)
     info = fisher_information(d.A, d.B, d.C, X, Y, Z, noise)
     assert np.allclose(info, J.T @ J, rtol=1e-5, atol=1e-6 * np.abs(info).max())
@@ -102,8 +113,12 @@ def test_bound_scales_with_the_noise_and_summaries_are_traces():
     assert np.allclose(_bound(B_ONLY.scaled(3.0)), 9.0 * crb)
     s = summarize_covariance(crb)
     for k, name in enumerate("XYZ"):
-        assert np.isclose(s[name]["rotation_sq"], np.trace(crb[6 * k:6 * k + 3, 6 * k:6 * k + 3]))
-        assert np.isclose(s[name]["translation_sq"], np.trace(crb[6 * k + 3:6 * k + 6, 6 * k + 3:6 * k + 6]))
+        assert np.isclose(
+            s[name]["rotation_sq"], np.trace(crb[6 * k : 6 * k + 3, 6 * k : 6 * k + 3])
+        )
+        assert np.isclose(
+            s[name]["translation_sq"], np.trace(crb[6 * k + 3 : 6 * k + 6, 6 * k + 3 : 6 * k + 6])
+        )
     assert len(PARAMETER_NAMES) == 18 and PARAMETER_NAMES[9] == "Y.vx"
     # A and C noise can only add to the bound
     b_part = _bound(Noise(B=ABC.B, distribution="gaussian"))
@@ -121,13 +136,16 @@ def test_degenerate_design_raises():
 def test_laplace_at_the_ml_estimate_is_close_to_the_bound():
     sim = fixed_design(N_DESIGN, m=0, seed=0)
     data = noisy_data(sim, B_ONLY, np.random.default_rng(11))
-    est = refine(data, perturbed_start(sim.truth, np.random.default_rng(12)), noise=noise_model(B_ONLY))
+    est = refine(
+        data, perturbed_start(sim.truth, np.random.default_rng(12)), noise=noise_model(B_ONLY)
+    )
     lap = laplace_covariance(data, est)  # the scales recorded by the refiner (here the given ones)
     # same noise model; only the point differs (by about one standard deviation, ~0.1 deg)
     assert np.allclose(lap, _bound(B_ONLY), rtol=0.02, atol=0.02 * np.abs(np.diag(lap)).min())
 
 
 # -- efficiency: fast versions ------------------------------------------------------------------------
+
 
 def test_ml_refinement_attains_the_bound_b_only():
     """400 draws: every part within 4 standard deviations of the ratio (about +-16%), and the whole
@@ -173,8 +191,15 @@ def test_default_refinement_attains_the_bound_abc_estimated_noise():
     ratio, sd = _ratios(sq, crb)
     assert np.all(np.abs(ratio - 1) <= 4 * sd), dict(zip(PARTS, np.round(ratio, 3)))
     assert all(d["estimated_components"] == "ABC" for d in noise)
-    v = np.array([[d["B"][0] ** 2, d["B"][1] ** 2, (d["A"] or [0])[0] ** 2, (d["C"] or [0])[0] ** 2] for d in noise])
-    truth = np.array([ABC.B[0] ** 2, ABC.B[1] ** 2 + ABC.A[1] ** 2 + ABC.C[1] ** 2, ABC.A[0] ** 2, ABC.C[0] ** 2])
+    v = np.array(
+        [
+            [d["B"][0] ** 2, d["B"][1] ** 2, (d["A"] or [0])[0] ** 2, (d["C"] or [0])[0] ** 2]
+            for d in noise
+        ]
+    )
+    truth = np.array(
+        [ABC.B[0] ** 2, ABC.B[1] ** 2 + ABC.A[1] ** 2 + ABC.C[1] ** 2, ABC.A[0] ** 2, ABC.C[0] ** 2]
+    )
     se = v.std(axis=0, ddof=1) / np.sqrt(len(v))
     assert np.all(np.abs(v.mean(axis=0) - truth) <= 4 * se + 0.03 * truth), (v.mean(axis=0), truth)
 
@@ -195,6 +220,7 @@ def test_start_does_not_matter():
 
 # -- efficiency: the issue's criteria (slow) -----------------------------------------------------------
 
+
 @pytest.mark.slow
 def test_ml_refinement_within_10_percent_of_the_bound_b_only():
     crb = _bound(B_ONLY)
@@ -209,7 +235,12 @@ def test_default_refinement_within_15_percent_of_the_bound_abc_estimated_noise()
     crb = _bound(ABC)
     sq, _, _ = _draws(ABC, 1200, seed=23)
     ratio, sd = _ratios(sq, crb)
-    print("A, B, C, noise estimated, 1200 draws: ratio", dict(zip(PARTS, np.round(ratio, 3))), "sd", np.round(sd, 3))
+    print(
+        "A, B, C, noise estimated, 1200 draws: ratio",
+        dict(zip(PARTS, np.round(ratio, 3))),
+        "sd",
+        np.round(sd, 3),
+    )
     assert np.all(np.abs(ratio - 1) <= 0.15)
 
 

@@ -1,4 +1,5 @@
 """``axbycz calibrate --crb``: the bound in the JSON output, and the noise options."""
+
 import json
 
 import numpy as np
@@ -46,10 +47,13 @@ def test_bound_with_estimated_scales_and_human_output(data_file, capsys):
     assert "Cramér-Rao bound (RMS): X" in capsys.readouterr().out
 
 
-@pytest.mark.parametrize("argv, message", [
-    (["--noise-B", "0.2"], "--noise-B"),
-    (["--noise-A", "0.1,0.1"], "--noise-B"),
-])
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["--noise-B", "0.2"], "--noise-B"),
+        (["--noise-A", "0.1,0.1"], "--noise-B"),
+    ],
+)
 def test_bad_noise_options(data_file, capsys, argv, message):
     path, _ = data_file
     assert main(["calibrate", str(path), *argv]) == 2

@@ -1,4 +1,5 @@
 """Data model validation and the CSV / npz / NAO readers."""
+
 import csv
 import warnings
 
@@ -69,10 +70,14 @@ def test_hand_eye_group_must_be_complete(triples):
         CalibrationData(A, B, C, A_he=A)
 
 
-@pytest.mark.parametrize("suffix,layout", [(".csv", "quaternion"), (".csv", "matrix"), (".npz", None)])
+@pytest.mark.parametrize(
+    "suffix,layout", [(".csv", "quaternion"), (".csv", "matrix"), (".npz", None)]
+)
 def test_round_trip(tmp_path, triples, suffix, layout):
     A, B, C = triples
-    d = CalibrationData(A, B, C, A_he=A[:4], B_he=B[:4], C_he=C[:4], he_group=np.array([0, 0, 1, 1]))
+    d = CalibrationData(
+        A, B, C, A_he=A[:4], B_he=B[:4], C_he=C[:4], he_group=np.array([0, 0, 1, 1])
+    )
     path = tmp_path / f"d{suffix}"
     if layout == "matrix":
         from relax.io import save_csv

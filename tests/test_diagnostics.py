@@ -1,4 +1,5 @@
 """Identifiability and degeneracy diagnostics, and the consistency check of calibrate()."""
+
 import re
 import warnings
 
@@ -6,8 +7,14 @@ import numpy as np
 import pytest
 
 from relax import CalibrationData, DegenerateMotionError, calibrate
-from relax.diagnostics import (analyze_motions, check_consistency, check_magnitudes, check_motions, linearised,
-                               motion_spread)
+from relax.diagnostics import (
+    analyze_motions,
+    check_consistency,
+    check_magnitudes,
+    check_motions,
+    linearised,
+    motion_spread,
+)
 from relax.errors import DegeneracyWarning, InconsistentDataWarning
 from relax.noise import NoiseModel
 from relax.residuals import predict_B
@@ -30,7 +37,10 @@ def build(A, C, rng, noise=None, m=20):
     C_he = exp_se3(rng.normal(size=(m, 6)))
     B, B_he = predict_B(A, C, X, Y, Z), predict_B(A_he, C_he, X, Y, Z)
     if noise is not None:
-        A, B, C = (perturb(T, lv, noise.distribution, rng) for T, lv in ((A, noise.A), (B, noise.B), (C, noise.C)))
+        A, B, C = (
+            perturb(T, lv, noise.distribution, rng)
+            for T, lv in ((A, noise.A), (B, noise.B), (C, noise.C))
+        )
     return CalibrationData(A, B, C, A_he, B_he, C_he)
 
 
@@ -40,7 +50,11 @@ def random_poses(n, rng):
 
 def axis_of(message):
     """The first '(a, b, c)' triple in a message."""
-    inner = message.split("(", 2)[2].split(")")[0] if message.count("(") > 1 else message.split("(")[1].split(")")[0]
+    inner = (
+        message.split("(", 2)[2].split(")")[0]
+        if message.count("(") > 1
+        else message.split("(")[1].split(")")[0]
+    )
     return np.array([float(v) for v in inner.split(",")])
 
 
@@ -66,7 +80,10 @@ def test_operation_robot_single_axis_names_z_translation(noisy):
     errs = rep.errors()
     assert len(errs) == 1 and errs[0].what == "Z.translation"
     msg = errs[0].message
-    assert "operation robot's rotations (C) share one axis" in msg and "Z's translation along it is not determined" in msg
+    assert (
+        "operation robot's rotations (C) share one axis" in msg
+        and "Z's translation along it is not determined" in msg
+    )
     assert abs(abs(axis_of(msg) @ AXIS) - 1) < (0.02 if noisy else 1e-3)
     with pytest.raises(DegenerateMotionError, match="Z's translation along it is not determined"):
         calibrate(data)
@@ -102,7 +119,10 @@ def test_navigation_robot_single_axis_names_x_translation():
     data = build(A, random_poses(n, rng), rng)
     errs = analyze_motions(data).errors()
     assert [f.what for f in errs] == ["X.translation"]
-    assert "X's translation along it is not determined" in errs[0].message and "{F1}" in errs[0].message
+    assert (
+        "X's translation along it is not determined" in errs[0].message
+        and "{F1}" in errs[0].message
+    )
     with pytest.raises(DegenerateMotionError, match="navigation robot's rotations"):
         calibrate(data)
 
@@ -111,8 +131,10 @@ def test_navigation_robot_single_axis_names_x_translation():
 def test_pure_translations(robot):
     rng = np.random.default_rng(4)
     n = 30
-    still = make_transform(np.broadcast_to(exp_se3(np.r_[0.4, 0.2, -1.0, 0, 0, 0])[:3, :3], (n, 3, 3)),
-                           rng.normal(size=(n, 3)))
+    still = make_transform(
+        np.broadcast_to(exp_se3(np.r_[0.4, 0.2, -1.0, 0, 0, 0])[:3, :3], (n, 3, 3)),
+        rng.normal(size=(n, 3)),
+    )
     A, C = (still, random_poses(n, rng)) if robot == "A" else (random_poses(n, rng), still)
     data = build(A, C, rng)
     unknown = "X" if robot == "A" else "Z"
@@ -143,12 +165,17 @@ def test_nearly_single_axis_warns_and_still_solves():
     n = 60
     C = make_transform(about_axis(AXIS, n, rng, spread=np.radians(1.5)), rng.normal(size=(n, 3)))
     data = build(random_poses(n, rng), C, rng, TABLE2.scaled(0.2))
-    assert [f.level for f in analyze_motions(data).findings] == ["note"]  # the spread alone only notes it
+    assert [f.level for f in analyze_motions(data).findings] == [
+        "note"
+    ]  # the spread alone only notes it
     with pytest.warns(DegeneracyWarning) as caught:
         est = calibrate(data)
     messages = [str(w.message) for w in caught]
     # Z's translation along the axis, and Y's (which absorbs it) along R_Y R_C0 k
-    assert any(re.match(r"Z's translation along \(0.3\d*, 0.5\d*, 0.8\d*\) in \{F2\} is poorly", m) for m in messages)
+    assert any(
+        re.match(r"Z's translation along \(0.3\d*, 0.5\d*, 0.8\d*\) in \{F2\} is poorly", m)
+        for m in messages
+    )
     assert any(m.startswith("Y's translation along") for m in messages)
     sd = est.diagnostics["identifiability"]["predicted_sd"]["Z"]
     axis = sd["translation_axes"][0]
@@ -164,7 +191,9 @@ def test_hand_eye_group_on_one_axis_is_an_error_only_for_its_solvers():
     A_he = np.repeat(random_poses(1, rng), m, axis=0)
     C_he = make_transform(about_axis(AXIS, m, rng), rng.normal(size=(m, 3)))
     A, C = random_poses(n, rng), random_poses(n, rng)
-    data = CalibrationData(A, predict_B(A, C, X, Y, Z), C, A_he, predict_B(A_he, C_he, X, Y, Z), C_he)
+    data = CalibrationData(
+        A, predict_B(A, C, X, Y, Z), C, A_he, predict_B(A_he, C_he, X, Y, Z), C_he
+    )
     with pytest.raises(DegenerateMotionError, match="hand-eye"):
         check_motions(data, motion_groups=("A",))
     check_motions(data, motion_groups=())  # a solver that ignores the group can proceed
@@ -183,7 +212,9 @@ def test_consistency_flags_shuffled_rows():
     ok = calibrate(sim.data)
     assert ok.diagnostics["consistency"]["consistent"]
     d = sim.data
-    bad = CalibrationData(d.A, d.B[np.random.default_rng(0).permutation(60)], d.C, d.A_he, d.B_he, d.C_he)
+    bad = CalibrationData(
+        d.A, d.B[np.random.default_rng(0).permutation(60)], d.C, d.A_he, d.B_he, d.C_he
+    )
     with pytest.warns(InconsistentDataWarning, match="no X, Y, Z fits"):
         est = calibrate(bad)
     c = est.diagnostics["consistency"]
@@ -202,8 +233,11 @@ def test_consistency_against_a_given_noise_model():
     c = check_consistency(sim.data, est, noise=right)
     assert c["consistent"] and 0.7 < c["median_whitened"] / 2.3126 < 1.4
     # claiming ten times less noise than there is must be caught
-    wrong = NoiseModel(B=tuple(v / 10 for v in right.B), A=tuple(v / 10 for v in right.A),
-                       C=tuple(v / 10 for v in right.C))
+    wrong = NoiseModel(
+        B=tuple(v / 10 for v in right.B),
+        A=tuple(v / 10 for v in right.A),
+        C=tuple(v / 10 for v in right.C),
+    )
     assert not check_consistency(sim.data, est, noise=wrong)["consistent"]
 
 

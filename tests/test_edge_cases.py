@@ -1,5 +1,6 @@
 """Numerical edge cases: rotations near 180 deg and near identity, n at each method's minimum,
 duplicated measurements, tiny and huge translation scales."""
+
 import warnings
 
 import numpy as np
@@ -27,7 +28,11 @@ def rot(axis, angle):
 def random_transforms(rng, k, length=0.5):
     ax = rng.normal(size=(k, 3))
     ax /= np.linalg.norm(ax, axis=1, keepdims=True)
-    return exp_se3(np.concatenate([ax * rng.uniform(0, np.pi, (k, 1)), length * rng.normal(size=(k, 3))], axis=1))
+    return exp_se3(
+        np.concatenate(
+            [ax * rng.uniform(0, np.pi, (k, 1)), length * rng.normal(size=(k, 3))], axis=1
+        )
+    )
 
 
 def case(truth, n, rng, m=8, A=None, C=None, noise=None):
@@ -63,9 +68,11 @@ ANGLES = {
 def test_truth_rotations_near_180_and_identity(init, label):
     rng = np.random.default_rng(0)
     th = ANGLES[label]
-    truth = (make_transform(rot([1, 2, 3], th), [0.1, -0.2, 0.3]),
-             make_transform(rot([-2, 1, 0.5], th), [1.0, 0.5, -0.2]),
-             make_transform(rot([0, 0, 1], th), [0.02, 0.05, 0.1]))
+    truth = (
+        make_transform(rot([1, 2, 3], th), [0.1, -0.2, 0.3]),
+        make_transform(rot([-2, 1, 0.5], th), [1.0, 0.5, -0.2]),
+        make_transform(rot([0, 0, 1], th), [0.02, 0.05, 0.1]),
+    )
     n = max(12, get_initializer(init).requirements.min_measurements)
     data = case(truth, n, rng)
     assert max_error(calibrate(data, init=init, refine=False), truth) < TOL
@@ -76,9 +83,11 @@ def test_truth_rotations_near_180_and_identity(init, label):
 def test_dq_with_another_hand_eye_solver_at_180(hand_eye):
     """The 180 deg limitation above is Tsai's alone: other Z0 solvers recover the same truth exactly."""
     rng = np.random.default_rng(0)
-    truth = (make_transform(rot([1, 2, 3], np.pi), [0.1, -0.2, 0.3]),
-             make_transform(rot([-2, 1, 0.5], np.pi), [1.0, 0.5, -0.2]),
-             make_transform(rot([0, 0, 1], np.pi), [0.02, 0.05, 0.1]))
+    truth = (
+        make_transform(rot([1, 2, 3], np.pi), [0.1, -0.2, 0.3]),
+        make_transform(rot([-2, 1, 0.5], np.pi), [1.0, 0.5, -0.2]),
+        make_transform(rot([0, 0, 1], np.pi), [0.02, 0.05, 0.1]),
+    )
     data = case(truth, 12, rng)
     assert max_error(calibrate(data, init="dq", init_options={"hand_eye": hand_eye}), truth) < 1e-9
 
@@ -88,16 +97,35 @@ def test_dq_with_another_hand_eye_solver_at_180(hand_eye):
 LINEAR_AT_HALF_TURNS = {"kron", "wu"}
 
 
-@pytest.mark.parametrize("init", [pytest.param(i, marks=pytest.mark.xfail(
-    strict=True, raises=DegenerateMotionError, reason="linear null space grows for half-turn motions"))
-    if i in LINEAR_AT_HALF_TURNS else i for i in INITS])
+@pytest.mark.parametrize(
+    "init",
+    [
+        pytest.param(
+            i,
+            marks=pytest.mark.xfail(
+                strict=True,
+                raises=DegenerateMotionError,
+                reason="linear null space grows for half-turn motions",
+            ),
+        )
+        if i in LINEAR_AT_HALF_TURNS
+        else i
+        for i in INITS
+    ],
+)
 def test_motions_of_exactly_180_deg(init):
     """Every A and C a half-turn (about random axes): the largest-pivot conversions must not lose the sign."""
     rng = np.random.default_rng(1)
     n = max(12, get_initializer(init).requirements.min_measurements)
     ax = rng.normal(size=(2, n, 3))
-    A = make_transform(exp_so3(np.pi * ax[0] / np.linalg.norm(ax[0], axis=1, keepdims=True)), rng.normal(size=(n, 3)))
-    C = make_transform(exp_so3(np.pi * ax[1] / np.linalg.norm(ax[1], axis=1, keepdims=True)), rng.normal(size=(n, 3)))
+    A = make_transform(
+        exp_so3(np.pi * ax[0] / np.linalg.norm(ax[0], axis=1, keepdims=True)),
+        rng.normal(size=(n, 3)),
+    )
+    C = make_transform(
+        exp_so3(np.pi * ax[1] / np.linalg.norm(ax[1], axis=1, keepdims=True)),
+        rng.normal(size=(n, 3)),
+    )
     truth = tuple(random_transforms(rng, 3, length=1.0))
     data = case(truth, n, rng, A=A, C=C)
     # half-turns about spread axes are not a degenerate set: relative to the first half-turn, the rotations
@@ -109,7 +137,9 @@ def test_motions_of_exactly_180_deg(init):
 
 
 # sdp at n = 3 takes about 12 s: its relaxation is not tight there and it retries from several starts.
-@pytest.mark.parametrize("init", [pytest.param(i, marks=pytest.mark.slow) if i == "sdp" else i for i in INITS])
+@pytest.mark.parametrize(
+    "init", [pytest.param(i, marks=pytest.mark.slow) if i == "sdp" else i for i in INITS]
+)
 def test_n_at_the_minimum_and_below(init):
     """At each method's minimum: the exact answer, or a warning (never a quiet wrong answer); below it, an error.
 
@@ -125,7 +155,10 @@ def test_n_at_the_minimum_and_below(init):
         est = calibrate(data, init=init)  # est.initial is the initializer's own answer
     assert (max_error(est.initial, truth) < TOL and max_error(est, truth) < 1e-9) or caught, init
     if k == 3:
-        assert any(issubclass(w.category, DegeneracyWarning) and "no redundancy" in str(w.message) for w in caught)
+        assert any(
+            issubclass(w.category, DegeneracyWarning) and "no redundancy" in str(w.message)
+            for w in caught
+        )
     if k > 1:
         small = data.subset(np.arange(k - 1))
         with pytest.raises(ValueError):
@@ -134,7 +167,9 @@ def test_n_at_the_minimum_and_below(init):
             calibrate(small, init=init)
 
 
-@pytest.mark.parametrize("init", [i for i in INITS if "A" in get_initializer(i).requirements.held_still])
+@pytest.mark.parametrize(
+    "init", [i for i in INITS if "A" in get_initializer(i).requirements.held_still]
+)
 def test_hand_eye_group_at_its_minimum(init):
     """Z0 needs two relative motions about distinct axes: three still-pose measurements, not two."""
     rng = np.random.default_rng(3)
@@ -151,8 +186,14 @@ def test_duplicated_measurements_change_nothing():
     rng = np.random.default_rng(4)
     truth = tuple(random_transforms(rng, 3, length=1.0))
     data = case(truth, 30, rng, noise=(np.radians(0.2), 5e-4))
-    twice = CalibrationData(np.concatenate([data.A] * 2), np.concatenate([data.B] * 2), np.concatenate([data.C] * 2),
-                            data.A_he, data.B_he, data.C_he)
+    twice = CalibrationData(
+        np.concatenate([data.A] * 2),
+        np.concatenate([data.B] * 2),
+        np.concatenate([data.C] * 2),
+        data.A_he,
+        data.B_he,
+        data.C_he,
+    )
     noise = NoiseModel(B=(np.radians(0.2), 5e-4))
     for init in INITS:
         a, b = calibrate(data, init=init, noise=noise), calibrate(twice, init=init, noise=noise)
@@ -166,8 +207,14 @@ def test_one_measurement_repeated_is_degenerate(init):
     truth = tuple(random_transforms(rng, 3, length=1.0))
     data = case(truth, 1, rng)
     k = max(12, get_initializer(init).requirements.min_measurements)
-    same = CalibrationData(np.repeat(data.A, k, 0), np.repeat(data.B, k, 0), np.repeat(data.C, k, 0),
-                           data.A_he, data.B_he, data.C_he)
+    same = CalibrationData(
+        np.repeat(data.A, k, 0),
+        np.repeat(data.B, k, 0),
+        np.repeat(data.C, k, 0),
+        data.A_he,
+        data.B_he,
+        data.C_he,
+    )
     with pytest.raises(DegenerateMotionError):
         calibrate(same, init=init)
 
@@ -197,7 +244,9 @@ def test_ml_estimate_is_scale_equivariant(scale):
         T[:, :3, 3] *= scale
         return T
 
-    big = CalibrationData(*(scaled(getattr(data, k)) for k in ("A", "B", "C", "A_he", "B_he", "C_he")))
+    big = CalibrationData(
+        *(scaled(getattr(data, k)) for k in ("A", "B", "C", "A_he", "B_he", "C_he"))
+    )
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         a, b = calibrate(data), calibrate(big)

@@ -1,4 +1,5 @@
 """``axbycz study efficiency``: the trial rows, the ratio summary and the quick study end to end."""
+
 import numpy as np
 import pandas as pd
 
@@ -7,8 +8,10 @@ from relax.registry import initializers
 
 
 def test_trial_rows_cover_every_variant_with_the_bound():
-    rows = eff.trial({"scenario": "fixed-b", "method": "dq", "size": 30, "noise": 1.0, "trial": 0},
-                     np.random.default_rng(0))
+    rows = eff.trial(
+        {"scenario": "fixed-b", "method": "dq", "size": 30, "noise": 1.0, "trial": 0},
+        np.random.default_rng(0),
+    )
     assert [r["variant"] for r in rows] == [f"dq{v}" for v in eff.VARIANTS]
     bound = eff.bound_parts(eff._fixed_bound(30, 0, "fixed-b", 1.0))
     for r in rows:
@@ -24,8 +27,17 @@ def test_summarize_ratio_and_standard_error():
     b = np.full(400, 2.0)
     e = 2.0 * rng.chisquare(3, 400) / 3  # an efficient estimator's squared errors: mean = bound
     cols = {f"{p}_sq": 3 * e for p in eff.PARTS} | {f"{p}_bound": b for p in eff.PARTS}
-    table = pd.DataFrame({"scenario": "s", "variant": "m", "size": 10, "noise": 1.0, "failed": False,
-                          "time_s": 0.1, **cols})
+    table = pd.DataFrame(
+        {
+            "scenario": "s",
+            "variant": "m",
+            "size": 10,
+            "noise": 1.0,
+            "failed": False,
+            "time_s": 0.1,
+            **cols,
+        }
+    )
     s = eff.summarize(table).iloc[0]
     assert np.isclose(s["X_rotation_ratio"], 3 * e.mean() / 2.0)
     # delta-method standard error against the chi-square spread: sqrt(2/3) * ratio / sqrt(N)
@@ -36,7 +48,7 @@ def test_ratio_spread_matches_simulation():
     crb = eff._fixed_bound(30, 0, "fixed-b", 1.0)
     rng = np.random.default_rng(2)
     e = rng.multivariate_normal(np.zeros(18), crb, size=20000)
-    sq = np.stack([np.sum(e[:, 3 * k:3 * k + 3] ** 2, axis=1) for k in range(6)], axis=1)
+    sq = np.stack([np.sum(e[:, 3 * k : 3 * k + 3] ** 2, axis=1) for k in range(6)], axis=1)
     rel = sq / eff.bound_parts(crb)
     assert np.allclose(rel.mean(axis=0), 1, atol=0.04)
     assert np.allclose(rel.std(axis=0), eff.ratio_spread(crb), rtol=0.06)
@@ -49,7 +61,9 @@ def test_quick_study_end_to_end(tmp_path, monkeypatch):
     table = pd.read_csv(tmp_path / "efficiency.csv")
     assert (tmp_path / "efficiency.png").stat().st_size > 10000
     assert set(table["scenario"]) == {"fixed-b", "fixed-abc"}
-    assert {"dq", "dq+ml", "dq+two-stage", "dq+frobenius", "dq+ml-known-noise"} <= set(table["variant"])
+    assert {"dq", "dq+ml", "dq+two-stage", "dq+frobenius", "dq+ml-known-noise"} <= set(
+        table["variant"]
+    )
     for p in eff.PARTS:
         assert f"{p}_ratio" in table and f"{p}_ratio_se" in table
     ml = table[(table["variant"] == "dq+ml") & (table["scenario"] == "fixed-b")].iloc[0]

@@ -1,4 +1,5 @@
 """Geometry against scipy's rotations (test-only oracle), round trips, angles near 0 and pi."""
+
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
@@ -20,20 +21,41 @@ from relax.quaternion import (
     quaternion_right_matrix,
     quaternion_to_scalar_last,
 )
-from relax.se3 import adjoint, exp_se3, inverse_transform, jac_right_inv_se3, log_se3, make_transform
-from relax.so3 import exp_so3, hat, jac_right_inv_so3, jac_right_so3, log_so3, project_so3, rotation_angle, vee
+from relax.se3 import (
+    adjoint,
+    exp_se3,
+    inverse_transform,
+    jac_right_inv_se3,
+    log_se3,
+    make_transform,
+)
+from relax.so3 import (
+    exp_so3,
+    hat,
+    jac_right_inv_so3,
+    jac_right_so3,
+    log_so3,
+    project_so3,
+    rotation_angle,
+    vee,
+)
 
 
 def _rotvecs(rng, n=200):
     """Random rotation vectors with angles spread over [0, pi], including near 0 and near pi."""
     axis = rng.standard_normal((n, 3))
     axis /= np.linalg.norm(axis, axis=1, keepdims=True)
-    angles = np.concatenate([
-        rng.uniform(0, np.pi, n - 40),
-        10.0 ** rng.uniform(-12, -4, 10),  # near identity
-        np.pi - 10.0 ** rng.uniform(-12, -4, 10),  # near 180 degrees
-        np.zeros(5), np.full(5, np.pi), [1e-8] * 5, [np.pi - 1e-9] * 5,
-    ])
+    angles = np.concatenate(
+        [
+            rng.uniform(0, np.pi, n - 40),
+            10.0 ** rng.uniform(-12, -4, 10),  # near identity
+            np.pi - 10.0 ** rng.uniform(-12, -4, 10),  # near 180 degrees
+            np.zeros(5),
+            np.full(5, np.pi),
+            [1e-8] * 5,
+            [np.pi - 1e-9] * 5,
+        ]
+    )
     return axis * angles[:, None]
 
 
@@ -73,12 +95,16 @@ def test_quaternion_against_scipy_scalar_last(rng):
     dots = np.abs(np.sum(q * q_ref, axis=1))
     np.testing.assert_allclose(dots, 1.0, atol=1e-12)
     np.testing.assert_allclose(matrix_from_quaternion(q), ref.as_matrix(), atol=1e-14)
-    np.testing.assert_allclose(quaternion_to_scalar_last(quaternion_from_scalar_last(ref.as_quat())), ref.as_quat())
+    np.testing.assert_allclose(
+        quaternion_to_scalar_last(quaternion_from_scalar_last(ref.as_quat())), ref.as_quat()
+    )
 
 
 def test_quaternion_product_is_hamilton_and_matches_matrix_product(rng):
     p, q = Rotation.random(50, random_state=1), Rotation.random(50, random_state=2)
-    pq = quaternion_multiply(quaternion_from_scalar_last(p.as_quat()), quaternion_from_scalar_last(q.as_quat()))
+    pq = quaternion_multiply(
+        quaternion_from_scalar_last(p.as_quat()), quaternion_from_scalar_last(q.as_quat())
+    )
     np.testing.assert_allclose(matrix_from_quaternion(pq), (p * q).as_matrix(), atol=1e-14)
     # i * j = k for Hamilton's convention.
     np.testing.assert_allclose(quaternion_multiply([0, 1, 0, 0], [0, 0, 1, 0]), [0, 0, 0, 1])
@@ -87,10 +113,16 @@ def test_quaternion_product_is_hamilton_and_matches_matrix_product(rng):
 def test_left_right_matrices(rng):
     p, q = rng.standard_normal((2, 30, 4))
     pq = quaternion_multiply(p, q)
-    np.testing.assert_allclose(np.einsum("nij,nj->ni", quaternion_left_matrix(p), q), pq, atol=1e-14)
-    np.testing.assert_allclose(np.einsum("nij,nj->ni", quaternion_right_matrix(q), p), pq, atol=1e-14)
+    np.testing.assert_allclose(
+        np.einsum("nij,nj->ni", quaternion_left_matrix(p), q), pq, atol=1e-14
+    )
+    np.testing.assert_allclose(
+        np.einsum("nij,nj->ni", quaternion_right_matrix(q), p), pq, atol=1e-14
+    )
     u = p / np.linalg.norm(p, axis=1, keepdims=True)
-    np.testing.assert_allclose(quaternion_multiply(u, quaternion_conjugate(u)), np.tile([1, 0, 0, 0], (30, 1)), atol=1e-14)
+    np.testing.assert_allclose(
+        quaternion_multiply(u, quaternion_conjugate(u)), np.tile([1, 0, 0, 0], (30, 1)), atol=1e-14
+    )
 
 
 def test_hat_vee_and_projection(rng):
@@ -101,7 +133,9 @@ def test_hat_vee_and_projection(rng):
     R = Rotation.random(10, random_state=3).as_matrix()
     noisy = R + 1e-4 * rng.standard_normal(R.shape)
     P = project_so3(noisy)
-    np.testing.assert_allclose(np.swapaxes(P, 1, 2) @ P, np.broadcast_to(np.eye(3), P.shape), atol=1e-13)
+    np.testing.assert_allclose(
+        np.swapaxes(P, 1, 2) @ P, np.broadcast_to(np.eye(3), P.shape), atol=1e-13
+    )
     np.testing.assert_allclose(np.linalg.det(P), 1.0)
     assert np.abs(P - R).max() < 1e-3
     # A reflection is projected onto a proper rotation, not onto itself.
@@ -114,7 +148,9 @@ def test_se3_exp_log_round_trip_and_inverse(rng):
     np.testing.assert_allclose(exp_se3(log_se3(T)), T, atol=1e-12)
     inner = np.linalg.norm(xi[:, :3], axis=1) < np.pi - 1e-6
     np.testing.assert_allclose(log_se3(T)[inner], xi[inner], atol=1e-8)
-    np.testing.assert_allclose(inverse_transform(T) @ T, np.broadcast_to(np.eye(4), T.shape), atol=1e-12)
+    np.testing.assert_allclose(
+        inverse_transform(T) @ T, np.broadcast_to(np.eye(4), T.shape), atol=1e-12
+    )
     np.testing.assert_allclose(inverse_transform(T), np.linalg.inv(T), atol=1e-12)
 
 

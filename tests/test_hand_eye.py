@@ -14,6 +14,7 @@ equations of an inverted motion are the same equations, but the translation
 equations are not, so the poses are passed to OpenCV in reverse order: then its
 motions are exactly ours, pair for pair.
 """
+
 import numpy as np
 import pytest
 
@@ -47,7 +48,11 @@ def opencv_z(C, B, method):
     """Z from cv2.calibrateHandEye with the mapping of the module docstring."""
     C, Binv = C[::-1], inverse_transform(B)[::-1]
     R, t = cv2.calibrateHandEye(
-        list(C[:, :3, :3]), list(C[:, :3, 3]), list(Binv[:, :3, :3]), list(Binv[:, :3, 3]), method=CV_METHODS[method]
+        list(C[:, :3, :3]),
+        list(C[:, :3, 3]),
+        list(Binv[:, :3, :3]),
+        list(Binv[:, :3, 3]),
+        method=CV_METHODS[method],
     )
     return make_transform(R, np.ravel(t))
 
@@ -114,7 +119,10 @@ def test_accuracy_with_motions_near_180_degrees(method, seed):
     sim = simulate(n=10, m=30, noise=TABLE2, rng=seed)
     d = sim.data
     M, N = hand_eye_motions(d.C_he, d.B_he, d.he_group)
-    assert (np.degrees(np.arccos(np.clip((np.trace(M[:, :3, :3], axis1=1, axis2=2) - 1) / 2, -1, 1))) > 179).any()
+    assert (
+        np.degrees(np.arccos(np.clip((np.trace(M[:, :3, :3], axis1=1, axis2=2) - 1) / 2, -1, 1)))
+        > 179
+    ).any()
     rot, tr = z_error(solve_hand_eye(M, N, method), sim.truth[2])
     assert rot < 6e-3 and tr < 3e-3
 
@@ -153,7 +161,9 @@ def test_dq_initializer_takes_hand_eye_option(method):
     assert est.diagnostics["Z0"] == method
     for rot, tr in pose_errors(est, sim.truth).values():
         assert rot < 1e-8 and tr < 1e-8
-    refined = calibrate(simulate(n=40, m=30, rng=5).data, init="dq", init_options={"hand_eye": method})
+    refined = calibrate(
+        simulate(n=40, m=30, rng=5).data, init="dq", init_options={"hand_eye": method}
+    )
     assert refined.diagnostics["init"]["Z0"] == method
 
 
@@ -166,7 +176,9 @@ def test_tsai_recovers_a_half_turn_z_and_still_refuses_single_axis_motions():
     N = inverse_transform(Z) @ M @ Z
     np.testing.assert_allclose(tsai_lenz(M, N), Z, atol=1e-12)
     axis = np.array([0.0, 0.0, 1.0])
-    M1 = make_transform(exp_so3(np.outer(rng.uniform(0.2, 2.0, 6), axis)), rng.standard_normal((6, 3)))
+    M1 = make_transform(
+        exp_so3(np.outer(rng.uniform(0.2, 2.0, 6), axis)), rng.standard_normal((6, 3))
+    )
     with pytest.raises(DegenerateMotionError, match="two distinct axes"):
         tsai_lenz(M1, inverse_transform(Z) @ M1 @ Z)
 
@@ -192,7 +204,9 @@ def test_given_quaternions_change_nothing_but_rounding(method):
     sim = simulate(n=10, m=30, noise=TABLE2, rng=6)
     d = sim.data
     M, N, q = hand_eye_motions(d.C_he, d.B_he, d.he_group, quaternions=True)
-    np.testing.assert_allclose(solve_hand_eye(M, N, method, quaternions=q), solve_hand_eye(M, N, method), atol=1e-13)
+    np.testing.assert_allclose(
+        solve_hand_eye(M, N, method, quaternions=q), solve_hand_eye(M, N, method), atol=1e-13
+    )
     with pytest.raises(ValueError, match="quaternions"):
         solve_hand_eye(M, N, method, quaternions=(q[0][:-1], q[1][:-1]))
 
@@ -202,18 +216,24 @@ def test_robot_world_quaternions_are_those_of_the_projected_rotations():
     rng = np.random.default_rng(8)
     RA = exp_so3(rng.normal(size=(40, 3)))
     RX, RY = exp_so3(rng.normal(size=(2, 3)))
-    RB = perturb(make_transform(RY.T @ RA @ RX, np.zeros(3)), (0.05, 0.0), "gaussian", rng)[:, :3, :3]
+    RB = perturb(make_transform(RY.T @ RA @ RX, np.zeros(3)), (0.05, 0.0), "gaussian", rng)[
+        :, :3, :3
+    ]
     qx, qy = _robot_world_quaternions(RA, RB)
     for q, R in zip((qx, qy), robot_world_rotations(RA, RB)):
         np.testing.assert_allclose(q, quaternion_from_matrix(R), atol=1e-12)
     M = rng.normal(size=(50, 3, 3))  # any matrix, either handedness
-    np.testing.assert_allclose(quaternion_of_nearest_rotation(M), quaternion_from_matrix(project_so3(M)), atol=1e-10)
+    np.testing.assert_allclose(
+        quaternion_of_nearest_rotation(M), quaternion_from_matrix(project_so3(M)), atol=1e-10
+    )
 
 
 def test_least_squares_takes_lstsq_when_ill_conditioned():
     rng = np.random.default_rng(9)
     L, r = rng.normal(size=(300, 3)), rng.normal(size=300)
-    x, rank = _least_squares(L.T @ L, r @ L, lambda: pytest.fail("lstsq path taken for a well-conditioned system"))
+    x, rank = _least_squares(
+        L.T @ L, r @ L, lambda: pytest.fail("lstsq path taken for a well-conditioned system")
+    )
     np.testing.assert_allclose(x, np.linalg.lstsq(L, r, rcond=None)[0], rtol=1e-12, atol=1e-14)
     assert rank == 3
     L[:, 2] = L[:, 0] + 1e-7 * L[:, 1]  # condition number ~1e7: normal equations would lose 1e-2
@@ -229,12 +249,19 @@ def test_exact_half_turn_motions_with_the_poses_quaternions(method):
     # sign than the matrix conversion, and every solver must still recover Z exactly (Daniilidis,
     # which uses the signs of both real parts, did not before it re-aligned them).
     rng = np.random.default_rng(0)
-    Z = make_transform(exp_so3(0.7 * np.array([0.3, 0.2, 1.0]) / np.linalg.norm([0.3, 0.2, 1.0])),
-                       np.array([0.1, -0.05, 0.2]))
+    Z = make_transform(
+        exp_so3(0.7 * np.array([0.3, 0.2, 1.0]) / np.linalg.norm([0.3, 0.2, 1.0])),
+        np.array([0.1, -0.05, 0.2]),
+    )
     base = make_transform(exp_so3(np.array([0.1, 0.2, 0.3])), rng.normal(size=3))
     axes = np.array([[1, 0, 0], [0, 1, 0], [0, 0, 1], [1, 1, 0], [0, 1, 1], [1, 0, 1]], float)
-    C = np.stack([base] + [base @ make_transform(exp_so3(np.pi * a / np.linalg.norm(a)), 0.1 * rng.normal(size=3))
-                           for a in axes[1:]])
+    C = np.stack(
+        [base]
+        + [
+            base @ make_transform(exp_so3(np.pi * a / np.linalg.norm(a)), 0.1 * rng.normal(size=3))
+            for a in axes[1:]
+        ]
+    )
     B = inverse_transform(Z) @ C @ Z  # C_j^-1 C_i Z = Z B_j^-1 B_i
     M, N, q = hand_eye_motions(C, B, quaternions=True)
     Zh = HAND_EYE_SOLVERS[method](M, N, quaternions=q)

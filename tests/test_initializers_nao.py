@@ -35,6 +35,7 @@ its own optimum for those 149 triples misses the rotation target; the
 rotation-only two-stage objective reaches 0.629 deg on split 2 but 0.672 deg on
 split 1.
 """
+
 import warnings
 
 import numpy as np
@@ -73,8 +74,13 @@ def results():
 
 def _rotation_case(seed, init):
     if MEASURED_DEG[seed] > TARGET_DEG:
-        return pytest.param(seed, init, marks=pytest.mark.xfail(
-            reason=f"measured held-out median {MEASURED_DEG[seed]:.3f} deg > {TARGET_DEG} deg on split {seed}"))
+        return pytest.param(
+            seed,
+            init,
+            marks=pytest.mark.xfail(
+                reason=f"measured held-out median {MEASURED_DEG[seed]:.3f} deg > {TARGET_DEG} deg on split {seed}"
+            ),
+        )
     return pytest.param(seed, init)
 
 

@@ -1,4 +1,5 @@
 """The Kronecker closed form (Wang et al. 2021) as an initializer."""
+
 import numpy as np
 import pytest
 

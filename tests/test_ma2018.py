@@ -1,4 +1,5 @@
 """Ma et al.'s correspondence-free Prob1 / Prob2 and Ruan's refinement."""
+
 import numpy as np
 import pytest
 
@@ -69,8 +70,13 @@ def test_eight_sign_candidates_four_proper_truth_among_them(clean):
         Ad = adjoint(inverse_transform(Z))
         np.testing.assert_allclose(Ad @ s.SP @ Ad.T, s.SQ, atol=1e-13)
     # the C-fixed group gives X the same way
-    assert min(np.linalg.norm(inverse_transform(X) @ U - np.eye(4)) for U in batch_candidates(
-        group_statistics(sim.data, "C"))[0]) < EXACT
+    assert (
+        min(
+            np.linalg.norm(inverse_transform(X) @ U - np.eye(4))
+            for U in batch_candidates(group_statistics(sim.data, "C"))[0]
+        )
+        < EXACT
+    )
 
 
 def test_covariance_jacobian_matches_finite_differences(clean):
@@ -102,8 +108,10 @@ def test_noisy_simulation_refinement_improves_prob1():
     before, after = [], []
     for seed in range(3):
         sim = simulate_held_still(m=80, groups=1, kinds=("A", "C"), rng=seed)
-        for store, est in ((before, prob1_initializer(sim.data)),
-                           (after, prob1_initializer(sim.data, refine_iterative=True))):
+        for store, est in (
+            (before, prob1_initializer(sim.data)),
+            (after, prob1_initializer(sim.data, refine_iterative=True)),
+        ):
             store.append(max(v[0] for v in pose_errors(est, sim.truth).values()))
     # measured: Prob1 worst rotation error 1.51, 0.77, 1.45 deg; refined 0.19, 0.14, 0.39 deg
     assert np.degrees(np.mean(after)) < 0.5 < np.degrees(np.mean(before))
@@ -114,8 +122,11 @@ def test_missing_groups_and_degenerate_motion(clean):
     with pytest.raises(ValueError, match="'prob1' needs a C-fixed group"):
         prob1_initializer(CalibrationData(d.A, d.B, d.C, d.A_he, d.B_he, d.C_he))
     with pytest.raises(ValueError, match="'prob2' needs a B-fixed group"):
-        prob2_initializer(CalibrationData(d.A, d.B, d.C, d.A_he, d.B_he, d.C_he, A_fc=d.A_fc, B_fc=d.B_fc,
-                                          C_fc=d.C_fc))
+        prob2_initializer(
+            CalibrationData(
+                d.A, d.B, d.C, d.A_he, d.B_he, d.C_he, A_fc=d.A_fc, B_fc=d.B_fc, C_fc=d.C_fc
+            )
+        )
     with pytest.raises(ValueError, match=r"`groups` of the A-fixed group among \[0, 1\]"):
         prob1_initializer(d, groups_A=[7])
     # the operation robot turning about one axis only in the A-fixed group: R_Z is not determined

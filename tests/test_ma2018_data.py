@@ -1,4 +1,5 @@
 """Held-still groups in the data model (A, B, C fixed): validation, subset/split, CSV and npz round trips, NAO."""
+
 import csv
 
 import numpy as np
@@ -15,9 +16,19 @@ def data():
     A, B, C = (exp_se3(rng.standard_normal((8, 6))) for _ in range(3))
     g = np.array([0, 0, 1, 1, 1])
     return CalibrationData(
-        A, B, C, A_he=A[:3], B_he=B[:3], C_he=C[:3],
-        A_fc=A[3:], B_fc=B[3:], C_fc=C[3:], fc_group=g,
-        A_fb=A[:2], B_fb=B[:2], C_fb=C[:2],
+        A,
+        B,
+        C,
+        A_he=A[:3],
+        B_he=B[:3],
+        C_he=C[:3],
+        A_fc=A[3:],
+        B_fc=B[3:],
+        C_fc=C[3:],
+        fc_group=g,
+        A_fb=A[:2],
+        B_fb=B[:2],
+        C_fb=C[:2],
     )
 
 
@@ -35,7 +46,9 @@ def _assert_same(e, d):
             np.testing.assert_array_equal(a, b)
 
 
-@pytest.mark.parametrize("suffix,layout", [(".csv", "quaternion"), (".csv", "matrix"), (".npz", None)])
+@pytest.mark.parametrize(
+    "suffix,layout", [(".csv", "quaternion"), (".csv", "matrix"), (".npz", None)]
+)
 def test_round_trip_of_all_held_still_groups(tmp_path, data, suffix, layout):
     path = tmp_path / f"d{suffix}"
     if layout == "matrix":
@@ -49,7 +62,11 @@ def test_csv_labels(tmp_path, data):
     path = save(data, tmp_path / "d.csv")
     labels = [r[0] for r in csv.reader(open(path))][1:]
     assert labels.count("joint") == 8 and labels.count("hand_eye") == 3
-    assert labels.count("fixed_C:0") == 2 and labels.count("fixed_C:1") == 3 and labels.count("fixed_B") == 2
+    assert (
+        labels.count("fixed_C:0") == 2
+        and labels.count("fixed_C:1") == 3
+        and labels.count("fixed_B") == 2
+    )
     # fixed_A is read as a synonym of hand_eye; unknown labels name the row
     rows = list(csv.reader(open(path)))
     rows[9][0] = "fixed_A"

@@ -1,4 +1,5 @@
 """The paper's method end to end: Z0 by Tsai, X0/Y0 by dual quaternions, the shared refiner."""
+
 import numpy as np
 import pytest
 
@@ -22,7 +23,9 @@ def test_paper_truths_are_proper_rotations():
         R = T[:3, :3]
         np.testing.assert_allclose(R.T @ R, np.eye(3), atol=1e-15)
         assert np.linalg.det(R) == pytest.approx(1.0)
-    np.testing.assert_allclose(PAPER_TRUTH[0][:2, :2], [[0.0998, -0.9950], [0.9950, 0.0998]], atol=1e-4)
+    np.testing.assert_allclose(
+        PAPER_TRUTH[0][:2, :2], [[0.0998, -0.9950], [0.9950, 0.0998]], atol=1e-4
+    )
 
 
 def test_puma560_home_pose():
@@ -99,9 +102,11 @@ def test_objectives_exact_on_noise_free_data_from_a_perturbed_start(objective):
     sim = simulate(noise=Noise(), rng=7)
     start = calibrate(sim.data, refine=False)
     rng = np.random.default_rng(0)
-    bumped = start.with_(X=start.X @ exp_se3(0.05 * rng.standard_normal(6)),
-                         Y=start.Y @ exp_se3(0.05 * rng.standard_normal(6)),
-                         Z=start.Z @ exp_se3(0.05 * rng.standard_normal(6)))
+    bumped = start.with_(
+        X=start.X @ exp_se3(0.05 * rng.standard_normal(6)),
+        Y=start.Y @ exp_se3(0.05 * rng.standard_normal(6)),
+        Z=start.Z @ exp_se3(0.05 * rng.standard_normal(6)),
+    )
     est = refine(sim.data, bumped, objective=objective)
     rot, trans = _max_errors(est, sim.truth)
     assert rot < 1e-8 and trans < 1e-8

@@ -1,4 +1,5 @@
 """The emcee posterior over X, Y, Z: log-probability, sampling, Laplace agreement, backends."""
+
 import warnings
 
 import numpy as np
@@ -50,10 +51,14 @@ def test_log_prob_matches_direct_residuals():
         r = tangent_residuals(d.A, d.B, d.C, X, Y, Z, jacobian=False)[0]
         np.testing.assert_allclose(fixed.residuals(th[None])[0], r, atol=1e-12)
         th_rot = np.linalg.norm(th.reshape(3, 6)[:, :3], axis=1)
-        haar = 2 * np.sum(np.log(2 * (1 - np.cos(th_rot)) / th_rot**2)) if np.all(th_rot > 0) else 0.0
+        haar = (
+            2 * np.sum(np.log(2 * (1 - np.cos(th_rot)) / th_rot**2)) if np.all(th_rot > 0) else 0.0
+        )
         rw = np.einsum("nij,nj->ni", L, r)
         ref_f.append(-0.5 * np.sum(rw**2) + haar)
-        ref_m.append(-1.5 * d.n * (np.log(np.sum(r[:, :3] ** 2)) + np.log(np.sum(r[:, 3:] ** 2))) + haar)
+        ref_m.append(
+            -1.5 * d.n * (np.log(np.sum(r[:, :3] ** 2)) + np.log(np.sum(r[:, 3:] ** 2))) + haar
+        )
     np.testing.assert_allclose(lp_f - lp_f[0], np.array(ref_f) - ref_f[0], rtol=1e-9, atol=1e-8)
     np.testing.assert_allclose(lp_m - lp_m[0], np.array(ref_m) - ref_m[0], rtol=1e-9, atol=1e-8)
 
@@ -108,7 +113,9 @@ def test_posterior_outputs(paper120):
     assert [i["unit"] for i in iv[:6]] == ["deg"] * 3 + ["mm"] * 3
     sd = np.sqrt(np.diag(post.cov))
     # a Gaussian's 95 % interval is 3.92 sd wide
-    widths = np.array([i["upper"] - i["lower"] for i in iv]) / np.tile(np.r_[[1 / DEG] * 3, [1 / MM] * 3], 3)
+    widths = np.array([i["upper"] - i["lower"] for i in iv]) / np.tile(
+        np.r_[[1 / DEG] * 3, [1 / MM] * 3], 3
+    )
     np.testing.assert_allclose(widths / sd, 3.92, rtol=0.08)
     ns = post.noise_samples
     assert ns.shape == (S, 2)
@@ -128,7 +135,7 @@ def _importance_reference(model, draws, rng):
     x = mean + (z * w) @ L.T
     u = np.linalg.solve(L, (x - mean).T).T
     logq = -0.5 * (nu + d) * np.log1p(np.sum(u * u, axis=1) / nu)
-    logp = np.concatenate([model.log_prob(x[k:k + 5000]) for k in range(0, draws, 5000)])
+    logp = np.concatenate([model.log_prob(x[k : k + 5000]) for k in range(0, draws, 5000)])
     lw = logp - logq
     wt = np.exp(lw - lw.max())
     wt /= wt.sum()
@@ -144,6 +151,7 @@ def _non_gaussian_case():
 def test_default_moves_sample_a_non_gaussian_posterior():
     """Few measurements, large noise: emcee's draws agree with an importance-sampling reference."""
     from relax.refiner import refine as _refine
+
     sim, est = _non_gaussian_case()
     a = sample_posterior(sim.data, est, rng=1)
     model = PosteriorModel(sim.data, _refine(sim.data, est, noise="B"))
@@ -179,12 +187,19 @@ def test_sampled_noise_scales_match_marginal():
     assert s.mode == "sampled" and m.mode == "marginal" and s.tau.shape == (20,)
     ratio = np.diag(s.cov) / np.diag(m.cov)
     assert np.all((ratio > 0.85) & (ratio < 1.18)), ratio
-    np.testing.assert_allclose(np.median(s.noise_samples, 0), np.median(m.noise_samples, 0), rtol=0.03)
+    np.testing.assert_allclose(
+        np.median(s.noise_samples, 0), np.median(m.noise_samples, 0), rtol=0.03
+    )
 
 
 def test_fixed_noise_with_A_and_C():
     """Known A, B, C noise: 18-d posterior, covariance near the Laplace one from the propagated model."""
-    noise = Noise(A=(0.25 * DEG, 0.25 * MM), B=(0.5 * DEG, 0.5 * MM), C=(0.25 * DEG, 0.25 * MM), distribution="gaussian")
+    noise = Noise(
+        A=(0.25 * DEG, 0.25 * MM),
+        B=(0.5 * DEG, 0.5 * MM),
+        C=(0.25 * DEG, 0.25 * MM),
+        distribution="gaussian",
+    )
     model = NoiseModel(B=noise.B, A=noise.A, C=noise.C)
     sim, est = _refined(40, noise, 7, model_noise=model)
     post = sample_posterior(sim.data, est, model, rng=5)
@@ -222,11 +237,15 @@ def test_hdf5_backend_resumes(tmp_path):
     path = tmp_path / "chain.h5"
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
-        first = sample_posterior(sim.data, est, backend=path, max_steps=100, tau_multiple=1e6, rng=0)
+        first = sample_posterior(
+            sim.data, est, backend=path, max_steps=100, tau_multiple=1e6, rng=0
+        )
         assert first.steps == 100
         with pytest.raises(ValueError, match="overwrite"):
             sample_posterior(sim.data, est, backend=path, max_steps=150, rng=0)
-        more = sample_posterior(sim.data, est, backend=path, resume=True, max_steps=150, tau_multiple=1e6, rng=1)
+        more = sample_posterior(
+            sim.data, est, backend=path, resume=True, max_steps=150, tau_multiple=1e6, rng=1
+        )
     assert more.steps == 150
     other, est2 = _refined(20, TABLE2, 11)
     with pytest.raises(ValueError, match="belong"):

@@ -1,4 +1,5 @@
 """``axbycz posterior`` and ``axbycz report`` through studies.cli.main."""
+
 import json
 
 import numpy as np
@@ -32,7 +33,9 @@ def test_posterior_json_and_samples(datafile, tmp_path, capsys):
     S = delta.shape[0]
     assert X.shape == Y.shape == Z.shape == (S, 4, 4) and S == res["diagnostics"]["draws"]
     R = Y[:, :3, :3]
-    np.testing.assert_allclose(R @ np.swapaxes(R, 1, 2), np.broadcast_to(np.eye(3), R.shape), atol=1e-10)
+    np.testing.assert_allclose(
+        R @ np.swapaxes(R, 1, 2), np.broadcast_to(np.eye(3), R.shape), atol=1e-10
+    )
     # the draws scatter around the estimate by the reported posterior sd (translation of Y, mm)
     sd_mm = np.std(Y[:, :3, 3] - np.array(res["Y"])[:3, 3], axis=0) * 1e3
     reported = [i["sd"] for i in res["intervals_95"][9:12]]
@@ -40,15 +43,37 @@ def test_posterior_json_and_samples(datafile, tmp_path, capsys):
 
 
 def test_posterior_text_output(datafile, capsys):
-    assert main(["posterior", str(datafile), "--noise-B", "0.5,0.5", "--noise-A", "0.25,0.25", "--noise-C", "0.25,0.25",
-                 "--seed", "2"]) == 0
+    assert (
+        main(
+            [
+                "posterior",
+                str(datafile),
+                "--noise-B",
+                "0.5,0.5",
+                "--noise-A",
+                "0.25,0.25",
+                "--noise-C",
+                "0.25,0.25",
+                "--seed",
+                "2",
+            ]
+        )
+        == 0
+    )
     out = capsys.readouterr().out
-    assert "95% credible intervals" in out and "Z.vz" in out and "converged" in out and "noise=fixed" in out
+    assert (
+        "95% credible intervals" in out
+        and "Z.vz" in out
+        and "converged" in out
+        and "noise=fixed" in out
+    )
 
 
 def test_posterior_bad_input(datafile, tmp_path, capsys):
     _one_line_error(capsys, ["posterior", str(tmp_path / "missing.npz")], "")
-    _one_line_error(capsys, ["posterior", str(datafile), "--samples", str(tmp_path / "x.txt")], "--samples")
+    _one_line_error(
+        capsys, ["posterior", str(datafile), "--samples", str(tmp_path / "x.txt")], "--samples"
+    )
     existing = tmp_path / "old.npz"
     existing.write_bytes(b"keep")
     _one_line_error(capsys, ["posterior", str(datafile), "--samples", str(existing)], "overwrite")
@@ -58,10 +83,30 @@ def test_posterior_bad_input(datafile, tmp_path, capsys):
 
 
 def test_report_bad_input(datafile, tmp_path, capsys):
-    _one_line_error(capsys, ["report", str(datafile), "--target", "1,2", "--out", str(tmp_path)], "--target")
-    _one_line_error(capsys, ["report", str(datafile), "--target", "1,2,3", "--frame", "Q", "--out", str(tmp_path)], "--frame")
-    _one_line_error(capsys, ["report", str(datafile), "--target", "1,2,3", "--tracker-mm", "-1", "--out", str(tmp_path)],
-                    "--tracker-mm")
+    _one_line_error(
+        capsys, ["report", str(datafile), "--target", "1,2", "--out", str(tmp_path)], "--target"
+    )
+    _one_line_error(
+        capsys,
+        ["report", str(datafile), "--target", "1,2,3", "--frame", "Q", "--out", str(tmp_path)],
+        "--frame",
+    )
+    _one_line_error(
+        capsys,
+        [
+            "report",
+            str(datafile),
+            "--target",
+            "1,2,3",
+            "--tracker-mm",
+            "-1",
+            "--out",
+            str(tmp_path),
+        ],
+        "--tracker-mm",
+    )
     f = tmp_path / "file"
     f.write_text("")
-    _one_line_error(capsys, ["report", str(datafile), "--target", "1,2,3", "--out", str(f)], "folder")
+    _one_line_error(
+        capsys, ["report", str(datafile), "--target", "1,2,3", "--out", str(f)], "folder"
+    )

@@ -5,6 +5,7 @@ are correspondence-free and need held-still groups: they are left to their own
 tests). The default run draws a bounded number of examples (derandomized, so it
 is reproducible); the ``slow`` variants draw many more.
 """
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -86,6 +87,7 @@ def test_exact_recovery(init):
 def _exact_recovery_for(init):
     def check(seed, n):
         _exact_recovery(init, seed, n)
+
     return check
 
 
@@ -96,13 +98,17 @@ def _permutation(seed, n, data_seed):
     data, _ = make_case(seed, n, noise=NOISE)
     rng = np.random.default_rng(data_seed)
     p, q = rng.permutation(n), rng.permutation(data.A_he.shape[0])
-    perm = CalibrationData(data.A[p], data.B[p], data.C[p], data.A_he[q], data.B_he[q], data.C_he[q])
+    perm = CalibrationData(
+        data.A[p], data.B[p], data.C[p], data.A_he[q], data.B_he[q], data.C_he[q]
+    )
     for init in INITS:
         a, b = calibrate(data, init=init), calibrate(perm, init=init)
         assert transforms_close(a.transforms, b.transforms, 1e-7), init
 
 
-@settings(max_examples=4, deadline=None, derandomize=True)  # each example runs every initializer twice
+@settings(
+    max_examples=4, deadline=None, derandomize=True
+)  # each example runs every initializer twice
 @given(seed=seeds, n=sizes_all, data_seed=seeds)
 def test_permutation_invariance(seed, n, data_seed):
     _permutation(seed, n, data_seed)
@@ -112,18 +118,33 @@ def frame_changes(data, G, H, K_tool, K_cam):
     """The data under four frame changes, with the map each induces on the truth (X, Y, Z)."""
     d = data
     return [
-        ("navigation base A -> G A",
-         CalibrationData(G @ d.A, d.B, d.C, G @ d.A_he, d.B_he, d.C_he),
-         lambda X, Y, Z: (X, G @ Y, Z)),
-        ("operation base C -> H C",
-         CalibrationData(d.A, d.B, H @ d.C, d.A_he, d.B_he, H @ d.C_he),
-         lambda X, Y, Z: (X, Y @ inverse_transform(H), Z)),
-        ("tool frame B -> B K",
-         CalibrationData(d.A, d.B @ K_tool, d.C, d.A_he, d.B_he @ K_tool, d.C_he),
-         lambda X, Y, Z: (X, Y, Z @ K_tool)),
-        ("camera frame B -> K^-1 B",
-         CalibrationData(d.A, inverse_transform(K_cam) @ d.B, d.C, d.A_he, inverse_transform(K_cam) @ d.B_he, d.C_he),
-         lambda X, Y, Z: (X @ K_cam, Y, Z)),
+        (
+            "navigation base A -> G A",
+            CalibrationData(G @ d.A, d.B, d.C, G @ d.A_he, d.B_he, d.C_he),
+            lambda X, Y, Z: (X, G @ Y, Z),
+        ),
+        (
+            "operation base C -> H C",
+            CalibrationData(d.A, d.B, H @ d.C, d.A_he, d.B_he, H @ d.C_he),
+            lambda X, Y, Z: (X, Y @ inverse_transform(H), Z),
+        ),
+        (
+            "tool frame B -> B K",
+            CalibrationData(d.A, d.B @ K_tool, d.C, d.A_he, d.B_he @ K_tool, d.C_he),
+            lambda X, Y, Z: (X, Y, Z @ K_tool),
+        ),
+        (
+            "camera frame B -> K^-1 B",
+            CalibrationData(
+                d.A,
+                inverse_transform(K_cam) @ d.B,
+                d.C,
+                d.A_he,
+                inverse_transform(K_cam) @ d.B_he,
+                d.C_he,
+            ),
+            lambda X, Y, Z: (X @ K_cam, Y, Z),
+        ),
     ]
 
 
@@ -165,7 +186,9 @@ def test_noise_free_frame_equivariance(init):
     def check(seed, n, frame_seed):
         _noise_free_equivariance(init, seed, n, frame_seed)
 
-    settings(max_examples=4, deadline=None, derandomize=True)(given(seed=seeds, n=sizes_for(init), frame_seed=seeds)(check))()
+    settings(max_examples=4, deadline=None, derandomize=True)(
+        given(seed=seeds, n=sizes_for(init), frame_seed=seeds)(check)
+    )()
 
 
 # --- the longer fuzz run -----------------------------------------------------------------------

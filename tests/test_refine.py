@@ -1,4 +1,5 @@
 """The shared refiner: its residual, Jacobian and whitening math, the solvers, the stop rules, the scales."""
+
 import numpy as np
 import pytest
 
@@ -18,7 +19,14 @@ from relax.refiner.frobenius import FrobeniusProblem
 from relax.refiner.tangent import TangentProblem
 from relax.residuals import predict_B, tangent_residuals
 from relax.se3 import exp_se3, inverse_transform, log_se3
-from studies.catalog.efficiency import ABC, B_ONLY, fixed_design, noise_model, noisy_data, perturbed_start
+from studies.catalog.efficiency import (
+    ABC,
+    B_ONLY,
+    fixed_design,
+    noise_model,
+    noisy_data,
+    perturbed_start,
+)
 
 DEG, MM = np.pi / 180, 1e-3
 
@@ -31,7 +39,9 @@ def _problem(rng, n=12):
     X, Y, Z = _random_transforms(rng, 3)
     Y[:3, 3] *= 4  # a robot-robot lever arm of metres, as in the paper
     A, C = _random_transforms(rng, n), _random_transforms(rng, n)
-    B = predict_B(A, C, X, Y, Z) @ exp_se3(0.05 * rng.normal(size=(n, 6)))  # away from zero residual
+    B = predict_B(A, C, X, Y, Z) @ exp_se3(
+        0.05 * rng.normal(size=(n, 6))
+    )  # away from zero residual
     return CalibrationData(A, B, C), np.stack([X, Y, Z])
 
 
@@ -47,8 +57,10 @@ def _fd_jacobian(f, Ts, h=1e-6):
     return np.stack(cols, axis=-1)
 
 
-@pytest.mark.parametrize("noise", [NoiseModel(B=(0.01, 0.002)),
-                                   NoiseModel(B=(0.01, 0.002), A=(0.004, 0.001), C=(0.003, 0.0005))])
+@pytest.mark.parametrize(
+    "noise",
+    [NoiseModel(B=(0.01, 0.002)), NoiseModel(B=(0.01, 0.002), A=(0.004, 0.001), C=(0.003, 0.0005))],
+)
 def test_whitened_jacobian_matches_finite_differences(noise):
     rng = np.random.default_rng(1)
     data, Ts = _problem(rng)
@@ -90,13 +102,20 @@ def test_propagated_covariance_matches_monte_carlo():
     k = 40000
     rep = lambda T: np.repeat(T, k, axis=0)  # noqa: E731
     xi = lambda s: rng.standard_normal((4 * k, 6)) * np.repeat(s, 3)  # noqa: E731
-    An, Bn, Cn = rep(A) @ exp_se3(xi(noise.A)), rep(B) @ exp_se3(xi(noise.B)), rep(C) @ exp_se3(xi(noise.C))
+    An, Bn, Cn = (
+        rep(A) @ exp_se3(xi(noise.A)),
+        rep(B) @ exp_se3(xi(noise.B)),
+        rep(C) @ exp_se3(xi(noise.C)),
+    )
     r = tangent_residuals(An, Bn, Cn, X, Y, Z, jacobian=False)[0].reshape(4, k, 6)
     emp = np.einsum("nki,nkj->nij", r, r) / k
     # Sampling error of a covariance entry: sqrt((S_ii S_jj + S_ij^2) / k); 5 of those, plus 3% for the
     # second-order terms the first-order propagation leaves out.
     d = np.sqrt(np.einsum("nii->ni", S))
-    tol = 5 * np.sqrt((d[:, :, None] ** 2 * d[:, None, :] ** 2 + S**2) / k) + 0.03 * d[:, :, None] * d[:, None, :]
+    tol = (
+        5 * np.sqrt((d[:, :, None] ** 2 * d[:, None, :] ** 2 + S**2) / k)
+        + 0.03 * d[:, :, None] * d[:, None, :]
+    )
     assert np.all(np.abs(emp - S) <= tol)
     # and the A and C terms matter: B's covariance alone is far off
     assert np.any(np.abs(emp - NoiseModel(B=noise.B).covariances(A, X, Z, B)) > 10 * tol)
@@ -106,7 +125,9 @@ def test_propagated_covariance_matches_monte_carlo():
 @pytest.mark.parametrize("solver", ["manifold", "scipy"])
 def test_exact_recovery_on_noise_free_data(objective, solver):
     sim = fixed_design(20, m=0, seed=3)
-    start = perturbed_start(sim.truth, np.random.default_rng(0), rotation=3 * DEG, translation=30 * MM)
+    start = perturbed_start(
+        sim.truth, np.random.default_rng(0), rotation=3 * DEG, translation=30 * MM
+    )
     est = refine(sim.data, start, objective=objective, solver=solver)
     for T, E in zip(sim.truth, est.transforms):
         assert np.abs(log_se3(inverse_transform(T) @ E)).max() < 1e-9
@@ -121,18 +142,26 @@ def test_manifold_and_scipy_reach_the_same_optimum(noise):
     sim = fixed_design(40, m=0, seed=1)
     nz = ABC if "abc" in str(noise) else B_ONLY
     data = noisy_data(sim, nz, rng)
-    model = {None: None, "estimate-abc": "ABC"}.get(noise) if noise in (None, "estimate-abc") else noise_model(nz)
+    model = (
+        {None: None, "estimate-abc": "ABC"}.get(noise)
+        if noise in (None, "estimate-abc")
+        else noise_model(nz)
+    )
     start = perturbed_start(sim.truth, rng)
     a = refine(data, start, noise=model)
     b = refine(data, start, noise=model, solver="scipy")
-    for Ta, Tb, (s_r, s_t) in zip(a.transforms, b.transforms, [(2e-4, 2e-4), (2e-4, 1e-3), (2e-4, 2e-4)]):
+    for Ta, Tb, (s_r, s_t) in zip(
+        a.transforms, b.transforms, [(2e-4, 2e-4), (2e-4, 1e-3), (2e-4, 2e-4)]
+    ):
         d = log_se3(inverse_transform(Ta) @ Tb)
         # within 1e-4 of a rough standard deviation: the same optimum
         assert np.abs(d[:3]).max() < 1e-4 * s_r and np.abs(d[3:]).max() < 1e-4 * s_t
     # The scales converge linearly with X, Y, Z and each solver stops on its own rule: they agree to
     # 1e-4 (their standard error is about 10%).
     for key in ("B", "A", "C"):
-        assert np.allclose(a.diagnostics["noise"][key] or 0, b.diagnostics["noise"][key] or 0, rtol=1e-4, atol=1e-9)
+        assert np.allclose(
+            a.diagnostics["noise"][key] or 0, b.diagnostics["noise"][key] or 0, rtol=1e-4, atol=1e-9
+        )
     assert a.diagnostics["nfev"] <= b.diagnostics["nfev"]
 
 
@@ -200,7 +229,9 @@ def test_weights_drop_and_duplicate_measurements():
         d = log_se3(inverse_transform(Ta) @ Tb)
         assert np.abs(d[:3]).max() < 1e-8 and np.abs(d[3:]).max() < 1e-8
     for key in ("B", "A", "C"):
-        assert np.allclose(a.diagnostics["noise"][key] or 0, b.diagnostics["noise"][key] or 0, rtol=1e-4, atol=1e-9)
+        assert np.allclose(
+            a.diagnostics["noise"][key] or 0, b.diagnostics["noise"][key] or 0, rtol=1e-4, atol=1e-9
+        )
 
 
 def test_bad_arguments():
@@ -242,7 +273,10 @@ def test_variance_components_reproduce_the_noise_model():
     # translation noise of A and C acts exactly like B's
     lumped = NoiseModel(B=(np.sqrt(s[0]), np.sqrt(s[1] + 2e-7)), A=(np.sqrt(s[2]), 0.0))
     split = NoiseModel(B=(np.sqrt(s[0]), np.sqrt(s[1])), A=(np.sqrt(s[2]), np.sqrt(2e-7)))
-    assert np.allclose(lumped.covariances(sim.data.A, X, Z, sim.data.B), split.covariances(sim.data.A, X, Z, sim.data.B))
+    assert np.allclose(
+        lumped.covariances(sim.data.A, X, Z, sim.data.B),
+        split.covariances(sim.data.A, X, Z, sim.data.B),
+    )
 
 
 def test_fit_variance_components_recovers_the_truth():
@@ -273,7 +307,9 @@ def test_score_statistic_is_chi_square_without_a_and_c_noise():
     stats = np.array([component_score_test(ri, G, s[:2]) for ri in r])
     assert abs(stats.mean() - 2) < 4 * 2 / np.sqrt(300)
     assert 0.01 < np.mean(stats > 5.99) < 0.11
-    s_abc = np.array([np.radians(0.5) ** 2, 0.6e-3**2, np.radians(0.25) ** 2, np.radians(0.25) ** 2])
+    s_abc = np.array(
+        [np.radians(0.5) ** 2, 0.6e-3**2, np.radians(0.25) ** 2, np.radians(0.25) ** 2]
+    )
     G, r = _component_residuals(rng, sim, s_abc, draws=20)
     b_only = [fit_variance_components(ri, G, iterations=0)[:2] for ri in r]  # the B-only start
     assert np.median([component_score_test(ri, G, b) for ri, b in zip(r, b_only)]) > 13.8  # >> 5.99
@@ -299,10 +335,17 @@ def test_coupling_of_estimated_scales_matches_finite_differences():
         return np.einsum("nia,nij,nj->a", J, W, r)
 
     W = np.linalg.inv(np.tensordot(s, G, axes=1))
-    c = np.einsum("nia,nij,knj->ak", J, W, np.einsum("knij,nj->kni", G, np.einsum("nij,nj->ni", W, r)))
+    c = np.einsum(
+        "nia,nij,knj->ak", J, W, np.einsum("knij,nj->kni", G, np.einsum("nij,nj->ni", W, r))
+    )
     h = 1e-3 * s
-    dg = np.stack([(gradient(s + h[k] * np.eye(4)[k]) - gradient(s - h[k] * np.eye(4)[k])) / (2 * h[k])
-                   for k in range(4)], axis=1)
+    dg = np.stack(
+        [
+            (gradient(s + h[k] * np.eye(4)[k]) - gradient(s - h[k] * np.eye(4)[k])) / (2 * h[k])
+            for k in range(4)
+        ],
+        axis=1,
+    )
     assert np.allclose(dg, -c, rtol=1e-5, atol=1e-5 * np.abs(c).max())
 
     def variances(T):
@@ -318,7 +361,10 @@ def test_coupling_of_estimated_scales_matches_finite_differences():
     for k in range(18):
         d = np.zeros(18)
         d[k] = 1e-5
-        cols.append((variances(Ts @ exp_se3(d.reshape(3, 6))) - variances(Ts @ exp_se3(-d.reshape(3, 6)))) / 2e-5)
+        cols.append(
+            (variances(Ts @ exp_se3(d.reshape(3, 6))) - variances(Ts @ exp_se3(-d.reshape(3, 6))))
+            / 2e-5
+        )
     ds = np.stack(cols, axis=1)
     from relax.refiner import component_hessian
 
@@ -339,7 +385,9 @@ def test_coupling_of_estimated_scales_matches_finite_differences():
     for k in range(4):
         for m in range(4):
             a, b = np.eye(4)[k] * h[k], np.eye(4)[m] * h[m]
-            fd[k, m] = (f(s + a + b) - f(s + a - b) - f(s - a + b) + f(s - a - b)) / (4 * h[k] * h[m])
+            fd[k, m] = (f(s + a + b) - f(s + a - b) - f(s - a + b) + f(s - a - b)) / (
+                4 * h[k] * h[m]
+            )
     assert np.allclose(fd, Hs, rtol=1e-4, atol=1e-4 * np.abs(Hs).max())
 
 
@@ -362,7 +410,11 @@ def test_far_start_keeps_the_likelier_of_the_direct_and_chordal_routes():
     out = refine(cal, kron)
     far = out.diagnostics["far_start"]
     assert far["median_residual_deg"] > FAR_START_DEG
-    assert far["kept"] == "chordal" and far["score_kind"] == "profiled_nll" and far["score"][1] < far["score"][0]
+    assert (
+        far["kept"] == "chordal"
+        and far["score_kind"] == "profiled_nll"
+        and far["score"][1] < far["score"][0]
+    )
     assert max(e[0] for e in pose_errors(out, ref).values()) < 1e-6
     # A start near the optimum takes one route only.
     assert "far_start" not in refine(cal, ref).diagnostics

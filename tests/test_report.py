@@ -1,4 +1,5 @@
 """The HTML report: self-contained, figures decodable, sections present; the posterior-predictive check."""
+
 import base64
 import io
 import re
@@ -54,8 +55,20 @@ def test_report_command_writes_a_self_contained_page(tmp_path, capsys):
     data = tmp_path / "sim.npz"
     assert main(["simulate", "--out", str(data), "--n", "30", "--seed", "4", "--gaussian"]) == 0
     out = tmp_path / "rep"
-    argv = ["report", str(data), "--target", "0,0,120", "--frame", "T", "--tracker-mm", "0.25", "--out", str(out),
-            "--seed", "3"]
+    argv = [
+        "report",
+        str(data),
+        "--target",
+        "0,0,120",
+        "--frame",
+        "T",
+        "--tracker-mm",
+        "0.25",
+        "--out",
+        str(out),
+        "--seed",
+        "3",
+    ]
     capsys.readouterr()
     assert main(argv) == 0
     assert "report written" in capsys.readouterr().out
@@ -67,9 +80,20 @@ def test_report_command_writes_a_self_contained_page(tmp_path, capsys):
     for src in tags.imgs:
         assert src.startswith("data:image/png;base64,")
         img = mpimg.imread(io.BytesIO(base64.b64decode(src.split(",", 1)[1])), format="png")
-        assert img.shape[0] > 100 and img.shape[1] > 100 and img.std() > 0.01  # a picture, not a blank
-    for section in ("Estimates", "95 % credible intervals", "Accuracy budget", "Corner plots", "Residuals",
-                    "Posterior predictive check", "Sampler diagnostics", "Assumptions", "root-sum-square"):
+        assert (
+            img.shape[0] > 100 and img.shape[1] > 100 and img.std() > 0.01
+        )  # a picture, not a blank
+    for section in (
+        "Estimates",
+        "95 % credible intervals",
+        "Accuracy budget",
+        "Corner plots",
+        "Residuals",
+        "Posterior predictive check",
+        "Sampler diagnostics",
+        "Assumptions",
+        "root-sum-square",
+    ):
         assert section in page, section
     assert re.search(r"acceptance fraction</td><td>0\.\d{3}", page)
     rows = dict(re.findall(r"<tr><td>([^<]+)</td><td>([\d.]+)</td></tr>", page))

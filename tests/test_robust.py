@@ -1,4 +1,5 @@
 """Robust estimation: loss weights, consensus, and accuracy with 20% gross outliers in B."""
+
 import time
 import warnings
 
@@ -8,8 +9,16 @@ import pytest
 from relax import CalibrationData, calibrate, pose_errors
 from relax.errors import InconsistentDataWarning
 from relax.noise import NoiseModel
-from relax.robust import (INLIER_CHI2, TUNING, consensus, irls, loss_weights, model_whitened_norms, robust_refine,
-                          robust_scales)
+from relax.robust import (
+    INLIER_CHI2,
+    TUNING,
+    consensus,
+    irls,
+    loss_weights,
+    model_whitened_norms,
+    robust_refine,
+    robust_scales,
+)
 from relax.se3 import exp_se3
 from studies.simulate import simulate
 
@@ -23,7 +32,9 @@ def contaminate(data, fraction, rng, deg=(10.0, 40.0), m=(0.01, 0.05)):
     ax /= np.linalg.norm(ax, axis=1, keepdims=True)
     d = rng.normal(size=(k, 3))
     d /= np.linalg.norm(d, axis=1, keepdims=True)
-    xi = np.concatenate([ax * np.radians(rng.uniform(*deg, k))[:, None], d * rng.uniform(*m, k)[:, None]], axis=1)
+    xi = np.concatenate(
+        [ax * np.radians(rng.uniform(*deg, k))[:, None], d * rng.uniform(*m, k)[:, None]], axis=1
+    )
     B = data.B.copy()
     B[idx] = B[idx] @ exp_se3(xi)
     return CalibrationData(data.A, B, data.C, data.A_he, data.B_he, data.C_he, data.he_group), idx
@@ -57,7 +68,9 @@ def test_loss_weights_match_their_definitions():
 
 def test_robust_scales_recover_gaussian_sigma_under_contamination():
     rng = np.random.default_rng(0)
-    r = np.concatenate([rng.normal(size=(4000, 3)) * 0.01, rng.normal(size=(4000, 3)) * 0.002], axis=1)
+    r = np.concatenate(
+        [rng.normal(size=(4000, 3)) * 0.01, rng.normal(size=(4000, 3)) * 0.002], axis=1
+    )
     r[:800] *= 100.0  # 20% gross outliers
     s_r, s_t = robust_scales(r)
     # the median of a 20%-contaminated set sits at the inliers' 62.5% point: about 15% high, not 100x
@@ -72,15 +85,23 @@ def test_robust_on_clean_data_matches_ml_and_flags_nearly_all_inliers():
         est = calibrate(sim.data, robust=robust)
         inl = est.diagnostics["inliers"]
         assert inl.shape == (60,) and inl.dtype == bool
-        assert inl.mean() >= 0.95, robust  # false-alarm rate of the 0.999 chi^2 cut is well below 5%
+        assert inl.mean() >= 0.95, (
+            robust
+        )  # false-alarm rate of the 0.999 chi^2 cut is well below 5%
         # on clean data the robust estimate is about as accurate as ML (rotation and translation errors of
         # X, Y, Z together); a dropped inlier and re-estimated scales move it by a fraction of the error
         er, em = errors(est, sim.truth), errors(ml, sim.truth)
         assert np.all(np.linalg.norm(er, axis=0) <= 1.5 * np.linalg.norm(em, axis=0)), robust
 
 
-@pytest.mark.parametrize("robust", ["consensus+huber", pytest.param("consensus+cauchy", marks=pytest.mark.slow),
-                                    pytest.param("huber", marks=pytest.mark.slow)])
+@pytest.mark.parametrize(
+    "robust",
+    [
+        "consensus+huber",
+        pytest.param("consensus+cauchy", marks=pytest.mark.slow),
+        pytest.param("huber", marks=pytest.mark.slow),
+    ],
+)
 def test_twenty_percent_gross_outliers(robust):
     """The issue's acceptance test: errors within twice the clean-data errors, >= 90% of outliers flagged.
 
@@ -99,7 +120,7 @@ def test_twenty_percent_gross_outliers(robust):
         false.append(np.mean(~np.delete(inl, idx)))
     rms_clean = np.sqrt(np.mean(np.square(clean), axis=0))
     rms_rob = np.sqrt(np.mean(np.square(rob), axis=0))
-    assert np.all(rms_rob <= 2.0 * rms_clean), (rms_rob / rms_clean)
+    assert np.all(rms_rob <= 2.0 * rms_clean), rms_rob / rms_clean
     assert min(flagged) >= 0.9
     assert np.mean(false) <= 0.05
 

@@ -1,4 +1,5 @@
 """The study runner: grid and seeds, resuming after an interruption, joblib and Dask giving the same table."""
+
 from __future__ import annotations
 
 import json
@@ -13,7 +14,16 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from studies.runner import GRID_KEYS, RECORDS, TIMING_COLUMNS, Study, load_table, run_study, task_key, trial_seed
+from studies.runner import (
+    GRID_KEYS,
+    RECORDS,
+    TIMING_COLUMNS,
+    Study,
+    load_table,
+    run_study,
+    task_key,
+    trial_seed,
+)
 
 HERE = Path(__file__).resolve().parent
 
@@ -41,8 +51,17 @@ def _calls(marks):
 
 
 def _study(marks, **params):
-    return Study("t", counting_trial, scenarios=("s",), methods=("a", "b"), sizes=(10, 20), noise_levels=(1.0,),
-                 trials=3, seed=7, params={"marks": str(marks), **params})
+    return Study(
+        "t",
+        counting_trial,
+        scenarios=("s",),
+        methods=("a", "b"),
+        sizes=(10, 20),
+        noise_levels=(1.0,),
+        trials=3,
+        seed=7,
+        params={"marks": str(marks), **params},
+    )
 
 
 def _values(df):
@@ -58,11 +77,15 @@ def test_grid_covers_every_cell_once_and_seeds_ignore_the_method(tmp_path):
     assert len(cfgs) == len(st) == 2 * 2 * 3
     assert len({task_key(c) for c in cfgs}) == len(cfgs)
     # the same data for every method: the seed depends on everything but the method
-    s = lambda **k: trial_seed(7, "s", k.get("size", 10), 1.0, k.get("trial", 0)).generate_state(4).tolist()  # noqa: E731
+    s = lambda **k: (
+        trial_seed(7, "s", k.get("size", 10), 1.0, k.get("trial", 0)).generate_state(4).tolist()
+    )  # noqa: E731
     assert s() == s()
     assert s(size=20) != s() and s(trial=1) != s()
-    assert (trial_seed(7, "s", 10, 1.0, 0, share_sizes=True).generate_state(4).tolist()
-            == trial_seed(7, "s", 20, 1.0, 0, share_sizes=True).generate_state(4).tolist())
+    assert (
+        trial_seed(7, "s", 10, 1.0, 0, share_sizes=True).generate_state(4).tolist()
+        == trial_seed(7, "s", 20, 1.0, 0, share_sizes=True).generate_state(4).tolist()
+    )
     marks = tmp_path / "m"
     marks.mkdir()
     df = run_study(_study(marks), tmp_path / "out", progress=False)
@@ -115,9 +138,11 @@ def test_killed_subprocess_then_resume(tmp_path):
     marks = tmp_path / "m"
     marks.mkdir()
     out = tmp_path / "out"
-    code = (f"import sys; sys.path.insert(0, {str(HERE)!r}); import test_runner as t; "
-            f"from studies.runner import run_study; "
-            f"run_study(t._study({str(marks)!r}, sleep=0.2), {str(out)!r}, progress=False)")
+    code = (
+        f"import sys; sys.path.insert(0, {str(HERE)!r}); import test_runner as t; "
+        f"from studies.runner import run_study; "
+        f"run_study(t._study({str(marks)!r}, sleep=0.2), {str(out)!r}, progress=False)"
+    )
     proc = subprocess.Popen([sys.executable, "-c", code])
     rec = out / RECORDS
     deadline = time.time() + 60
@@ -159,8 +184,16 @@ def test_tables_written_as_csv_and_parquet(tmp_path):
 def _small_fig2():
     from studies.catalog.paper_fig2 import trial
 
-    return Study("fig2-small", trial, scenarios=("paper31",), methods=("dq", "dq+ml"), sizes=(10, 20),
-                 noise_levels=(1.0,), trials=2, seed=3)
+    return Study(
+        "fig2-small",
+        trial,
+        scenarios=("paper31",),
+        methods=("dq", "dq+ml"),
+        sizes=(10, 20),
+        noise_levels=(1.0,),
+        trials=2,
+        seed=3,
+    )
 
 
 def test_joblib_processes_give_the_serial_table(tmp_path):
@@ -173,10 +206,16 @@ def test_joblib_processes_give_the_serial_table(tmp_path):
 def test_dask_local_cluster_gives_the_local_table(tmp_path):
     distributed = pytest.importorskip("dask.distributed")
     local = run_study(_small_fig2(), tmp_path / "local", jobs=1, progress=False)
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+    with distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
+    ) as cluster:
         with distributed.Client(cluster) as client:
-            by_address = run_study(_small_fig2(), tmp_path / "dask", scheduler=cluster.scheduler_address,
-                                   progress=False)
+            by_address = run_study(
+                _small_fig2(),
+                tmp_path / "dask",
+                scheduler=cluster.scheduler_address,
+                progress=False,
+            )
             assert client.scheduler_info()["workers"]
     pd.testing.assert_frame_equal(_values(local), _values(by_address))
 

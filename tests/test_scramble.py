@@ -1,4 +1,5 @@
 """Scrambling utility, held-still simulation and the scramble study."""
+
 import numpy as np
 import pytest
 
@@ -53,8 +54,11 @@ def test_scramble_permutes_one_stream_per_part():
                 if sfx:  # 10 of the 20 rows of each still pose (the joint rows of a B-fixed pose share B)
                     assert changed.sum() == 20
                 # the same rows, in another order
-                np.testing.assert_allclose(np.sort(a.reshape(len(a), -1), axis=0),
-                                           np.sort(b.reshape(len(b), -1), axis=0), atol=0)
+                np.testing.assert_allclose(
+                    np.sort(a.reshape(len(a), -1), axis=0),
+                    np.sort(b.reshape(len(b), -1), axis=0),
+                    atol=0,
+                )
             else:
                 np.testing.assert_array_equal(a, b)
     two = simulate_held_still(m=20, groups=2, kinds=("A", "C"), noise=Noise(), rng=1).data
@@ -80,8 +84,23 @@ def test_study_quick_grid_writes_table_and_figures(tmp_path, monkeypatch):
     med = pd.read_csv(tmp_path / "summary.csv").set_index(["scenario", "method", "size"])
     # correspondence-free: the same numbers at 0 % and 100 %; correspondence-based: broken at 100 %
     for sc, m in (("sim", "prob1"), ("sim", "prob2+ruan"), ("nao", "prob1")):
-        np.testing.assert_allclose(med.loc[(sc, m, 100)].to_numpy(), med.loc[(sc, m, 0)].to_numpy(), rtol=1e-6)
-    assert med.loc[("sim", "dq", 100), "b_rotation_deg"] > 10 * med.loc[("sim", "dq", 0), "b_rotation_deg"]
-    assert med.loc[("sim", "prob2+ruan", 100), "b_rotation_deg"] < med.loc[("sim", "dq", 100), "b_rotation_deg"]
+        np.testing.assert_allclose(
+            med.loc[(sc, m, 100)].to_numpy(), med.loc[(sc, m, 0)].to_numpy(), rtol=1e-6
+        )
+    assert (
+        med.loc[("sim", "dq", 100), "b_rotation_deg"]
+        > 10 * med.loc[("sim", "dq", 0), "b_rotation_deg"]
+    )
+    assert (
+        med.loc[("sim", "prob2+ruan", 100), "b_rotation_deg"]
+        < med.loc[("sim", "dq", 100), "b_rotation_deg"]
+    )
     assert summary["failed"] == 4  # prob2 and prob2+ruan on NAO: no B-fixed group, at 0 % and 100 %
-    assert set(med.index.get_level_values("method")) == {"prob1", "prob1+ruan", "prob2", "prob2+ruan", "dq", "dq+ml"}
+    assert set(med.index.get_level_values("method")) == {
+        "prob1",
+        "prob1+ruan",
+        "prob2",
+        "prob2+ruan",
+        "dq",
+        "dq+ml",
+    }

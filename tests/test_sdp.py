@@ -1,4 +1,5 @@
 """SDP relaxations (relax.sdp): lift identities, exact recovery, certificates checked independently, failures."""
+
 import json
 import warnings
 
@@ -49,7 +50,9 @@ def test_quaternion_cost_equals_rotation_matrix_cost():
     for _ in range(5):
         R = _random_rotations(rng)
         u = lift.product_vector(*R)
-        assert 8 * d.n * (1 - u @ W @ u) == pytest.approx(lift.rotation_cost(d.A, d.B, d.C, *R), rel=1e-12)
+        assert 8 * d.n * (1 - u @ W @ u) == pytest.approx(
+            lift.rotation_cost(d.A, d.B, d.C, *R), rel=1e-12
+        )
 
 
 def test_complement_basis_is_orthonormal_and_vanishes_on_products():
@@ -159,7 +162,9 @@ def test_conditional_certified_against_lm_from_the_truth(noisy):
 
 @pytest.mark.parametrize("method", ["scs", "clarabel"])
 def test_joint_sdp_solvers_agree_with_certify_path(method):
-    d = simulate(12, 0, TABLE2.scaled(10), rng=8).data  # minimum-norm multipliers fail here; the search does not
+    d = simulate(
+        12, 0, TABLE2.scaled(10), rng=8
+    ).data  # minimum-norm multipliers fail here; the search does not
     fast = joint_sdp_initializer(d)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", SDPWarning)  # Clarabel stops at "AlmostSolved" on this cone
@@ -169,7 +174,9 @@ def test_joint_sdp_solvers_agree_with_certify_path(method):
     assert fast.diagnostics["attempts"][0]["multiplier_search_iterations"] > 0
     assert ipm.diagnostics["eigenvalue_ratio"] < 1e-6  # rank one: the lift is tight here
     assert ipm.diagnostics["certified"]
-    assert ipm.diagnostics["refined_cost"] == pytest.approx(fast.diagnostics["refined_cost"], rel=1e-8)
+    assert ipm.diagnostics["refined_cost"] == pytest.approx(
+        fast.diagnostics["refined_cost"], rel=1e-8
+    )
     for T1, T2 in zip(fast.transforms, ipm.transforms):
         np.testing.assert_allclose(T1, T2, atol=1e-7)
 
@@ -227,7 +234,9 @@ def test_aposteriori_certifies_the_global_and_rejects_a_local_minimum():
 def test_aposteriori_conditional_and_bad_problem(noisy):
     est = conditional_sdp_initializer(noisy.data)
     c = certify_rotations(noisy.data, est, problem="conditional")
-    assert c["certified"] and c["local_cost"] == pytest.approx(est.diagnostics["refined_cost"], rel=1e-9)
+    assert c["certified"] and c["local_cost"] == pytest.approx(
+        est.diagnostics["refined_cost"], rel=1e-9
+    )
     with pytest.raises(ValueError, match="problem"):
         certify_rotations(noisy.data, est, problem="xyz")
 
@@ -253,8 +262,11 @@ def test_missing_solver_joint_is_reported_and_the_bound_still_checked(monkeypatc
 def test_missing_solver_and_no_certificate_falls_back_to_kron(monkeypatch):
     monkeypatch.setattr(joint, "solve_conic", _missing)
     monkeypatch.setattr(joint, "solve_conic_scs", _missing)
-    never = lambda W, u, n, mu0=None, **kw: {"cost": 8 * n * (1 - u @ W @ u), "lower_bound": -np.inf,  # noqa: E731
-                                             "mu": np.zeros(1080)}
+    never = lambda W, u, n, mu0=None, **kw: {
+        "cost": 8 * n * (1 - u @ W @ u),
+        "lower_bound": -np.inf,  # noqa: E731
+        "mu": np.zeros(1080),
+    }
     monkeypatch.setattr(joint, "joint_certificate", never)
     monkeypatch.setattr(joint, "improve_joint_certificate", never)
     monkeypatch.setattr(initializers, "joint_certificate", never)
@@ -262,7 +274,10 @@ def test_missing_solver_and_no_certificate_falls_back_to_kron(monkeypatch):
     with pytest.warns(SDPWarning, match="fell back to 'kron'"):
         est = joint_sdp_initializer(d)
     dg = est.diagnostics
-    assert "scs is not installed" in dg["solver_error"] and "clarabel is not installed" in dg["solver_error"]
+    assert (
+        "scs is not installed" in dg["solver_error"]
+        and "clarabel is not installed" in dg["solver_error"]
+    )
     assert dg["fallback"]["to"] == "kron"
     assert dg["certified"] is False and dg["gap"] == np.inf  # no bound, no claim
     if "kron" in relax.initializers():
@@ -284,11 +299,17 @@ def test_missing_solver_conditional_falls_back_to_dq(monkeypatch, noisy):
 
 def test_unconverged_solver_is_reported(monkeypatch, noisy):
     real = conditional.solve_conic
-    monkeypatch.setattr(conditional, "solve_conic", lambda *a, **k: real(*a, **{**k, "max_iter": 1}))
+    monkeypatch.setattr(
+        conditional, "solve_conic", lambda *a, **k: real(*a, **{**k, "max_iter": 1})
+    )
     with pytest.warns(SDPWarning, match="MaxIterations"):
         est = conditional_sdp_initializer(noisy.data)
     dg = est.diagnostics
-    assert dg["status"] != "solved" and dg["solver_status"] == "MaxIterations" and dg["iterations"] == 1
+    assert (
+        dg["status"] != "solved"
+        and dg["solver_status"] == "MaxIterations"
+        and dg["iterations"] == 1
+    )
     # One interior-point iteration rounds to the right basin; the claim rests on the recomputed bound.
     assert dg["certified"] and dg["lower_bound"] <= dg["refined_cost"] + 1e-9
 
@@ -322,9 +343,21 @@ def test_cli_json_shows_the_certificate(tmp_path, capsys, init):
         assert main(["calibrate", str(path), "--init", init, "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     dg = out["diagnostics"]["init"]
-    for key in ("solver", "status", "solver_time_s", "eigenvalue_ratio", "lower_bound", "rounded_cost",
-                "refined_cost", "gap", "gap_relative", "certified", "tolerance"):
+    for key in (
+        "solver",
+        "status",
+        "solver_time_s",
+        "eigenvalue_ratio",
+        "lower_bound",
+        "rounded_cost",
+        "refined_cost",
+        "gap",
+        "gap_relative",
+        "certified",
+        "tolerance",
+    ):
         assert key in dg, key
     assert dg["certified"] is True
-    assert max(v[0] for v in pose_errors(
-        tuple(np.array(out[k]) for k in "XYZ"), sim.truth).values()) < np.radians(0.5)
+    assert max(
+        v[0] for v in pose_errors(tuple(np.array(out[k]) for k in "XYZ"), sim.truth).values()
+    ) < np.radians(0.5)

@@ -1,4 +1,5 @@
 """The tightness study (studies/catalog/tightness.py), run with its quick settings."""
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -42,5 +43,8 @@ def test_lm_rows_compare_against_the_certified_cost(quick_run):
     # A local minimum is never below the certified global one (up to the stated slack).
     assert (lm.loc[ok, "rotation_cost"] >= lm.loc[ok, "certified_cost"] * (1 - 1e-9) - 1e-9).all()
     worse = lm.loc[ok & lm["worse"].notna()]
-    expected = worse["rotation_cost"] > worse["certified_cost"] * (1 + tightness.WORSE_REL) + tightness.WORSE_ABS
+    expected = (
+        worse["rotation_cost"]
+        > worse["certified_cost"] * (1 + tightness.WORSE_REL) + tightness.WORSE_ABS
+    )
     np.testing.assert_array_equal(worse["worse"].astype(bool).to_numpy(), expected.to_numpy())

@@ -1,4 +1,5 @@
 """SE(3) mean and covariance: exact constructions, equivariance, errors."""
+
 import numpy as np
 import pytest
 
@@ -28,7 +29,9 @@ def test_two_transforms_meet_halfway():
     rng = np.random.default_rng(1)
     T1, D = exp_se3(rng.standard_normal((2, 6)) * [1, 1, 1, 0.5, 0.5, 0.5])
     T2 = T1 @ D
-    np.testing.assert_allclose(se3_mean(np.stack([T1, T2])), T1 @ exp_se3(0.5 * log_se3(D)), atol=1e-13)
+    np.testing.assert_allclose(
+        se3_mean(np.stack([T1, T2])), T1 @ exp_se3(0.5 * log_se3(D)), atol=1e-13
+    )
 
 
 def test_equivariance_left_right_and_inverse():

@@ -1,4 +1,5 @@
 """Scenarios, robots and the ``axbycz study`` command."""
+
 from __future__ import annotations
 
 import subprocess
@@ -17,9 +18,20 @@ from studies import cli
 from studies.catalog._trials import method_trial
 from studies.commands import study as study_cmd
 from studies.robots import panda
-from studies.scenarios import (EXPERIMENT_TRUTH, WU2016_NOISE, _PRINTED_32, draw, in_view, restore_signs)
+from studies.scenarios import (
+    _PRINTED_32,
+    EXPERIMENT_TRUTH,
+    WU2016_NOISE,
+    draw,
+    in_view,
+    restore_signs,
+)
 
-AXBYCZ = [sys.executable, "-c", "import sys; from studies.cli import main; sys.exit(main(sys.argv[1:]))"]
+AXBYCZ = [
+    sys.executable,
+    "-c",
+    "import sys; from studies.cli import main; sys.exit(main(sys.argv[1:]))",
+]
 
 
 # --- the 3.2 truths -----------------------------------------------------------------------------
@@ -84,7 +96,9 @@ def test_panda_kinematics_match_an_explicit_craig_chain_and_the_published_home_p
 # --- scenarios ---------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("name,noise", [("paper31", 0.0), ("wu2016", "small"), ("experiment32", 0.0)])
+@pytest.mark.parametrize(
+    "name,noise", [("paper31", 0.0), ("wu2016", "small"), ("experiment32", 0.0)]
+)
 def test_scenarios_are_consistent_and_noise_free_ones_are_recovered_exactly(name, noise):
     d = draw(name, 30, noise, 0)
     assert d.data.n == 30 and d.data.has_hand_eye and d.truth is not None
@@ -105,7 +119,10 @@ def test_wu2016_noise_levels_bound_each_perturbation():
         # B noise: angle of B_true^-1 B_measured <= max angle; translation offset <= max length
         D = inverse_transform(d.B_true) @ d.test.B
         assert rotation_angle(D[:, :3, :3]).max() <= lv["B"][0] + 1e-12
-        assert np.linalg.norm(d.test.B[:, :3, 3] - d.B_true[:, :3, 3], axis=1).max() <= lv["B"][1] + 1e-12
+        assert (
+            np.linalg.norm(d.test.B[:, :3, 3] - d.B_true[:, :3, 3], axis=1).max()
+            <= lv["B"][1] + 1e-12
+        )
     with pytest.raises(ValueError, match="noise"):
         draw("wu2016", 10, 1.0, 0)
 
@@ -113,7 +130,12 @@ def test_wu2016_noise_levels_bound_each_perturbation():
 def test_experiment32_keeps_the_tool_in_view_of_the_tracker():
     d = draw("experiment32", 100, 1.0, 5)
     assert in_view(d.B_true).all()
-    he_B = inverse_transform(d.data.A_he @ EXPERIMENT_TRUTH[0]) @ EXPERIMENT_TRUTH[1] @ d.data.C_he @ EXPERIMENT_TRUTH[2]
+    he_B = (
+        inverse_transform(d.data.A_he @ EXPERIMENT_TRUTH[0])
+        @ EXPERIMENT_TRUTH[1]
+        @ d.data.C_he
+        @ EXPERIMENT_TRUTH[2]
+    )
     assert in_view(he_B).mean() > 0.9  # noisy A, C: within the volume but for the margin
     depth = -d.B_true[:, 2, 3]
     assert depth.min() > 0.95 and depth.max() < 2.4
@@ -125,8 +147,10 @@ def test_nao_scenario_holds_out_disjoint_triples():
     from relax.io import load_nao
 
     full = load_nao()
-    key = lambda D: sorted(np.concatenate([D.A, D.B, D.C], axis=1).reshape(D.n, -1).tobytes()[i * 384:(i + 1) * 384]  # noqa: E731
-                           for i in range(D.n))
+    key = lambda D: sorted(
+        np.concatenate([D.A, D.B, D.C], axis=1).reshape(D.n, -1).tobytes()[i * 384 : (i + 1) * 384]  # noqa: E731
+        for i in range(D.n)
+    )
     assert key(d.data) + key(d.test) != [] and sorted(key(d.data) + key(d.test)) == key(full)
 
 
@@ -138,7 +162,9 @@ def test_method_trial_rows_crb_and_recorded_failures():
     assert all(crb[f"{k}_rot_deg"] > 0 for k in "XYZ")
     # the ML estimate is near the bound on one draw: within a factor of 5 (not a statistical test)
     assert row["Z_rot_deg"] < 5 * crb["Z_rot_deg"] + 1e-6 or row["X_rot_deg"] < 5 * crb["X_rot_deg"]
-    bad = method_trial({**base, "scenario": "wu2016", "noise": "small", "method": "nope"}, np.random.default_rng(0))[0]
+    bad = method_trial(
+        {**base, "scenario": "wu2016", "noise": "small", "method": "nope"}, np.random.default_rng(0)
+    )[0]
     assert not bad["ok"] and "init" in bad["error"]
 
 
@@ -151,12 +177,14 @@ def test_study_list_shows_every_catalog_module(monkeypatch, tmp_path, capsys):
     (pkg / "fake_study.py").write_text(
         "NAME = 'fake'\nHELP = 'a study added by someone else'\n"
         "def run(out, quick=False, seed=0, jobs=1):\n    (out / 'done.txt').write_text(str(quick))\n"
-        "    return {'ok': True}\n")
+        "    return {'ok': True}\n"
+    )
     (pkg / "broken_study.py").write_text("raise ImportError('half written')\n")
     (pkg / "dask_study.py").write_text(
         "NAME = 'fake-dask'\nHELP = 'takes a scheduler'\n"
         "def run(out, quick=False, seed=0, jobs=1, scheduler=None):\n"
-        "    (out / 'scheduler.txt').write_text(f'{scheduler} {seed} {jobs}')\n    return {}\n")
+        "    (out / 'scheduler.txt').write_text(f'{scheduler} {seed} {jobs}')\n    return {}\n"
+    )
     from studies import catalog
 
     monkeypatch.setattr(catalog, "__path__", list(catalog.__path__) + [str(pkg)])
@@ -167,18 +195,40 @@ def test_study_list_shows_every_catalog_module(monkeypatch, tmp_path, capsys):
     assert "broken_study" in out and "not available" in out
     assert cli.main(["study", "fake", "--quick", "--out", str(tmp_path / "r")]) == 0
     assert (tmp_path / "r" / "fake" / "done.txt").read_text() == "True"
-    assert cli.main(["study", "fake", "--scheduler", "tcp://nowhere:1", "--out", str(tmp_path / "r")]) == 2
+    assert (
+        cli.main(["study", "fake", "--scheduler", "tcp://nowhere:1", "--out", str(tmp_path / "r")])
+        == 2
+    )
     assert "does not support --scheduler" in capsys.readouterr().err
     assert cli.main(["study", "nope"]) == 2
-    assert cli.main(["study", "fake-dask", "--scheduler", "tcp://h:1", "--seed", "3", "--jobs", "2",
-                     "--out", str(tmp_path / "r")]) == 0
+    assert (
+        cli.main(
+            [
+                "study",
+                "fake-dask",
+                "--scheduler",
+                "tcp://h:1",
+                "--seed",
+                "3",
+                "--jobs",
+                "2",
+                "--out",
+                str(tmp_path / "r"),
+            ]
+        )
+        == 0
+    )
     assert (tmp_path / "r" / "fake-dask" / "scheduler.txt").read_text() == "tcp://h:1 3 2"
 
 
 def test_paper_fig2_quick_under_two_minutes_writes_table_and_figure(tmp_path):
     t0 = time.perf_counter()
-    res = subprocess.run(AXBYCZ + ["study", "paper-fig2", "--quick", "--jobs", "2", "--out", str(tmp_path)],
-                         capture_output=True, text=True, timeout=180)
+    res = subprocess.run(
+        AXBYCZ + ["study", "paper-fig2", "--quick", "--jobs", "2", "--out", str(tmp_path)],
+        capture_output=True,
+        text=True,
+        timeout=180,
+    )
     took = time.perf_counter() - t0
     assert res.returncode == 0, res.stderr[-2000:]
     assert took < 120
@@ -192,15 +242,25 @@ def test_paper_fig2_quick_under_two_minutes_writes_table_and_figure(tmp_path):
     big = df[df["size"] == 120].groupby("method")["x_mm"].median()
     assert big["dq+ml"] < big["dq"]
     # a second run resumes: nothing to compute, same table
-    res2 = subprocess.run(AXBYCZ + ["study", "paper-fig2", "--quick", "--out", str(tmp_path)],
-                          capture_output=True, text=True, timeout=120)
+    res2 = subprocess.run(
+        AXBYCZ + ["study", "paper-fig2", "--quick", "--out", str(tmp_path)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert res2.returncode == 0
     pd.testing.assert_frame_equal(pd.read_csv(out / "table.csv"), df)
 
 
 # paper-fig4-5 runs in the default suite through the study notebook; noise is the slowest quick study
-@pytest.mark.parametrize("name", ["basin", pytest.param("paper-fig4-5", marks=pytest.mark.slow),
-                                  pytest.param("noise", marks=pytest.mark.slow)])
+@pytest.mark.parametrize(
+    "name",
+    [
+        "basin",
+        pytest.param("paper-fig4-5", marks=pytest.mark.slow),
+        pytest.param("noise", marks=pytest.mark.slow),
+    ],
+)
 def test_other_studies_quick(tmp_path, name):
     found, _ = study_cmd.discover()
     summary = study_cmd.run_one(found[name], tmp_path / name, quick=True, jobs=1)
@@ -219,7 +279,9 @@ def test_wu2016_noise_model_is_the_covariance_of_wus_noise():
 
     rng = np.random.default_rng(0)
     for level in ("small", "big"):
-        xi = log_se3(_wu_noise(np.repeat(np.eye(4)[None], 100_000, axis=0), WU2016_NOISE[level]["B"], rng))
+        xi = log_se3(
+            _wu_noise(np.repeat(np.eye(4)[None], 100_000, axis=0), WU2016_NOISE[level]["B"], rng)
+        )
         model = wu2016_noise_model(level).B
         # 100000 draws per axis: the sample standard deviation is within 1 % of the true one
         np.testing.assert_allclose(xi[:, :3].std(axis=0), model[0], rtol=0.01)

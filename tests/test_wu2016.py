@@ -1,4 +1,5 @@
 """Wu et al. (2016): closed form with sign enumeration, rotation iteration, translations."""
+
 import numpy as np
 import pytest
 

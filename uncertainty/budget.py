@@ -26,6 +26,7 @@ bound, mm), and per axis the equal-tailed 95 % interval. A tracker error term
 which assumes the two errors independent and of similar (near-Gaussian)
 shape; :data:`ASSUMPTIONS` states it and the rest, and every report prints them.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -93,7 +94,9 @@ def point_jacobian(X, Y, Z, A, C, target, frame):
     n = len(C)
     J = np.zeros((n, 3, 18))
 
-    def block(Rleft, q):  # Rleft (n, 3, 3) maps the perturbed frame to {B1}; q (n, 3) the point in it
+    def block(
+        Rleft, q
+    ):  # Rleft (n, 3, 3) maps the perturbed frame to {B1}; q (n, 3) the point in it
         return np.concatenate([-Rleft @ hat(q), Rleft], axis=2)
 
     if frame == "E":
@@ -156,12 +159,20 @@ class Budget:
     def to_dict(self):
         w = self.worst_pose
         return {
-            "target_m": list(self.target), "frame": self.frame, "frame_meaning": FRAMES[self.frame],
-            "calibration_95_mm": self.calibration_95, "median_calibration_95_mm": self.median_calibration_95,
-            "linear_calibration_95_mm": self.linear_95, "tracker_95_mm": self.tracker_95,
-            "total_95_mm": self.total_95, "worst_pose": w, "axis_95_mm_at_worst": self.axis_95[w].tolist(),
-            "rms_mm_at_worst": float(self.per_pose[w, 1]), "draws": self.draws,
-            "rule": "total = sqrt(calibration^2 + tracker^2)", "assumptions": list(self.assumptions),
+            "target_m": list(self.target),
+            "frame": self.frame,
+            "frame_meaning": FRAMES[self.frame],
+            "calibration_95_mm": self.calibration_95,
+            "median_calibration_95_mm": self.median_calibration_95,
+            "linear_calibration_95_mm": self.linear_95,
+            "tracker_95_mm": self.tracker_95,
+            "total_95_mm": self.total_95,
+            "worst_pose": w,
+            "axis_95_mm_at_worst": self.axis_95[w].tolist(),
+            "rms_mm_at_worst": float(self.per_pose[w, 1]),
+            "draws": self.draws,
+            "rule": "total = sqrt(calibration^2 + tracker^2)",
+            "assumptions": list(self.assumptions),
         }
 
 
@@ -171,8 +182,16 @@ def _radial_quantile_gaussian(cov, level, rng, draws=20000):
     return float(np.quantile(np.linalg.norm(e, axis=1), level))
 
 
-def accuracy_budget(posterior: Posterior, data: CalibrationData, target, frame="T", tracker_95_mm=0.0,
-                    level=0.95, max_draws=4000, rng=None) -> Budget:
+def accuracy_budget(
+    posterior: Posterior,
+    data: CalibrationData,
+    target,
+    frame="T",
+    tracker_95_mm=0.0,
+    level=0.95,
+    max_draws=4000,
+    rng=None,
+) -> Budget:
     """Propagate posterior draws to a target point and combine with a tracker error.
 
     Parameters
@@ -203,7 +222,9 @@ def accuracy_budget(posterior: Posterior, data: CalibrationData, target, frame="
         raise ValueError(f"Expected `data` to be a CalibrationData, got {type(data).__name__}")
     p = _check(target, frame)
     if not np.isfinite(tracker_95_mm) or tracker_95_mm < 0:
-        raise ValueError(f"Expected `tracker_95_mm` to be a finite number >= 0, got {tracker_95_mm!r}")
+        raise ValueError(
+            f"Expected `tracker_95_mm` to be a finite number >= 0, got {tracker_95_mm!r}"
+        )
     if not 0 < level < 1:
         raise ValueError(f"Expected `level` in (0, 1), got {level!r}")
     rng = np.random.default_rng(rng)
@@ -216,14 +237,29 @@ def accuracy_budget(posterior: Posterior, data: CalibrationData, target, frame="
     e = (pts - ref[None]) * MM_PER_M  # (S, n, 3)
     radial = np.linalg.norm(e, axis=2)
     a = (1 - level) / 2
-    per_pose = np.stack([np.quantile(radial, level, axis=0), np.sqrt(np.mean(radial**2, axis=0)),
-                         np.linalg.norm(e.mean(axis=0), axis=1)], -1)
+    per_pose = np.stack(
+        [
+            np.quantile(radial, level, axis=0),
+            np.sqrt(np.mean(radial**2, axis=0)),
+            np.linalg.norm(e.mean(axis=0), axis=1),
+        ],
+        -1,
+    )
     axis = np.moveaxis(np.quantile(e, [a, 1 - a], axis=0), 0, -1)  # (n, 3, 2)
     w = int(np.argmax(per_pose[:, 0]))
-    Jw = point_jacobian(X, Y, Z, data.A[w:w + 1], data.C[w:w + 1], p, frame)[0] * MM_PER_M
+    Jw = point_jacobian(X, Y, Z, data.A[w : w + 1], data.C[w : w + 1], p, frame)[0] * MM_PER_M
     linear = _radial_quantile_gaussian(Jw @ posterior.laplace @ Jw.T, level, rng)
     calib = float(per_pose[w, 0])
-    return Budget(target=tuple(float(v) for v in p), frame=frame, per_pose=per_pose, axis_95=axis,
-                  calibration_95=calib, median_calibration_95=float(np.median(per_pose[:, 0])),
-                  tracker_95=float(tracker_95_mm), total_95=float(np.hypot(calib, tracker_95_mm)),
-                  worst_pose=w, linear_95=linear, draws=len(idx))
+    return Budget(
+        target=tuple(float(v) for v in p),
+        frame=frame,
+        per_pose=per_pose,
+        axis_95=axis,
+        calibration_95=calib,
+        median_calibration_95=float(np.median(per_pose[:, 0])),
+        tracker_95=float(tracker_95_mm),
+        total_95=float(np.hypot(calib, tracker_95_mm)),
+        worst_pose=w,
+        linear_95=linear,
+        draws=len(idx),
+    )

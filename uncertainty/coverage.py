@@ -16,6 +16,7 @@ With a calibrated posterior each coverage rate is Binomial(N, 0.95) / N and
 :math:`\pm 1.96\sigma_k`); ``method="emcee"`` the sampled posterior (equal-tailed
 quantiles, the sample mean and covariance).
 """
+
 from __future__ import annotations
 
 import time
@@ -37,8 +38,12 @@ __all__ = ["CoverageResult", "truth_offsets", "coverage_trial", "coverage_check"
 
 def truth_offsets(estimate, truth):
     """Tangent coordinates (18,) of the truth around the estimate: ``log(T_hat^-1 T_true)`` per transform."""
-    return np.concatenate([log_se3(inverse_transform(np.asarray(E)) @ np.asarray(T))
-                           for E, T in zip(estimate.transforms, truth)])
+    return np.concatenate(
+        [
+            log_se3(inverse_transform(np.asarray(E)) @ np.asarray(T))
+            for E, T in zip(estimate.transforms, truth)
+        ]
+    )
 
 
 def binomial_bounds(trials, p=0.95, prob=0.999):
@@ -109,8 +114,9 @@ class CoverageResult:
         return list(zip(self.names, (float(r) for r in self.rates)))
 
 
-def coverage_check(draw, sets=200, noise=None, method="laplace", level=0.95, seed=0, jobs=1,
-                   **sampler) -> CoverageResult:
+def coverage_check(
+    draw, sets=200, noise=None, method="laplace", level=0.95, seed=0, jobs=1, **sampler
+) -> CoverageResult:
     """Coverage of the ``level`` intervals and the mean squared Mahalanobis distance over ``sets`` data sets.
 
     Parameters
@@ -151,5 +157,11 @@ def coverage_check(draw, sets=200, noise=None, method="laplace", level=0.95, see
         out = [trial(s) for s in seeds]
     inside = np.array([o[0] for o in out])
     d2 = np.array([o[1] for o in out])
-    return CoverageResult(method=method, sets=len(seeds), level=level, rates=inside.mean(axis=0), d2=d2,
-                          wall_time=time.perf_counter() - t0)
+    return CoverageResult(
+        method=method,
+        sets=len(seeds),
+        level=level,
+        rates=inside.mean(axis=0),
+        d2=d2,
+        wall_time=time.perf_counter() - t0,
+    )

@@ -13,6 +13,7 @@ the Fisher information (:func:`relax.information.fisher_information`), the CramÃ
 noise-free measurements, and the Laplace approximation is the same expression
 evaluated at the (maximum-likelihood) estimate on the measured data.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -24,13 +25,15 @@ from relax.residuals import predict_B
 from relax.units import m_to_mm, rad_to_deg
 
 __all__ = [
-    "laplace_covariance", "cramer_rao_bound", "summarize_covariance", "bound_report", "PARAMETER_NAMES",
+    "laplace_covariance",
+    "cramer_rao_bound",
+    "summarize_covariance",
+    "bound_report",
+    "PARAMETER_NAMES",
 ]
 
 #: Names of the 18 coordinates, in order.
-PARAMETER_NAMES = tuple(
-    f"{T}.{c}" for T in "XYZ" for c in ("wx", "wy", "wz", "vx", "vy", "vz")
-)
+PARAMETER_NAMES = tuple(f"{T}.{c}" for T in "XYZ" for c in ("wx", "wy", "wz", "vx", "vy", "vz"))
 
 
 def _invert(info, what):
@@ -53,7 +56,9 @@ def laplace_covariance(data, estimate, noise: NoiseModel | None = None) -> np.nd
     X, Y, Z = estimate.transforms
     if noise is None:
         noise = recorded_noise(data, estimate)
-    return _invert(fisher_information(data.A, data.B, data.C, X, Y, Z, noise), "Laplace approximation")
+    return _invert(
+        fisher_information(data.A, data.B, data.C, X, Y, Z, noise), "Laplace approximation"
+    )
 
 
 def cramer_rao_bound(A, C, truth, noise: NoiseModel) -> np.ndarray:
@@ -70,8 +75,11 @@ def summarize_covariance(cov) -> dict:
     cov = np.asarray(cov)
     out = {}
     for k, name in enumerate("XYZ"):
-        b = cov[6 * k:6 * k + 6, 6 * k:6 * k + 6]
-        out[name] = {"rotation_sq": float(np.trace(b[:3, :3])), "translation_sq": float(np.trace(b[3:, 3:]))}
+        b = cov[6 * k : 6 * k + 6, 6 * k : 6 * k + 6]
+        out[name] = {
+            "rotation_sq": float(np.trace(b[:3, :3])),
+            "translation_sq": float(np.trace(b[3:, 3:])),
+        }
     return out
 
 
@@ -95,12 +103,14 @@ def bound_report(data, estimate, noise: NoiseModel | None = None) -> dict:
     summary = {}
     for name, part in summarize_covariance(crb).items():
         summary[name] = {
-            "rotation_sq_rad2": part["rotation_sq"], "translation_sq_m2": part["translation_sq"],
+            "rotation_sq_rad2": part["rotation_sq"],
+            "translation_sq_m2": part["translation_sq"],
             "rotation_rms_deg": float(rad_to_deg(np.sqrt(part["rotation_sq"]))),
             "translation_rms_mm": float(m_to_mm(np.sqrt(part["translation_sq"]))),
         }
     return {
-        "covariance": crb.tolist(), "parameters": list(PARAMETER_NAMES),
+        "covariance": crb.tolist(),
+        "parameters": list(PARAMETER_NAMES),
         "noise": {**noise.to_dict(), "units": NOISE_UNITS},
         "summary": summary,
     }

@@ -44,6 +44,7 @@ https://doi.org/10.1007/s11222-008-9104-9). Every move is an exact
 Metropolis–Hastings kernel for the posterior above, so the Laplace Gaussian
 only makes the sampler fast, never changes what it samples.
 """
+
 from __future__ import annotations
 
 import contextlib
@@ -66,7 +67,14 @@ from relax.units import DEG_PER_RAD, MM_PER_M, m_to_mm, rad_to_deg
 
 from .laplace import PARAMETER_NAMES, laplace_covariance
 
-__all__ = ["Posterior", "PosteriorModel", "sample_posterior", "draws_to_transforms", "laplace_independence_move", "MOVES"]
+__all__ = [
+    "Posterior",
+    "PosteriorModel",
+    "sample_posterior",
+    "draws_to_transforms",
+    "laplace_independence_move",
+    "MOVES",
+]
 
 _LOG_SIGMA_BOUNDS = (np.log(1e-9), np.log(1e3))
 #: Named move mixtures accepted by :func:`sample_posterior`.
@@ -112,7 +120,9 @@ def _log_fast(R, t):
     trace (no quaternion branches), which is exact below 90°; the rare entries above that go
     through :func:`relax.se3.log_se3`. This is the sampler's hot path.
     """
-    s = 0.5 * np.stack([R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0], R[..., 1, 0] - R[..., 0, 1]], -1)
+    s = 0.5 * np.stack(
+        [R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0], R[..., 1, 0] - R[..., 0, 1]], -1
+    )
     sn = np.sqrt(np.einsum("...i,...i->...", s, s))
     c = 0.5 * (R[..., 0, 0] + R[..., 1, 1] + R[..., 2, 2] - 1.0)
     th = np.arctan2(sn, c)
@@ -120,7 +130,11 @@ def _log_fast(R, t):
     ths = np.where(small, 1.0, th)
     f = np.where(small, 1.0 + th * th / 6.0, th / np.where(small, 1.0, sn))
     w = f[..., None] * s
-    k = np.where(small, 1.0 / 12.0 + th * th / 720.0, 1.0 / ths**2 - (1.0 + c) / (2.0 * ths * np.where(small, 1.0, sn)))
+    k = np.where(
+        small,
+        1.0 / 12.0 + th * th / 720.0,
+        1.0 / ths**2 - (1.0 + c) / (2.0 * ths * np.where(small, 1.0, sn)),
+    )
     wt = np.cross(w, t)
     v = t - 0.5 * wt + k[..., None] * np.cross(w, wt)
     out = np.concatenate([w, v], axis=-1)
@@ -147,7 +161,13 @@ def _log_haar(delta):
 
 def _sums_of_squares(r):
     """(S_r, S_t) of residuals (K, n, 6) -> (K, 2)."""
-    return np.stack([np.einsum("kni,kni->k", r[..., :3], r[..., :3]), np.einsum("kni,kni->k", r[..., 3:], r[..., 3:])], -1)
+    return np.stack(
+        [
+            np.einsum("kni,kni->k", r[..., :3], r[..., :3]),
+            np.einsum("kni,kni->k", r[..., 3:], r[..., 3:]),
+        ],
+        -1,
+    )
 
 
 class PosteriorModel:
@@ -172,14 +192,23 @@ class PosteriorModel:
         ``"fixed"``, ``"marginal"`` (scales integrated out) or ``"sampled"``.
     """
 
-    def __init__(self, data: CalibrationData, estimate: Estimate, noise: NoiseModel | None = None,
-                 sample_noise: bool = False):
+    def __init__(
+        self,
+        data: CalibrationData,
+        estimate: Estimate,
+        noise: NoiseModel | None = None,
+        sample_noise: bool = False,
+    ):
         if not isinstance(data, CalibrationData):
             raise ValueError(f"Expected `data` to be a CalibrationData, got {type(data).__name__}")
         if noise is not None and not isinstance(noise, NoiseModel):
-            raise ValueError(f"Expected `noise` to be a NoiseModel or None, got {type(noise).__name__}")
+            raise ValueError(
+                f"Expected `noise` to be a NoiseModel or None, got {type(noise).__name__}"
+            )
         if data.n < 4:
-            raise ValueError(f"Expected at least 4 joint measurements for a posterior over X, Y, Z, got {data.n}")
+            raise ValueError(
+                f"Expected at least 4 joint measurements for a posterior over X, Y, Z, got {data.n}"
+            )
         self.data, self.estimate, self.noise = data, estimate, noise
         X, Y, Z = (np.asarray(T, dtype=float) for T in estimate.transforms)
         self.transforms = (X, Y, Z)
@@ -194,7 +223,9 @@ class PosteriorModel:
             self.mode = "sampled" if sample_noise else "marginal"
         else:
             if sample_noise:
-                raise ValueError("Expected `sample_noise=False` with a given `noise` (its scales are fixed)")
+                raise ValueError(
+                    "Expected `sample_noise=False` with a given `noise` (its scales are fixed)"
+                )
             self.mode = "fixed"
             self._L = noise.whitening(data.A, X, Z, P)  # evaluated at the mode (first-order model)
             self._diag = np.diag(self._L[0]) if noise.b_only else None
@@ -244,19 +275,29 @@ class PosteriorModel:
 
     def laplace(self):
         """Laplace approximation (mean (ndim,), covariance (ndim, ndim)) of this model at the mode."""
-        noise = self.noise if self.mode == "fixed" else NoiseModel(B=estimate_noise_scales(self.residuals_at_mode))
+        noise = (
+            self.noise
+            if self.mode == "fixed"
+            else NoiseModel(B=estimate_noise_scales(self.residuals_at_mode))
+        )
         cov = laplace_covariance(self.data, self.estimate, noise)
         mean = np.zeros(self.ndim)
         if self.ndim == 20:
             mean[18:] = np.log(noise.B)
             # sigma^2 | delta ~ S / chi^2_{3n}: var(log sigma) = var(log chi^2_k) / 4 ~ 1 / (2k)
-            cov = np.block([[cov, np.zeros((18, 2))], [np.zeros((2, 18)), np.eye(2) / (2 * self._dof)]])
+            cov = np.block(
+                [[cov, np.zeros((18, 2))], [np.zeros((2, 18)), np.eye(2) / (2 * self._dof)]]
+            )
         return mean, cov
 
     def draw_noise(self, delta, rng):
         """Draws of (sigma_r, sigma_t) (K, 2) from their conditional given ``delta`` (marginal mode only)."""
-        S = np.concatenate([_sums_of_squares(self.residuals(delta[k:k + 256]))
-                            for k in range(0, len(delta), 256)])
+        S = np.concatenate(
+            [
+                _sums_of_squares(self.residuals(delta[k : k + 256]))
+                for k in range(0, len(delta), 256)
+            ]
+        )
         return np.sqrt(S / rng.chisquare(self._dof, size=S.shape))
 
     def fingerprint(self) -> str:
@@ -302,8 +343,11 @@ def _moves(name, mean, cov):
     if name == "laplace-de":
         # measured at n = 120 (docs/uncertainty.md): tau ~ 2.5 steps against ~8 at weight 0.5 or
         # inflation 1.2, and ~65 for DE alone; DE keeps the chain moving where Laplace is poor.
-        return [(laplace_independence_move(mean, cov), 0.8), (emcee.moves.DEMove(), 0.16),
-                (emcee.moves.DESnookerMove(), 0.04)]
+        return [
+            (laplace_independence_move(mean, cov), 0.8),
+            (emcee.moves.DEMove(), 0.16),
+            (emcee.moves.DESnookerMove(), 0.04),
+        ]
     if name == "de":
         return [(emcee.moves.DEMove(), 0.8), (emcee.moves.DESnookerMove(), 0.2)]
     if name == "stretch":
@@ -383,31 +427,52 @@ class Posterior:
         for k, name in enumerate(self.names[:18]):
             f = DEG_PER_RAD if name.split(".")[1][0] == "w" else MM_PER_M
             unit = "deg" if f == DEG_PER_RAD else "mm"
-            out.append({"name": name, "unit": unit, "mean": f * self.mean[k],
-                        "sd": f * np.sqrt(self.cov[k, k]), "lower": f * lo[k], "upper": f * hi[k]})
+            out.append(
+                {
+                    "name": name,
+                    "unit": unit,
+                    "mean": f * self.mean[k],
+                    "sd": f * np.sqrt(self.cov[k, k]),
+                    "lower": f * lo[k],
+                    "upper": f * hi[k],
+                }
+            )
         return out
 
     def summary(self):
         """JSON-ready summary: estimate, mean, covariance, intervals, diagnostics (units in key names)."""
         out = {
-            "X": self.estimate.X.tolist(), "Y": self.estimate.Y.tolist(), "Z": self.estimate.Z.tolist(),
+            "X": self.estimate.X.tolist(),
+            "Y": self.estimate.Y.tolist(),
+            "Z": self.estimate.Z.tolist(),
             "parameter_names": list(self.names[:18]),
-            "mean_delta": self.mean.tolist(), "cov_delta": self.cov.tolist(),
+            "mean_delta": self.mean.tolist(),
+            "cov_delta": self.cov.tolist(),
             "laplace_cov_delta": self.laplace.tolist(),
             "intervals_95": self.intervals(),
             "diagnostics": {
-                "tau_steps": self.tau.tolist(), "acceptance_fraction": self.acceptance,
-                "ess_min": self.ess, "steps": self.steps, "walkers": self.walkers, "burn": self.burn,
-                "thin": self.thin, "draws": int(self.samples.shape[0]), "converged": self.converged,
-                "wall_time_s": self.wall_time, "noise_mode": self.mode, "moves": self.moves,
+                "tau_steps": self.tau.tolist(),
+                "acceptance_fraction": self.acceptance,
+                "ess_min": self.ess,
+                "steps": self.steps,
+                "walkers": self.walkers,
+                "burn": self.burn,
+                "thin": self.thin,
+                "draws": int(self.samples.shape[0]),
+                "converged": self.converged,
+                "wall_time_s": self.wall_time,
+                "noise_mode": self.mode,
+                "moves": self.moves,
                 "warnings": list(self.warnings),
             },
         }
         if self.noise_samples is not None:
             q = np.quantile(self.noise_samples, [0.025, 0.5, 0.975], axis=0)
-            out["noise_B"] = {"sigma_rotation_deg": rad_to_deg(q[:, 0]).tolist(),
-                              "sigma_translation_mm": m_to_mm(q[:, 1]).tolist(),
-                              "quantiles": [0.025, 0.5, 0.975]}
+            out["noise_B"] = {
+                "sigma_rotation_deg": rad_to_deg(q[:, 0]).tolist(),
+                "sigma_translation_mm": m_to_mm(q[:, 1]).tolist(),
+                "quantiles": [0.025, 0.5, 0.975],
+            }
         return out
 
     def to_arviz(self):
@@ -415,11 +480,23 @@ class Posterior:
         try:
             import arviz
         except ImportError as exc:  # optional dependency
-            raise ImportError("to_arviz needs the optional package arviz (pip install arviz)") from exc
-        post = {name.replace(".", "_"): self.samples[None, :, k] for k, name in enumerate(self.names[:18])}
+            raise ImportError(
+                "to_arviz needs the optional package arviz (pip install arviz)"
+            ) from exc
+        post = {
+            name.replace(".", "_"): self.samples[None, :, k]
+            for k, name in enumerate(self.names[:18])
+        }
         if self.noise_samples is not None:
-            post["sigma_r"], post["sigma_t"] = self.noise_samples[None, :, 0], self.noise_samples[None, :, 1]
-        return arviz.from_dict({"posterior": post}) if _arviz_new(arviz) else arviz.from_dict(posterior=post)
+            post["sigma_r"], post["sigma_t"] = (
+                self.noise_samples[None, :, 0],
+                self.noise_samples[None, :, 1],
+            )
+        return (
+            arviz.from_dict({"posterior": post})
+            if _arviz_new(arviz)
+            else arviz.from_dict(posterior=post)
+        )
 
 
 def draws_to_transforms(estimate, delta):
@@ -450,7 +527,9 @@ def _backend(path, model, walkers, resume):
     try:
         import h5py  # emcee's HDFBackend needs it too
     except ImportError as exc:
-        raise ImportError("An HDF5 backend needs the optional package h5py (pip install 'axbycz[hdf5]')") from exc
+        raise ImportError(
+            "An HDF5 backend needs the optional package h5py (pip install 'axbycz[hdf5]')"
+        ) from exc
 
     backend = emcee.backends.HDFBackend(str(path), name="axbycz_posterior")
     fp = model.fingerprint()
@@ -463,22 +542,39 @@ def _backend(path, model, walkers, resume):
         with h5py.File(str(path), "r") as f:
             old = f["axbycz_posterior"].attrs.get("axbycz_fingerprint", "")
         if old != fp:
-            raise ValueError(f"Expected the HDF5 chain in {str(path)!r} to belong to this data set and estimate; "
-                             "it does not (different data, estimate or noise model)")
+            raise ValueError(
+                f"Expected the HDF5 chain in {str(path)!r} to belong to this data set and estimate; "
+                "it does not (different data, estimate or noise model)"
+            )
         return backend, existing
     if existing and not resume:
-        raise ValueError(f"Refusing to overwrite the chain in {str(path)!r} (pass resume=True to continue it)")
+        raise ValueError(
+            f"Refusing to overwrite the chain in {str(path)!r} (pass resume=True to continue it)"
+        )
     backend.reset(walkers, model.ndim)
     with h5py.File(str(path), "a") as f:
         f["axbycz_posterior"].attrs["axbycz_fingerprint"] = fp
     return backend, 0
 
 
-def sample_posterior(data: CalibrationData, estimate: Estimate | None = None, noise: NoiseModel | None = None, *,
-                     sample_noise: bool = False, walkers: int | None = None,
-                     moves: str = "laplace-de", tau_multiple: float = 50.0, max_steps: int = 20000,
-                     check_every: int = 100, min_ess: float = 0.0, rng=None, progress: bool = False,
-                     backend=None, resume: bool = False, init: str = "dq") -> Posterior:
+def sample_posterior(
+    data: CalibrationData,
+    estimate: Estimate | None = None,
+    noise: NoiseModel | None = None,
+    *,
+    sample_noise: bool = False,
+    walkers: int | None = None,
+    moves: str = "laplace-de",
+    tau_multiple: float = 50.0,
+    max_steps: int = 20000,
+    check_every: int = 100,
+    min_ess: float = 0.0,
+    rng=None,
+    progress: bool = False,
+    backend=None,
+    resume: bool = False,
+    init: str = "dq",
+) -> Posterior:
     r"""Sample the posterior over X, Y, Z (and B's noise scales) with emcee.
 
     Parameters
@@ -520,17 +616,51 @@ def sample_posterior(data: CalibrationData, estimate: Estimate | None = None, no
     Posterior
     """
     with _one_blas_thread():
-        return _run(data, estimate, noise, sample_noise, walkers, moves, tau_multiple,
-                    max_steps, check_every, min_ess, rng, progress, backend, resume, init)
+        return _run(
+            data,
+            estimate,
+            noise,
+            sample_noise,
+            walkers,
+            moves,
+            tau_multiple,
+            max_steps,
+            check_every,
+            min_ess,
+            rng,
+            progress,
+            backend,
+            resume,
+            init,
+        )
 
 
-def _run(data, estimate, noise, sample_noise, walkers, moves, tau_multiple, max_steps,
-         check_every, min_ess, rng, progress, backend, resume, init):
+def _run(
+    data,
+    estimate,
+    noise,
+    sample_noise,
+    walkers,
+    moves,
+    tau_multiple,
+    max_steps,
+    check_every,
+    min_ess,
+    rng,
+    progress,
+    backend,
+    resume,
+    init,
+):
     if moves not in MOVES:
         raise ValueError(f"Expected `moves` to be one of {MOVES}, got {moves!r}")
     if not isinstance(data, CalibrationData):
         raise ValueError(f"Expected `data` to be a CalibrationData, got {type(data).__name__}")
-    for name, val, low in (("tau_multiple", tau_multiple, 1), ("max_steps", max_steps, 1), ("check_every", check_every, 1)):
+    for name, val, low in (
+        ("tau_multiple", tau_multiple, 1),
+        ("max_steps", max_steps, 1),
+        ("check_every", check_every, 1),
+    ):
         if not np.isfinite(val) or val < low:
             raise ValueError(f"Expected `{name}` >= {low}, got {val!r}")
     rng = np.random.default_rng(rng)
@@ -541,22 +671,36 @@ def _run(data, estimate, noise, sample_noise, walkers, moves, tau_multiple, max_
     if estimate is None:
         estimate = calibrate(data, init=init, noise=noise)  # re-refined below under this model
     elif not isinstance(estimate, Estimate):
-        raise ValueError(f"Expected `estimate` to be an Estimate or None, got {type(estimate).__name__}")
+        raise ValueError(
+            f"Expected `estimate` to be an Estimate or None, got {type(estimate).__name__}"
+        )
     # The tangent origin must be this model's mode (the refiner's default may model other noise).
     estimate = refine(data, estimate, noise=refine_noise)
     model = PosteriorModel(data, estimate, noise, sample_noise=sample_noise)
     ndim = model.ndim
     walkers = 4 * ndim if walkers is None else int(walkers)
     if walkers < 4 * ndim or walkers % 2:
-        raise ValueError(f"Expected `walkers` to be even and >= {4 * ndim} (4 x dimension), got {walkers}")
+        raise ValueError(
+            f"Expected `walkers` to be even and >= {4 * ndim} (4 x dimension), got {walkers}"
+        )
     mean0, cov0 = model.laplace()
-    sampler_backend, done = (None, 0) if backend is None else _backend(backend, model, walkers, resume)
-    sampler = emcee.EnsembleSampler(walkers, ndim, model.log_prob, vectorize=True,
-                                    moves=_moves(moves, mean0, cov0), backend=sampler_backend)
+    sampler_backend, done = (
+        (None, 0) if backend is None else _backend(backend, model, walkers, resume)
+    )
+    sampler = emcee.EnsembleSampler(
+        walkers,
+        ndim,
+        model.log_prob,
+        vectorize=True,
+        moves=_moves(moves, mean0, cov0),
+        backend=sampler_backend,
+    )
     sampler.random_state = np.random.RandomState(rng.integers(2**31)).get_state()
     state = None if done else mean0 + rng.multivariate_normal(np.zeros(ndim), cov0, size=walkers)
     if done and sampler_backend.shape != (walkers, ndim):
-        raise ValueError(f"Expected the saved chain to have {sampler_backend.shape[0]} walkers, got walkers={walkers}")
+        raise ValueError(
+            f"Expected the saved chain to have {sampler_backend.shape[0]} walkers, got walkers={walkers}"
+        )
     old_tau, tau, converged = np.inf, None, False
     while sampler.iteration < max_steps:
         steps = min(check_every, max_steps - sampler.iteration)
@@ -564,17 +708,26 @@ def _run(data, estimate, noise, sample_noise, walkers, moves, tau_multiple, max_
         tau = sampler.get_autocorr_time(tol=0)
         it = sampler.iteration
         ess = walkers * (it - 2 * np.max(tau)) / np.max(tau)
-        if it > tau_multiple * np.max(tau) and np.all(np.abs(old_tau - tau) < 0.1 * tau) and ess >= min_ess:
+        if (
+            it > tau_multiple * np.max(tau)
+            and np.all(np.abs(old_tau - tau) < 0.1 * tau)
+            and ess >= min_ess
+        ):
             converged = True
             break
         old_tau = tau
     notes = []
     if not converged:
         length = sampler.iteration / np.max(tau)
-        why = (f"{length:.1f} autocorrelation times (< {tau_multiple:g})" if length <= tau_multiple
-               else f"{length:.1f} autocorrelation times but tau not yet stable"
-                    + (f" or ESS < {min_ess:g}" if min_ess > 0 else ""))
-        msg = f"emcee stopped at the cap of {max_steps} steps, {why}: the intervals are less reliable"
+        why = (
+            f"{length:.1f} autocorrelation times (< {tau_multiple:g})"
+            if length <= tau_multiple
+            else f"{length:.1f} autocorrelation times but tau not yet stable"
+            + (f" or ESS < {min_ess:g}" if min_ess > 0 else "")
+        )
+        msg = (
+            f"emcee stopped at the cap of {max_steps} steps, {why}: the intervals are less reliable"
+        )
         warnings.warn(msg, RuntimeWarning, stacklevel=3)
         notes.append(msg)
     it = sampler.iteration
@@ -591,9 +744,25 @@ def _run(data, estimate, noise, sample_noise, walkers, moves, tau_multiple, max_
         noise_samples = None
     ess = float(walkers * (it - burn) / np.max(tau))
     return Posterior(
-        estimate=estimate, samples=delta, noise_samples=noise_samples, mean=delta.mean(axis=0),
-        cov=np.cov(delta, rowvar=False), laplace=cov0[:18, :18], tau=tau,
-        acceptance=float(np.mean(sampler.acceptance_fraction)), ess=ess, steps=it, walkers=walkers,
-        burn=burn, thin=thin, converged=converged, wall_time=time.perf_counter() - t0, mode=model.mode,
-        moves=moves, names=model.names, warnings=tuple(notes), log_prob=logp, noise=noise,
+        estimate=estimate,
+        samples=delta,
+        noise_samples=noise_samples,
+        mean=delta.mean(axis=0),
+        cov=np.cov(delta, rowvar=False),
+        laplace=cov0[:18, :18],
+        tau=tau,
+        acceptance=float(np.mean(sampler.acceptance_fraction)),
+        ess=ess,
+        steps=it,
+        walkers=walkers,
+        burn=burn,
+        thin=thin,
+        converged=converged,
+        wall_time=time.perf_counter() - t0,
+        mode=model.mode,
+        moves=moves,
+        names=model.names,
+        warnings=tuple(notes),
+        log_prob=logp,
+        noise=noise,
     )

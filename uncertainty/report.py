@@ -6,12 +6,13 @@ can be attached to a record. Sections: estimates, 95 % intervals, the accuracy
 budget, corner plots, residual and posterior-predictive plots, sampler
 diagnostics, assumptions.
 """
+
 from __future__ import annotations
 
 import base64
 import html
 import io
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 
 import numpy as np
@@ -113,13 +114,25 @@ def posterior_predictive(posterior: Posterior, data, draws=300, rng=None):
         theta = np.concatenate([theta, np.log(posterior.noise_samples[idx])], axis=1)
     r = model.residuals(theta)
     n = data.n
-    obs = np.stack([np.sqrt(np.mean(r[..., :3] ** 2, axis=(1, 2))), np.sqrt(np.mean(r[..., 3:] ** 2, axis=(1, 2)))], -1)
+    obs = np.stack(
+        [
+            np.sqrt(np.mean(r[..., :3] ** 2, axis=(1, 2))),
+            np.sqrt(np.mean(r[..., 3:] ** 2, axis=(1, 2))),
+        ],
+        -1,
+    )
     z = rng.standard_normal((len(idx), n, 6))
     if model.mode == "fixed":
         rep = np.einsum("nij,snj->sni", np.linalg.inv(model._L), z)
     else:
         rep = z * np.repeat(posterior.noise_samples[idx], 3, axis=1)[:, None, :]
-    rep = np.stack([np.sqrt(np.mean(rep[..., :3] ** 2, axis=(1, 2))), np.sqrt(np.mean(rep[..., 3:] ** 2, axis=(1, 2)))], -1)
+    rep = np.stack(
+        [
+            np.sqrt(np.mean(rep[..., :3] ** 2, axis=(1, 2))),
+            np.sqrt(np.mean(rep[..., 3:] ** 2, axis=(1, 2))),
+        ],
+        -1,
+    )
     return obs, rep
 
 
@@ -135,14 +148,21 @@ def _residual_plots(posterior, data):
     axes[0, 1].set_ylabel("translation residual [mm]")
     for ax in axes[0]:
         ax.set_xlabel("measurement")
-    panels = ((axes[1, 0], slice(0, 3), "deg", DEG_PER_RAD),
-              (axes[1, 1], slice(3, 6), "mm", MM_PER_M))
+    panels = (
+        (axes[1, 0], slice(0, 3), "deg", DEG_PER_RAD),
+        (axes[1, 1], slice(3, 6), "mm", MM_PER_M),
+    )
     for ax, block, unit, f in panels:
         comp = r[:, block] * f
         ax.hist(comp.ravel(), bins=30, density=True, alpha=0.6, label="residual components")
         s = np.sqrt(np.mean(comp**2))
         g = np.linspace(-4 * s, 4 * s, 200)
-        ax.plot(g, np.exp(-0.5 * (g / s) ** 2) / (s * np.sqrt(2 * np.pi)), "k", label=f"Gaussian, sd {s:.3g} {unit}")
+        ax.plot(
+            g,
+            np.exp(-0.5 * (g / s) ** 2) / (s * np.sqrt(2 * np.pi)),
+            "k",
+            label=f"Gaussian, sd {s:.3g} {unit}",
+        )
         ax.set_xlabel(f"tangent residual component [{unit}]")
         ax.legend(fontsize=7)
     fig.suptitle("residuals of B at the estimate", fontsize=9)
@@ -177,14 +197,25 @@ def _budget_plot(posterior, data, budget):
 
     w = budget.worst_pose
     S = len(posterior.samples)
-    Ts = draws_to_transforms(posterior.estimate, posterior.samples[np.linspace(0, S - 1, min(S, 4000)).astype(int)])
-    pts = predict_point(*Ts, data.A[w:w + 1], data.C[w:w + 1], budget.target, budget.frame)[:, 0]
-    ref = predict_point(*(T[None] for T in posterior.estimate.transforms), data.A[w:w + 1], data.C[w:w + 1],
-                        budget.target, budget.frame)[0, 0]
+    Ts = draws_to_transforms(
+        posterior.estimate, posterior.samples[np.linspace(0, S - 1, min(S, 4000)).astype(int)]
+    )
+    pts = predict_point(*Ts, data.A[w : w + 1], data.C[w : w + 1], budget.target, budget.frame)[
+        :, 0
+    ]
+    ref = predict_point(
+        *(T[None] for T in posterior.estimate.transforms),
+        data.A[w : w + 1],
+        data.C[w : w + 1],
+        budget.target,
+        budget.frame,
+    )[0, 0]
     e = np.linalg.norm(pts - ref, axis=1) * MM_PER_M
     fig, axes = plt.subplots(1, 2, figsize=(11, 3.8))
     axes[0].hist(e, bins=40, alpha=0.7)
-    axes[0].axvline(budget.calibration_95, color="k", ls="--", label=f"95 %: {budget.calibration_95:.3f} mm")
+    axes[0].axvline(
+        budget.calibration_95, color="k", ls="--", label=f"95 %: {budget.calibration_95:.3f} mm"
+    )
     axes[0].set_xlabel(f"calibration error of the target at configuration {w} [mm]")
     axes[0].legend(fontsize=8)
     axes[1].plot(budget.per_pose[:, 0], ".", ms=4)
@@ -196,7 +227,9 @@ def _budget_plot(posterior, data, budget):
 
 def _table(header, rows):
     h = "".join(f"<th>{html.escape(str(c))}</th>" for c in header)
-    body = "".join("<tr>" + "".join(f"<td>{html.escape(str(c))}</td>" for c in row) + "</tr>" for row in rows)
+    body = "".join(
+        "<tr>" + "".join(f"<td>{html.escape(str(c))}</td>" for c in row) + "</tr>" for row in rows
+    )
     return f"<table><thead><tr>{h}</tr></thead><tbody>{body}</tbody></table>"
 
 
@@ -212,8 +245,9 @@ th{background:#f0f0f0}img{max-width:100%}.warn{color:#a00;font-weight:bold}.smal
 .mats{display:flex;gap:1.5em;flex-wrap:wrap}"""
 
 
-def write_report(posterior: Posterior, data, budget: Budget, out, title="Calibration report", source="",
-                 rng=None) -> Path:
+def write_report(
+    posterior: Posterior, data, budget: Budget, out, title="Calibration report", source="", rng=None
+) -> Path:
     """Write ``out/report.html`` (self-contained) and return its path.
 
     Parameters
@@ -240,9 +274,11 @@ def write_report(posterior: Posterior, data, budget: Budget, out, title="Calibra
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     f = _units(posterior.names[:18])
-    parts = [f"<h1>{html.escape(title)}</h1>",
-             f"<p class='small'>{html.escape(source)} &middot; n = {data.n} joint measurements &middot; generated "
-             f"{datetime.now(timezone.utc):%Y-%m-%d %H:%M} UTC by axbycz</p>"]
+    parts = [
+        f"<h1>{html.escape(title)}</h1>",
+        f"<p class='small'>{html.escape(source)} &middot; n = {data.n} joint measurements &middot; generated "
+        f"{datetime.now(UTC):%Y-%m-%d %H:%M} UTC by axbycz</p>",
+    ]
     for w in posterior.warnings:
         parts.append(f"<p class='warn'>Warning: {html.escape(w)}</p>")
     parts.append("<h2>Estimates (maximum likelihood, the posterior's mode)</h2><div class='mats'>")
@@ -252,65 +288,126 @@ def write_report(posterior: Posterior, data, budget: Budget, out, title="Calibra
     if posterior.noise_samples is not None:
         q = np.quantile(posterior.noise_samples, [0.025, 0.5, 0.975], axis=0)
         deg, mm = rad_to_deg(q[:, 0]), m_to_mm(q[:, 1])
-        parts.append(f"<p>Noise of B (estimated; median and 95 % interval): "
-                     f"rotation {deg[1]:.4f} deg [{deg[0]:.4f}, {deg[2]:.4f}], "
-                     f"translation {mm[1]:.4f} mm "
-                     f"[{mm[0]:.4f}, {mm[2]:.4f}] per axis.</p>")
+        parts.append(
+            f"<p>Noise of B (estimated; median and 95 % interval): "
+            f"rotation {deg[1]:.4f} deg [{deg[0]:.4f}, {deg[2]:.4f}], "
+            f"translation {mm[1]:.4f} mm "
+            f"[{mm[0]:.4f}, {mm[2]:.4f}] per axis.</p>"
+        )
     elif posterior.noise is not None:
         nz = posterior.noise
         sources = (("B", nz.B), ("A", nz.A), ("C", nz.C))
-        txt = ", ".join(f"{k}: {rad_to_deg(v[0]):.4f} deg, {m_to_mm(v[1]):.4f} mm"
-                        for k, v in sources if v)
-        parts.append(f"<p>Noise fixed by the user (per-axis standard deviations): {html.escape(txt)}.</p>")
+        txt = ", ".join(
+            f"{k}: {rad_to_deg(v[0]):.4f} deg, {m_to_mm(v[1]):.4f} mm" for k, v in sources if v
+        )
+        parts.append(
+            f"<p>Noise fixed by the user (per-axis standard deviations): {html.escape(txt)}.</p>"
+        )
     parts.append("<h2>95 % credible intervals</h2>")
     lap_sd = np.sqrt(np.diag(posterior.laplace)) * f
-    rows = [[i["name"], i["unit"], f"{i['mean']:+.4f}", f"{i['sd']:.4f}", f"{lap_sd[k]:.4f}", f"{i['lower']:+.4f}",
-             f"{i['upper']:+.4f}"] for k, i in enumerate(posterior.intervals())]
-    parts.append(_table(["coordinate", "unit", "posterior mean", "posterior sd", "Laplace sd", "2.5 %", "97.5 %"], rows))
-    parts.append("<p class='small'>Coordinates of the right perturbation X = X_hat exp(delta): w = rotation (about "
-                 "the transform's own axes), v = translation.</p>")
+    rows = [
+        [
+            i["name"],
+            i["unit"],
+            f"{i['mean']:+.4f}",
+            f"{i['sd']:.4f}",
+            f"{lap_sd[k]:.4f}",
+            f"{i['lower']:+.4f}",
+            f"{i['upper']:+.4f}",
+        ]
+        for k, i in enumerate(posterior.intervals())
+    ]
+    parts.append(
+        _table(
+            [
+                "coordinate",
+                "unit",
+                "posterior mean",
+                "posterior sd",
+                "Laplace sd",
+                "2.5 %",
+                "97.5 %",
+            ],
+            rows,
+        )
+    )
+    parts.append(
+        "<p class='small'>Coordinates of the right perturbation X = X_hat exp(delta): w = rotation (about "
+        "the transform's own axes), v = translation.</p>"
+    )
     parts.append("<h2>Accuracy budget</h2>")
     target_mm = ", ".join(f"{v:.2f}" for v in m_to_mm(budget.target))
-    parts.append(f"<p>Target point ({target_mm}) mm in frame "
-                 f"<b>{html.escape(budget.frame)}</b>: {html.escape(FRAMES[budget.frame])}; position in the navigation "
-                 f"robot's base {{B1}} at each of the {data.n} measured configurations ({budget.draws} posterior draws).</p>")
-    parts.append(_table(["term", "95 % bound [mm]"], [(lab, f"{v:.4f}") for lab, v in budget.rows()]))
+    parts.append(
+        f"<p>Target point ({target_mm}) mm in frame "
+        f"<b>{html.escape(budget.frame)}</b>: {html.escape(FRAMES[budget.frame])}; position in the navigation "
+        f"robot's base {{B1}} at each of the {data.n} measured configurations ({budget.draws} posterior draws).</p>"
+    )
+    parts.append(
+        _table(["term", "95 % bound [mm]"], [(lab, f"{v:.4f}") for lab, v in budget.rows()])
+    )
     ax = budget.axis_95[budget.worst_pose]
-    parts.append(_table(["axis in {B1}", "2.5 % [mm]", "97.5 % [mm]"],
-                        [(a, f"{ax[k, 0]:+.4f}", f"{ax[k, 1]:+.4f}") for k, a in enumerate("xyz")]))
-    parts.append(f"<p><b>Rule:</b> total = sqrt(calibration&sup2; + tracker&sup2;) (root-sum-square) at the worst "
-                 f"configuration ({budget.worst_pose}).</p>")
+    parts.append(
+        _table(
+            ["axis in {B1}", "2.5 % [mm]", "97.5 % [mm]"],
+            [(a, f"{ax[k, 0]:+.4f}", f"{ax[k, 1]:+.4f}") for k, a in enumerate("xyz")],
+        )
+    )
+    parts.append(
+        f"<p><b>Rule:</b> total = sqrt(calibration&sup2; + tracker&sup2;) (root-sum-square) at the worst "
+        f"configuration ({budget.worst_pose}).</p>"
+    )
     parts.append(f"<img alt='budget' src='{_budget_plot(posterior, data, budget)}'>")
     parts.append("<h2>Corner plots</h2>")
     for k, name in enumerate("XYZ"):
-        block = posterior.samples[:, 6 * k:6 * k + 6] * f[6 * k:6 * k + 6]
-        parts.append(f"<img alt='corner {name}' src='{_corner(block, posterior.names[6 * k:6 * k + 6], f'posterior of {name} (tangent coordinates)')}'>")
+        block = posterior.samples[:, 6 * k : 6 * k + 6] * f[6 * k : 6 * k + 6]
+        parts.append(
+            f"<img alt='corner {name}' src='{_corner(block, posterior.names[6 * k : 6 * k + 6], f'posterior of {name} (tangent coordinates)')}'>"
+        )
     parts.append(f"<img alt='correlation' src='{_correlation(posterior)}'>")
     parts.append("<h2>Residuals</h2>")
     parts.append(f"<img alt='residuals' src='{_residual_plots(posterior, data)}'>")
     parts.append("<h2>Posterior predictive check</h2>")
     obs, rep = posterior_predictive(posterior, data, rng=rng)
     img, pvals = _ppc_plot(obs, rep)
-    parts.append("<p>RMS residuals of the data at posterior draws against replicated data sets drawn from the "
-                 f"likelihood at the same draws; p-values near 0 or 1 flag misfit (here {pvals[0]:.2f} rotation, "
-                 f"{pvals[1]:.2f} translation).</p>")
+    parts.append(
+        "<p>RMS residuals of the data at posterior draws against replicated data sets drawn from the "
+        f"likelihood at the same draws; p-values near 0 or 1 flag misfit (here {pvals[0]:.2f} rotation, "
+        f"{pvals[1]:.2f} translation).</p>"
+    )
     parts.append(f"<img alt='posterior predictive' src='{img}'>")
     parts.append("<h2>Sampler diagnostics</h2>")
-    diag = [("sampler", f"emcee {__import__('emcee').__version__}, moves {posterior.moves}"),
-            ("walkers", posterior.walkers), ("steps", posterior.steps), ("burn-in (steps)", posterior.burn),
-            ("thinning", posterior.thin), ("draws kept", len(posterior.samples)),
-            ("autocorrelation time, max / median (steps)", f"{posterior.tau.max():.2f} / {np.median(posterior.tau):.2f}"),
-            ("chain length / max tau", f"{posterior.steps / posterior.tau.max():.1f}"),
-            ("acceptance fraction", f"{posterior.acceptance:.3f}"), ("effective samples (min)", f"{posterior.ess:.0f}"),
-            ("converged (length > 50 tau, tau stable)", posterior.converged), ("noise scales", posterior.mode),
-            ("wall time (s)", f"{posterior.wall_time:.2f}")]
+    diag = [
+        ("sampler", f"emcee {__import__('emcee').__version__}, moves {posterior.moves}"),
+        ("walkers", posterior.walkers),
+        ("steps", posterior.steps),
+        ("burn-in (steps)", posterior.burn),
+        ("thinning", posterior.thin),
+        ("draws kept", len(posterior.samples)),
+        (
+            "autocorrelation time, max / median (steps)",
+            f"{posterior.tau.max():.2f} / {np.median(posterior.tau):.2f}",
+        ),
+        ("chain length / max tau", f"{posterior.steps / posterior.tau.max():.1f}"),
+        ("acceptance fraction", f"{posterior.acceptance:.3f}"),
+        ("effective samples (min)", f"{posterior.ess:.0f}"),
+        ("converged (length > 50 tau, tau stable)", posterior.converged),
+        ("noise scales", posterior.mode),
+        ("wall time (s)", f"{posterior.wall_time:.2f}"),
+    ]
     parts.append(_table(["quantity", "value"], diag))
-    parts.append(_table(["coordinate", "tau (steps)"], [(n, f"{t:.2f}") for n, t in zip(posterior.names, posterior.tau)]))
+    parts.append(
+        _table(
+            ["coordinate", "tau (steps)"],
+            [(n, f"{t:.2f}") for n, t in zip(posterior.names, posterior.tau)],
+        )
+    )
     parts.append("<h2>Assumptions</h2><ul>")
     parts += [f"<li>{html.escape(a)}</li>" for a in MODEL_ASSUMPTIONS + tuple(budget.assumptions)]
     parts.append("</ul>")
-    doc = (f"<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'><title>{html.escape(title)}</title>"
-           f"<style>{_CSS}</style></head><body>{''.join(parts)}</body></html>")
+    doc = (
+        f"<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'><title>{html.escape(title)}</title>"
+        f"<style>{_CSS}</style></head><body>{''.join(parts)}</body></html>"
+    )
     path = out / "report.html"
     path.write_text(doc, encoding="utf-8")
     return path

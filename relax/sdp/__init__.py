@@ -11,8 +11,15 @@
 Lower bounds are always recomputed from multipliers by
 :mod:`relax.sdp.certificate`; a solver's status is reported, never trusted.
 """
+
 from .aposteriori import certify_rotations
 from .certificate import COST_FLOOR, DEFAULT_TOL
 from .initializers import conditional_sdp, joint_sdp_initializer
 
-__all__ = ["joint_sdp_initializer", "conditional_sdp", "certify_rotations", "DEFAULT_TOL", "COST_FLOOR"]
+__all__ = [
+    "joint_sdp_initializer",
+    "conditional_sdp",
+    "certify_rotations",
+    "DEFAULT_TOL",
+    "COST_FLOOR",
+]

@@ -16,6 +16,7 @@ estimate refined with another objective (the ML refiner) sits close to, not
 at, this cost's optimum: ``estimate_cost`` and ``estimate_gap_relative`` say
 how far.
 """
+
 from __future__ import annotations
 
 import time
@@ -24,9 +25,21 @@ import numpy as np
 
 from ..quaternion import quaternion_from_matrix
 from . import lift
-from .certificate import (COST_FLOOR, DEFAULT_TOL, conditional_certificate, improve_joint_certificate,
-                          joint_certificate, summarize)
-from .conditional import conditional_cost_matrix, constraint_matrices, cost_matrix_19, newton_xy, stack
+from .certificate import (
+    COST_FLOOR,
+    DEFAULT_TOL,
+    conditional_certificate,
+    improve_joint_certificate,
+    joint_certificate,
+    summarize,
+)
+from .conditional import (
+    conditional_cost_matrix,
+    constraint_matrices,
+    cost_matrix_19,
+    newton_xy,
+    stack,
+)
 from .joint import maximize_product
 from .solver import single_thread
 
@@ -35,7 +48,9 @@ __all__ = ["certify_rotations", "PROBLEMS"]
 PROBLEMS = ("joint", "conditional")
 
 
-def certify_rotations(data, estimate, problem="joint", tol=DEFAULT_TOL, local=True, search=True) -> dict:
+def certify_rotations(
+    data, estimate, problem="joint", tol=DEFAULT_TOL, local=True, search=True
+) -> dict:
     """A-posteriori certificate of an estimate's rotations.
 
     Parameters
@@ -75,14 +90,26 @@ def certify_rotations(data, estimate, problem="joint", tol=DEFAULT_TOL, local=Tr
             u = np.kron(np.kron(*factors[:2]), factors[2])
             cert = joint_certificate(W, u, n)
             if search and not summarize(cert["cost"], cert["lower_bound"], n, tol)["certified"]:
-                cert = max(cert, improve_joint_certificate(W, u, n, cert["mu"]), key=lambda c: c["lower_bound"])
+                cert = max(
+                    cert,
+                    improve_joint_certificate(W, u, n, cert["mu"]),
+                    key=lambda c: c["lower_bound"],
+                )
         else:
             K = conditional_cost_matrix(data.A, data.B, data.C, R[2])
-            RX, RY = (newton_xy(K, R[0], R[1])[:2] if local else (R[0], R[1]))
-            cert = conditional_certificate(cost_matrix_19(K, n), constraint_matrices(), stack(RX, RY), n)
+            RX, RY = newton_xy(K, R[0], R[1])[:2] if local else (R[0], R[1])
+            cert = conditional_certificate(
+                cost_matrix_19(K, n), constraint_matrices(), stack(RX, RY), n
+            )
     out = summarize(cert["cost"], cert["lower_bound"], n, tol, seconds=time.perf_counter() - t0)
-    out.update(problem=problem, local_cost=float(cert["cost"]), estimate_cost=est_cost,
-               estimate_gap_relative=float((est_cost - cert["lower_bound"]) / max(est_cost, COST_FLOOR * n)),
-               multipliers="minimum-norm solution of the stationarity conditions"
-               + (", then a search among the stationary ones" if "search" in cert else ""))
+    out.update(
+        problem=problem,
+        local_cost=float(cert["cost"]),
+        estimate_cost=est_cost,
+        estimate_gap_relative=float(
+            (est_cost - cert["lower_bound"]) / max(est_cost, COST_FLOOR * n)
+        ),
+        multipliers="minimum-norm solution of the stationarity conditions"
+        + (", then a search among the stationary ones" if "search" in cert else ""),
+    )
     return out

@@ -39,13 +39,21 @@ https://doi.org/10.48550/arXiv.2005.08298
 E. Wise et al., "A certifiably correct algorithm for generalized robot-world
 and hand-eye calibration", IJRR, 2026. https://doi.org/10.1177/02783649261420308
 """
+
 from __future__ import annotations
 
 import numpy as np
 
 from . import lift
 
-__all__ = ["joint_certificate", "improve_joint_certificate", "conditional_certificate", "summarize", "COST_FLOOR", "DEFAULT_TOL"]
+__all__ = [
+    "joint_certificate",
+    "improve_joint_certificate",
+    "conditional_certificate",
+    "summarize",
+    "COST_FLOOR",
+    "DEFAULT_TOL",
+]
 
 #: Trace of every feasible moment matrix of the conditional problem: h^2 + |vec R_X|^2 + |vec R_Y|^2.
 CONDITIONAL_TRACE = 7.0
@@ -133,8 +141,13 @@ def improve_joint_certificate(W, u, n, mu0, margin=1e-7, max_iter=300):
         return float(pos @ pos), project(grad)
 
     d0 = np.zeros_like(mu0)
-    res = minimize(phi, d0, jac=True, method="L-BFGS-B",
-                   options={"maxiter": max_iter, "gtol": 1e-300, "ftol": 1e-300})
+    res = minimize(
+        phi,
+        d0,
+        jac=True,
+        method="L-BFGS-B",
+        options={"maxiter": max_iter, "gtol": 1e-300, "ftol": 1e-300},
+    )
     mu = mu0 + project(res.x)
     out = joint_certificate(W, u, n, mu)  # re-imposes stationarity exactly and recomputes the bound
     out["search"] = {"iterations": int(res.nit), "phi": float(res.fun)}
@@ -155,7 +168,7 @@ def conditional_certificate(C, constraints, v, n, theta0=None):
         A dual point to correct; default zero (minimum-norm multipliers).
     """
     theta0 = np.zeros(len(constraints)) if theta0 is None else np.asarray(theta0, float)
-    J = (constraints @ v).T                               # S v = C v - J theta
+    J = (constraints @ v).T  # S v = C v - J theta
     S0 = C - np.tensordot(theta0, constraints, 1)
     theta = theta0 + _min_norm_correction(J, S0 @ v)
     S = C - np.tensordot(theta, constraints, 1)

@@ -59,10 +59,11 @@ E. Wise, M. Giamou, S. Khoubyarian, A. Grover, J. Kelly, "Certifiably optimal
 monocular hand-eye calibration", IEEE MFI 2020. arXiv:2005.08298.
 https://doi.org/10.48550/arXiv.2005.08298
 """
+
 from __future__ import annotations
 
 import time
-from functools import lru_cache
+from functools import cache
 
 import numpy as np
 import scipy.linalg as sl
@@ -72,7 +73,13 @@ from ..so3 import exp_so3, hat, project_so3
 from .certificate import DEFAULT_TOL, conditional_certificate, summarize
 from .solver import single_thread, smat, solve_conic, svec
 
-__all__ = ["conditional_cost_matrix", "constraint_matrices", "solve_conditional", "newton_xy", "DIM"]
+__all__ = [
+    "conditional_cost_matrix",
+    "constraint_matrices",
+    "solve_conditional",
+    "newton_xy",
+    "DIM",
+]
 
 DIM = 19
 _X, _Y = 1, 10  # offsets of vec R_X and vec R_Y in v
@@ -90,8 +97,8 @@ def cost_matrix_19(K, n):
     """Homogenised cost per measurement: ``v^T C v = f / n`` for ``v = [1; x; y]``, shape (19, 19)."""
     Cm = np.zeros((DIM, DIM))
     Cm[0, 0] = 6.0
-    Cm[_X:_X + 9, _Y:_Y + 9] = -K / n
-    Cm[_Y:_Y + 9, _X:_X + 9] = -K.T / n
+    Cm[_X : _X + 9, _Y : _Y + 9] = -K / n
+    Cm[_Y : _Y + 9, _X : _X + 9] = -K.T / n
     return Cm
 
 
@@ -102,7 +109,7 @@ def _sym(i, j, w=1.0):
     return M
 
 
-@lru_cache(maxsize=None)
+@cache
 def constraint_matrices():
     """``A_k`` (k, 19, 19): ``h^2 = 1`` first, then the homogeneous SO(3) constraints of R_X and R_Y.
 
@@ -116,7 +123,9 @@ def constraint_matrices():
                 for kind in ("columns", "rows"):
                     M = np.zeros((DIM, DIM))
                     for i in range(3):
-                        p, q = (col(a, i), col(b, i)) if kind == "columns" else (col(i, a), col(i, b))
+                        p, q = (
+                            (col(a, i), col(b, i)) if kind == "columns" else (col(i, a), col(i, b))
+                        )
                         M += _sym(p, q)
                     if a == b:
                         M -= _sym(0, 0)
@@ -138,12 +147,12 @@ def constraint_matrices():
     return out
 
 
-@lru_cache(maxsize=None)
+@cache
 def _dual_data():
     mats = constraint_matrices()
     A = sp.csc_matrix(np.array([svec(M) for M in mats]).T)  # s = svec(C) - A theta
     q = np.zeros(len(mats))
-    q[0] = -1.0                                                # maximise nu
+    q[0] = -1.0  # maximise nu
     return A, q
 
 
@@ -151,8 +160,8 @@ def _round(V):
     w, E = np.linalg.eigh(V)
     v = E[:, -1] * np.sqrt(max(w[-1], 0.0))
     v = v / v[0] if abs(v[0]) > 1e-12 else v
-    RX = project_so3(v[_X:_X + 9].reshape(3, 3).T)
-    RY = project_so3(v[_Y:_Y + 9].reshape(3, 3).T)
+    RX = project_so3(v[_X : _X + 9].reshape(3, 3).T)
+    RY = project_so3(v[_Y : _Y + 9].reshape(3, 3).T)
     return RX, RY, float(w[-2] / w[-1]) if w[-1] > 0 else float("nan")
 
 
@@ -171,7 +180,7 @@ def newton_xy(K, RX, RY, max_iter=30, tol=1e-14):
     H3 = np.stack([hat(e).T.ravel() for e in np.eye(3)], axis=1)  # vec(hat(w)) = H3 w
     for it in range(max_iter):
         x, y = RX.T.ravel(), RY.T.ravel()
-        DX = np.kron(np.eye(3), RX) @ H3    # d vec(R_X exp(w^)) / dw at 0
+        DX = np.kron(np.eye(3), RX) @ H3  # d vec(R_X exp(w^)) / dw at 0
         DY = np.kron(np.eye(3), RY) @ H3
         g = np.r_[DX.T @ K @ y, DY.T @ K.T @ x]
         MX = RX.T @ (K @ y).reshape(3, 3).T
@@ -215,10 +224,14 @@ def _solve_conditional(K, n, tol, solver_tol):
         "rounded_cost": float(n * (stack(RX0, RY0) @ Cm @ stack(RX0, RY0))),
         "cost": cert["cost"],
         "lower_bound": bound,
-        "solver": sol.solver, "solver_status": sol.solver_status, "status": sol.status,
-        "iterations": sol.iterations, "solver_time_s": sol.solve_time,
+        "solver": sol.solver,
+        "solver_status": sol.solver_status,
+        "status": sol.status,
+        "iterations": sol.iterations,
+        "solver_time_s": sol.solve_time,
         "solver_dual_objective": float(n * sol.x[0]),
-        "eigenvalue_ratio": ratio, "newton_iterations": iters,
+        "eigenvalue_ratio": ratio,
+        "newton_iterations": iters,
         "certified": summarize(cert["cost"], bound, n, tol)["certified"],
         "time_s": time.perf_counter() - t0,
     }

@@ -18,6 +18,7 @@ lower rotation cost is returned, and ``diagnostics["fallback"]`` and a
 :class:`SDPWarning` say so. An uncertified answer is always flagged
 (``certified: False``, a warning, and the gap).
 """
+
 from __future__ import annotations
 
 import time
@@ -55,7 +56,8 @@ def _check(data, name):
         raise ValueError(f"Expected `data` to be a CalibrationData, got {type(data).__name__}")
     if data.n < MIN_MEASUREMENTS:
         raise DegenerateMotionError(
-            f"Expected at least {MIN_MEASUREMENTS} joint measurements for init {name!r}, got {data.n}")
+            f"Expected at least {MIN_MEASUREMENTS} joint measurements for init {name!r}, got {data.n}"
+        )
 
 
 def _fallback(name, data, options):
@@ -73,14 +75,18 @@ def _finish(diag, tol, n, refined_cost, bound):
     diag.update(summarize(refined_cost, bound, n, tol))
     diag["refined_cost"] = float(refined_cost)
     if diag.get("status") != SOLVED and diag["certified"]:
-        msg = (f"{diag['problem']} relaxation: solver status {diag.get('status')!r} "
-               f"({diag.get('solver_error') or diag.get('solver_status')}); the certificate rests on the "
-               f"lower bound recomputed from the multipliers (relative gap {diag['gap_relative']:.3g})")
+        msg = (
+            f"{diag['problem']} relaxation: solver status {diag.get('status')!r} "
+            f"({diag.get('solver_error') or diag.get('solver_status')}); the certificate rests on the "
+            f"lower bound recomputed from the multipliers (relative gap {diag['gap_relative']:.3g})"
+        )
         diag.setdefault("warnings", []).append(msg)
         warnings.warn(msg, SDPWarning, stacklevel=3)
     if not diag["certified"]:
-        msg = (f"{diag['problem']} relaxation: no certificate (relative gap {diag['gap_relative']:.3g} > "
-               f"{tol:g}, solver status {diag.get('status')!r}); the estimate may be a local optimum")
+        msg = (
+            f"{diag['problem']} relaxation: no certificate (relative gap {diag['gap_relative']:.3g} > "
+            f"{tol:g}, solver status {diag.get('status')!r}); the estimate may be a local optimum"
+        )
         diag.setdefault("warnings", []).append(msg)
         warnings.warn(msg, SDPWarning, stacklevel=3)
     return diag
@@ -96,7 +102,9 @@ def _refine_joint(data, RX, RY, RZ):
     return out.transforms, out.diagnostics
 
 
-def joint_sdp_initializer(data, method="certify", tol=DEFAULT_TOL, fallback="kron", fallback_options=None):
+def joint_sdp_initializer(
+    data, method="certify", tol=DEFAULT_TOL, fallback="kron", fallback_options=None
+):
     """All three rotations from the joint relaxation (no hand-eye group), then translations.
 
     Parameters
@@ -128,12 +136,19 @@ def joint_sdp_initializer(data, method="certify", tol=DEFAULT_TOL, fallback="kro
         cert = joint_certificate(W, lift.product_vector(*R), n, rec["mu"])
     bound = max(rec["lower_bound"], cert["lower_bound"])
     diag = {
-        "problem": "joint", "cost": COST, "relaxation": "quaternion-tensor lift (64 x 64, 1000 moments)",
-        "solver": rec.get("solver"), "status": rec.get("status", "failed"),
-        "solver_status": rec.get("solver_status"), "iterations": rec.get("iterations"),
-        "solver_time_s": rec.get("solver_time_s"), "interior_point": rec["interior_point"],
-        "eigenvalue_ratio": rec.get("eigenvalue_ratio"), "rounded_cost": rec["rounded_cost"],
-        "relaxation_cost": rec["cost"], "refiner_nfev": rdiag.get("nfev"),
+        "problem": "joint",
+        "cost": COST,
+        "relaxation": "quaternion-tensor lift (64 x 64, 1000 moments)",
+        "solver": rec.get("solver"),
+        "status": rec.get("status", "failed"),
+        "solver_status": rec.get("solver_status"),
+        "iterations": rec.get("iterations"),
+        "solver_time_s": rec.get("solver_time_s"),
+        "interior_point": rec["interior_point"],
+        "eigenvalue_ratio": rec.get("eigenvalue_ratio"),
+        "rounded_cost": rec["rounded_cost"],
+        "relaxation_cost": rec["cost"],
+        "refiner_nfev": rdiag.get("nfev"),
         "attempts": [{k: v for k, v in a.items()} for a in rec["attempts"]],
     }
     if "solver_error" in rec:
@@ -141,10 +156,17 @@ def joint_sdp_initializer(data, method="certify", tol=DEFAULT_TOL, fallback="kro
     if "fallback" in rec:
         diag["fallback"] = {"to": rec["fallback"], "reason": rec.get("solver_error"), "used": True}
     _finish(diag, tol, n, refined_cost, bound)
-    if not diag["certified"] and fallback and (rec.get("status") != SOLVED or "solver_error" in rec):
+    if (
+        not diag["certified"]
+        and fallback
+        and (rec.get("status") != SOLVED or "solver_error" in rec)
+    ):
         fb, why = _fallback(fallback, data, fallback_options or {})
-        diag["fallback"] = {"to": fallback, "reason": f"solver status {diag['status']!r}, no certificate",
-                            "previous": diag.get("fallback")}
+        diag["fallback"] = {
+            "to": fallback,
+            "reason": f"solver status {diag['status']!r}, no certificate",
+            "previous": diag.get("fallback"),
+        }
         if fb is None:
             diag["fallback"]["result"] = why
         else:
@@ -158,7 +180,9 @@ def joint_sdp_initializer(data, method="certify", tol=DEFAULT_TOL, fallback="kro
                 X, Y, Z = Xf, Yf, Zf
                 diag["certified"] = False
                 _finish(diag, tol, n, fb_cost, max(bound, fb_cert["lower_bound"]))
-        warnings.warn(f"init 'sdp': fell back to {fallback!r} ({diag['fallback']})", SDPWarning, stacklevel=2)
+        warnings.warn(
+            f"init 'sdp': fell back to {fallback!r} ({diag['fallback']})", SDPWarning, stacklevel=2
+        )
     return Estimate(X, Y, Z, method="sdp", wall_time=time.perf_counter() - t0, diagnostics=diag)
 
 
@@ -193,38 +217,68 @@ def conditional_sdp(data, z_step, tol=DEFAULT_TOL, fallback="dq"):
     RZ = Z[:3, :3]
     n = data.n
     K = conditional_cost_matrix(data.A, data.B, data.C, RZ)
-    diag = {"problem": "conditional", "cost": COST + " with R_Z fixed", "Z0": source,
-            "relaxation": "Shor relaxation in [h; vec R_X; vec R_Y] (19 x 19, 41 constraints)"}
+    diag = {
+        "problem": "conditional",
+        "cost": COST + " with R_Z fixed",
+        "Z0": source,
+        "relaxation": "Shor relaxation in [h; vec R_X; vec R_Y] (19 x 19, 41 constraints)",
+    }
     try:
         rec = solve_conditional(K, n, tol=tol)
     except ImportError as exc:
         rec = None
-        diag.update(solver="clarabel", status="missing", solver_error=f"Clarabel is not installed ({exc})")
+        diag.update(
+            solver="clarabel", status="missing", solver_error=f"Clarabel is not installed ({exc})"
+        )
     if rec is not None:
         RX, RY = rec["rotations"]
-        diag.update({k: rec[k] for k in ("solver", "status", "solver_status", "iterations", "solver_time_s",
-                                         "eigenvalue_ratio", "rounded_cost", "solver_dual_objective",
-                                         "newton_iterations")})
+        diag.update(
+            {
+                k: rec[k]
+                for k in (
+                    "solver",
+                    "status",
+                    "solver_status",
+                    "iterations",
+                    "solver_time_s",
+                    "eigenvalue_ratio",
+                    "rounded_cost",
+                    "solver_dual_objective",
+                    "newton_iterations",
+                )
+            }
+        )
         bound = rec["lower_bound"]
     else:  # no relaxation: the dq closed form's rotations, refined locally, still get the a-posteriori check
         bound = -np.inf
         RX = RY = None
     if RX is None or (diag["status"] != SOLVED and not rec["certified"]):
-        fb, why = (None, "no fall-back requested") if not fallback else _fallback(fallback, data, {"Z": Z})
+        fb, why = (
+            (None, "no fall-back requested")
+            if not fallback
+            else _fallback(fallback, data, {"Z": Z})
+        )
         diag["fallback"] = {"to": fallback, "reason": f"solver status {diag['status']!r}"}
         if fb is not None:
             RXf, RYf, _ = newton_xy(K, fb.X[:3, :3], fb.Y[:3, :3])
-            if RX is None or n * (stack(RXf, RYf) @ cost_matrix_19(K, n) @ stack(RXf, RYf)) < rec["cost"]:
+            if (
+                RX is None
+                or n * (stack(RXf, RYf) @ cost_matrix_19(K, n) @ stack(RXf, RYf)) < rec["cost"]
+            ):
                 RX, RY = RXf, RYf
                 diag["fallback"]["used"] = True
         else:
             diag["fallback"]["result"] = why
         warnings.warn(f"init 'sdp-xy': fall-back ({diag['fallback']})", SDPWarning, stacklevel=2)
         if RX is None:
-            raise ValueError(f"init 'sdp-xy': the relaxation could not be solved ({diag.get('solver_error')}) "
-                             f"and {diag['fallback'].get('result', 'no fall-back')}")
+            raise ValueError(
+                f"init 'sdp-xy': the relaxation could not be solved ({diag.get('solver_error')}) "
+                f"and {diag['fallback'].get('result', 'no fall-back')}"
+            )
     with single_thread():
-        cert = conditional_certificate(cost_matrix_19(K, n), constraint_matrices(), stack(RX, RY), n)
+        cert = conditional_certificate(
+            cost_matrix_19(K, n), constraint_matrices(), stack(RX, RY), n
+        )
     X, Y, Zt = solve_translations(data.A, data.B, data.C, RX, RY, RZ)
     refined_cost = lift.rotation_cost(data.A, data.B, data.C, RX, RY, RZ)
     _finish(diag, tol, n, refined_cost, max(bound, cert["lower_bound"]))
@@ -233,7 +287,8 @@ def conditional_sdp(data, z_step, tol=DEFAULT_TOL, fallback="dq"):
 
 #: The ``"sdp"`` entry of the initializer registry (entry point ``axbycz.initializers``).
 INITIALIZER = Initializer(
-    "sdp", joint_sdp_initializer,
+    "sdp",
+    joint_sdp_initializer,
     "SDP relaxation of the joint rotation problem (certifiable), then translations and refinement",
     "Shor relaxation; cf. Giamou et al., RA-L 4(2), 2019 and Wise et al., MFI 2020",
     Requirements(min_measurements=MIN_MEASUREMENTS),

@@ -78,10 +78,11 @@ J. B. Lasserre, "Global optimization with polynomials and the problem of
 moments", SIAM J. Optim. 11(3):796-817, 2001 (moment relaxations).
 https://doi.org/10.1137/S1052623400366802
 """
+
 from __future__ import annotations
 
 import time
-from functools import lru_cache
+from functools import cache
 
 import numpy as np
 import scipy.sparse as sp
@@ -106,7 +107,7 @@ def round_product(v):
     return factors
 
 
-@lru_cache(maxsize=None)
+@cache
 def _unfoldings():
     """Index permutations of W (as a 6-way tensor) that put factor k's two indices first."""
     return [(0, 3, 1, 2, 4, 5), (1, 4, 0, 2, 3, 5), (2, 5, 0, 1, 3, 4)]
@@ -134,14 +135,16 @@ def maximize_product(W, factors, max_iter=200, tol=1e-15):
     return f, sweep
 
 
-@lru_cache(maxsize=None)
+@cache
 def _primal_data(order):
     """Solver data of the primal, independent of the measurements: ``A`` (1 + 2080, 1000), ``b``."""
     mom = lift.moment_classes()
     r, c, s = svec_indices(lift.DIM, order)
     A_psd = sp.csc_matrix((-s, (np.arange(r.size), mom[r, c])), shape=(r.size, lift.N_MOMENTS))
     diag = mom[np.arange(lift.DIM), np.arange(lift.DIM)]
-    A_tr = sp.csc_matrix((np.ones(lift.DIM), (np.zeros(lift.DIM, int), diag)), shape=(1, lift.N_MOMENTS))
+    A_tr = sp.csc_matrix(
+        (np.ones(lift.DIM), (np.zeros(lift.DIM, int), diag)), shape=(1, lift.N_MOMENTS)
+    )
     A = sp.vstack([A_tr, A_psd]).tocsc()
     b = np.r_[1.0, np.zeros(r.size)]
     return A, b
@@ -154,7 +157,7 @@ def _solve_sdp(W, solver):
     q = -np.bincount(lift.moment_classes().ravel(), weights=W.ravel(), minlength=lift.N_MOMENTS)
     sol = (solve_conic_scs if solver == "scs" else solve_conic)(q, A, b, 1, lift.DIM)
     U = sol.x[lift.moment_classes()]
-    S = smat(sol.z[1:], lift.DIM, order)            # = lambda I - W + N at the solver's dual point
+    S = smat(sol.z[1:], lift.DIM, order)  # = lambda I - W + N at the solver's dual point
     return sol, U, lift.complement_coordinates(S)
 
 
@@ -184,22 +187,37 @@ def _solve_joint(W, n, method, tol, escapes):
         raise ValueError(f"Expected `method` to be one of {METHODS}, got {method!r}")
     t0 = time.perf_counter()
     record = {"method": method, "attempts": []}
-    best = {"cost": np.inf, "lower_bound": -np.inf, "mu": np.zeros(lift.complement_basis()[0].max() + 1)}
+    best = {
+        "cost": np.inf,
+        "lower_bound": -np.inf,
+        "mu": np.zeros(lift.complement_basis()[0].max() + 1),
+    }
 
     def consider(v, mu0=None, source=""):
         factors0 = round_product(v)
         u0 = np.kron(np.kron(*factors0[:2]), factors0[2])
         u, factors, sweeps = _candidate(W, v)
         certs = [joint_certificate(W, u, n)]
-        if mu0 is not None:  # the correction nearest a given dual point may succeed where min-norm fails
+        if (
+            mu0 is not None
+        ):  # the correction nearest a given dual point may succeed where min-norm fails
             certs.append(joint_certificate(W, u, n, mu0))
         cert = max(certs, key=lambda c: c["lower_bound"])
         if not summarize(cert["cost"], cert["lower_bound"], n, tol)["certified"]:
-            cert = max(cert, improve_joint_certificate(W, u, n, cert["mu"]), key=lambda c: c["lower_bound"])
+            cert = max(
+                cert, improve_joint_certificate(W, u, n, cert["mu"]), key=lambda c: c["lower_bound"]
+            )
         rounded = float(8.0 * n * (1.0 - u0 @ W @ u0))
-        record["attempts"].append({"source": source, "rounded_cost": rounded, "cost": cert["cost"],
-                                   "lower_bound": float(cert["lower_bound"]), "sweeps": sweeps,
-                                   "multiplier_search_iterations": cert.get("search", {}).get("iterations", 0)})
+        record["attempts"].append(
+            {
+                "source": source,
+                "rounded_cost": rounded,
+                "cost": cert["cost"],
+                "lower_bound": float(cert["lower_bound"]),
+                "sweeps": sweeps,
+                "multiplier_search_iterations": cert.get("search", {}).get("iterations", 0),
+            }
+        )
         if cert["cost"] < best["cost"]:
             best.update(cost=cert["cost"], u=u, factors=factors, rounded_cost=rounded)
         if cert["lower_bound"] > best["lower_bound"]:
@@ -218,7 +236,11 @@ def _solve_joint(W, n, method, tol, escapes):
     record["interior_point"] = False
     if method == "certify":
         certify_path()
-        solvers = () if summarize(best["cost"], best["lower_bound"], n, tol)["certified"] else ("scs", "clarabel")
+        solvers = (
+            ()
+            if summarize(best["cost"], best["lower_bound"], n, tol)["certified"]
+            else ("scs", "clarabel")
+        )
     else:
         solvers = (method,)
     errors = []
@@ -230,9 +252,14 @@ def _solve_joint(W, n, method, tol, escapes):
             errors.append(f"{name} is not installed ({exc})")
             continue
         ev, V = np.linalg.eigh(U)
-        record.update(solver=sol.solver, solver_status=sol.solver_status, status=sol.status,
-                      iterations=sol.iterations, solver_time_s=sol.solve_time,
-                      eigenvalue_ratio=float(ev[-2] / ev[-1]) if ev[-1] > 0 else float("nan"))
+        record.update(
+            solver=sol.solver,
+            solver_status=sol.solver_status,
+            status=sol.status,
+            iterations=sol.iterations,
+            solver_time_s=sol.solve_time,
+            eigenvalue_ratio=float(ev[-2] / ev[-1]) if ev[-1] > 0 else float("nan"),
+        )
         consider(V[:, -1], mu0=mu0, source=f"leading eigenvector of {name}'s U")
         if summarize(best["cost"], best["lower_bound"], n, tol)["certified"]:
             break
@@ -241,13 +268,23 @@ def _solve_joint(W, n, method, tol, escapes):
         if "status" not in record:
             record.update(solver=solvers[-1], status="missing")
     if not record["interior_point"]:
-        record.update(solver="certify (rank-one primal, dual from stationarity)", status=SOLVED,
-                      eigenvalue_ratio=0.0, solver_time_s=time.perf_counter() - t0)
+        record.update(
+            solver="certify (rank-one primal, dual from stationarity)",
+            status=SOLVED,
+            eigenvalue_ratio=0.0,
+            solver_time_s=time.perf_counter() - t0,
+        )
     if not record["attempts"]:  # the solver asked for is missing
         record["fallback"] = "certify"
         certify_path()
     a, b, c = best["factors"]
     record["rotations"] = tuple(matrix_from_quaternion(q) for q in (a, b, c))
-    record.update(u=best["u"], mu=best["mu"], cost=best["cost"], rounded_cost=best["rounded_cost"],
-                  lower_bound=best["lower_bound"], time_s=time.perf_counter() - t0)
+    record.update(
+        u=best["u"],
+        mu=best["mu"],
+        cost=best["cost"],
+        rounded_cost=best["rounded_cost"],
+        lower_bound=best["lower_bound"],
+        time_s=time.perf_counter() - t0,
+    )
     return record

@@ -21,18 +21,33 @@ the upper triangle contributes zero, one or three contrasts.
 Everything here is independent of n once ``W`` is formed, which is one
 vectorised pass over the measurements.
 """
+
 from __future__ import annotations
 
-from functools import lru_cache
+from functools import cache
 
 import numpy as np
 import scipy.sparse as sp
 
-from ..quaternion import (quaternion_from_matrix, quaternion_left_matrix, quaternion_multiply,
-                          quaternion_right_matrix)
+from ..quaternion import (
+    quaternion_from_matrix,
+    quaternion_left_matrix,
+    quaternion_multiply,
+    quaternion_right_matrix,
+)
 
-__all__ = ["measurement_vectors", "cost_matrix", "moment_classes", "complement_basis", "project_L",
-           "complement_matrix", "complement_coordinates", "complement_times", "product_vector", "rotation_cost"]
+__all__ = [
+    "measurement_vectors",
+    "cost_matrix",
+    "moment_classes",
+    "complement_basis",
+    "project_L",
+    "complement_matrix",
+    "complement_coordinates",
+    "complement_times",
+    "product_vector",
+    "rotation_cost",
+]
 
 DIM = 64
 N_MOMENTS = 1000
@@ -41,10 +56,12 @@ N_MOMENTS = 1000
 def measurement_vectors(A, B, C):
     r"""The vectors :math:`m_i` (n, 64) with :math:`m_i^\top(q_X\otimes q_Y\otimes q_Z) = \langle q_A q_X q_B, q_Y q_C q_Z\rangle`."""
     qA, qB, qC = (quaternion_from_matrix(T[:, :3, :3]) for T in (A, B, C))
-    P = quaternion_left_matrix(qA) @ quaternion_right_matrix(qB)       # q_A a q_B = P a
+    P = quaternion_left_matrix(qA) @ quaternion_right_matrix(qB)  # q_A a q_B = P a
     E = np.eye(4)
-    G = quaternion_multiply(quaternion_multiply(E[None, :, None, :], qC[:, None, None, :]), E[None, None])
-    return np.einsum("nri,njkr->nijk", P, G).reshape(len(qA), DIM)    # G[n, j, k] = e_j q_C e_k
+    G = quaternion_multiply(
+        quaternion_multiply(E[None, :, None, :], qC[:, None, None, :]), E[None, None]
+    )
+    return np.einsum("nri,njkr->nijk", P, G).reshape(len(qA), DIM)  # G[n, j, k] = e_j q_C e_k
 
 
 def cost_matrix(A, B, C):
@@ -53,7 +70,7 @@ def cost_matrix(A, B, C):
     return project_L(m.T @ m / len(m))
 
 
-@lru_cache(maxsize=None)
+@cache
 def moment_classes():
     """Moment index (0..999) of each entry of the 64 x 64 moment matrix, shape (64, 64), read-only."""
     pair = np.zeros((4, 4), int)
@@ -73,7 +90,7 @@ def project_L(M):
     return (sums / counts)[mom]
 
 
-@lru_cache(maxsize=None)
+@cache
 def complement_basis():
     """Orthonormal basis of the complement as sparse entries.
 

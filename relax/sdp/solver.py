@@ -24,6 +24,7 @@ P. J. Goulart, Y. Chen, "Clarabel: An interior-point solver for conic programs
 with quadratic objectives", arXiv:2405.12762, 2024.
 https://doi.org/10.48550/arXiv.2405.12762
 """
+
 from __future__ import annotations
 
 import contextlib
@@ -34,8 +35,17 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-__all__ = ["svec_indices", "svec", "smat", "ConicSolution", "solve_conic", "solve_conic_scs", "single_thread",
-           "SOLVED", "INACCURATE"]
+__all__ = [
+    "svec_indices",
+    "svec",
+    "smat",
+    "ConicSolution",
+    "solve_conic",
+    "solve_conic_scs",
+    "single_thread",
+    "SOLVED",
+    "INACCURATE",
+]
 
 SOLVED = "solved"
 INACCURATE = "inaccurate"
@@ -49,10 +59,14 @@ def single_thread():
     a no-op without it. Its library scan (about 7 ms) is done once.
     """
     controller = _controller()
-    return contextlib.nullcontext() if controller is None else controller.limit(limits=1, user_api="blas")
+    return (
+        contextlib.nullcontext()
+        if controller is None
+        else controller.limit(limits=1, user_api="blas")
+    )
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _controller():
     try:
         from threadpoolctl import ThreadpoolController
@@ -93,14 +107,16 @@ class ConicSolution:
 
     x: np.ndarray
     z: np.ndarray
-    status: str          # "solved", "inaccurate", or the solver's own word for a failure
-    solver_status: str   # verbatim
+    status: str  # "solved", "inaccurate", or the solver's own word for a failure
+    solver_status: str  # verbatim
     iterations: int
     solve_time: float
     solver: str
 
 
-def solve_conic(q, A, b, n_zero, psd_dim, tol=1e-9, max_iter=100, threads=1, reuse=None) -> ConicSolution:
+def solve_conic(
+    q, A, b, n_zero, psd_dim, tol=1e-9, max_iter=100, threads=1, reuse=None
+) -> ConicSolution:
     """Solve the conic program of the module docstring with Clarabel.
 
     Parameters
@@ -140,10 +156,14 @@ def solve_conic(q, A, b, n_zero, psd_dim, tol=1e-9, max_iter=100, threads=1, reu
         settings.max_threads = threads
         settings.chordal_decomposition_enable = False  # the cones are dense
         try:
-            settings.direct_solve_method = "faer"  # supernodal; 5x faster than qdldl on the 64 x 64 cone
+            settings.direct_solve_method = (
+                "faer"  # supernodal; 5x faster than qdldl on the 64 x 64 cone
+            )
         except Exception:  # pragma: no cover - older Clarabel builds
             pass
-        cones = ([clarabel.ZeroConeT(n_zero)] if n_zero else []) + [clarabel.PSDTriangleConeT(psd_dim)]
+        cones = ([clarabel.ZeroConeT(n_zero)] if n_zero else []) + [
+            clarabel.PSDTriangleConeT(psd_dim)
+        ]
         P = sp.csc_matrix((A.shape[1], A.shape[1]))
         solver = clarabel.DefaultSolver(P, q, sp.csc_matrix(A), b, cones, settings)
         if key is not None:
@@ -152,7 +172,9 @@ def solve_conic(q, A, b, n_zero, psd_dim, tol=1e-9, max_iter=100, threads=1, reu
     elapsed = time.perf_counter() - t0
     word = str(sol.status).split(".")[-1]
     status = {"Solved": SOLVED, "AlmostSolved": INACCURATE}.get(word, word)
-    return ConicSolution(np.array(sol.x), np.array(sol.z), status, word, int(sol.iterations), elapsed, "clarabel")
+    return ConicSolution(
+        np.array(sol.x), np.array(sol.z), status, word, int(sol.iterations), elapsed, "clarabel"
+    )
 
 
 #: Clarabel solvers kept for re-solving a problem of fixed structure (see ``reuse``).
@@ -176,11 +198,24 @@ def solve_conic_scs(q, A, b, n_zero, psd_dim, eps=1e-7, max_iters=20000) -> Coni
     import scs  # optional at run time
 
     t0 = time.perf_counter()
-    solver = scs.SCS({"A": sp.csc_matrix(A), "b": np.asarray(b, float), "c": np.asarray(q, float)},
-                     {"z": n_zero, "s": [psd_dim]}, eps_abs=eps, eps_rel=eps, max_iters=max_iters, verbose=False)
+    solver = scs.SCS(
+        {"A": sp.csc_matrix(A), "b": np.asarray(b, float), "c": np.asarray(q, float)},
+        {"z": n_zero, "s": [psd_dim]},
+        eps_abs=eps,
+        eps_rel=eps,
+        max_iters=max_iters,
+        verbose=False,
+    )
     sol = solver.solve()
     elapsed = time.perf_counter() - t0
     word = str(sol["info"]["status"])
     status = {"solved": SOLVED, "solved_inaccurate": INACCURATE}.get(word, word)
-    return ConicSolution(np.array(sol["x"]), np.array(sol["y"]), status, word, int(sol["info"]["iter"]), elapsed,
-                         "scs")
+    return ConicSolution(
+        np.array(sol["x"]),
+        np.array(sol["y"]),
+        status,
+        word,
+        int(sol["info"]["iter"]),
+        elapsed,
+        "scs",
+    )

@@ -1,4 +1,5 @@
 """Figure helpers shared by the catalog's studies (matplotlib, Agg backend, PNG files)."""
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -8,10 +9,27 @@ import numpy as np
 __all__ = ["pyplot", "save", "lines_by_method", "boxes_by_method", "method_style", "log_ticks"]
 
 _LINESTYLES = {None: ":", "ml": "-", "two-stage": "--", "frobenius": "-."}
-_KNOWN = {"dq": "tab:blue", "kron": "tab:orange", "wu": "tab:green", "sdp": "tab:red", "sdp-xy": "tab:purple",
-          "prob1": "tab:brown", "prob2": "tab:pink"}
-_COLORS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown", "tab:pink", "tab:olive",
-           "tab:cyan", "tab:gray")
+_KNOWN = {
+    "dq": "tab:blue",
+    "kron": "tab:orange",
+    "wu": "tab:green",
+    "sdp": "tab:red",
+    "sdp-xy": "tab:purple",
+    "prob1": "tab:brown",
+    "prob2": "tab:pink",
+}
+_COLORS = (
+    "tab:blue",
+    "tab:orange",
+    "tab:green",
+    "tab:red",
+    "tab:purple",
+    "tab:brown",
+    "tab:pink",
+    "tab:olive",
+    "tab:cyan",
+    "tab:gray",
+)
 
 
 def method_style(method):
@@ -67,7 +85,9 @@ def boxes_by_method(ax, df, y, methods=None, logy=True):
     data = [df.loc[(df["method"] == m), y].dropna().to_numpy() for m in methods]
     keep = [k for k, d in enumerate(data) if len(d)]
     ax.boxplot([data[k] for k in keep], showfliers=True)
-    ax.set_xticks(np.arange(1, len(keep) + 1), [methods[k] for k in keep], rotation=60, ha="right", fontsize=7)
+    ax.set_xticks(
+        np.arange(1, len(keep) + 1), [methods[k] for k in keep], rotation=60, ha="right", fontsize=7
+    )
     if logy:
         ax.set_yscale("log")
     ax.grid(alpha=0.3)

@@ -8,6 +8,7 @@ the Cramér–Rao bound of the trial's joint measurements instead of an estimate
 ``"truth@S"`` starts the refiner from the truth perturbed by ``S`` degrees and
 ``S`` centimetres (basin of attraction).
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -16,15 +17,23 @@ from relax.calibrate import calibrate
 from relax.estimate import Estimate
 from relax.metrics import euler_zyx, pose_errors
 from relax.refiner import OBJECTIVES, refine
-from relax.residuals import predict_B
 from relax.registry import initializers
+from relax.residuals import predict_B
 from relax.se3 import exp_se3, inverse_transform
 from relax.so3 import rotation_angle
 from relax.units import deg_to_rad, m_to_mm, rad_to_deg
 
 from ..scenarios import draw
 
-__all__ = ["methods", "applicable", "parse_method", "method_trial", "per_sample_trial", "b_error_samples", "SUCCESS"]
+__all__ = [
+    "methods",
+    "applicable",
+    "parse_method",
+    "method_trial",
+    "per_sample_trial",
+    "b_error_samples",
+    "SUCCESS",
+]
 
 
 #: A refinement counts as a success when every rotation error is below 1 degree and every
@@ -54,7 +63,9 @@ def applicable(methods, scenario, size=30, noise=1.0, seed=0):
     """
     d = draw(scenario, size, noise, seed)
     verdict = {}
-    for init in dict.fromkeys(m.partition("+")[0] for m in methods if not m.startswith(("truth@", "crb"))):
+    for init in dict.fromkeys(
+        m.partition("+")[0] for m in methods if not m.startswith(("truth@", "crb"))
+    ):
         try:
             calibrate(d.data, init=init, refine=False)
         except ValueError as exc:
@@ -70,7 +81,9 @@ def parse_method(method):
     """``"dq+ml"`` -> ``("dq", "ml")``; ``"dq"`` -> ``("dq", None)``."""
     init, _, obj = method.partition("+")
     if obj and obj not in OBJECTIVES:
-        raise ValueError(f"Expected a refiner objective in {OBJECTIVES} after '+' in {method!r}, got {obj!r}")
+        raise ValueError(
+            f"Expected a refiner objective in {OBJECTIVES} after '+' in {method!r}, got {obj!r}"
+        )
     return init, (obj or None)
 
 
@@ -128,7 +141,9 @@ def _crb_row(d, hand_eye=False):
     from uncertainty.laplace import cramer_rao_bound, summarize_covariance
 
     if d.truth is None or d.noise is None:
-        raise ValueError("The Cramér–Rao bound needs a scenario with a known truth and a Gaussian noise model")
+        raise ValueError(
+            "The Cramér–Rao bound needs a scenario with a known truth and a Gaussian noise model"
+        )
     A, C = d.data.A, d.data.C
     if hand_eye and d.data.has_hand_eye:  # the same equation holds for the held-still rows
         A, C = np.concatenate([A, d.data.A_he]), np.concatenate([C, d.data.C_he])
@@ -156,15 +171,20 @@ def _summary(est, d):
             row[f"{k}_trans_mm"] = m_to_mm(t)
         worst_deg = rad_to_deg(max(errs[k][0] for k in "XYZ"))
         worst_mm = m_to_mm(max(errs[k][1] for k in "XYZ"))
-        row["success"] = bool(worst_deg < SUCCESS["rotation_deg"]
-                              and worst_mm < SUCCESS["translation_mm"])
+        row["success"] = bool(
+            worst_deg < SUCCESS["rotation_deg"] and worst_mm < SUCCESS["translation_mm"]
+        )
     return row
 
 
 def _times(est):
     init_t = est.initial.wall_time if est.initial is not None else est.wall_time
     ref_t = est.wall_time if est.initial is not None else 0.0
-    return {"init_time_s": float(init_t), "refine_time_s": float(ref_t), "time_s": float(init_t + ref_t)}
+    return {
+        "init_time_s": float(init_t),
+        "refine_time_s": float(ref_t),
+        "time_s": float(init_t + ref_t),
+    }
 
 
 def method_trial(config, rng):
@@ -181,10 +201,21 @@ def method_trial(config, rng):
     try:
         est = _estimate(method, d, rng)
     except Exception as exc:  # noqa: BLE001 - a method's failure is a result of the study
-        return [{"ok": False, "error": f"{type(exc).__name__}: {exc}".splitlines()[0][:300],
-                 **({"success": False} if d.truth is not None else {})}]
+        return [
+            {
+                "ok": False,
+                "error": f"{type(exc).__name__}: {exc}".splitlines()[0][:300],
+                **({"success": False} if d.truth is not None else {}),
+            }
+        ]
     if not all(np.all(np.isfinite(T)) for T in est.transforms):
-        return [{"ok": False, "error": "non-finite estimate", **({"success": False} if d.truth is not None else {})}]
+        return [
+            {
+                "ok": False,
+                "error": "non-finite estimate",
+                **({"success": False} if d.truth is not None else {}),
+            }
+        ]
     return [{"ok": True, "error": "", **_summary(est, d), **_times(est)}]
 
 
@@ -198,7 +229,17 @@ def per_sample_trial(config, rng):
     e = b_error_samples(d.test, *est.transforms, B_true=d.B_true)
     k = len(e["rotation_deg"])
     train = np.zeros(k, bool)
-    if d.pooled:  # the evaluation set is the pool whose first `size` measurements were the training set
+    if (
+        d.pooled
+    ):  # the evaluation set is the pool whose first `size` measurements were the training set
         train[: d.data.n] = True
-    return [{"ok": True, "error": "", "sample": i, "training": bool(train[i]),
-             **{key: float(v[i]) for key, v in e.items()}} for i in range(k)]
+    return [
+        {
+            "ok": True,
+            "error": "",
+            "sample": i,
+            "training": bool(train[i]),
+            **{key: float(v[i]) for key, v in e.items()},
+        }
+        for i in range(k)
+    ]

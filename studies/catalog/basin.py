@@ -8,6 +8,7 @@ below 1 degree and every translation error below 10 mm
 (:data:`studies.catalog._trials.SUCCESS`; the converged errors are about 100
 times smaller, so the threshold separates the basins, not the accuracy).
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -21,7 +22,11 @@ from ._trials import SUCCESS, applicable, method_trial, methods
 NAME = "basin"
 HELP = "success rate of the refiner from each initializer and from perturbed truths (1..180 deg)"
 
-FULL = {"sizes": (1, 5, 10, 20, 45, 90, 135, 180), "trials": 20, "objectives": ("ml", "two-stage", "frobenius")}
+FULL = {
+    "sizes": (1, 5, 10, 20, 45, 90, 135, 180),
+    "trials": 20,
+    "objectives": ("ml", "two-stage", "frobenius"),
+}
 QUICK = {"sizes": (5, 90), "trials": 3, "objectives": ("ml",)}
 
 
@@ -30,13 +35,25 @@ def study(quick=False, seed=0):
     cfg = QUICK if quick else FULL
     perturbed = tuple(f"truth@{s:g}+{obj}" for obj in cfg["objectives"] for s in cfg["sizes"])
     ms, skipped = applicable(methods(cfg["objectives"], raw=False), "paper31")
-    return Study(NAME, method_trial, scenarios=("paper31",), methods=ms + perturbed,
-                 sizes=(40,), noise_levels=(1.0,), trials=cfg["trials"], seed=seed), skipped
+    return Study(
+        NAME,
+        method_trial,
+        scenarios=("paper31",),
+        methods=ms + perturbed,
+        sizes=(40,),
+        noise_levels=(1.0,),
+        trials=cfg["trials"],
+        seed=seed,
+    ), skipped
 
 
 def rates(df):
     """Success rate (failed runs count as failures) and trials per method."""
-    out = df.assign(success=df["success"].fillna(False).astype(bool)).groupby("method")["success"].agg(["mean", "size"])
+    out = (
+        df.assign(success=df["success"].fillna(False).astype(bool))
+        .groupby("method")["success"]
+        .agg(["mean", "size"])
+    )
     return out.rename(columns={"mean": "success_rate", "size": "trials"}).reset_index()
 
 
@@ -48,7 +65,9 @@ def plot(table, out, quick):
     pert["objective"] = pert["method"].str.partition("+")[2]
     for obj, g in pert.groupby("objective"):
         g = g.sort_values("size_deg")
-        axes[0].plot(g["size_deg"], g["success_rate"], marker="o", label=f"from perturbed truth, {obj}")
+        axes[0].plot(
+            g["size_deg"], g["success_rate"], marker="o", label=f"from perturbed truth, {obj}"
+        )
     axes[0].set_xlabel("perturbation of each of X, Y, Z (deg and cm)")
     axes[0].set_ylabel("success rate")
     axes[0].set_ylim(-0.05, 1.05)
@@ -59,10 +78,16 @@ def plot(table, out, quick):
     axes[1].set_xticks(np.arange(len(init)), init["method"], rotation=60, ha="right", fontsize=7)
     axes[1].set_ylim(0, 1.05)
     axes[1].set_title("from the initializers")
-    fig.suptitle(f"Refiner success (all errors < {SUCCESS['rotation_deg']:g} deg and {SUCCESS['translation_mm']:g} mm), "
-                 "section 3.1 simulation, n = 40")
+    fig.suptitle(
+        f"Refiner success (all errors < {SUCCESS['rotation_deg']:g} deg and {SUCCESS['translation_mm']:g} mm), "
+        "section 3.1 simulation, n = 40"
+    )
     fig.tight_layout(rect=(0, 0.04, 1, 1))
-    return str(_plots.save(fig, Path(out) / "basin.png", f"axbycz study {NAME}{' --quick' if quick else ''}"))
+    return str(
+        _plots.save(
+            fig, Path(out) / "basin.png", f"axbycz study {NAME}{' --quick' if quick else ''}"
+        )
+    )
 
 
 def run(out, quick=False, seed=0, jobs=1, scheduler=None, progress=True):
@@ -72,5 +97,10 @@ def run(out, quick=False, seed=0, jobs=1, scheduler=None, progress=True):
     table = rates(df)
     table.to_csv(out / "rates.csv", index=False)
     fig = plot(table, out, quick)
-    return {"tasks": int(len(df)), "not applicable": skipped, "figures": [fig], "table": str(out / "table.csv"),
-            "success rate": {r.method: round(float(r.success_rate), 3) for r in table.itertuples()}}
+    return {
+        "tasks": int(len(df)),
+        "not applicable": skipped,
+        "figures": [fig],
+        "table": str(out / "table.csv"),
+        "success rate": {r.method: round(float(r.success_rate), 3) for r in table.itertuples()},
+    }

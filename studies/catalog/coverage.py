@@ -13,6 +13,7 @@ Outputs: ``coverage.csv`` (coverage per coordinate and method),
 ``coverage.png`` (rates with the binomial band; the distribution of
 :math:`d^2` against :math:`\chi^2_{18}`), and a summary.
 """
+
 from __future__ import annotations
 
 import csv
@@ -30,7 +31,9 @@ from ..simulate import TABLE2, Noise, simulate
 from . import _plots
 
 NAME = "coverage"
-HELP = "calibration of the posterior's 95% intervals over many simulated data sets (Laplace and emcee)"
+HELP = (
+    "calibration of the posterior's 95% intervals over many simulated data sets (Laplace and emcee)"
+)
 
 #: The paper's Table 2 levels on A, B and C, as Gaussian standard deviations.
 GAUSSIAN_ABC = Noise(A=TABLE2.A, B=TABLE2.B, C=TABLE2.C, distribution="gaussian")
@@ -60,20 +63,43 @@ def run(out, quick=False, seed=0, jobs=1):
     sizes = {"laplace": n, "emcee": n_e}
     with open(out / "coverage.csv", "w", newline="") as f:
         w = csv.writer(f)
-        w.writerow(["method", "sets", "n", "coordinate", "coverage", "band_low_99.9", "band_high_99.9"])
+        w.writerow(
+            ["method", "sets", "n", "coordinate", "coverage", "band_low_99.9", "band_high_99.9"]
+        )
         for r in results:
             lo, hi = binomial_bounds(r.sets)
             for name, rate in r.table():
-                w.writerow([r.method, r.sets, sizes[r.method], name, f"{rate:.4f}", f"{lo:.4f}", f"{hi:.4f}"])
+                w.writerow(
+                    [
+                        r.method,
+                        r.sets,
+                        sizes[r.method],
+                        name,
+                        f"{rate:.4f}",
+                        f"{lo:.4f}",
+                        f"{hi:.4f}",
+                    ]
+                )
             w.writerow([r.method, r.sets, sizes[r.method], "mean_d2", f"{r.mean_d2:.3f}", "", ""])
     plt = _plots.pyplot()
     fig, axes = plt.subplots(1, 2, figsize=(12, 4.2))
     x = np.arange(18)
     for k, r in enumerate(results):
         lo, hi = binomial_bounds(r.sets)
-        axes[0].plot(x + 0.15 * k, 100 * r.rates, "o", label=f"{r.method} (N = {r.sets}, n = {sizes[r.method]})")
+        axes[0].plot(
+            x + 0.15 * k,
+            100 * r.rates,
+            "o",
+            label=f"{r.method} (N = {r.sets}, n = {sizes[r.method]})",
+        )
         if k == 0:
-            axes[0].axhspan(100 * lo, 100 * hi, color="tab:blue", alpha=0.12, label="99.9 % binomial band (Laplace N)")
+            axes[0].axhspan(
+                100 * lo,
+                100 * hi,
+                color="tab:blue",
+                alpha=0.12,
+                label="99.9 % binomial band (Laplace N)",
+            )
     axes[0].axhline(95, color="k", lw=0.8)
     axes[0].axhspan(92, 98, color="0.8", alpha=0.3, label="92-98 %")
     axes[0].set_xticks(x, [p.replace(".", "\n") for p in PARAMETER_NAMES], fontsize=7)
@@ -88,9 +114,19 @@ def run(out, quick=False, seed=0, jobs=1):
     axes[1].set_xlabel("squared Mahalanobis distance of the truth")
     axes[1].legend(fontsize=8)
     fig.tight_layout(rect=(0, 0.03, 1, 1))
-    _plots.save(fig, out / "coverage.png", f"axbycz study coverage{' --quick' if quick else ''} --seed {seed}")
+    _plots.save(
+        fig,
+        out / "coverage.png",
+        f"axbycz study coverage{' --quick' if quick else ''} --seed {seed}",
+    )
     summary = {}
     for r in results:
-        summary[r.method] = {"sets": r.sets, "n": sizes[r.method], "min_rate": float(r.rates.min()), "max_rate": float(r.rates.max()),
-                             "mean_d2": r.mean_d2, "wall_time_s": r.wall_time}
+        summary[r.method] = {
+            "sets": r.sets,
+            "n": sizes[r.method],
+            "min_rate": float(r.rates.min()),
+            "max_rate": float(r.rates.max()),
+            "mean_d2": r.mean_d2,
+            "wall_time_s": r.wall_time,
+        }
     return summary

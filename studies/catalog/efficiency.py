@@ -33,6 +33,7 @@ References
 S. M. Kay, *Fundamentals of Statistical Signal Processing: Estimation
 Theory*, Prentice Hall, 1993, chapter 3 (the Cramér–Rao bound).
 """
+
 from __future__ import annotations
 
 import functools
@@ -60,8 +61,19 @@ NAME = "efficiency"
 HELP = "mean squared error of every method against the Cramér-Rao bound, per unknown and part"
 
 __all__ = [
-    "PARTS", "B_ONLY", "ABC", "fixed_design", "noisy_data", "noise_model", "perturbed_start", "squared_errors",
-    "bound_parts", "ratio_spread", "trial", "summarize", "run",
+    "PARTS",
+    "B_ONLY",
+    "ABC",
+    "fixed_design",
+    "noisy_data",
+    "noise_model",
+    "perturbed_start",
+    "squared_errors",
+    "bound_parts",
+    "ratio_spread",
+    "trial",
+    "summarize",
+    "run",
 ]
 
 
@@ -80,7 +92,9 @@ VARIANTS = ("", "+ml", "+ml-known-noise", "+two-stage", "+frobenius")
 def noise_model(noise: Noise) -> NoiseModel:
     """The likelihood's :class:`~relax.noise.NoiseModel` of a Gaussian simulation :class:`Noise`."""
     if noise.distribution != "gaussian":
-        raise ValueError(f"Expected a Gaussian `noise` (the bound's model), got {noise.distribution!r}")
+        raise ValueError(
+            f"Expected a Gaussian `noise` (the bound's model), got {noise.distribution!r}"
+        )
     return NoiseModel(B=noise.B, A=noise.A, C=noise.C)
 
 
@@ -96,7 +110,12 @@ def noisy_data(sim, noise: Noise, rng) -> CalibrationData:
     p = lambda T, level: perturb(T, level, noise.distribution, rng)  # noqa: E731
     he = {}
     if d.has_hand_eye:
-        he = dict(A_he=p(d.A_he, noise.A), B_he=p(d.B_he, noise.B), C_he=p(d.C_he, noise.C), he_group=d.he_group)
+        he = dict(
+            A_he=p(d.A_he, noise.A),
+            B_he=p(d.B_he, noise.B),
+            C_he=p(d.C_he, noise.C),
+            he_group=d.he_group,
+        )
     return CalibrationData(p(d.A, noise.A), p(d.B, noise.B), p(d.C, noise.C), name=d.name, **he)
 
 
@@ -130,12 +149,13 @@ def ratio_spread(crb) -> np.ndarray:
     crb = np.asarray(crb)
     out = []
     for k in range(6):
-        S = crb[3 * k:3 * k + 3, 3 * k:3 * k + 3]
+        S = crb[3 * k : 3 * k + 3, 3 * k : 3 * k + 3]
         out.append(np.sqrt(2.0 * np.trace(S @ S)) / np.trace(S))
     return np.array(out)
 
 
 # -- one trial (a task of the study runner) -----------------------------------------------------------
+
 
 def _draw(config, rng):
     """(data, truth, bound, noise model) of one trial."""
@@ -153,7 +173,9 @@ def _draw(config, rng):
 @functools.lru_cache(maxsize=64)
 def _fixed_bound(n, seed, name, level):
     sim = fixed_design(n, seed=seed)
-    return cramer_rao_bound(sim.data.A, sim.data.C, sim.truth, noise_model(_FIXED[name].scaled(level)))
+    return cramer_rao_bound(
+        sim.data.A, sim.data.C, sim.truth, noise_model(_FIXED[name].scaled(level))
+    )
 
 
 def trial(config, rng) -> list[dict]:
@@ -178,14 +200,20 @@ def trial(config, rng) -> list[dict]:
     t0 = time.perf_counter()
     try:
         est = spec.function(data)
-    except ValueError as exc:  # a method's failure on a draw is a result (a failure rate), not a crash
+    except (
+        ValueError
+    ) as exc:  # a method's failure on a draw is a result (a failure rate), not a crash
         for v in VARIANTS:
             row(v, None, 0.0, str(exc))
         return rows
     row("", est, time.perf_counter() - t0)
     for v in VARIANTS[1:]:
         t0 = time.perf_counter()
-        ref = refine(data, est, noise=model) if v == "+ml-known-noise" else refine(data, est, objective=v[1:])
+        ref = (
+            refine(data, est, noise=model)
+            if v == "+ml-known-noise"
+            else refine(data, est, objective=v[1:])
+        )
         row(v, ref, time.perf_counter() - t0)
     return rows
 
@@ -226,7 +254,11 @@ def _plot(summary, path, command):
         at1 = s[s["noise"] == 1.0]
         if at1["size"].nunique() > 1:
             panels.append((sc, "size", at1))
-        big = s[s["size"] == s["size"].max()] if s["noise"].nunique() == 1 else s[s["size"] == s[s["noise"] != 1.0]["size"].max()]
+        big = (
+            s[s["size"] == s["size"].max()]
+            if s["noise"].nunique() == 1
+            else s[s["size"] == s[s["noise"] != 1.0]["size"].max()]
+        )
         if big["noise"].nunique() > 1:
             panels.append((sc, "noise", big))
         if not panels or panels[-1][0] != sc:
@@ -235,13 +267,23 @@ def _plot(summary, path, command):
     for i, (sc, by, s) in enumerate(panels):
         inits = sorted(v for v in s["variant"].unique() if "+" not in v)
         lead = "dq" if "dq" in inits else inits[0]
-        lines = [(v, "--") for v in inits] + [(lead + v, "-") for v in VARIANTS[1:] if lead + v in set(s["variant"])]
+        lines = [(v, "--") for v in inits] + [
+            (lead + v, "-") for v in VARIANTS[1:] if lead + v in set(s["variant"])
+        ]
         for j, part in enumerate(PARTS):
             ax = axes[i, j]
             for variant, ls in lines:
                 g = s[s["variant"] == variant].sort_values(by)
-                ax.errorbar(g[by], g[f"{part}_ratio"], yerr=2 * g[f"{part}_ratio_se"], marker="o", ms=3, ls=ls,
-                            capsize=2, label=variant)
+                ax.errorbar(
+                    g[by],
+                    g[f"{part}_ratio"],
+                    yerr=2 * g[f"{part}_ratio_se"],
+                    marker="o",
+                    ms=3,
+                    ls=ls,
+                    capsize=2,
+                    label=variant,
+                )
             ax.axhline(1.0, color="k", lw=0.8, ls=":")
             ax.set_yscale("log")
             if by == "noise":
@@ -251,7 +293,9 @@ def _plot(summary, path, command):
                 ax.minorticks_off()
             ax.grid(alpha=0.3)
             ax.set_title(f"{sc}: {part.replace('_', ' ')}", fontsize=9)
-            ax.set_xlabel("n (joint measurements)" if by == "size" else "noise level (x base)", fontsize=8)
+            ax.set_xlabel(
+                "n (joint measurements)" if by == "size" else "noise level (x base)", fontsize=8
+            )
             if j == 0:
                 ax.set_ylabel("MSE / Cramér–Rao bound")
         axes[i, -1].legend(fontsize=6, loc="upper right")
@@ -286,18 +330,39 @@ def run(out, quick=False, seed=0, jobs=1, scheduler=None, progress=True) -> dict
     methods = tuple(sorted(initializers()))
     tables = []
     for b, (scen, sizes, levels, trials) in enumerate(_scenario_grid(quick)):
-        study = Study(name=f"efficiency-{b}", trial=trial, scenarios=scen, methods=methods, sizes=sizes,
-                      noise_levels=levels, trials=trials, seed=seed, params={"design_seed": seed})
-        tables.append(run_study(study, out / f"runs-{b}", jobs=jobs, scheduler=scheduler, progress=progress))
+        study = Study(
+            name=f"efficiency-{b}",
+            trial=trial,
+            scenarios=scen,
+            methods=methods,
+            sizes=sizes,
+            noise_levels=levels,
+            trials=trials,
+            seed=seed,
+            params={"design_seed": seed},
+        )
+        tables.append(
+            run_study(study, out / f"runs-{b}", jobs=jobs, scheduler=scheduler, progress=progress)
+        )
     table = pd.concat(tables, ignore_index=True)
     table.to_csv(out / "efficiency_trials.csv", index=False)
     summary = summarize(table)
     summary.to_csv(out / "efficiency.csv", index=False)
-    shown = summary[summary["trials"] > summary["failed"]]  # methods that never ran (missing groups) left out
+    shown = summary[
+        summary["trials"] > summary["failed"]
+    ]  # methods that never ran (missing groups) left out
     fig = _plot(shown, out / "efficiency.png", f"axbycz study {NAME}{' --quick' if quick else ''}")
     head = {}
     for sc, s in shown.groupby("scenario"):
         s = s[(s["size"] == s["size"].max()) & (s["noise"] == 1.0)]
-        head[sc] = {v: {p: round(float(g[f"{p}_ratio"].iloc[0]), 3) for p in PARTS} for v, g in s.groupby("variant")}
-    return {"tasks": int(len(table)), "failed": int(table["failed"].astype(bool).sum()), "figures": [fig],
-            "table": str(out / "efficiency.csv"), "MSE/CRB at the largest n, noise x1": head}
+        head[sc] = {
+            v: {p: round(float(g[f"{p}_ratio"].iloc[0]), 3) for p in PARTS}
+            for v, g in s.groupby("variant")
+        }
+    return {
+        "tasks": int(len(table)),
+        "failed": int(table["failed"].astype(bool).sum()),
+        "figures": [fig],
+        "table": str(out / "efficiency.csv"),
+        "MSE/CRB at the largest n, noise x1": head,
+    }

@@ -16,6 +16,7 @@ bounds are drawn: for the joint measurements (which the refiner uses) and for
 the joint and hand-eye measurements together (initializers with a Z0 step see
 the hand-eye group too, so they can fall below the first).
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -29,27 +30,52 @@ from ._trials import applicable, method_trial, methods
 NAME = "noise"
 HELP = "every method against noise level (Table 2 x 0.25..8, Gaussian), with the Cramér-Rao bound"
 
-FULL = {"levels": (0.25, 0.5, 1.0, 2.0, 4.0, 8.0), "trials": 10, "objectives": ("ml", "two-stage", "frobenius"), "n": 40}
+FULL = {
+    "levels": (0.25, 0.5, 1.0, 2.0, 4.0, 8.0),
+    "trials": 10,
+    "objectives": ("ml", "two-stage", "frobenius"),
+    "n": 40,
+}
 QUICK = {"levels": (0.5, 2.0), "trials": 3, "objectives": ("ml",), "n": 30}
 WU_LEVELS = ("small", "medium", "big")
-_BOUNDS = {"crb": dict(color="k", lw=3, ls="-", alpha=0.5, label="Cramér–Rao bound, joint measurements"),
-           "crb-all": dict(color="k", lw=1.5, ls="--", alpha=0.7, label="Cramér–Rao bound, joint + hand-eye")}
+_BOUNDS = {
+    "crb": dict(color="k", lw=3, ls="-", alpha=0.5, label="Cramér–Rao bound, joint measurements"),
+    "crb-all": dict(
+        color="k", lw=1.5, ls="--", alpha=0.7, label="Cramér–Rao bound, joint + hand-eye"
+    ),
+}
 
 
 def study(quick=False, seed=0):
     """The study, and the initializers left out because the scenario lacks data they need."""
     cfg = QUICK if quick else FULL
     ms, skipped = applicable(methods(cfg["objectives"]), "paper31-gaussian")
-    return Study(NAME, method_trial, scenarios=("paper31-gaussian",), methods=ms + ("crb", "crb-all"),
-                 sizes=(cfg["n"],), noise_levels=cfg["levels"], trials=cfg["trials"], seed=seed), skipped
+    return Study(
+        NAME,
+        method_trial,
+        scenarios=("paper31-gaussian",),
+        methods=ms + ("crb", "crb-all"),
+        sizes=(cfg["n"],),
+        noise_levels=cfg["levels"],
+        trials=cfg["trials"],
+        seed=seed,
+    ), skipped
 
 
 def study_wu(quick=False, seed=0):
     """Wu et al.'s simulation at its three noise levels, and the initializers left out."""
     cfg = QUICK if quick else FULL
     ms, skipped = applicable(methods(cfg["objectives"]), "wu2016", noise="small")
-    return Study(f"{NAME}-wu2016", method_trial, scenarios=("wu2016",), methods=ms + ("crb", "crb-all"), sizes=(30,),
-                 noise_levels=WU_LEVELS, trials=cfg["trials"], seed=seed), skipped
+    return Study(
+        f"{NAME}-wu2016",
+        method_trial,
+        scenarios=("wu2016",),
+        methods=ms + ("crb", "crb-all"),
+        sizes=(30,),
+        noise_levels=WU_LEVELS,
+        trials=cfg["trials"],
+        seed=seed,
+    ), skipped
 
 
 def rms_table(df):
@@ -60,12 +86,23 @@ def rms_table(df):
     """
     ok = df[df["ok"]]
     cols = [f"{k}_{p}" for k in "XYZ" for p in ("rot_deg", "trans_mm")]
-    return ok.groupby(["method", "noise"])[cols].agg(lambda v: float(np.sqrt(np.mean(np.square(v))))).reset_index()
+    return (
+        ok.groupby(["method", "noise"])[cols]
+        .agg(lambda v: float(np.sqrt(np.mean(np.square(v)))))
+        .reset_index()
+    )
 
 
-def plot(table, out, quick, name="noise.png", xlabel="noise level (× Table 2, Gaussian)", categorical=False,
-         title="Section 3.1 simulation, Gaussian noise, n = 40 (quick: 30); the refiner uses the joint measurements, "
-               "initializers with a Z0 step the hand-eye group too"):
+def plot(
+    table,
+    out,
+    quick,
+    name="noise.png",
+    xlabel="noise level (× Table 2, Gaussian)",
+    categorical=False,
+    title="Section 3.1 simulation, Gaussian noise, n = 40 (quick: 30); the refiner uses the joint measurements, "
+    "initializers with a Z0 step the hand-eye group too",
+):
     plt = _plots.pyplot()
     if categorical:  # named levels (Wu et al.'s): plot them in their order, evenly spaced
         order = {v: k for k, v in enumerate(WU_LEVELS)}
@@ -75,7 +112,11 @@ def plot(table, out, quick, name="noise.png", xlabel="noise level (× Table 2, G
         for i, (part, unit) in enumerate((("rot_deg", "deg"), ("trans_mm", "mm"))):
             ax = axes[i, j]
             for method, g in table.groupby("method"):
-                style = (_BOUNDS[method] if method in _BOUNDS else {"label": method, **_plots.method_style(method)})
+                style = (
+                    _BOUNDS[method]
+                    if method in _BOUNDS
+                    else {"label": method, **_plots.method_style(method)}
+                )
                 ax.plot(g["noise"], g[f"{k}_{part}"], marker="o", ms=3, **style)
             ax.set_yscale("log")
             if categorical:
@@ -84,13 +125,17 @@ def plot(table, out, quick, name="noise.png", xlabel="noise level (× Table 2, G
                 ax.set_xscale("log")
                 _plots.log_ticks(ax, sorted(table["noise"].unique()))
             ax.grid(alpha=0.3)
-            ax.set_title(f"{k} {'rotation' if part == 'rot_deg' else 'translation'} RMS error ({unit})")
+            ax.set_title(
+                f"{k} {'rotation' if part == 'rot_deg' else 'translation'} RMS error ({unit})"
+            )
     for ax in axes[1]:
         ax.set_xlabel(xlabel)
     axes[0, 2].legend(fontsize=7, ncol=2)
     fig.suptitle(title, fontsize=10)
     fig.tight_layout(rect=(0, 0.03, 1, 1))
-    return str(_plots.save(fig, Path(out) / name, f"axbycz study {NAME}{' --quick' if quick else ''}"))
+    return str(
+        _plots.save(fig, Path(out) / name, f"axbycz study {NAME}{' --quick' if quick else ''}")
+    )
 
 
 def run(out, quick=False, seed=0, jobs=1, scheduler=None, progress=True):
@@ -104,14 +149,30 @@ def run(out, quick=False, seed=0, jobs=1, scheduler=None, progress=True):
     df_wu = run_study(st_wu, out / "wu2016", jobs=jobs, scheduler=scheduler, progress=progress)
     table_wu = rms_table(df_wu)
     table_wu.to_csv(out / "wu2016" / "rms.csv", index=False)
-    fig_wu = plot(table_wu, out, quick, name="noise_wu2016.png", categorical=True,
-                  xlabel="Wu et al. 2016 noise level", title="Wu et al. 2016 simulation, n = 30; bounds: Gaussian "
-                  "noise of the same covariance (a reference, not a bound for Wu's uniform noise)")
+    fig_wu = plot(
+        table_wu,
+        out,
+        quick,
+        name="noise_wu2016.png",
+        categorical=True,
+        xlabel="Wu et al. 2016 noise level",
+        title="Wu et al. 2016 simulation, n = 30; bounds: Gaussian "
+        "noise of the same covariance (a reference, not a bound for Wu's uniform noise)",
+    )
     crb = table[table["method"] == "crb"].set_index("noise")
     ratio = {}
     for method, g in table[~table["method"].isin(list(_BOUNDS))].groupby("method"):
         g = g.set_index("noise")
-        r = (g[["X_rot_deg", "Y_rot_deg", "Z_rot_deg"]] / crb[["X_rot_deg", "Y_rot_deg", "Z_rot_deg"]]) ** 2
+        r = (
+            g[["X_rot_deg", "Y_rot_deg", "Z_rot_deg"]]
+            / crb[["X_rot_deg", "Y_rot_deg", "Z_rot_deg"]]
+        ) ** 2
         ratio[method] = round(float(r.to_numpy().mean()), 3)
-    return {"tasks": int(len(df)), "failed": int((~df["ok"]).sum()), "not applicable": skipped, "figures": [fig, fig_wu],
-            "table": str(out / "table.csv"), "mean MSE/CRB of the rotations, over levels": ratio}
+    return {
+        "tasks": int(len(df)),
+        "failed": int((~df["ok"]).sum()),
+        "not applicable": skipped,
+        "figures": [fig, fig_wu],
+        "table": str(out / "table.csv"),
+        "mean MSE/CRB of the rotations, over levels": ratio,
+    }

@@ -7,6 +7,7 @@ for one method and one n; the study runs it for every registered initializer,
 alone and followed by each refiner objective, and draws the paper's box plots
 (:func:`studies.paper31.plot_figure2`) per initializer.
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -43,8 +44,16 @@ def study(quick=False, seed=0) -> Study:
     """The study, and the initializers left out because the scenario lacks data they need."""
     cfg = QUICK if quick else FULL
     ms, skipped = applicable(methods(cfg["objectives"]), "paper31")
-    return Study(NAME, trial, scenarios=("paper31",), methods=ms, sizes=cfg["sizes"],
-                 noise_levels=(1.0,), trials=cfg["trials"], seed=seed), skipped
+    return Study(
+        NAME,
+        trial,
+        scenarios=("paper31",),
+        methods=ms,
+        sizes=cfg["sizes"],
+        noise_levels=(1.0,),
+        trials=cfg["trials"],
+        seed=seed,
+    ), skipped
 
 
 def _command(quick):
@@ -58,14 +67,18 @@ def plot(df, out, quick=False):
     paths = []
     for init in sorted({m.partition("+")[0] for m in ok["method"]}):
         sel = ok[ok["method"].str.partition("+")[0] == init]
-        rows = [{"method": r.method, "n": int(r.size), **{c: getattr(r, c) for c in paper31.COMPONENTS}}
-                for r in sel.itertuples()]
+        rows = [
+            {"method": r.method, "n": int(r.size), **{c: getattr(r, c) for c in paper31.COMPONENTS}}
+            for r in sel.itertuples()
+        ]
         p = paper31.plot_figure2(rows, out / f"fig2_{init}.png")
         paths.append(str(p))
     plt = _plots.pyplot()
     fig, axes = plt.subplots(1, 2, figsize=(12, 4.5))
-    ok = ok.assign(rotation_deg=ok[list(paper31.COMPONENTS[:3])].mean(axis=1),
-                   translation_mm=ok[list(paper31.COMPONENTS[3:])].mean(axis=1))
+    ok = ok.assign(
+        rotation_deg=ok[list(paper31.COMPONENTS[:3])].mean(axis=1),
+        translation_mm=ok[list(paper31.COMPONENTS[3:])].mean(axis=1),
+    )
     _plots.lines_by_method(axes[0], ok, "size", "rotation_deg")
     _plots.lines_by_method(axes[1], ok, "size", "translation_mm")
     axes[0].set_ylabel("B rotation error (deg)")
@@ -73,7 +86,9 @@ def plot(df, out, quick=False):
     for ax in axes:
         ax.set_xlabel("training size n")
     axes[1].legend(fontsize=7, ncol=2)
-    fig.suptitle("Section 3.1 simulation: mean |α|,|β|,|γ| and |x|,|y|,|z| errors of B, median over trials")
+    fig.suptitle(
+        "Section 3.1 simulation: mean |α|,|β|,|γ| and |x|,|y|,|z| errors of B, median over trials"
+    )
     fig.tight_layout(rect=(0, 0.03, 1, 1))
     paths.append(str(_plots.save(fig, out / "fig2_summary.png", _command(quick))))
     return paths
@@ -96,5 +111,6 @@ def run(out, quick=False, seed=0, jobs=1, scheduler=None, progress=True):
         "table": str(out / "table.csv"),
         f"median B rotation error at n={int(ok['size'].max())} (deg)": {
             m: round(float(np.median(g[list(paper31.COMPONENTS[:3])].mean(axis=1))), 5)
-            for m, g in largest.groupby("method")},
+            for m, g in largest.groupby("method")
+        },
     }

@@ -10,6 +10,7 @@ plotted for every sample of the pool, as in the paper. The proposed method is
 refinement); Wu's is ``wu`` when that initializer is registered. ``dq+ml``
 (the shared maximum-likelihood refiner) is shown as well.
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -36,8 +37,17 @@ def study_methods():
 
 
 def study(quick=False, seed=0):
-    return Study(NAME, per_sample_trial, scenarios=("experiment32",), methods=study_methods(), sizes=(30, 100),
-                 noise_levels=(1.0,), trials=1, seed=seed, share_sizes=True)
+    return Study(
+        NAME,
+        per_sample_trial,
+        scenarios=("experiment32",),
+        methods=study_methods(),
+        sizes=(30, 100),
+        noise_levels=(1.0,),
+        trials=1,
+        seed=seed,
+        share_sizes=True,
+    )
 
 
 def plot(df, out, size, quick):
@@ -53,11 +63,15 @@ def plot(df, out, size, quick):
     for ax in axes[1]:
         ax.set_xlabel("sample (shaded: training set)")
     axes[0, 0].legend(fontsize=8)
-    fig.suptitle(f"Modelled section 3.2 experiment, {size} training samples: errors of B_cal per sample "
-                 f"(Qin et al. 2022, Fig. {4 if size == 30 else 5})")
+    fig.suptitle(
+        f"Modelled section 3.2 experiment, {size} training samples: errors of B_cal per sample "
+        f"(Qin et al. 2022, Fig. {4 if size == 30 else 5})"
+    )
     fig.tight_layout(rect=(0, 0.04, 1, 1))
     name = f"fig{4 if size == 30 else 5}.png"
-    return str(_plots.save(fig, Path(out) / name, f"axbycz study {NAME}{' --quick' if quick else ''}"))
+    return str(
+        _plots.save(fig, Path(out) / name, f"axbycz study {NAME}{' --quick' if quick else ''}")
+    )
 
 
 def run(out, quick=False, seed=0, jobs=1, scheduler=None, progress=True):
@@ -70,5 +84,11 @@ def run(out, quick=False, seed=0, jobs=1, scheduler=None, progress=True):
     for (method, size), g in ok.groupby(["method", "size"]):
         summary[f"{method} n={size}"] = {
             "rms rotation (deg)": round(float(np.sqrt(np.mean(g["rotation_deg"] ** 2))), 4),
-            "rms translation (mm)": round(float(np.sqrt(np.mean(g["translation_mm"] ** 2))), 4)}
-    return {"rows": int(len(df)), "figures": figs, "table": str(out / "table.csv"), "errors over the pool": summary}
+            "rms translation (mm)": round(float(np.sqrt(np.mean(g["translation_mm"] ** 2))), 4),
+        }
+    return {
+        "rows": int(len(df)),
+        "figures": figs,
+        "table": str(out / "table.csv"),
+        "errors over the pool": summary,
+    }

@@ -12,6 +12,7 @@ calibrate on the held-still groups, and the 298 triples are those groups'
 rows, so a random half is not held out for them. Their held-out figures come
 from the leave-one-pose-out folds of ``axbycz study scramble``.
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -35,10 +36,24 @@ def study(quick=False, seed=0):
     ms, skipped = applicable(methods(cfg["objectives"]), "nao", size=0, noise=0)
     free = {m.partition("+")[0] for m in ms} & set(CORRESPONDENCE_FREE)
     ms = tuple(m for m in ms if m.partition("+")[0] not in free)
-    skipped = {**skipped, **dict.fromkeys(sorted(free), "calibrates on the held-still groups, whose rows are "
-                                                        "the held-out half (see the scramble study's folds)")}
-    return Study(NAME, method_trial, scenarios=("nao",), methods=ms, sizes=(0,),
-                 noise_levels=(0,), trials=cfg["trials"], seed=seed), skipped
+    skipped = {
+        **skipped,
+        **dict.fromkeys(
+            sorted(free),
+            "calibrates on the held-still groups, whose rows are "
+            "the held-out half (see the scramble study's folds)",
+        ),
+    }
+    return Study(
+        NAME,
+        method_trial,
+        scenarios=("nao",),
+        methods=ms,
+        sizes=(0,),
+        noise_levels=(0,),
+        trials=cfg["trials"],
+        seed=seed,
+    ), skipped
 
 
 def run(out, quick=False, seed=0, jobs=1, scheduler=None, progress=True):
@@ -46,7 +61,13 @@ def run(out, quick=False, seed=0, jobs=1, scheduler=None, progress=True):
     st, skipped = study(quick, seed)
     df = run_study(st, out, jobs=jobs, scheduler=scheduler, progress=progress)
     ok = df[df["ok"]]
-    cols = ["median_rotation_deg", "median_translation_mm", "rms_rotation_deg", "rms_translation_mm", "time_s"]
+    cols = [
+        "median_rotation_deg",
+        "median_translation_mm",
+        "rms_rotation_deg",
+        "rms_translation_mm",
+        "time_s",
+    ]
     summary = ok.groupby("method")[cols].median().reset_index()
     summary.to_csv(out / "summary.csv", index=False)
     plt = _plots.pyplot()
@@ -55,10 +76,21 @@ def run(out, quick=False, seed=0, jobs=1, scheduler=None, progress=True):
     _plots.boxes_by_method(axes[1], ok, "median_translation_mm")
     axes[0].set_ylabel("held-out median rotation error (deg)")
     axes[1].set_ylabel("held-out median translation error (mm)")
-    fig.suptitle("NAO data (Ma et al. 2018): calibrate on a random half, predict B on the other; one box per method")
+    fig.suptitle(
+        "NAO data (Ma et al. 2018): calibrate on a random half, predict B on the other; one box per method"
+    )
     fig.tight_layout(rect=(0, 0.04, 1, 1))
-    fig_path = str(_plots.save(fig, out / "real.png", f"axbycz study {NAME}{' --quick' if quick else ''}"))
-    return {"tasks": int(len(df)), "failed": int((~df["ok"]).sum()), "not applicable": skipped, "figures": [fig_path],
-            "table": str(out / "table.csv"),
-            "median held-out error (deg, mm)": {r.method: (round(r.median_rotation_deg, 4), round(r.median_translation_mm, 3))
-                                                for r in summary.itertuples()}}
+    fig_path = str(
+        _plots.save(fig, out / "real.png", f"axbycz study {NAME}{' --quick' if quick else ''}")
+    )
+    return {
+        "tasks": int(len(df)),
+        "failed": int((~df["ok"]).sum()),
+        "not applicable": skipped,
+        "figures": [fig_path],
+        "table": str(out / "table.csv"),
+        "median held-out error (deg, mm)": {
+            r.method: (round(r.median_rotation_deg, 4), round(r.median_translation_mm, 3))
+            for r in summary.itertuples()
+        },
+    }

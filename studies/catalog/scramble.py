@@ -44,6 +44,7 @@ Q. Ma, Z. Goh, S. Ruan, G. S. Chirikjian, "Probabilistic approaches to the
 AXB=YCZ calibration problem in multi-robot systems", Autonomous Robots 42,
 2018. https://doi.org/10.1007/s10514-018-9744-8
 """
+
 from __future__ import annotations
 
 import warnings
@@ -86,7 +87,9 @@ def _estimates(init, data):
     spec = get_initializer(init)
     missing = spec.requirements.missing(data, spec.requirements.motion_groups)
     if missing:
-        raise ValueError(f"Initializer {init!r} needs {' and '.join(HELD_STILL[k] for k in missing)}")
+        raise ValueError(
+            f"Initializer {init!r} needs {' and '.join(HELD_STILL[k] for k in missing)}"
+        )
     raw = spec.function(data)
     return [("", raw), ("ml", refine(data, raw))]
 
@@ -95,12 +98,27 @@ def nao_fold(data, k):
     """Leave still pose ``k`` of both held-still kinds out: (calibration data, held-out (A, B, C))."""
     keep_a, keep_c = data.he_group != k, data.fc_group != k
     if keep_a.all() or keep_c.all():
-        raise ValueError(f"Expected `k` to be a still pose of the NAO groups {sorted(set(data.he_group))}, got {k!r}")
-    he = dict(A_he=data.A_he[keep_a], B_he=data.B_he[keep_a], C_he=data.C_he[keep_a], he_group=data.he_group[keep_a])
-    fc = dict(A_fc=data.A_fc[keep_c], B_fc=data.B_fc[keep_c], C_fc=data.C_fc[keep_c], fc_group=data.fc_group[keep_c])
+        raise ValueError(
+            f"Expected `k` to be a still pose of the NAO groups {sorted(set(data.he_group))}, got {k!r}"
+        )
+    he = dict(
+        A_he=data.A_he[keep_a],
+        B_he=data.B_he[keep_a],
+        C_he=data.C_he[keep_a],
+        he_group=data.he_group[keep_a],
+    )
+    fc = dict(
+        A_fc=data.A_fc[keep_c],
+        B_fc=data.B_fc[keep_c],
+        C_fc=data.C_fc[keep_c],
+        fc_group=data.fc_group[keep_c],
+    )
     joint = [np.concatenate([he[f"{m}_he"], fc[f"{m}_fc"]]) for m in "ABC"]
     train = CalibrationData(*joint, name=f"{data.name}-without-{k}", **he, **fc)
-    test = tuple(np.concatenate([getattr(data, f"{m}_he")[~keep_a], getattr(data, f"{m}_fc")[~keep_c]]) for m in "ABC")
+    test = tuple(
+        np.concatenate([getattr(data, f"{m}_he")[~keep_a], getattr(data, f"{m}_fc")[~keep_c]])
+        for m in "ABC"
+    )
     return train, test
 
 
@@ -129,10 +147,14 @@ def trial(config, rng):
     rows = []
     for variant, est in ests:
         e = b_errors(A, B, C, *est.transforms)
-        row = {"variant": variant, "ok": True, "error": "",
-               "b_rotation_deg": float(rad_to_deg(np.median(e["angle"]))),
-               "b_translation_mm": float(m_to_mm(np.median(e["distance"]))),
-               "time_s": float(est.wall_time)}
+        row = {
+            "variant": variant,
+            "ok": True,
+            "error": "",
+            "b_rotation_deg": float(rad_to_deg(np.median(e["angle"]))),
+            "b_translation_mm": float(m_to_mm(np.median(e["distance"]))),
+            "time_s": float(est.wall_time),
+        }
         if config["scenario"] == "sim":
             for name, (rot, tr) in pose_errors(est, sim.truth).items():
                 row[f"{name}_rotation_deg"] = rad_to_deg(rot)
@@ -144,10 +166,19 @@ def trial(config, rng):
 def studies(quick=False, seed=0) -> tuple:
     """The ``sim`` study and the ``nao`` study (one trial per left-out still pose)."""
     cfg = QUICK if quick else FULL
-    kw = dict(methods=methods(), sizes=cfg["percent"], seed=seed, params={"m": 50}, share_sizes=True)
-    return (Study(NAME, trial, scenarios=("sim",), trials=cfg["trials"], **kw),
-            Study(NAME, trial, scenarios=("nao",), trials=min(cfg["trials"], _NAO_FOLDS) if quick else _NAO_FOLDS,
-                  **kw))
+    kw = dict(
+        methods=methods(), sizes=cfg["percent"], seed=seed, params={"m": 50}, share_sizes=True
+    )
+    return (
+        Study(NAME, trial, scenarios=("sim",), trials=cfg["trials"], **kw),
+        Study(
+            NAME,
+            trial,
+            scenarios=("nao",),
+            trials=min(cfg["trials"], _NAO_FOLDS) if quick else _NAO_FOLDS,
+            **kw,
+        ),
+    )
 
 
 def _command(quick):
@@ -161,7 +192,11 @@ def _styles(names):
     out = {}
     for m in names:
         init, _, variant = m.partition("+")
-        out[m] = {"color": colours[init], "ls": "-" if variant else "--", "lw": 2.6 if init in FREE else 1.2}
+        out[m] = {
+            "color": colours[init],
+            "ls": "-" if variant else "--",
+            "lw": 2.6 if init in FREE else 1.2,
+        }
     return out
 
 
@@ -176,8 +211,12 @@ def plot(df, out, quick=False):
     titles = {"sim": "simulation (Puma560, Table 2 noise)", "nao": "NAO, left-out still poses"}
     for r, sc in enumerate(("sim", "nao")):
         sel = ok[ok["scenario"] == sc]
-        for c, (col, label) in enumerate((("b_rotation_deg", "B rotation error (deg)"),
-                                          ("b_translation_mm", "B translation error (mm)"))):
+        for c, (col, label) in enumerate(
+            (
+                ("b_rotation_deg", "B rotation error (deg)"),
+                ("b_translation_mm", "B translation error (mm)"),
+            )
+        ):
             ax = axes[r, c]
             if len(sel):
                 _plots.lines_by_method(ax, sel, "size", col, styles=styles)
@@ -185,7 +224,9 @@ def plot(df, out, quick=False):
             ax.set_ylabel(f"median {label}")
             ax.set_title(titles[sc], fontsize=9)
         axes[r, 1].legend(fontsize=7, ncol=2)
-    fig.suptitle("Held-out B errors against the fraction of scrambled correspondences, median over trials")
+    fig.suptitle(
+        "Held-out B errors against the fraction of scrambled correspondences, median over trials"
+    )
     fig.tight_layout(rect=(0, 0.03, 1, 1))
     paths = [str(_plots.save(fig, out / "scramble.png", _command(quick)))]
     sim = ok[ok["scenario"] == "sim"]
@@ -215,21 +256,34 @@ def run(out, quick=False, seed=0, jobs=1, scheduler=None, progress=True):
     import pandas as pd
 
     out = Path(out)
-    parts = [run_study(st, out / st.scenarios[0], jobs=jobs, scheduler=scheduler, progress=progress)
-             for st in studies(quick, seed)]
+    parts = [
+        run_study(st, out / st.scenarios[0], jobs=jobs, scheduler=scheduler, progress=progress)
+        for st in studies(quick, seed)
+    ]
     df = pd.concat(parts, ignore_index=True)
-    df["method"] = [m if not v else f"{m}+{v}" for m, v in zip(df["method"], df["variant"].fillna(""))]
+    df["method"] = [
+        m if not v else f"{m}+{v}" for m, v in zip(df["method"], df["variant"].fillna(""))
+    ]
     df = df.drop(columns=["variant"])
     df.to_csv(out / "table.csv", index=False)
     figures = plot(df, out, quick)
     med = summarize(df)
     med.to_csv(out / "summary.csv", index=False)
     top = max(med["size"]) if len(med) else 100
-    at = {f"{sc} {m}": (round(float(g["b_rotation_deg"].iloc[0]), 3), round(float(g["b_translation_mm"].iloc[0]), 2))
-          for (sc, m), g in med[med["size"].isin([0])].groupby(["scenario", "method"])}
-    at_top = {f"{sc} {m}": (round(float(g["b_rotation_deg"].iloc[0]), 3),
-                            round(float(g["b_translation_mm"].iloc[0]), 2))
-              for (sc, m), g in med[med["size"] == top].groupby(["scenario", "method"])}
+    at = {
+        f"{sc} {m}": (
+            round(float(g["b_rotation_deg"].iloc[0]), 3),
+            round(float(g["b_translation_mm"].iloc[0]), 2),
+        )
+        for (sc, m), g in med[med["size"].isin([0])].groupby(["scenario", "method"])
+    }
+    at_top = {
+        f"{sc} {m}": (
+            round(float(g["b_rotation_deg"].iloc[0]), 3),
+            round(float(g["b_translation_mm"].iloc[0]), 2),
+        )
+        for (sc, m), g in med[med["size"] == top].groupby(["scenario", "method"])
+    }
     return {
         "tasks": int(len(df)),
         "failed": int((~df["ok"]).sum()),

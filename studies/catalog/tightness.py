@@ -30,6 +30,7 @@ sufficed). LM on the rotation cost ended above the certified optimum from
 1x/10x/30x/100x; 69 of them at n = 10) and from ``wu`` in 47 (all at 100x);
 the median excess of those runs was 122 % of the optimal cost.
 """
+
 from __future__ import annotations
 
 import time
@@ -55,10 +56,18 @@ HAND_EYE = 30
 
 def _relaxation_row(name, est):
     d: CertificateDiagnostics = est.diagnostics
-    return {"method": name, "certified": bool(d["certified"]), "gap": d["gap"], "gap_relative": d["gap_relative"],
-            "rotation_cost": d["refined_cost"], "lower_bound": d["lower_bound"], "status": d["status"],
-            "interior_point": bool(d.get("interior_point", True)), "fallback": "fallback" in d,
-            "time_s": est.wall_time}
+    return {
+        "method": name,
+        "certified": bool(d["certified"]),
+        "gap": d["gap"],
+        "gap_relative": d["gap_relative"],
+        "rotation_cost": d["refined_cost"],
+        "lower_bound": d["lower_bound"],
+        "status": d["status"],
+        "interior_point": bool(d.get("interior_point", True)),
+        "fallback": "fallback" in d,
+        "time_s": est.wall_time,
+    }
 
 
 def trial(config, rng):
@@ -88,20 +97,37 @@ def trial(config, rng):
             t0 = time.perf_counter()
             try:
                 est = refine(d, available[name].function(d), objective="two-stage")
-            except ValueError as exc:  # a closed form that fails is a result (DegenerateMotionError included)
+            except (
+                ValueError
+            ) as exc:  # a closed form that fails is a result (DegenerateMotionError included)
                 rows.append({"method": f"{name}+two-stage", "failed": str(exc).splitlines()[0]})
                 continue
             cost = rotation_cost(d.A, d.B, d.C, *(T[:3, :3] for T in est.transforms))
             worse = cost > best * (1 + WORSE_REL) + WORSE_ABS
-            rows.append({"method": f"{name}+two-stage", "rotation_cost": cost, "certified_cost": best,
-                         "worse": bool(worse) if certified else None, "time_s": time.perf_counter() - t0})
+            rows.append(
+                {
+                    "method": f"{name}+two-stage",
+                    "rotation_cost": cost,
+                    "certified_cost": best,
+                    "worse": bool(worse) if certified else None,
+                    "time_s": time.perf_counter() - t0,
+                }
+            )
     return rows
 
 
 def study(quick=False, seed=0):
     cfg = QUICK if quick else FULL
-    return Study(NAME, trial, scenarios=("paper31",), methods=("all",), sizes=cfg["sizes"],
-                 noise_levels=cfg["noise"], trials=cfg["trials"], seed=seed)
+    return Study(
+        NAME,
+        trial,
+        scenarios=("paper31",),
+        methods=("all",),
+        sizes=cfg["sizes"],
+        noise_levels=cfg["noise"],
+        trials=cfg["trials"],
+        seed=seed,
+    )
 
 
 def summarize(df):
@@ -112,15 +138,20 @@ def summarize(df):
     for (method, size, noise), g in df.groupby(["method", "size", "noise"], sort=True):
         row = {"method": method, "size": size, "noise": noise, "trials": len(g)}
         if method.startswith("sdp"):
-            row.update(fraction_certified=float(g["certified"].astype(bool).mean()),
-                       median_gap_relative=float(np.nanmedian(g["gap_relative"].astype(float))),
-                       interior_point=float(g["interior_point"].astype(bool).mean()),
-                       median_time_ms=1e3 * float(g["time_s"].median()))
+            row.update(
+                fraction_certified=float(g["certified"].astype(bool).mean()),
+                median_gap_relative=float(np.nanmedian(g["gap_relative"].astype(float))),
+                interior_point=float(g["interior_point"].astype(bool).mean()),
+                median_time_ms=1e3 * float(g["time_s"].median()),
+            )
         else:
             w = g["worse"].dropna().astype(bool) if "worse" in g else pd.Series(dtype=bool)
-            row.update(fraction_worse=float(w.mean()) if len(w) else float("nan"), compared=int(len(w)),
-                       failed=int(g["failed"].notna().sum()) if "failed" in g else 0,
-                       median_time_ms=1e3 * float(g["time_s"].median()))
+            row.update(
+                fraction_worse=float(w.mean()) if len(w) else float("nan"),
+                compared=int(len(w)),
+                failed=int(g["failed"].notna().sum()) if "failed" in g else 0,
+                median_time_ms=1e3 * float(g["time_s"].median()),
+            )
         out.append(row)
     return pd.DataFrame(out)
 
@@ -137,14 +168,21 @@ def plot(summary, out, quick):
     axes[0].set_xlabel("noise (x Table 2)")
     axes[0].set_title(f"certified, n = {n_ref}")
     for (method, noise), g in rel.groupby(["method", "noise"]):
-        axes[1].plot(g["size"], g["fraction_certified"], marker="o", ls="-" if method == "sdp" else "--",
-                     label=f"{method}, {noise:g}x")
+        axes[1].plot(
+            g["size"],
+            g["fraction_certified"],
+            marker="o",
+            ls="-" if method == "sdp" else "--",
+            label=f"{method}, {noise:g}x",
+        )
     axes[1].set_xlabel("n (joint measurements)")
     axes[1].set_title("certified against n")
     lm = summary[~summary["method"].str.startswith("sdp")]
     for method, g in lm.groupby("method"):
-        agg = g.groupby("noise").apply(lambda h: np.nansum(h["fraction_worse"] * h["compared"]) /
-                                       max(h["compared"].sum(), 1), include_groups=False)
+        agg = g.groupby("noise").apply(
+            lambda h: np.nansum(h["fraction_worse"] * h["compared"]) / max(h["compared"].sum(), 1),
+            include_groups=False,
+        )
         axes[2].plot(agg.index, agg.to_numpy(), marker="o", label=method)
     axes[2].set_xscale("log")
     axes[2].set_xlabel("noise (x Table 2)")
@@ -156,7 +194,11 @@ def plot(summary, out, quick):
         ax.legend(fontsize=7)
     fig.suptitle("SDP relaxations of the rotation problem: tightness (section 3.1 simulation)")
     fig.tight_layout(rect=(0, 0.04, 1, 1))
-    return str(_plots.save(fig, Path(out) / "tightness.png", f"axbycz study {NAME}{' --quick' if quick else ''}"))
+    return str(
+        _plots.save(
+            fig, Path(out) / "tightness.png", f"axbycz study {NAME}{' --quick' if quick else ''}"
+        )
+    )
 
 
 def run(out, quick=False, seed=0, jobs=1, scheduler=None, progress=True):
@@ -169,9 +211,17 @@ def run(out, quick=False, seed=0, jobs=1, scheduler=None, progress=True):
     lm = summary[~summary["method"].str.startswith("sdp")]
     return {
         "tasks": int(df[["size", "noise", "trial"]].drop_duplicates().shape[0]),
-        "figures": [fig], "table": str(out / "summary.csv"),
-        "fraction certified": {f"{r.method} n={r.size} {r.noise:g}x": round(r.fraction_certified, 3)
-                               for r in rel.itertuples()},
-        "fraction LM worse": {m: round(float(np.nansum(g["fraction_worse"] * g["compared"]) /
-                                             max(g["compared"].sum(), 1)), 3) for m, g in lm.groupby("method")},
+        "figures": [fig],
+        "table": str(out / "summary.csv"),
+        "fraction certified": {
+            f"{r.method} n={r.size} {r.noise:g}x": round(r.fraction_certified, 3)
+            for r in rel.itertuples()
+        },
+        "fraction LM worse": {
+            m: round(
+                float(np.nansum(g["fraction_worse"] * g["compared"]) / max(g["compared"].sum(), 1)),
+                3,
+            )
+            for m, g in lm.groupby("method")
+        },
     }

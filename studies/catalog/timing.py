@@ -5,6 +5,7 @@ initializer's and the refiner's), measured inside the worker; run with
 ``--jobs 1`` on an idle machine for numbers to quote, since parallel workers
 share the cores.
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -16,7 +17,11 @@ from ._trials import applicable, method_trial, methods
 NAME = "timing"
 HELP = "every method's time against n = 10..120 (initializer and refiner)"
 
-FULL = {"sizes": (10, 20, 40, 60, 80, 100, 120), "trials": 5, "objectives": ("ml", "two-stage", "frobenius")}
+FULL = {
+    "sizes": (10, 20, 40, 60, 80, 100, 120),
+    "trials": 5,
+    "objectives": ("ml", "two-stage", "frobenius"),
+}
 QUICK = {"sizes": (10, 60), "trials": 2, "objectives": ("ml",)}
 
 
@@ -24,8 +29,16 @@ def study(quick=False, seed=0):
     """The study, and the initializers left out because the scenario lacks data they need."""
     cfg = QUICK if quick else FULL
     ms, skipped = applicable(methods(cfg["objectives"]), "paper31")
-    return Study(NAME, method_trial, scenarios=("paper31",), methods=ms, sizes=cfg["sizes"],
-                 noise_levels=(1.0,), trials=cfg["trials"], seed=seed), skipped
+    return Study(
+        NAME,
+        method_trial,
+        scenarios=("paper31",),
+        methods=ms,
+        sizes=cfg["sizes"],
+        noise_levels=(1.0,),
+        trials=cfg["trials"],
+        seed=seed,
+    ), skipped
 
 
 def run(out, quick=False, seed=0, jobs=1, scheduler=None, progress=True):
@@ -33,7 +46,11 @@ def run(out, quick=False, seed=0, jobs=1, scheduler=None, progress=True):
     st, skipped = study(quick, seed)
     df = run_study(st, out, jobs=jobs, scheduler=scheduler, progress=progress)
     ok = df[df["ok"]]
-    med = ok.groupby(["method", "size"])[["time_s", "init_time_s", "refine_time_s"]].median().reset_index()
+    med = (
+        ok.groupby(["method", "size"])[["time_s", "init_time_s", "refine_time_s"]]
+        .median()
+        .reset_index()
+    )
     med.to_csv(out / "median_times.csv", index=False)
     plt = _plots.pyplot()
     fig, ax = plt.subplots(figsize=(9, 5))
@@ -42,7 +59,20 @@ def run(out, quick=False, seed=0, jobs=1, scheduler=None, progress=True):
     ax.set_ylabel("wall time per calibration, median (s)")
     ax.legend(fontsize=7, ncol=2)
     fig.tight_layout(rect=(0, 0.04, 1, 1))
-    fig_path = str(_plots.save(fig, out / "timing.png", f"axbycz study {NAME}{' --quick' if quick else ''} --jobs {jobs}"))
+    fig_path = str(
+        _plots.save(
+            fig,
+            out / "timing.png",
+            f"axbycz study {NAME}{' --quick' if quick else ''} --jobs {jobs}",
+        )
+    )
     top = med[med["size"] == med["size"].max()]
-    return {"tasks": int(len(df)), "not applicable": skipped, "figures": [fig_path], "table": str(out / "table.csv"),
-            f"median time at n={int(med['size'].max())} (ms)": {r.method: round(1e3 * r.time_s, 2) for r in top.itertuples()}}
+    return {
+        "tasks": int(len(df)),
+        "not applicable": skipped,
+        "figures": [fig_path],
+        "table": str(out / "table.csv"),
+        f"median time at n={int(med['size'].max())} (ms)": {
+            r.method: round(1e3 * r.time_s, 2) for r in top.itertuples()
+        },
+    }

@@ -1,4 +1,5 @@
 """Helpers shared by the subcommands: loading input files, writing outputs safely."""
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -11,15 +12,22 @@ BUILTIN = {"nao": load_nao}
 
 
 def add_data_argument(parser):
-    parser.add_argument("file", metavar="FILE",
-                        help="measurements (.csv or .npz, see README), or 'nao' for the bundled NAO data")
+    parser.add_argument(
+        "file",
+        metavar="FILE",
+        help="measurements (.csv or .npz, see README), or 'nao' for the bundled NAO data",
+    )
 
 
 def add_noise_arguments(parser, help_template):
     """``--noise-B``, ``--noise-A``, ``--noise-C`` (ROT_DEG,TRANS_MM); ``help_template`` has a ``{what}`` field."""
     for src, what in (("B", "tracker"), ("A", "navigation robot"), ("C", "operation robot")):
-        parser.add_argument(f"--noise-{src}", default=None, metavar="ROT_DEG,TRANS_MM",
-                            help=help_template.format(what=what))
+        parser.add_argument(
+            f"--noise-{src}",
+            default=None,
+            metavar="ROT_DEG,TRANS_MM",
+            help=help_template.format(what=what),
+        )
 
 
 def noise_from_args(args):
@@ -34,14 +42,15 @@ def noise_from_args(args):
         try:
             rot, trans = (float(v) for v in text.split(","))
         except ValueError:
-            raise ValueError(f"Expected `--noise-{src}` as ROT_DEG,TRANS_MM (two numbers), got {text!r}") from None
+            raise ValueError(
+                f"Expected `--noise-{src}` as ROT_DEG,TRANS_MM (two numbers), got {text!r}"
+            ) from None
         pairs[src] = (deg_to_rad(rot), mm_to_m(trans))
     if not pairs:
         return None
     if "B" not in pairs:
         raise ValueError("Expected `--noise-B` whenever `--noise-A` or `--noise-C` is given")
     return NoiseModel(**pairs)
-
 
 
 def load_data(name):
@@ -55,7 +64,9 @@ def check_writable(path, force=False):
     """Refuse to overwrite a user's file unless ``--force``."""
     path = Path(path)
     if path.exists() and not force:
-        raise ValueError(f"Refusing to overwrite existing {str(path)!r} (pass --force or choose another path)")
+        raise ValueError(
+            f"Refusing to overwrite existing {str(path)!r} (pass --force or choose another path)"
+        )
     path.parent.mkdir(parents=True, exist_ok=True)
     return path
 

@@ -1,4 +1,5 @@
 """``axbycz bench``: single-core timings of the initializers and the refiner (see studies.bench)."""
+
 from __future__ import annotations
 
 import subprocess
@@ -11,7 +12,9 @@ ORDER = 60
 
 def add_arguments(p):
     p.add_argument("--sizes", default="30,120,1000", help="comma-separated n (default 30,120,1000)")
-    p.add_argument("--methods", default=None, help="comma-separated initializers (default all registered)")
+    p.add_argument(
+        "--methods", default=None, help="comma-separated initializers (default all registered)"
+    )
     p.add_argument("--quick", action="store_true", help="fewer repetitions")
 
 

@@ -1,4 +1,5 @@
 """``axbycz calibrate FILE``: an initializer, then the shared refiner."""
+
 from __future__ import annotations
 
 import sys
@@ -22,17 +23,43 @@ ORDER = 10
 
 def add_arguments(p):
     add_data_argument(p)
-    p.add_argument("--init", default="dq", help=f"initializer: {', '.join(sorted(initializers()))} (default dq)")
-    p.add_argument("--no-refine", action="store_true", help="report the initializer's estimate without refinement")
-    p.add_argument("--objective", default="ml", choices=OBJECTIVES, help="refiner objective (default ml)")
-    p.add_argument("--hand-eye", default=None, help="hand-eye solver for the Z0 step of 'dq' (default tsai)")
-    p.add_argument("--robust", default=None, metavar="LOSS", choices=ROBUST,
-                   help=f"robust estimation: {', '.join(ROBUST)} (default none)")
-    p.add_argument("--accept-inconsistent", action="store_true",
-                   help="print the estimate (with a warning) even when no X, Y, Z fits the data within plausible noise")
+    p.add_argument(
+        "--init",
+        default="dq",
+        help=f"initializer: {', '.join(sorted(initializers()))} (default dq)",
+    )
+    p.add_argument(
+        "--no-refine",
+        action="store_true",
+        help="report the initializer's estimate without refinement",
+    )
+    p.add_argument(
+        "--objective", default="ml", choices=OBJECTIVES, help="refiner objective (default ml)"
+    )
+    p.add_argument(
+        "--hand-eye", default=None, help="hand-eye solver for the Z0 step of 'dq' (default tsai)"
+    )
+    p.add_argument(
+        "--robust",
+        default=None,
+        metavar="LOSS",
+        choices=ROBUST,
+        help=f"robust estimation: {', '.join(ROBUST)} (default none)",
+    )
+    p.add_argument(
+        "--accept-inconsistent",
+        action="store_true",
+        help="print the estimate (with a warning) even when no X, Y, Z fits the data within plausible noise",
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object")
-    add_noise_arguments(p, "{what} noise, per-axis standard deviations (default: estimated from the data)")
-    p.add_argument("--crb", action="store_true", help="report the Cramér-Rao bound of this design at the estimate")
+    add_noise_arguments(
+        p, "{what} noise, per-axis standard deviations (default: estimated from the data)"
+    )
+    p.add_argument(
+        "--crb",
+        action="store_true",
+        help="report the Cramér-Rao bound of this design at the estimate",
+    )
 
 
 def _matrix(T):
@@ -46,19 +73,34 @@ def run(args):
     with warnings.catch_warnings():
         # Inconsistency is reported below (exit status or a prominent warning), not as a stray line.
         warnings.simplefilter("ignore", InconsistentDataWarning)
-        est = calibrate(data, init=args.init, refine=not args.no_refine, objective=args.objective,
-                        init_options=opts, robust=args.robust, noise=noise_from_args(args))
+        est = calibrate(
+            data,
+            init=args.init,
+            refine=not args.no_refine,
+            objective=args.objective,
+            init_options=opts,
+            robust=args.robust,
+            noise=noise_from_args(args),
+        )
     summary = summarize_b_errors(b_errors(data.A, data.B, data.C, *est.transforms))
     cons: ConsistencyRecord = est.diagnostics["consistency"]
     if not cons["consistent"]:
-        figures = f"RMS residuals {cons['rms_rotation_deg']:.4g} deg, {cons['rms_translation_mm']:.4g} mm"
+        figures = (
+            f"RMS residuals {cons['rms_rotation_deg']:.4g} deg, {cons['rms_translation_mm']:.4g} mm"
+        )
         if not args.accept_inconsistent:
-            print(f"axbycz: error: inconsistent data: {cons['message']}; {figures}; "
-                  f"pass --accept-inconsistent to print the estimate anyway", file=sys.stderr)
+            print(
+                f"axbycz: error: inconsistent data: {cons['message']}; {figures}; "
+                f"pass --accept-inconsistent to print the estimate anyway",
+                file=sys.stderr,
+            )
             return 1
         bar = "!" * 78
-        print(f"{bar}\nWARNING: INCONSISTENT DATA: {cons['message']}\n  {figures}\n"
-              f"  The estimate below does NOT explain these measurements; do not use it.\n{bar}", file=sys.stderr)
+        print(
+            f"{bar}\nWARNING: INCONSISTENT DATA: {cons['message']}\n  {figures}\n"
+            f"  The estimate below does NOT explain these measurements; do not use it.\n{bar}",
+            file=sys.stderr,
+        )
     crb = None
     if args.crb:
         from uncertainty.laplace import bound_report
@@ -81,6 +123,11 @@ def run(args):
     total = est.wall_time + (est.initial.wall_time if est.initial is not None else 0.0)
     print(f"time {1e3 * total:.2f} ms")
     if crb is not None:
-        print("Cramér-Rao bound (RMS): " + "; ".join(
-            f"{k} {v['rotation_rms_deg']:.4f} deg, {v['translation_rms_mm']:.4f} mm" for k, v in crb["summary"].items()))
+        print(
+            "Cramér-Rao bound (RMS): "
+            + "; ".join(
+                f"{k} {v['rotation_rms_deg']:.4f} deg, {v['translation_rms_mm']:.4f} mm"
+                for k, v in crb["summary"].items()
+            )
+        )
     return 0

@@ -8,6 +8,7 @@ inverts A, B and C in every combination and says when another convention
 fits much better. The checks are :func:`relax.quality.check_data`'s; this
 command formats its report. Exits 1 when it finds a problem, 0 otherwise.
 """
+
 from __future__ import annotations
 
 from relax.quality import check_data
@@ -17,16 +18,25 @@ from relax.units import m_to_mm, rad_to_deg
 from ._common import add_data_argument, add_noise_arguments, load_data, noise_from_args, print_json
 
 NAME = "check"
-HELP = "data-quality report: counts, motion spreads, residuals, outliers, units and frame conventions"
+HELP = (
+    "data-quality report: counts, motion spreads, residuals, outliers, units and frame conventions"
+)
 ORDER = 15
 
 
 def add_arguments(p):
     add_data_argument(p)
-    p.add_argument("--init", default=None,
-                   help=f"initializer: {', '.join(sorted(initializers()))} (default dq with a hand-eye group)")
-    add_noise_arguments(p, "expected {what} noise, per-axis standard deviations (as for `calibrate`)")
-    p.add_argument("--robust", default="consensus+huber", help="robust estimation (default consensus+huber)")
+    p.add_argument(
+        "--init",
+        default=None,
+        help=f"initializer: {', '.join(sorted(initializers()))} (default dq with a hand-eye group)",
+    )
+    add_noise_arguments(
+        p, "expected {what} noise, per-axis standard deviations (as for `calibrate`)"
+    )
+    p.add_argument(
+        "--robust", default="consensus+huber", help="robust estimation (default consensus+huber)"
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object")
 
 
@@ -37,8 +47,10 @@ def _default_init(data):
     for name in ("kron", "wu", "sdp"):
         if name in names:
             return name
-    raise ValueError("Expected a hand-eye group (for 'dq') or a correspondence-based initializer without one "
-                     f"(kron, wu, sdp); available: {sorted(names)}")
+    raise ValueError(
+        "Expected a hand-eye group (for 'dq') or a correspondence-based initializer without one "
+        f"(kron, wu, sdp); available: {sorted(names)}"
+    )
 
 
 def run(args):
@@ -55,38 +67,54 @@ def run(args):
 
 def _print(rep):
     c = rep["counts"]
-    print(f"{rep['file']}: {c['joint']} joint measurements, {c['hand_eye']} hand-eye measurements "
-          f"in {c['hand_eye_groups']} group(s); initializer {rep['init']}")
+    print(
+        f"{rep['file']}: {c['joint']} joint measurements, {c['hand_eye']} hand-eye measurements "
+        f"in {c['hand_eye_groups']} group(s); initializer {rep['init']}"
+    )
     for key, sp in rep["motions"]["spreads"].items():
         rot = ", ".join(f"{v:.3g}" for v in sp["rotation_deg"])
         tr = ", ".join(f"{v:.3g}" for v in sp["translation_mm"])
-        print(f"  motion spread {key:8s} rotation RMS about principal axes [{rot}] deg; translation [{tr}] mm")
+        print(
+            f"  motion spread {key:8s} rotation RMS about principal axes [{rot}] deg; translation [{tr}] mm"
+        )
     cal = rep["calibration"]
     if "error" not in cal:
         cons = cal["consistency"]
-        print(f"  residuals after {cal['method']}: median {cal['median_rotation_deg']:.4g} deg, "
-              f"{cal['median_translation_mm']:.4g} mm; RMS {cons.get('rms_rotation_deg', float('nan')):.4g} deg, "
-              f"{cons.get('rms_translation_mm', float('nan')):.4g} mm")
+        print(
+            f"  residuals after {cal['method']}: median {cal['median_rotation_deg']:.4g} deg, "
+            f"{cal['median_translation_mm']:.4g} mm; RMS {cons.get('rms_rotation_deg', float('nan')):.4g} deg, "
+            f"{cons.get('rms_translation_mm', float('nan')):.4g} mm"
+        )
         if cal["scales"]:
             s = cal["scales"]
-            print(f"  noise scale of the inliers: {rad_to_deg(s['rotation_rad']):.3g} deg, "
-                  f"{m_to_mm(s['translation_m']):.3g} mm per axis")
+            print(
+                f"  noise scale of the inliers: {rad_to_deg(s['rotation_rad']):.3g} deg, "
+                f"{m_to_mm(s['translation_m']):.3g} mm per axis"
+            )
         if cal.get("predicted_sd"):
-            worst = "; ".join(f"{k} {v['rotation_deg'][0]:.3g} deg, {v['translation_mm'][0]:.3g} mm"
-                              for k, v in cal["predicted_sd"].items())
+            worst = "; ".join(
+                f"{k} {v['rotation_deg'][0]:.3g} deg, {v['translation_mm'][0]:.3g} mm"
+                for k, v in cal["predicted_sd"].items()
+            )
             print(f"  predicted precision (1 sd, worst direction): {worst}")
         if "limit_whitened" in cons:
-            print(f"  against the expected noise: median whitened residual {cons['median_whitened']:.3g} "
-                  f"(limit {cons['limit_whitened']:.3g})")
+            print(
+                f"  against the expected noise: median whitened residual {cons['median_whitened']:.3g} "
+                f"(limit {cons['limit_whitened']:.3g})"
+            )
         elif "limit_rotation_deg" in cons:
-            print(f"  plausible limits (no --noise-B given): {cons['limit_rotation_deg']:.3g} deg, "
-                  f"{cons['limit_translation_mm']:.3g} mm median")
+            print(
+                f"  plausible limits (no --noise-B given): {cons['limit_rotation_deg']:.3g} deg, "
+                f"{cons['limit_translation_mm']:.3g} mm median"
+            )
     for row in rep["conventions"]:
         if "error" in row:
             print(f"  convention {row['convention']:22s} does not solve: {row['error']}")
         else:
-            print(f"  convention {row['convention']:22s} median residuals {row['median_rotation_deg']:.4g} deg, "
-                  f"{row['median_translation_mm']:.4g} mm")
+            print(
+                f"  convention {row['convention']:22s} median residuals {row['median_rotation_deg']:.4g} deg, "
+                f"{row['median_translation_mm']:.4g} mm"
+            )
     for msg in rep["notes"]:
         print(f"  note: {msg}")
     for msg in rep["problems"]:

@@ -1,4 +1,5 @@
 """``axbycz demo``: the paper's section 3.1 study on built-in simulated data."""
+
 from __future__ import annotations
 
 import time
@@ -16,9 +17,14 @@ def add_arguments(p):
     p.add_argument("--out", default="axbycz-demo", help="output folder (default axbycz-demo)")
     p.add_argument("--trials", type=int, default=20, help="repeated trials per size (default 20)")
     p.add_argument("--seed", type=int, default=0, help="random seed of the first trial (default 0)")
-    p.add_argument("--sizes", default=",".join(map(str, paper31.SIZES)),
-                   help="comma-separated training sizes (default 10,20,...,120)")
-    p.add_argument("--force", action="store_true", help="overwrite earlier demo outputs in the folder")
+    p.add_argument(
+        "--sizes",
+        default=",".join(map(str, paper31.SIZES)),
+        help="comma-separated training sizes (default 10,20,...,120)",
+    )
+    p.add_argument(
+        "--force", action="store_true", help="overwrite earlier demo outputs in the folder"
+    )
 
 
 def run(args):
@@ -27,20 +33,27 @@ def run(args):
     try:
         sizes = tuple(int(v) for v in args.sizes.split(","))
     except ValueError:
-        raise ValueError(f"Expected --sizes to be comma-separated integers, got {args.sizes!r}") from None
+        raise ValueError(
+            f"Expected --sizes to be comma-separated integers, got {args.sizes!r}"
+        ) from None
     if min(sizes) < 3:
         raise ValueError(f"Expected every training size to be at least 3, got {min(sizes)}")
     out = Path(args.out)
-    paths = [check_writable(out / name, args.force) for name in ("trials.csv", "summary.csv", "figure2.png")]
+    paths = [
+        check_writable(out / name, args.force)
+        for name in ("trials.csv", "summary.csv", "figure2.png")
+    ]
     t0 = time.perf_counter()
     rows = paper31.run(trials=args.trials, seed=args.seed, sizes=sizes)
     summary = paper31.summarize(rows)
     paper31.write_csv(rows, paths[0])
     paper31.write_csv(summary, paths[1])
     paper31.plot_figure2(rows, paths[2])
-    print(f"Qin et al. 2022, section 3.1: two Puma560, Table 2 noise, {args.trials} trials per size (seeds "
-          f"{args.seed}..{args.seed + args.trials - 1}); errors on 100 noise-free held-out configurations, "
-          "mean over configurations, median over trials")
+    print(
+        f"Qin et al. 2022, section 3.1: two Puma560, Table 2 noise, {args.trials} trials per size (seeds "
+        f"{args.seed}..{args.seed + args.trials - 1}); errors on 100 noise-free held-out configurations, "
+        "mean over configurations, median over trials"
+    )
     print(paper31.format_table(summary))
     print(f"wrote {', '.join(str(p) for p in paths)} in {time.perf_counter() - t0:.1f} s")
     return 0

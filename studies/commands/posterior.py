@@ -1,11 +1,19 @@
 """``axbycz posterior FILE``: sample the posterior over X, Y, Z with emcee."""
+
 from __future__ import annotations
 
 import numpy as np
 
 from relax.registry import initializers
 
-from ._common import add_data_argument, add_noise_arguments, check_writable, load_data, noise_from_args, print_json
+from ._common import (
+    add_data_argument,
+    add_noise_arguments,
+    check_writable,
+    load_data,
+    noise_from_args,
+    print_json,
+)
 
 NAME = "posterior"
 HELP = "sample the posterior over X, Y, Z (emcee): 95% intervals in mm and deg, covariance, diagnostics"
@@ -15,24 +23,47 @@ ORDER = 30
 def add_sampler_arguments(p):
     """Options shared with ``axbycz report``."""
     add_data_argument(p)
-    p.add_argument("--init", default="dq", help=f"initializer: {', '.join(sorted(initializers()))} (default dq)")
-    add_noise_arguments(p, "known {what} noise, per-axis standard deviations (default: B's scales unknown "
-                           "and sampled, A and C exact)")
-    p.add_argument("--sample-noise", action="store_true",
-                   help="sample B's log noise scales explicitly instead of integrating them out")
-    p.add_argument("--walkers", type=int, default=None, help="emcee walkers (default 4 x dimension)")
-    p.add_argument("--max-steps", type=int, default=20000, help="cap on steps (a warning if reached; default 20000)")
+    p.add_argument(
+        "--init",
+        default="dq",
+        help=f"initializer: {', '.join(sorted(initializers()))} (default dq)",
+    )
+    add_noise_arguments(
+        p,
+        "known {what} noise, per-axis standard deviations (default: B's scales unknown "
+        "and sampled, A and C exact)",
+    )
+    p.add_argument(
+        "--sample-noise",
+        action="store_true",
+        help="sample B's log noise scales explicitly instead of integrating them out",
+    )
+    p.add_argument(
+        "--walkers", type=int, default=None, help="emcee walkers (default 4 x dimension)"
+    )
+    p.add_argument(
+        "--max-steps",
+        type=int,
+        default=20000,
+        help="cap on steps (a warning if reached; default 20000)",
+    )
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     p.add_argument("--progress", action="store_true", help="show emcee's progress bar (needs tqdm)")
-    p.add_argument("--hdf5", default=None, metavar="PATH", help="save the chain to an HDF5 file (needs h5py)")
+    p.add_argument(
+        "--hdf5", default=None, metavar="PATH", help="save the chain to an HDF5 file (needs h5py)"
+    )
     p.add_argument("--resume", action="store_true", help="continue the chain saved in --hdf5")
 
 
 def add_arguments(p):
     add_sampler_arguments(p)
     p.add_argument("--json", action="store_true", help="print one JSON object")
-    p.add_argument("--samples", default=None, metavar="OUT.npz",
-                   help="write the posterior draws: arrays X, Y, Z of shape (S, 4, 4), delta (S, 18)")
+    p.add_argument(
+        "--samples",
+        default=None,
+        metavar="OUT.npz",
+        help="write the posterior draws: arrays X, Y, Z of shape (S, 4, 4), delta (S, 18)",
+    )
     p.add_argument("--force", action="store_true", help="overwrite an existing --samples file")
 
 
@@ -41,9 +72,18 @@ def sample(args):
     from uncertainty.posterior import sample_posterior
 
     data = load_data(args.file)
-    post = sample_posterior(data, noise=noise_from_args(args), sample_noise=args.sample_noise, walkers=args.walkers,
-                            max_steps=args.max_steps, rng=args.seed, progress=args.progress, backend=args.hdf5,
-                            resume=args.resume, init=args.init)
+    post = sample_posterior(
+        data,
+        noise=noise_from_args(args),
+        sample_noise=args.sample_noise,
+        walkers=args.walkers,
+        max_steps=args.max_steps,
+        rng=args.seed,
+        progress=args.progress,
+        backend=args.hdf5,
+        resume=args.resume,
+        init=args.init,
+    )
     return data, post
 
 
@@ -56,7 +96,15 @@ def run(args):
     if args.samples is not None:
         X, Y, Z = post.transforms
         extra = {} if post.noise_samples is None else {"sigma_B": post.noise_samples}
-        np.savez_compressed(path, X=X, Y=Y, Z=Z, delta=post.samples, parameter_names=np.array(post.names[:18]), **extra)
+        np.savez_compressed(
+            path,
+            X=X,
+            Y=Y,
+            Z=Z,
+            delta=post.samples,
+            parameter_names=np.array(post.names[:18]),
+            **extra,
+        )
     if args.json:
         out = post.summary()
         if args.samples is not None:
@@ -67,14 +115,20 @@ def run(args):
     print("95% credible intervals (right perturbation X = X_hat exp(delta)):")
     print(f"  {'coordinate':<8} {'unit':<4} {'mean':>9} {'sd':>8} {'2.5%':>9} {'97.5%':>9}")
     for i in post.intervals():
-        print(f"  {i['name']:<8} {i['unit']:<4} {i['mean']:+9.4f} {i['sd']:8.4f} {i['lower']:+9.4f} {i['upper']:+9.4f}")
+        print(
+            f"  {i['name']:<8} {i['unit']:<4} {i['mean']:+9.4f} {i['sd']:8.4f} {i['lower']:+9.4f} {i['upper']:+9.4f}"
+        )
     s = post.summary()
     if "noise_B" in s:
         nb = s["noise_B"]
-        print(f"B noise (median, per axis): {nb['sigma_rotation_deg'][1]:.4f} deg, {nb['sigma_translation_mm'][1]:.4f} mm")
-    print(f"emcee: {post.walkers} walkers x {post.steps} steps, tau max {post.tau.max():.2f} steps, "
-          f"acceptance {post.acceptance:.3f}, ESS {post.ess:.0f}, {'converged' if post.converged else 'NOT converged'}, "
-          f"{post.wall_time:.2f} s")
+        print(
+            f"B noise (median, per axis): {nb['sigma_rotation_deg'][1]:.4f} deg, {nb['sigma_translation_mm'][1]:.4f} mm"
+        )
+    print(
+        f"emcee: {post.walkers} walkers x {post.steps} steps, tau max {post.tau.max():.2f} steps, "
+        f"acceptance {post.acceptance:.3f}, ESS {post.ess:.0f}, {'converged' if post.converged else 'NOT converged'}, "
+        f"{post.wall_time:.2f} s"
+    )
     if args.samples is not None:
         print(f"draws written to {path} ({len(post.samples)} x (4, 4) each of X, Y, Z)")
     return 0

@@ -1,4 +1,5 @@
 """``axbycz report FILE --target x,y,z --frame T --out DIR``: a self-contained HTML uncertainty report."""
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -18,11 +19,20 @@ def add_arguments(p):
     from uncertainty.budget import FRAMES
 
     add_sampler_arguments(p)
-    p.add_argument("--target", required=True, metavar="X,Y,Z", help="target point in FRAME, millimetres")
-    p.add_argument("--frame", default="T",
-                   help="frame of the target: " + "; ".join(f"{k}: {v}" for k, v in FRAMES.items()))
-    p.add_argument("--tracker-mm", type=float, default=0.0,
-                   help="the tracker's 95%% radial error bound in mm, combined by root-sum-square (default 0)")
+    p.add_argument(
+        "--target", required=True, metavar="X,Y,Z", help="target point in FRAME, millimetres"
+    )
+    p.add_argument(
+        "--frame",
+        default="T",
+        help="frame of the target: " + "; ".join(f"{k}: {v}" for k, v in FRAMES.items()),
+    )
+    p.add_argument(
+        "--tracker-mm",
+        type=float,
+        default=0.0,
+        help="the tracker's 95%% radial error bound in mm, combined by root-sum-square (default 0)",
+    )
     p.add_argument("--out", required=True, metavar="DIR", help="folder for report.html")
     p.add_argument("--force", action="store_true", help="overwrite an existing report")
 
@@ -31,17 +41,19 @@ def _target(text):
     try:
         v = np.array([float(x) for x in text.split(",")])
     except ValueError:
-        raise ValueError(f"Expected `--target` as X,Y,Z in millimetres (three numbers), got {text!r}") from None
+        raise ValueError(
+            f"Expected `--target` as X,Y,Z in millimetres (three numbers), got {text!r}"
+        ) from None
     if v.shape != (3,) or not np.all(np.isfinite(v)):
-        raise ValueError(f"Expected `--target` as X,Y,Z in millimetres (three numbers), got {text!r}")
+        raise ValueError(
+            f"Expected `--target` as X,Y,Z in millimetres (three numbers), got {text!r}"
+        )
     return mm_to_m(v)
 
 
 def run(args):
-    from uncertainty.budget import accuracy_budget
+    from uncertainty.budget import FRAMES, accuracy_budget
     from uncertainty.report import write_report
-
-    from uncertainty.budget import FRAMES
 
     target = _target(args.target)
     if args.frame not in FRAMES:
@@ -52,12 +64,25 @@ def run(args):
     if out.exists() and not out.is_dir():
         raise ValueError(f"Expected `--out` to be a folder, got the file {str(out)!r}")
     if (out / "report.html").exists() and not args.force:
-        raise ValueError(f"Refusing to overwrite {str(out / 'report.html')!r} (pass --force or choose another folder)")
+        raise ValueError(
+            f"Refusing to overwrite {str(out / 'report.html')!r} (pass --force or choose another folder)"
+        )
     data, post = sample(args)
-    budget = accuracy_budget(post, data, target, args.frame, tracker_95_mm=args.tracker_mm, rng=args.seed)
-    path = write_report(post, data, budget, out, title=f"Calibration report: {Path(args.file).name}",
-                        source=f"input {args.file}", rng=args.seed)
+    budget = accuracy_budget(
+        post, data, target, args.frame, tracker_95_mm=args.tracker_mm, rng=args.seed
+    )
+    path = write_report(
+        post,
+        data,
+        budget,
+        out,
+        title=f"Calibration report: {Path(args.file).name}",
+        source=f"input {args.file}",
+        rng=args.seed,
+    )
     print(f"report written to {path}")
-    print(f"target 95% bounds: calibration {budget.calibration_95:.3f} mm, tracker {budget.tracker_95:.3f} mm, "
-          f"total (RSS) {budget.total_95:.3f} mm")
+    print(
+        f"target 95% bounds: calibration {budget.calibration_95:.3f} mm, tracker {budget.tracker_95:.3f} mm, "
+        f"total (RSS) {budget.total_95:.3f} mm"
+    )
     return 0

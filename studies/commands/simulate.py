@@ -1,4 +1,5 @@
 """``axbycz simulate --out FILE``: a simulated data set of the paper's section 3.1."""
+
 from __future__ import annotations
 
 from relax.io import save
@@ -15,9 +16,23 @@ ORDER = 30
 def add_arguments(p):
     p.add_argument("--out", required=True, help="output file (.csv or .npz)")
     p.add_argument("--n", type=int, default=120, help="joint measurements (default 120)")
-    p.add_argument("--m", type=int, default=30, help="hand-eye measurements, navigation robot still (default 30)")
-    p.add_argument("--noise-scale", type=float, default=1.0, help="multiple of the paper's Table 2 noise (default 1)")
-    p.add_argument("--gaussian", action="store_true", help="Gaussian noise with Table 2 levels as standard deviations")
+    p.add_argument(
+        "--m",
+        type=int,
+        default=30,
+        help="hand-eye measurements, navigation robot still (default 30)",
+    )
+    p.add_argument(
+        "--noise-scale",
+        type=float,
+        default=1.0,
+        help="multiple of the paper's Table 2 noise (default 1)",
+    )
+    p.add_argument(
+        "--gaussian",
+        action="store_true",
+        help="Gaussian noise with Table 2 levels as standard deviations",
+    )
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     p.add_argument("--truth-out", default=None, help="also write the true X, Y, Z as JSON here")
     p.add_argument("--force", action="store_true", help="overwrite existing output files")

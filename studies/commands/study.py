@@ -4,6 +4,7 @@ A catalog module defines ``NAME``, ``HELP`` and ``run(out, quick=False,
 seed=0, jobs=1, **options)``; it is found automatically, so a new study
 touches no shared file. ``axbycz study all`` runs every study in turn.
 """
+
 from __future__ import annotations
 
 import importlib
@@ -39,14 +40,32 @@ def discover():
 
 
 def add_arguments(p):
-    p.add_argument("name", metavar="NAME", help="a study name, 'list' to list them, or 'all' to run every one")
+    p.add_argument(
+        "name", metavar="NAME", help="a study name, 'list' to list them, or 'all' to run every one"
+    )
     p.add_argument("--quick", action="store_true", help="small grid (minutes, for checks and CI)")
-    p.add_argument("--out", default="study-results", help="output folder; each study writes OUT/NAME (default study-results)")
-    p.add_argument("--jobs", type=int, default=1, help="local worker processes (joblib; -1: one per core; default 1)")
-    p.add_argument("--scheduler", default=None, help="Dask scheduler address, e.g. tcp://host:8786 (needs axbycz[dask])")
+    p.add_argument(
+        "--out",
+        default="study-results",
+        help="output folder; each study writes OUT/NAME (default study-results)",
+    )
+    p.add_argument(
+        "--jobs",
+        type=int,
+        default=1,
+        help="local worker processes (joblib; -1: one per core; default 1)",
+    )
+    p.add_argument(
+        "--scheduler",
+        default=None,
+        help="Dask scheduler address, e.g. tcp://host:8786 (needs axbycz[dask])",
+    )
     p.add_argument("--seed", type=int, default=0, help="random seed of the study (default 0)")
-    p.add_argument("--fresh", action="store_true",
-                   help="discard the study's stored trials first (default: resume, computing only missing trials)")
+    p.add_argument(
+        "--fresh",
+        action="store_true",
+        help="discard the study's stored trials first (default: resume, computing only missing trials)",
+    )
     p.add_argument("--json", action="store_true", help="print each study's summary as JSON")
 
 
@@ -56,7 +75,9 @@ def run_one(mod, out, quick=False, seed=0, jobs=1, scheduler=None):
     if scheduler is not None:
         params = inspect.signature(mod.run).parameters
         if "scheduler" not in params and not any(p.kind is p.VAR_KEYWORD for p in params.values()):
-            raise ValueError(f"Study {mod.NAME!r} does not support --scheduler (its run() takes no `scheduler`)")
+            raise ValueError(
+                f"Study {mod.NAME!r} does not support --scheduler (its run() takes no `scheduler`)"
+            )
         kwargs["scheduler"] = scheduler
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -78,7 +99,9 @@ def run(args):
     for name in names:
         if name not in found:
             hint = f" ({broken[name]})" if name in broken else ""
-            raise ValueError(f"Expected a study name from 'axbycz study list' ({', '.join(sorted(found))}), got {name!r}{hint}")
+            raise ValueError(
+                f"Expected a study name from 'axbycz study list' ({', '.join(sorted(found))}), got {name!r}{hint}"
+            )
     for name in names:
         t0 = time.perf_counter()
         out = Path(args.out) / name
