@@ -26,7 +26,7 @@ def _start_near(truth, rng):
 def main(sizes=(30, 120, 1000)):
     from relax.refiner import refine
 
-    from .catalog.efficiency import ABC, B_ONLY, fixed_design, noise_model, noisy_data
+    from .simulate import ABC, B_ONLY, fixed_design, noise_model, noisy_data
 
     print("| n | data | noise | manifold | evaluations | scipy (MINPACK) | evaluations |")
     print("| --- | --- | --- | --- | --- | --- | --- |")

@@ -61,7 +61,7 @@ from relax.so3 import exp_so3, project_so3
 from relax.units import deg_to_rad, mm_to_m
 
 from .robots import panda, puma560, ur5
-from .simulate import TABLE2, Noise, perturb, simulate
+from .simulate import TABLE2, Noise, noise_model, perturb, simulate
 
 __all__ = [
     "Draw",
@@ -73,7 +73,6 @@ __all__ = [
     "WU2016_NOISE",
     "WU2016_TRUTH",
     "in_view",
-    "noise_model",
     "wu2016_noise_model",
 ]
 
@@ -105,18 +104,6 @@ class Draw:
     truth: tuple | None = None
     noise: NoiseModel | None = None
     pooled: bool = False
-
-
-def noise_model(noise: Noise) -> NoiseModel | None:
-    """The :class:`relax.noise.NoiseModel` (standard deviations) of a simulation's :class:`Noise`.
-
-    A uniform level ``a`` has standard deviation ``a / sqrt(3)``.
-    """
-    if noise.B is None:
-        return None
-    f = 1.0 if noise.distribution == "gaussian" else 1 / np.sqrt(3)
-    s = lambda p: None if p is None else (p[0] * f, p[1] * f)  # noqa: E731
-    return NoiseModel(B=s(noise.B), A=s(noise.A), C=s(noise.C))
 
 
 def _scale(noise):

@@ -2,18 +2,35 @@
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from relax.data import CalibrationData
+from relax.estimate import Estimate
+from relax.noise import NoiseModel
 from relax.residuals import predict_B
 from relax.se3 import exp_se3, make_transform
 from relax.units import deg_to_rad, mm_to_m
 
 from .robots import puma560
 
-__all__ = ["Noise", "TABLE2", "PAPER_TRUTH", "Simulation", "simulate", "perturb"]
+__all__ = [
+    "Noise",
+    "TABLE2",
+    "B_ONLY",
+    "ABC",
+    "PAPER_TRUTH",
+    "Simulation",
+    "simulate",
+    "perturb",
+    "noise_model",
+    "fixed_design",
+    "noisy_data",
+    "perturbed_start",
+    "simulated_set",
+]
 
 
 def _rz(c, s, t):
@@ -123,3 +140,58 @@ def simulate(n=120, m=30, noise=TABLE2, rng=None, robots=None, truth=PAPER_TRUTH
         **kw,
     )
     return Simulation(data, (X, Y, Z), B, noise)
+
+
+#: Noise on B only, Gaussian (the DESIGN's reference measurement).
+B_ONLY = Noise(B=(deg_to_rad(0.2), mm_to_m(0.5)), distribution="gaussian")
+#: The paper's Table 2 levels on A, B and C as Gaussian standard deviations.
+ABC = Noise(A=TABLE2.A, B=TABLE2.B, C=TABLE2.C, distribution="gaussian")
+
+
+def noise_model(noise: Noise) -> NoiseModel | None:
+    """The :class:`relax.noise.NoiseModel` (standard deviations) of a simulation's :class:`Noise`.
+
+    A uniform level ``a`` has standard deviation ``a / sqrt(3)``.
+    """
+    if noise.B is None:
+        return None
+    f = 1.0 if noise.distribution == "gaussian" else 1 / np.sqrt(3)
+    s = lambda p: None if p is None else (p[0] * f, p[1] * f)  # noqa: E731
+    return NoiseModel(B=s(noise.B), A=s(noise.A), C=s(noise.C))
+
+
+@functools.lru_cache(maxsize=8)
+def fixed_design(n, m=30, seed=0):
+    """A noise-free :class:`~studies.simulate.Simulation`: the paper's robots and truth, n joint, m hand-eye."""
+    return simulate(n=n, m=m, noise=Noise(), rng=np.random.default_rng([int(seed), int(n), int(m)]))
+
+
+def noisy_data(sim, noise: Noise, rng) -> CalibrationData:
+    """One noise draw on a fixed design: A, B, C (and the hand-eye group) right-perturbed."""
+    d = sim.data
+    p = lambda T, level: perturb(T, level, noise.distribution, rng)  # noqa: E731
+    he = {}
+    if d.has_hand_eye:
+        he = dict(
+            A_he=p(d.A_he, noise.A),
+            B_he=p(d.B_he, noise.B),
+            C_he=p(d.C_he, noise.C),
+            he_group=d.he_group,
+        )
+    return CalibrationData(p(d.A, noise.A), p(d.B, noise.B), p(d.C, noise.C), name=d.name, **he)
+
+
+def perturbed_start(truth, rng, rotation=deg_to_rad(2), translation=mm_to_m(20)) -> Estimate:
+    """The truth, each of X, Y, Z right-perturbed by Gaussian (rotation, translation) per axis."""
+    xi = rng.standard_normal((3, 6)) * np.repeat([rotation, translation], 3)
+    Ts = np.stack(truth) @ exp_se3(xi)
+    return Estimate(*Ts, method="truth-perturbed")
+
+
+def simulated_set(seed, n=120, noise=ABC):
+    """A data set of :func:`simulate` without a hand-eye group, and its truth: ``(data, truth)``.
+
+    The draw a coverage check repeats (:func:`uncertainty.coverage.coverage_check`).
+    """
+    sim = simulate(n, 0, noise, rng=seed)
+    return sim.data, sim.truth

@@ -23,30 +23,16 @@ from pathlib import Path
 import numpy as np
 from scipy.stats import chi2
 
-from relax.noise import NoiseModel
 from uncertainty.coverage import binomial_bounds, coverage_check
 from uncertainty.laplace import PARAMETER_NAMES
 
-from ..simulate import TABLE2, Noise, simulate
+from ..simulate import ABC, noise_model, simulated_set
 from . import _plots
 
 NAME = "coverage"
 HELP = (
     "calibration of the posterior's 95% intervals over many simulated data sets (Laplace and emcee)"
 )
-
-#: The paper's Table 2 levels on A, B and C, as Gaussian standard deviations.
-GAUSSIAN_ABC = Noise(A=TABLE2.A, B=TABLE2.B, C=TABLE2.C, distribution="gaussian")
-
-
-def draw(seed, n=120, noise=GAUSSIAN_ABC):
-    """A simulated data set and its truth (``draw(seed) -> (data, truth)`` for :func:`coverage_check`)."""
-    sim = simulate(n, 0, noise, rng=seed)
-    return sim.data, sim.truth
-
-
-def known_model(noise=GAUSSIAN_ABC):
-    return NoiseModel(B=noise.B, A=noise.A, C=noise.C)
 
 
 def run(out, quick=False, seed=0, jobs=1):
@@ -55,10 +41,12 @@ def run(out, quick=False, seed=0, jobs=1):
     n = 30 if quick else 120
     n_e = 30
     sets_l, sets_e = (100, 8) if quick else (1000, 40)
-    model = known_model()
+    model = noise_model(ABC)
     results = [
-        coverage_check(partial(draw, n=n), sets_l, model, "laplace", seed=seed, jobs=jobs),
-        coverage_check(partial(draw, n=n_e), sets_e, model, "emcee", seed=seed + 1, jobs=jobs),
+        coverage_check(partial(simulated_set, n=n), sets_l, model, "laplace", seed=seed, jobs=jobs),
+        coverage_check(
+            partial(simulated_set, n=n_e), sets_e, model, "emcee", seed=seed + 1, jobs=jobs
+        ),
     ]
     sizes = {"laplace": n, "emcee": n_e}
     with open(out / "coverage.csv", "w", newline="") as f:

@@ -42,19 +42,14 @@ from pathlib import Path
 
 import numpy as np
 
-from relax.data import CalibrationData
-from relax.estimate import Estimate
-from relax.metrics import pose_errors
-from relax.noise import NoiseModel
 from relax.refiner import refine
 from relax.registry import get_initializer, initializers
-from relax.se3 import exp_se3
-from relax.units import deg_to_rad, mm_to_m
-from uncertainty.laplace import cramer_rao_bound, summarize_covariance
+from uncertainty.efficiency import PARTS, bound_parts, ratio_spread, squared_errors
+from uncertainty.laplace import cramer_rao_bound
 
 from ..runner import Study, run_study
 from ..scenarios import SCENARIOS, draw
-from ..simulate import TABLE2, Noise, perturb, simulate
+from ..simulate import ABC, B_ONLY, fixed_design, noise_model, noisy_data
 from . import _plots
 
 NAME = "efficiency"
@@ -62,12 +57,6 @@ HELP = "mean squared error of every method against the Cramér-Rao bound, per un
 
 __all__ = [
     "PARTS",
-    "B_ONLY",
-    "ABC",
-    "fixed_design",
-    "noisy_data",
-    "noise_model",
-    "perturbed_start",
     "squared_errors",
     "bound_parts",
     "ratio_spread",
@@ -77,81 +66,10 @@ __all__ = [
 ]
 
 
-#: The six columns of every error vector: rotation [rad^2] and translation [m^2] of X, Y, Z.
-PARTS = tuple(f"{T}_{p}" for T in "XYZ" for p in ("rotation", "translation"))
-#: Noise on B only, Gaussian (the DESIGN's reference measurement).
-B_ONLY = Noise(B=(deg_to_rad(0.2), mm_to_m(0.5)), distribution="gaussian")
-#: The paper's Table 2 levels on A, B and C as Gaussian standard deviations.
-ABC = Noise(A=TABLE2.A, B=TABLE2.B, C=TABLE2.C, distribution="gaussian")
 _FIXED = {"fixed-b": B_ONLY, "fixed-abc": ABC}
 #: Suffixes of the rows of one initializer: alone, and refined with each objective; ``+ml-known-noise``
 #: is the ML refinement given the simulation's noise model instead of estimating B's scales.
 VARIANTS = ("", "+ml", "+ml-known-noise", "+two-stage", "+frobenius")
-
-
-def noise_model(noise: Noise) -> NoiseModel:
-    """The likelihood's :class:`~relax.noise.NoiseModel` of a Gaussian simulation :class:`Noise`."""
-    if noise.distribution != "gaussian":
-        raise ValueError(
-            f"Expected a Gaussian `noise` (the bound's model), got {noise.distribution!r}"
-        )
-    return NoiseModel(B=noise.B, A=noise.A, C=noise.C)
-
-
-@functools.lru_cache(maxsize=8)
-def fixed_design(n, m=30, seed=0):
-    """A noise-free :class:`~studies.simulate.Simulation`: the paper's robots and truth, n joint, m hand-eye."""
-    return simulate(n=n, m=m, noise=Noise(), rng=np.random.default_rng([int(seed), int(n), int(m)]))
-
-
-def noisy_data(sim, noise: Noise, rng) -> CalibrationData:
-    """One noise draw on a fixed design: A, B, C (and the hand-eye group) right-perturbed."""
-    d = sim.data
-    p = lambda T, level: perturb(T, level, noise.distribution, rng)  # noqa: E731
-    he = {}
-    if d.has_hand_eye:
-        he = dict(
-            A_he=p(d.A_he, noise.A),
-            B_he=p(d.B_he, noise.B),
-            C_he=p(d.C_he, noise.C),
-            he_group=d.he_group,
-        )
-    return CalibrationData(p(d.A, noise.A), p(d.B, noise.B), p(d.C, noise.C), name=d.name, **he)
-
-
-def perturbed_start(truth, rng, rotation=deg_to_rad(2), translation=mm_to_m(20)) -> Estimate:
-    """The truth, each of X, Y, Z right-perturbed by Gaussian (rotation, translation) per axis."""
-    xi = rng.standard_normal((3, 6)) * np.repeat([rotation, translation], 3)
-    Ts = np.stack(truth) @ exp_se3(xi)
-    return Estimate(*Ts, method="truth-perturbed")
-
-
-def squared_errors(estimate, truth) -> np.ndarray:
-    """Squared rotation angle [rad^2] and translation error [m^2] of X, Y, Z, in :data:`PARTS` order (6,)."""
-    err = pose_errors(estimate, truth)
-    return np.array([v**2 for T in "XYZ" for v in err[T]])
-
-
-def bound_parts(crb) -> np.ndarray:
-    """The bound's expected squared errors in :data:`PARTS` order (6,)."""
-    s = summarize_covariance(crb)
-    return np.array([s[T][k] for T in "XYZ" for k in ("rotation_sq", "translation_sq")])
-
-
-def ratio_spread(crb) -> np.ndarray:
-    r"""Standard deviation of one trial's squared error over the bound, for an efficient estimator (6,).
-
-    If :math:`e \sim \mathcal N(0, S)` then :math:`|e|^2` has mean
-    :math:`\operatorname{tr} S` and variance :math:`2\operatorname{tr} S^2`; the
-    mean of N trials divided by :math:`\operatorname{tr} S` has standard
-    deviation ``ratio_spread(crb) / sqrt(N)``.
-    """
-    crb = np.asarray(crb)
-    out = []
-    for k in range(6):
-        S = crb[3 * k : 3 * k + 3, 3 * k : 3 * k + 3]
-        out.append(np.sqrt(2.0 * np.trace(S @ S)) / np.trace(S))
-    return np.array(out)
 
 
 # -- one trial (a task of the study runner) -----------------------------------------------------------

@@ -15,7 +15,7 @@ from relax.io import save
 from studies.cli import main
 from studies.simulate import simulate
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def run_main(*argv):

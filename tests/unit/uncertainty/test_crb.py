@@ -23,19 +23,16 @@ from relax.information import fisher_information
 from relax.refiner import refine
 from relax.residuals import predict_B, tangent_residuals
 from relax.se3 import exp_se3, inverse_transform, log_se3
-from studies.catalog.efficiency import (
+from studies.simulate import (
     ABC,
     B_ONLY,
-    PARTS,
-    bound_parts,
+    Noise,
     fixed_design,
     noise_model,
     noisy_data,
     perturbed_start,
-    ratio_spread,
-    squared_errors,
 )
-from studies.simulate import Noise
+from uncertainty.efficiency import PARTS, bound_parts, ratio_spread, squared_errors
 from uncertainty.laplace import (
     PARAMETER_NAMES,
     cramer_rao_bound,

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from relax.io import save
-from studies.catalog.efficiency import B_ONLY, fixed_design, noise_model, noisy_data
+from studies.simulate import B_ONLY, fixed_design, noise_model, noisy_data
 from studies.cli import main
 from uncertainty.laplace import PARAMETER_NAMES, cramer_rao_bound, summarize_covariance
 

@@ -10,9 +10,7 @@ nbformat = pytest.importorskip("nbformat")
 nbclient = pytest.importorskip("nbclient")
 pytest.importorskip("ipykernel")
 
-NOTEBOOKS = sorted(
-    (Path(__file__).resolve().parent.parent / "studies" / "notebooks").glob("*.ipynb")
-)
+NOTEBOOKS = sorted((Path(__file__).resolve().parents[2] / "studies" / "notebooks").glob("*.ipynb"))
 
 
 def test_the_three_notebooks_exist():

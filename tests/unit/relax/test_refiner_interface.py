@@ -8,7 +8,7 @@ from relax.refiner import Problem, StopReason, refine
 from relax.refiner.lm import manifold_lm
 from relax.refiner.minpack import minpack_lm
 from relax.se3 import exp_se3
-from studies.catalog.efficiency import B_ONLY, fixed_design, noisy_data, perturbed_start
+from studies.simulate import B_ONLY, fixed_design, noisy_data, perturbed_start
 
 _TRANSLATIONS = np.tile(np.r_[np.zeros(3, bool), np.ones(3, bool)], 3)
 

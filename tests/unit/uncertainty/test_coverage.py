@@ -12,8 +12,7 @@ import numpy as np
 import pytest
 
 from relax.noise import NoiseModel
-from studies.catalog.coverage import draw, known_model
-from studies.simulate import Noise
+from studies.simulate import ABC, Noise, noise_model, simulated_set
 from uncertainty.coverage import binomial_bounds, coverage_check, truth_offsets
 
 DEG, MM = np.pi / 180, 1e-3
@@ -23,7 +22,7 @@ def test_truth_offsets_recover_a_known_perturbation():
     from relax.estimate import Estimate
     from relax.se3 import exp_se3
 
-    data, truth = draw(0, n=5)
+    data, truth = simulated_set(0, n=5)
     d = np.random.default_rng(0).normal(size=18) * 1e-2
     E = exp_se3(d.reshape(3, 6))
     est = Estimate(*(T @ np.linalg.inv(e) for T, e in zip(truth, E)), method="shifted")
@@ -32,7 +31,7 @@ def test_truth_offsets_recover_a_known_perturbation():
 
 def test_laplace_coverage_fast():
     """200 data sets, n = 30, A, B, C noise known (Laplace): every rate in the 99.9 % band, mean d2 within 10 %."""
-    r = coverage_check(partial(draw, n=30), 200, known_model(), "laplace", seed=0)
+    r = coverage_check(partial(simulated_set, n=30), 200, noise_model(ABC), "laplace", seed=0)
     lo, hi = binomial_bounds(200)  # (0.905, 0.985)
     assert np.all((r.rates >= lo) & (r.rates <= hi)), dict(r.table())
     assert abs(r.mean_d2 - 18) < 1.8, r.mean_d2
@@ -42,7 +41,9 @@ def test_emcee_coverage_fast():
     """8 data sets with emcee (B-only noise known, n = 30): mean d2 within 4 sd (6 / sqrt(8)) of 18."""
     noise = Noise(B=(0.5 * DEG, 0.5 * MM), distribution="gaussian")
     model = NoiseModel(B=noise.B)
-    r = coverage_check(partial(draw, n=30, noise=noise), 8, model, "emcee", seed=3, check_every=50)
+    r = coverage_check(
+        partial(simulated_set, n=30, noise=noise), 8, model, "emcee", seed=3, check_every=50
+    )
     assert abs(r.mean_d2 - 18) < 4 * 6 / np.sqrt(8), r.mean_d2
     assert r.rates.mean() > 0.85
 
@@ -50,27 +51,27 @@ def test_emcee_coverage_fast():
 def test_miscalibrated_covariance_is_caught():
     """Negative control: telling the posterior the noise is half its true size fails the check."""
     half = NoiseModel(
-        B=tuple(0.5 * np.array(known_model().B)),
-        A=tuple(0.5 * np.array(known_model().A)),
-        C=tuple(0.5 * np.array(known_model().C)),
+        B=tuple(0.5 * np.array(noise_model(ABC).B)),
+        A=tuple(0.5 * np.array(noise_model(ABC).A)),
+        C=tuple(0.5 * np.array(noise_model(ABC).C)),
     )
-    r = coverage_check(partial(draw, n=30), 60, half, "laplace", seed=1)
+    r = coverage_check(partial(simulated_set, n=30), 60, half, "laplace", seed=1)
     assert r.mean_d2 > 18 * 3 and r.rates.mean() < 0.8
 
 
 def test_bad_arguments():
     with pytest.raises(ValueError, match="sets"):
-        coverage_check(draw, 0)
+        coverage_check(simulated_set, 0)
     with pytest.raises(ValueError, match="noise"):
-        coverage_check(draw, 2, noise=(1, 2))
+        coverage_check(simulated_set, 2, noise=(1, 2))
     with pytest.raises(ValueError, match="method"):
-        coverage_check(partial(draw, n=10), 1, known_model(), "bootstrap")
+        coverage_check(partial(simulated_set, n=10), 1, noise_model(ABC), "bootstrap")
 
 
 @pytest.mark.slow
 def test_laplace_coverage_1000_sets_n120():
     """The issue's check: 1000 sets (>= 200), n = 120: each rate in 92-98 %, mean d2 within 10 % of 18."""
-    r = coverage_check(partial(draw, n=120), 1000, known_model(), "laplace", seed=10)
+    r = coverage_check(partial(simulated_set, n=120), 1000, noise_model(ABC), "laplace", seed=10)
     assert np.all((r.rates >= 0.92) & (r.rates <= 0.98)), dict(r.table())
     assert abs(r.mean_d2 - 18) < 1.8, r.mean_d2
 
@@ -78,7 +79,7 @@ def test_laplace_coverage_1000_sets_n120():
 @pytest.mark.slow
 def test_emcee_coverage_40_sets():
     """40 sets with the emcee posterior (A, B, C noise known, n = 30): rates in the 99.9 % band, d2 within 4 sd."""
-    r = coverage_check(partial(draw, n=30), 40, known_model(), "emcee", seed=11)
+    r = coverage_check(partial(simulated_set, n=30), 40, noise_model(ABC), "emcee", seed=11)
     lo, hi = binomial_bounds(40)
     assert np.all((r.rates >= lo) & (r.rates <= hi)), dict(r.table())
     assert abs(r.mean_d2 - 18) < 4 * 6 / np.sqrt(40), r.mean_d2

@@ -19,7 +19,7 @@ from relax.refiner.frobenius import FrobeniusProblem
 from relax.refiner.tangent import TangentProblem
 from relax.residuals import predict_B, tangent_residuals
 from relax.se3 import exp_se3, inverse_transform, log_se3
-from studies.catalog.efficiency import (
+from studies.simulate import (
     ABC,
     B_ONLY,
     fixed_design,
