@@ -46,7 +46,7 @@ __all__ = [
 
 
 def hand_eye_motions(C, B, group=None, quaternions=False):
-    """Relative motions ``M = C_j^-1 C_i`` and ``N = B_j^-1 B_i`` for all pairs ``j < i`` of each group.
+    """Relative motions ``M = C_j^-1 C_i`` and ``N = B_j^-1 B_i`` for each group's pairs ``j < i``.
 
     Parameters
     ----------
@@ -85,7 +85,10 @@ def hand_eye_motions(C, B, group=None, quaternions=False):
 
 @lru_cache(maxsize=32)
 def _pairs(m):
-    """All index pairs ``j < i`` of ``m`` poses, ``(j, i)``, read-only (cached: the same few m recur)."""
+    """All index pairs ``j < i`` of ``m`` poses, ``(j, i)``, read-only.
+
+    Cached: the same few m recur.
+    """
     j, i = np.triu_indices(m, k=1)
     j.flags.writeable = i.flags.writeable = False
     return j, i
@@ -97,19 +100,21 @@ def _check_motions(M, N, min_pairs=2):
             raise ValueError(f"Expected `{name}` to have shape (p, 4, 4), got {T.shape}")
     if M.shape[0] != N.shape[0]:
         raise ValueError(
-            f"Expected `M` and `N` to hold the same number of motions, got {M.shape[0]} and {N.shape[0]}"
+            f"Expected `M` and `N` to hold the same number of motions, "
+            f"got {M.shape[0]} and {N.shape[0]}"
         )
     if M.shape[0] < min_pairs:
         raise DegenerateMotionError(
-            f"Expected at least {min_pairs} relative motions for hand-eye calibration, got {M.shape[0]}"
+            f"Expected at least {min_pairs} relative motions for hand-eye calibration, "
+            f"got {M.shape[0]}"
         )
 
 
 #: The normal equations of a tall least-squares problem are used when the smallest eigenvalue of
-#: ``L^T L`` exceeds this fraction of the largest (condition number of L at most 1e3): they then agree
-#: with the SVD-based ``np.linalg.lstsq`` to ``cond(L)^2 * eps`` relative, at most 2e-10, typically
-#: ~1e-15. Anything worse conditioned (including every rank-deficient case) goes to ``lstsq`` itself,
-#: so rank decisions are lstsq's.
+#: ``L^T L`` exceeds this fraction of the largest (condition number of L at most 1e3): they then
+#: agree with the SVD-based ``np.linalg.lstsq`` to ``cond(L)^2 * eps`` relative, at most 2e-10,
+#: typically ~1e-15. Anything worse conditioned (including every rank-deficient case) goes to
+#: ``lstsq`` itself, so rank decisions are lstsq's.
 _NORMAL_EQUATIONS_MIN_EIGENVALUE_RATIO = 1e-6
 
 
@@ -157,7 +162,8 @@ def _translation(M, N, RZ):
 def robot_world_rotations(RA, RB):
     r"""Sign-free linear estimate of :math:`R_X, R_Y` from :math:`R_{A,i} R_X = R_Y R_{B,i}`.
 
-    With column-major vec, :math:`(I \otimes R_A)\,\mathrm{vec} R_X = (R_B^\top \otimes I)\,\mathrm{vec} R_Y`.
+    With column-major vec,
+    :math:`(I \otimes R_A)\,\mathrm{vec} R_X = (R_B^\top \otimes I)\,\mathrm{vec} R_Y`.
     The unit-norm least-squares solution maximises :math:`x^\top S y` with
     :math:`S = \sum_i R_{B,i}^\top \otimes R_{A,i}^\top`, so it is the leading
     singular pair of the 9x9 S, each factor then projected onto SO(3). The
@@ -176,12 +182,18 @@ def robot_world_rotations(RA, RB):
 
 
 def _robot_world_quaternions(RA, RB):
-    """Quaternions (w >= 0) of :func:`robot_world_rotations`' R_X and R_Y, shape (2, 4), without the matrices."""
+    """Quaternions (w >= 0) of :func:`robot_world_rotations`' R_X and R_Y, shape (2, 4).
+
+    Without forming the matrices.
+    """
     return quaternion_of_nearest_rotation(_robot_world_linear(RA, RB))
 
 
 def _robot_world_linear(RA, RB):
-    """The sign-fixed leading singular pair of :func:`robot_world_rotations` as (2, 3, 3), before projection."""
+    """The sign-fixed leading singular pair of :func:`robot_world_rotations`, (2, 3, 3).
+
+    Before the projection onto SO(3).
+    """
     n = RA.shape[0]
     # S[(a, i), (b, j)] = sum_n RB[n, b, a] RA[n, j, i], as one (9 x n) @ (n x 9) product.
     S = (
@@ -301,7 +313,10 @@ def tsai_lenz(M, N, _rotated=False, *, quaternions=None):
 
 
 def _rotation_vector(q):
-    """Rotation vectors of quaternions (p, 4) of either sign: angle in [0, 2 pi) about the vector part."""
+    """Rotation vectors of quaternions (p, 4) of either sign.
+
+    The angle lies in [0, 2 pi), about the vector part.
+    """
     v = q[:, 1:]
     s = np.linalg.norm(v, axis=-1, keepdims=True)
     angle = 2.0 * np.arctan2(s, q[:, :1])
@@ -390,8 +405,9 @@ def daniilidis(M, N, *, quaternions=None):
     """
     _check_motions(M, N)
     m, n = dual_quaternion_from_matrix(M), dual_quaternion_from_matrix(N)
-    # Both real parts take the aligned signs: the caller's quaternions may follow another sign rule
-    # than the conversion at w = 0 (exact half-turns), and a pair of mixed signs contradicts the rest.
+    # Both real parts take the aligned signs: the caller's quaternions may follow another sign
+    # rule than the conversion at w = 0 (exact half-turns), and a pair of mixed signs contradicts
+    # the rest.
     qm, qn = _aligned_quaternions(M, N, quaternions)
     m = np.where((np.sum(qm * m[:, :4], axis=-1) < 0)[:, None], -m, m)
     n = np.where((np.sum(qn * n[:, :4], axis=-1) < 0)[:, None], -n, n)
@@ -404,8 +420,9 @@ def daniilidis(M, N, *, quaternions=None):
     _, sv, Vt = np.linalg.svd(S.reshape(6 * p, 8), full_matrices=False)
     if sv[5] <= 1e-10 * sv[0]:
         raise DegenerateMotionError(
-            f"Expected a two-dimensional null space of the stacked screw equations, got singular values "
-            f"{sv[4:].tolist()}; the motions need rotations about at least two distinct axes"
+            f"Expected a two-dimensional null space of the stacked screw equations, "
+            f"got singular values {sv[4:].tolist()}; "
+            f"the motions need rotations about at least two distinct axes"
         )
     (u1, v1), (u2, v2) = Vt[6].reshape(2, 4), Vt[7].reshape(2, 4)
     # z'^T z = 0 in s = lambda1 / lambda2: a quadratic; |z| = 1 then fixes lambda2.

@@ -120,20 +120,21 @@ def kronecker_rotations(RA, RB, RC):
     n = RA.shape[0]
     if n < MIN_MEASUREMENTS:
         raise DegenerateMotionError(
-            f"Expected at least {MIN_MEASUREMENTS} joint measurements for the Kronecker closed form "
-            f"(9 equations each for 90 unknowns up to scale), got {n}"
+            f"Expected at least {MIN_MEASUREMENTS} joint measurements for the Kronecker "
+            f"closed form (9 equations each for 90 unknowns up to scale), got {n}"
         )
-    # The Gram matrix keeps the cost at 90x90 for any n; its eigenvalues are the squared singular values.
-    # Only the three smallest pairs and the largest value are needed: LAPACK's subset solver (MRRR)
-    # takes half the time of the full decomposition.
+    # The Gram matrix keeps the cost at 90x90 for any n; its eigenvalues are the squared singular
+    # values. Only the three smallest pairs and the largest value are needed: LAPACK's subset
+    # solver (MRRR) takes half the time of the full decomposition.
     G = _gram(RA, RB, RC)
     lam, V = eigh(G, subset_by_index=[0, 2], driver="evr")
     top = eigh(G, eigvals_only=True, subset_by_index=[89, 89], driver="evr")[0]
     sv = np.sqrt(np.clip(lam, 0.0, None) / top)
     if sv[1] < 1e-7:
         raise DegenerateMotionError(
-            f"Expected a one-dimensional null space of the Kronecker system, got relative singular values "
-            f"{sv.tolist()}; the measurements' rotations are too similar to determine R_X, R_Y, R_Z"
+            f"Expected a one-dimensional null space of the Kronecker system, "
+            f"got relative singular values {sv.tolist()}; "
+            f"the measurements' rotations are too similar to determine R_X, R_Y, R_Z"
         )
     v = V[:, 0]
     RX = v[:9].reshape(3, 3).T  # undo the column-major vec
@@ -150,8 +151,9 @@ def kronecker_rotations(RA, RB, RC):
     gap = float(sv[1] / sv[0]) if sv[0] > 0 else float("inf")
     if gap < MIN_NULL_SPACE_GAP:
         warnings.warn(
-            f"The Kronecker system's null vector is poorly separated (second smallest singular value only "
-            f"{gap:.3g} times the smallest, expected >= {MIN_NULL_SPACE_GAP:g}): the measurements' rotations "
+            f"The Kronecker system's null vector is poorly separated "
+            f"(second smallest singular value only {gap:.3g} times the smallest, "
+            f"expected >= {MIN_NULL_SPACE_GAP:g}): the measurements' rotations "
             f"barely determine R_X, R_Y, R_Z, and the closed form is unreliable",
             DegeneracyWarning,
             stacklevel=3,
@@ -197,8 +199,8 @@ def kronecker_initializer(data, **options) -> Estimate:
 INITIALIZER = Initializer(
     "kron",
     kronecker_initializer,
-    "Kronecker-product closed form (one null vector, rank-one split) for the rotations, then linear "
-    "least squares for the translations",
+    "Kronecker-product closed form (one null vector, rank-one split) for the rotations, "
+    "then linear least squares for the translations",
     "G. Wang et al., IEEE T-RO 37(4):1172-1185, 2021. https://doi.org/10.1109/TRO.2020.3043688",
     Requirements(min_measurements=MIN_MEASUREMENTS),
 )

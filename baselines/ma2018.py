@@ -1,4 +1,6 @@
-r"""Correspondence-free calibration from held-still groups: Ma et al.'s Prob1, Prob2 and Ruan's refinement.
+r"""Correspondence-free calibration from held-still groups.
+
+Ma et al.'s closed forms Prob1 and Prob2, and Ruan's iterative refinement.
 
 Each held-still group turns :math:`A X B = Y C Z` into an equation of the form
 :math:`P_i U = W Q_i` between two *streams* of measurements whose pairing need
@@ -204,8 +206,9 @@ def _check_spread(S, what):
     lam = np.linalg.eigvalsh(S[:3, :3])
     if not lam[-1] > 0 or lam[0] < _RANK_TOL * lam[-1]:
         raise DegenerateMotionError(
-            f"Expected the rotations of the {what} to spread about three axes (a full-rank rotation "
-            f"covariance), got eigenvalues {lam.tolist()}; the correspondence-free solution needs them"
+            f"Expected the rotations of the {what} to spread about three axes "
+            f"(a full-rank rotation covariance), got eigenvalues {lam.tolist()}; "
+            f"the correspondence-free solution needs them"
         )
     return lam
 
@@ -251,7 +254,10 @@ def batch_candidates(stats, what="group"):
 
 
 def _mean_equation_cost(stats, X, Y, Z, translation_weight):
-    """Sum over groups of angle + weight * distance between ``A X B`` and ``Y C Z`` (broadcast over candidates)."""
+    """Sum over groups of angle + weight * distance between ``A X B`` and ``Y C Z``.
+
+    Broadcast over candidates.
+    """
     cost = 0.0
     for s in stats:
         A, B, C = s.mean_eq
@@ -460,7 +466,10 @@ _UNKNOWN = {"A": 2, "C": 0, "B": 1}  # which of (X, Y, Z) a group's covariance e
 
 
 def _covariance_residual(s, U):
-    r"""Entries of :math:`\mathrm{Ad}_{U^{-1}}\Sigma_P\mathrm{Ad}_{U^{-1}}^\top - \Sigma_Q` (36,) and Jacobian (36, 6).
+    r"""Residual of the covariance equation, (36,), and its Jacobian, (36, 6).
+
+    The residual holds the entries of
+    :math:`\mathrm{Ad}_{U^{-1}}\Sigma_P\mathrm{Ad}_{U^{-1}}^\top - \Sigma_Q`.
 
     With :math:`U \leftarrow U\exp(\xi^\wedge)`, :math:`\mathrm{Ad}_{U^{-1}} \leftarrow
     (I - \mathrm{ad}_\xi)\mathrm{Ad}_{U^{-1}}`, so the derivative along

@@ -80,7 +80,10 @@ def z0(data, Z=None, hand_eye="tsai", init="dq"):
 
 
 def _combine(v1, v2):
-    """The unit dual quaternions ``eta1 v1 + eta2 v2`` satisfying eqs. 15–16 (least squares over X and Y)."""
+    """The unit dual quaternions ``eta1 v1 + eta2 v2`` satisfying eqs. 15–16.
+
+    The two equations hold in least squares over X and Y.
+    """
     P = np.stack([v1, v2])  # (2, 16): blocks q_X, q'_X, q_Y, q'_Y
     real, dual = (
         P.reshape(2, 2, 2, 4)[:, :, 0].reshape(2, 8),
@@ -99,7 +102,7 @@ def _combine(v1, v2):
 
 
 def _unit_dq(dq):
-    """Nearest unit dual quaternions (..., 8): real part normalised, dual part made orthogonal to it."""
+    """Nearest unit dual quaternions (..., 8): real part normalised, dual part orthogonal to it."""
     q, qd = dq[..., :4], dq[..., 4:]
     n = np.sqrt(np.sum(q * q, axis=-1, keepdims=True))
     q, qd = q / n, qd / n
@@ -107,12 +110,13 @@ def _unit_dq(dq):
 
 
 def _stacked_equations(qa, qm):
-    r"""The rows :math:`G_i` of eq. 13 for dual quaternions ``qa`` of A and ``qm`` of M, each (..., 8).
+    r"""The rows :math:`G_i` of eq. 13 for dual quaternions ``qa`` of A, ``qm`` of M, each (..., 8).
 
     Returns
     -------
     ndarray, shape (..., 8, 16)
-        ``G_i @ [q_X; q'_X; q_Y; q'_Y]`` is :math:`\hat q_A \hat q_X - \hat q_Y \hat q_M` (real then dual part).
+        ``G_i @ [q_X; q'_X; q_Y; q'_Y]`` is :math:`\hat q_A \hat q_X - \hat q_Y \hat q_M`
+        (real then dual part).
     """
     La, Lad = quaternion_left_matrix(qa[..., :4]), quaternion_left_matrix(qa[..., 4:])
     Rm, Rmd = quaternion_right_matrix(qm[..., :4]), quaternion_right_matrix(qm[..., 4:])
@@ -127,7 +131,10 @@ def _stacked_equations(qa, qm):
 
 
 def _equation_basis():
-    """``G`` of eq. 13 is linear in ``h = [q_A; q'_A; q_M; q'_M]``: its value at each unit h, (16, 8, 16)."""
+    """``G`` of eq. 13 at each unit ``h``, shape (16, 8, 16).
+
+    ``G`` is linear in ``h = [q_A; q'_A; q_M; q'_M]``, so these values determine it.
+    """
     eye = np.eye(16)
     return _stacked_equations(eye[:, :8], eye[:, 8:])
 
@@ -178,8 +185,9 @@ def solve_xy_dual_quaternion(A, B, C, Z):
     sv = np.sqrt(np.clip(lam[::-1], 0.0, None))
     if sv[13] < 1e-9 * sv[0]:
         raise DegenerateMotionError(
-            f"Expected a two-dimensional null space of the stacked dual-quaternion system, got singular values "
-            f"{sv[12:].round(12).tolist()}; the motions do not determine X and Y"
+            f"Expected a two-dimensional null space of the stacked dual-quaternion system, "
+            f"got singular values {sv[12:].round(12).tolist()}; "
+            f"the motions do not determine X and Y"
         )
     g = _combine(V[:, 1], V[:, 0])
     dxy = _unit_dq(g.reshape(2, 8))
@@ -195,7 +203,9 @@ def solve_xy_dual_quaternion(A, B, C, Z):
 
 
 def dual_quaternion_initializer(data, hand_eye="tsai", Z=None) -> Estimate:
-    """Qin et al.'s closed form: Z0 by hand-eye calibration, then X0, Y0 (dual-quaternion null space).
+    """Qin et al.'s closed form: Z0 by hand-eye calibration, then X0, Y0 from a null space.
+
+    X0 and Y0 come from the null space of the stacked dual-quaternion system.
 
     Parameters
     ----------

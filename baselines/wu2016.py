@@ -250,7 +250,8 @@ def wu_initializer(data, max_iterations=100, tol=1e-10, **options) -> Estimate:
     """
     if options:
         raise ValueError(
-            f"Expected only `max_iterations` and `tol` as options for init 'wu', got {sorted(options)}"
+            f"Expected only `max_iterations` and `tol` as options for init 'wu', "
+            f"got {sorted(options)}"
         )
     if int(max_iterations) != max_iterations or max_iterations < 0:
         raise ValueError(
@@ -273,7 +274,8 @@ def wu_initializer(data, max_iterations=100, tol=1e-10, **options) -> Estimate:
 INITIALIZER = Initializer(
     "wu",
     wu_initializer,
-    "Quaternion closed form with sign enumeration, iterative rotation refinement, translation solve",
+    "Quaternion closed form with sign enumeration, iterative rotation refinement, "
+    "translation solve",
     "L. Wu et al., IEEE T-RO 32(2):413-428, 2016. https://doi.org/10.1109/TRO.2016.2530079",
     Requirements(min_measurements=MIN_MEASUREMENTS),
 )
