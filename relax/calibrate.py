@@ -101,8 +101,8 @@ def calibrate(
         return est.with_(
             diagnostics={**est.diagnostics, "consistency": _consistency(data, est, model)}
         )
-    # The refiner needs the joint measurements to determine X, Y, Z, whatever the initializer: say what
-    # they leave undetermined rather than return an arbitrary point of a flat valley.
+    # The refiner needs the joint measurements to determine X, Y, Z, whatever the initializer: say
+    # what they leave undetermined rather than return an arbitrary point of a flat valley.
     ident = check_motions(data, motion_groups=groups, estimate=est, noise=model)
     if robust is not None:
         out = robust_refine(data, est, robust, init=init, init_options=init_options, noise=model)
@@ -137,7 +137,10 @@ def calibrate(
 
 
 def _consistency(data, est, model, inliers=None):
-    """Residuals against plausible noise; a warning when no X, Y, Z explains the data (never a quiet answer)."""
+    """Residuals against plausible noise; a warning when no X, Y, Z explains the data.
+
+    Never a quiet answer: inconsistent data always warn.
+    """
     consistency = check_consistency(data, est, noise=model, inliers=inliers)
     if not consistency["consistent"]:
         warnings.warn(consistency["message"], InconsistentDataWarning, stacklevel=3)

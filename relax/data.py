@@ -90,7 +90,7 @@ class CalibrationData:
         C = check_transforms(self.C, "C", n=n)
         for key, val in (("A", A), ("B", B), ("C", C)):
             object.__setattr__(self, key, _frozen(val))
-        for kind, (sfx, label) in HELD_STILL.items():
+        for kind, (sfx, _) in HELD_STILL.items():
             self._check_group(sfx, "a hand-eye group" if kind == "A" else f"a {kind}-fixed group")
 
     def _check_group(self, sfx, what):
@@ -100,7 +100,8 @@ class CalibrationData:
         if any(v is not None for v in arrays):
             if any(v is None for v in arrays):
                 raise ValueError(
-                    f"Expected all of `{keys[0]}`, `{keys[1]}`, `{keys[2]}` for {what}, got only some"
+                    f"Expected all of `{keys[0]}`, `{keys[1]}`, `{keys[2]}` for {what}, "
+                    f"got only some"
                 )
             first = check_transforms(arrays[0], keys[0])
             m = first.shape[0]

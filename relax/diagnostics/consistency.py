@@ -38,8 +38,9 @@ __all__ = [
     "BETTER",
 ]
 
-#: Per-axis standard deviations (rotation rad, translation m) of the residual that are still plausible
-#: for robot kinematics plus an optical tracker when no noise model is given: 1 deg and 5 mm.
+#: Per-axis standard deviations (rotation rad, translation m) of the residual that are still
+#: plausible for robot kinematics plus an optical tracker when no noise model is given: 1 deg and
+#: 5 mm.
 PLAUSIBLE_NOISE = (deg_to_rad(1.0), 5e-3)
 #: Residuals whose median exceeds this multiple of the plausible median are inconsistent.
 CONSISTENCY_FACTOR = 3.0
@@ -49,7 +50,8 @@ _MEDIAN_NORM3 = 1.5381722544
 _MEDIAN_NORM6 = 2.3126004038
 #: Translations larger than this (metres) cannot be real robot or tracker poses.
 MAX_TRANSLATION_M = 1e4
-#: A median translation (in the file's units) above this is implausible in metres and likely millimetres.
+#: A median translation (in the file's units) above this is implausible in metres and likely
+#: millimetres.
 MM_SUSPECT = 20.0
 #: Another convention "fits much better" when both its median residuals are below this fraction.
 BETTER = 0.2
@@ -76,14 +78,15 @@ def check_consistency(
         Per-axis (rad, m) residual deviations still plausible when ``noise`` is None.
     factor : float
     inliers : ndarray of bool, shape (n,), optional
-        Judge only these (a robust fit's inliers); fewer than half inliers is inconsistent by itself.
+        Judge only these (a robust fit's inliers); fewer than half inliers is inconsistent by
+        itself.
 
     Returns
     -------
     dict
-        ``consistent`` (bool), ``median_rotation_deg``, ``median_translation_mm``, ``rms_rotation_deg``,
-        ``rms_translation_mm``, ``limit_rotation_deg``, ``limit_translation_mm``, ``inlier_fraction``,
-        ``message``.
+        ``consistent`` (bool), ``median_rotation_deg``, ``median_translation_mm``,
+        ``rms_rotation_deg``, ``rms_translation_mm``, ``limit_rotation_deg``,
+        ``limit_translation_mm``, ``inlier_fraction``, ``message``.
     """
     Ts = estimate.transforms if hasattr(estimate, "transforms") else tuple(estimate)
     r = tangent_residuals(data.A, data.B, data.C, *Ts, jacobian=False)[0]
@@ -114,8 +117,9 @@ def check_consistency(
         out.update(median_whitened=med_e, limit_whitened=lim_e)
         if med_e > lim_e:
             why.append(
-                f"median residuals {out['median_rotation_deg']:.3g} deg and {out['median_translation_mm']:.3g} "
-                f"mm are {med_e / _MEDIAN_NORM6:.3g} times what the given noise explains (limit {factor:g})"
+                f"median residuals {out['median_rotation_deg']:.3g} deg and "
+                f"{out['median_translation_mm']:.3g} mm are {med_e / _MEDIAN_NORM6:.3g} times "
+                f"what the given noise explains (limit {factor:g})"
             )
     else:
         lim = factor * _MEDIAN_NORM3 * np.asarray(plausible, dtype=float)
@@ -125,8 +129,9 @@ def check_consistency(
         )
         if med_r > lim[0] or med_t > lim[1]:
             why.append(
-                f"median residuals {out['median_rotation_deg']:.3g} deg and {out['median_translation_mm']:.3g} "
-                f"mm exceed the plausible {out['limit_rotation_deg']:.3g} deg and "
+                f"median residuals {out['median_rotation_deg']:.3g} deg and "
+                f"{out['median_translation_mm']:.3g} mm exceed the plausible "
+                f"{out['limit_rotation_deg']:.3g} deg and "
                 f"{out['limit_translation_mm']:.3g} mm"
             )
     ok = not why
@@ -260,7 +265,8 @@ def check_conventions(data, solve, base, better=BETTER):
     base : (float, float)
         Median rotation (deg) and translation (mm) residuals of the data as given.
     better : float
-        Another convention fits much better when both its medians are below this fraction of ``base``.
+        Another convention fits much better when both its medians are below this fraction of
+        ``base``.
 
     Returns
     -------

@@ -58,13 +58,16 @@ __all__ = [
     "ANISOTROPY_WARN",
 ]
 
-#: Off-axis rotation spread (RMS, degrees) below which motions count as sharing one axis: robot and tracker
-#: rotation noise is typically 0.1-0.5 deg, so a smaller spread cannot be told from noise about one axis.
+#: Off-axis rotation spread (RMS, degrees) below which motions count as sharing one axis: robot and
+#: tracker rotation noise is typically 0.1-0.5 deg, so a smaller spread cannot be told from noise
+#: about one axis.
 AXIS_TOL_DEG = 0.5
-#: Off-axis spread (RMS, degrees) below which the spread is noted; whether the translation along the axis is
-#: then poorly determined depends on n and the noise, which :func:`predicted_precision` weighs.
+#: Off-axis spread (RMS, degrees) below which the spread is noted; whether the translation along the
+#: axis is then poorly determined depends on n and the noise, which :func:`predicted_precision`
+#: weighs.
 WEAK_AXIS_DEG = 3.0
-#: Relative singular value of the equilibrated, whitened Jacobian below which a direction is unobservable.
+#: Relative singular value of the equilibrated, whitened Jacobian below which a direction is
+#: unobservable.
 RANK_RTOL = 1e-8
 #: Condition number above which the linearised problem is reported as ill-conditioned.
 COND_WARN = 1e6
@@ -187,7 +190,8 @@ def _spread_findings(key, sp, tol_deg, weak_deg, he=False):
     out = []
     if sp.n < 2 or sp.rotation_deg[0] < tol_deg:
         msg = (
-            f"{label} ({key}) does not rotate (largest rotation spread {sp.rotation_deg[0]:.3g} deg RMS): "
+            f"{label} ({key}) does not rotate "
+            f"(largest rotation spread {sp.rotation_deg[0]:.3g} deg RMS): "
             + (
                 consequence
                 if he
@@ -218,7 +222,8 @@ def _spread_findings(key, sp, tol_deg, weak_deg, he=False):
                 else f"{unknown}'s translation along it rests on small rotations"
             )
         )
-        # Whether that matters depends on n and the noise: the predicted precision decides (a note here).
+        # Whether that matters depends on n and the noise: the predicted precision decides (a note
+        # here).
         out.append(Finding("note", f"{unknown}.translation", msg, group))
     return out
 
@@ -254,9 +259,9 @@ def analyze_motions(data, tol_deg=AXIS_TOL_DEG, weak_deg=WEAK_AXIS_DEG) -> Ident
             Finding(
                 "warning",
                 "count",
-                "only 3 joint measurements: their 18 equations for the 18 unknowns of X, Y, Z leave "
-                "no redundancy (unless Z comes from the hand-eye group), so the residuals cannot reveal a bad "
-                "measurement and other exact solutions may exist",
+                "only 3 joint measurements: their 18 equations for the 18 unknowns of X, Y, Z "
+                "leave no redundancy (unless Z comes from the hand-eye group), so the residuals "
+                "cannot reveal a bad measurement and other exact solutions may exist",
             )
         )
     for key in ("A", "C"):
@@ -269,8 +274,8 @@ def analyze_motions(data, tol_deg=AXIS_TOL_DEG, weak_deg=WEAK_AXIS_DEG) -> Ident
         for g in groups:
             sps[int(g)] = sp = motion_spread(data.C_he[data.he_group == g])
             rep.spreads[f"C_he[{int(g)}]"] = sp
-        # Hand-eye calibration needs two distinct axes over all pairs of all groups: use the best group's
-        # spread as a lower bound and pool the rotation vectors for the decision.
+        # Hand-eye calibration needs two distinct axes over all pairs of all groups: use the best
+        # group's spread as a lower bound and pool the rotation vectors for the decision.
         w = np.concatenate(
             [
                 rad_to_deg(
@@ -311,11 +316,11 @@ def _noise_scales(estimate, noise, r):
 
 
 def describe_null_space(N, transforms, rtol=0.1):
-    """Plain-language description of unobservable directions ``N`` (k, 18) at ``transforms`` (X, Y, Z).
+    """Plain-language description of unobservable directions ``N`` (k, 18) at ``transforms``.
 
-    Each block (rotation or translation of X, Y or Z) that the null space
-    touches is named, with its directions in the block's parent frame (the
-    right perturbation of T acts through T's rotation).
+    ``transforms`` are the X, Y, Z at which ``N`` was computed. Each block (rotation or
+    translation of X, Y or Z) that the null space touches is named, with its directions in the
+    block's parent frame (the right perturbation of T acts through T's rotation).
     """
     N = np.atleast_2d(N)
     if N.size == 0:
@@ -368,7 +373,8 @@ def linearised(data, estimate, noise=None, rtol=RANK_RTOL) -> IdentifiabilityRep
     col = np.linalg.norm(W, axis=0)
     col = np.where(col > 0, col, 1.0)
     if W.shape[0] >= 18:
-        # W = Q R: R (18 x 18) has W's singular values and right singular vectors, at a fraction of the cost.
+        # W = Q R: R (18 x 18) has W's singular values and right singular vectors, at a fraction of
+        # the cost.
         _, s, Vt = np.linalg.svd(np.linalg.qr(W / col, mode="r"))
     else:  # fewer equations than unknowns: the missing directions are null too
         _, s, Vt = np.linalg.svd(W / col, full_matrices=True)
@@ -396,26 +402,27 @@ def linearised(data, estimate, noise=None, rtol=RANK_RTOL) -> IdentifiabilityRep
             Finding(
                 "warning",
                 "linearised",
-                f"the linearised problem is ill-conditioned (condition number {rep.condition:.3g}): "
+                f"the linearised problem is ill-conditioned "
+                f"(condition number {rep.condition:.3g}): "
                 f"{'; '.join(parts)} poorly determined",
             )
         )
     return rep
 
 
-#: A block whose predicted standard deviation along its worst direction exceeds this multiple of its best
-#: direction's is reported as poorly determined along that direction.
+#: A block whose predicted standard deviation along its worst direction exceeds this multiple of its
+#: best direction's is reported as poorly determined along that direction.
 ANISOTROPY_WARN = 10.0
 
 
 def predicted_precision(data, estimate, noise=None, ratio=ANISOTROPY_WARN):
     r"""Predicted standard deviations of X, Y, Z along their principal directions, with findings.
 
-    From the inverse Fisher information :math:`(\sum_i J_i^\top\Sigma_i^{-1}J_i)^{-1}` at ``estimate``
-    (:func:`relax.information.fisher_information`), under ``noise`` or the model the refiner recorded.
-    Each rotation and translation block is rotated into its parent frame; a block whose worst direction is
-    ``ratio`` times less precise than its best is poorly determined along it (a warning naming the direction
-    and both standard deviations).
+    From the inverse Fisher information :math:`(\sum_i J_i^\top\Sigma_i^{-1}J_i)^{-1}` at
+    ``estimate`` (:func:`relax.information.fisher_information`), under ``noise`` or the model the
+    refiner recorded. Each rotation and translation block is rotated into its parent frame; a block
+    whose worst direction is ``ratio`` times less precise than its best is poorly determined along
+    it (a warning naming the direction and both standard deviations).
 
     Returns
     -------
@@ -449,9 +456,10 @@ def predicted_precision(data, estimate, noise=None, ratio=ANISOTROPY_WARN):
                     Finding(
                         "warning",
                         f"{name}.{kind}",
-                        f"{name}'s {kind} {along} {_fmt(V[:, -1])} in {_FRAMES[name]} is poorly determined by these "
-                        f"motions: predicted standard deviation {sd[0]:.3g} {unit}, against {sd[2]:.3g} {unit} in the "
-                        f"best direction",
+                        f"{name}'s {kind} {along} {_fmt(V[:, -1])} in {_FRAMES[name]} "
+                        f"is poorly determined by these motions: "
+                        f"predicted standard deviation {sd[0]:.3g} {unit}, "
+                        f"against {sd[2]:.3g} {unit} in the best direction",
                     )
                 )
         precision[name] = entry
@@ -465,7 +473,9 @@ def _message(findings):
 def check_motions(
     data, motion_groups=("A",), estimate=None, noise=None, warn=True
 ) -> IdentifiabilityReport:
-    """Analyse motions (and the linearised problem at ``estimate``); raise on what cannot be determined.
+    """Analyse the motions and the linearised problem; raise on what cannot be determined.
+
+    The linearised problem is checked at ``estimate`` when one is given.
 
     Parameters
     ----------
@@ -478,7 +488,8 @@ def check_motions(
         Also check the linearised problem there.
     noise : NoiseModel, optional
     warn : bool
-        Emit a :class:`DegeneracyWarning` for the warnings (an ill-conditioned linearised problem, n = 3).
+        Emit a :class:`DegeneracyWarning` for the warnings (an ill-conditioned linearised problem,
+        n = 3).
 
     Raises
     ------
@@ -493,7 +504,8 @@ def check_motions(
             lin.condition,
             lin.null_space,
         )
-        # A spread finding already names what the null space is; keep the linearised one only when new.
+        # A spread finding already names what the null space is; keep the linearised one only when
+        # new.
         spread_errors = [f for f in rep.errors(motion_groups) if f.group is None]
         rep.findings += [f for f in lin.findings if not (spread_errors and f.level == "error")]
     errors = rep.errors(motion_groups)
