@@ -184,7 +184,7 @@ def robot_world_rotations(RA, RB):
 def _robot_world_quaternions(RA, RB):
     """Quaternions (w >= 0) of :func:`robot_world_rotations`' R_X and R_Y, shape (2, 4).
 
-    Without forming the matrices.
+    Computed without forming the matrices.
     """
     return quaternion_of_nearest_rotation(_robot_world_linear(RA, RB))
 
@@ -192,7 +192,7 @@ def _robot_world_quaternions(RA, RB):
 def _robot_world_linear(RA, RB):
     """The sign-fixed leading singular pair of :func:`robot_world_rotations`, (2, 3, 3).
 
-    Before the projection onto SO(3).
+    Taken before the projection onto SO(3).
     """
     n = RA.shape[0]
     # S[(a, i), (b, j)] = sum_n RB[n, b, a] RA[n, j, i], as one (9 x n) @ (n x 9) product.

@@ -104,8 +104,9 @@ def load_csv(path) -> CalibrationData:
             f"{m}_{f}" for m in "BC" for f in _Q_FIELDS if f"{m}_{f}" not in col
         ]
         raise ValueError(
-            f"Expected CSV columns {{A,B,C}}_{{tx,ty,tz,qw,qx,qy,qz}} or {{A,B,C}}_r{{0..2}}c{{0..3}} "
-            f"in {path.name!r}; missing e.g. {', '.join(missing[:4])}"
+            f"Expected CSV columns {{A,B,C}}_{{tx,ty,tz,qw,qx,qy,qz}} "
+            f"or {{A,B,C}}_r{{0..2}}c{{0..3}} in {path.name!r}; "
+            f"missing e.g. {', '.join(missing[:4])}"
         )
     fields = _Q_FIELDS if layout == "quaternion" else _M_FIELDS
     names = [f"{m}_{f}" for m in "ABC" for f in fields]
@@ -140,7 +141,8 @@ def load_csv(path) -> CalibrationData:
             if bad.any():
                 i = int(np.argmax(bad))
                 raise ValueError(
-                    f"Expected unit quaternions in `{m}_q*`, got norm {qn[i]:.6g} in row {i + 2} of {path.name!r}"
+                    f"Expected unit quaternions in `{m}_q*`, got norm {qn[i]:.6g} "
+                    f"in row {i + 2} of {path.name!r}"
                 )
             mats[m] = make_transform(matrix_from_quaternion(q), v[:, :3])
         else:
@@ -304,7 +306,10 @@ def load_nao(directory=None) -> CalibrationData:
 
 
 def _nao_groups(f, tag):
-    """A, B, C and group ids of a held-still file (cell arrays ``headTf<tag>`` etc., one cell per group)."""
+    """A, B, C and group ids of a held-still file.
+
+    The file holds cell arrays ``headTf<tag>`` etc., one cell per group.
+    """
     cells = {
         k: np.asarray(f[f"{k}{tag}"], dtype=object).ravel() for k in ("headTf", "tagTf", "handTf")
     }

@@ -18,7 +18,10 @@ __all__ = ["euler_zyx", "b_errors", "pose_errors", "summarize_b_errors", "held_o
 
 
 def euler_zyx(R):
-    """ZYX Euler angles ``(alpha, beta, gamma)`` in radians with ``R = Rz(alpha) Ry(beta) Rx(gamma)``."""
+    """ZYX Euler angles ``(alpha, beta, gamma)`` in radians.
+
+    The convention is ``R = Rz(alpha) Ry(beta) Rx(gamma)``.
+    """
     R = np.asarray(R, dtype=float)
     alpha = np.arctan2(R[..., 1, 0], R[..., 0, 0])
     beta = np.arcsin(np.clip(-R[..., 2, 0], -1.0, 1.0))
@@ -78,7 +81,9 @@ def pose_errors(estimate, truth) -> dict:
 
 
 def held_out_errors(estimate, test) -> dict:
-    """Summary of the B errors of ``estimate`` on held-out measurements ``test`` (a CalibrationData).
+    """Summary of the B errors of ``estimate`` on held-out measurements ``test``.
+
+    ``test`` is a CalibrationData.
 
     Calibrate on one part of a data set (``train, test = data.split(0.5, rng)``),
     then evaluate the predicted B on the rest; see :func:`summarize_b_errors`.

@@ -73,7 +73,7 @@ class NoiseModel:
 
     @classmethod
     def _trusted(cls, B, A=None, C=None):
-        """From scales the refiner estimated (finite, B positive): the checks of ``__init__`` skipped."""
+        """From scales the refiner estimated (finite, B positive), without ``__init__``'s checks."""
         model = object.__new__(cls)
         for key, value in (("A", A), ("B", B), ("C", C)):
             object.__setattr__(

@@ -55,7 +55,8 @@ _OUTER_I, _OUTER_J = (
     np.repeat(np.arange(4), 4),
     np.tile(np.arange(4), 4),
 )  # p_i q_j at row-major (i, j)
-#: Q_L(p)[k, j] = sum_i p_i E[i, j, k] and Q_R(q)[k, i] = sum_j q_j E[i, j, k], as (4, 16) maps of p, q.
+#: Q_L(p)[k, j] = sum_i p_i E[i, j, k] and Q_R(q)[k, i] = sum_j q_j E[i, j, k], as (4, 16) maps
+#: of p, q.
 _LEFT = _HAMILTON.transpose(0, 2, 1).reshape(4, 16)
 _RIGHT = _HAMILTON.transpose(1, 2, 0).reshape(4, 16)
 for _a in (_HAMILTON, _PRODUCT, _LEFT, _RIGHT):

@@ -51,8 +51,11 @@ def tangent_residuals(A, B, C, X, Y, Z, jacobian=True):
 
 
 class _TangentData:
-    """What the residuals need of the measurements, computed once per data set: the inverses of A and B
-    and the adjoints of the inverses of B and C (for the Jacobian)."""
+    """What the residuals need of the measurements, computed once per data set.
+
+    These are the inverses of A and B and the adjoints of the inverses of B and C (for the
+    Jacobian).
+    """
 
     def __init__(self, A, B, C):
         self.A_inv, self.B_inv, self.C = (
@@ -78,8 +81,9 @@ def _tangent_residuals(data, X, Y, Z, jacobian=True):
         return r, None, P
     JJ = _jac_right_inv(r, th2, c, left=True)
     Jr, Jl = JJ[:, 0], JJ[:, 1]
-    # -J_r^-1(r) Ad_{P^-1} = -J_l^-1(r) Ad_{B^-1} (as J_r^-1(r) Ad_{exp(-r)} = J_l^-1(r) and P = B exp(r)),
-    # and Ad_{(CZ)^-1} = Ad_{Z^-1} Ad_{C^-1}: the measurements' adjoints are computed once per data set.
+    # -J_r^-1(r) Ad_{P^-1} = -J_l^-1(r) Ad_{B^-1} (as J_r^-1(r) Ad_{exp(-r)} = J_l^-1(r) and
+    # P = B exp(r)), and Ad_{(CZ)^-1} = Ad_{Z^-1} Ad_{C^-1}: the measurements' adjoints are computed
+    # once per data set.
     ad_B, ad_C = data.adjoints
     J = np.concatenate([-(Jl @ ad_B), Jr @ (adjoint(inverse_transform(Z)) @ ad_C), Jr], axis=-1)
     return r, J, P

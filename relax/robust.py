@@ -80,9 +80,11 @@ LOSSES = ("huber", "cauchy")
 ROBUST = ("huber", "cauchy", "consensus", "consensus+huber", "consensus+cauchy")
 #: Tuning constants on the whitened norm: Huber at the 95% point of chi_6, Cauchy at its 99% point.
 TUNING = {"huber": float(np.sqrt(chi2.ppf(0.95, 6))), "cauchy": float(np.sqrt(chi2.ppf(0.99, 6)))}
-#: A measurement is an inlier when its squared whitened residual is below this chi^2_6 quantile (0.999).
+#: A measurement is an inlier when its squared whitened residual is below this chi^2_6 quantile
+#: (0.999).
 INLIER_CHI2 = float(chi2.ppf(0.999, 6))
-#: Median norm of three independent unit normals, sqrt(chi2_3.ppf(0.5)): converts median norms to sigmas.
+#: Median norm of three independent unit normals, sqrt(chi2_3.ppf(0.5)): converts median norms to
+#: sigmas.
 _MEDIAN_NORM3 = float(np.sqrt(chi2.ppf(0.5, 3)))
 _FLOOR = 1e-12
 
@@ -99,7 +101,10 @@ def loss_weights(e, loss, c=None):
 
 
 def robust_scales(r, subset=None):
-    """Per-axis (rotation rad, translation m) scales from the median residual norms of ``r`` (n, 6)."""
+    """Per-axis (rotation rad, translation m) scales from the median residual norms of ``r``.
+
+    ``r`` holds the residuals, shape (n, 6).
+    """
     r = np.asarray(r)[subset] if subset is not None else np.asarray(r)
     rot = np.median(np.linalg.norm(r[:, :3], axis=1)) / _MEDIAN_NORM3
     tr = np.median(np.linalg.norm(r[:, 3:], axis=1)) / _MEDIAN_NORM3
@@ -117,7 +122,7 @@ def _residuals(data, Ts):
 
 
 def model_whitened_norms(data, Ts, model):
-    """``e_i = |L_i r_i|``, each residual whitened by its own covariance under ``model``, shape (n,)."""
+    """``e_i = |L_i r_i|``, each residual whitened by its covariance under ``model``, shape (n,)."""
     r, _, P = tangent_residuals(data.A, data.B, data.C, *Ts, jacobian=False)
     L = model.whitening(data.A, Ts[0], Ts[2], P)
     return np.linalg.norm(np.einsum("nij,nj->ni", L, r), axis=1)
@@ -131,12 +136,15 @@ def _model_of(est, noise):
 
 
 def _working_model(data, Ts, noise):
-    """Noise for the reweighting steps: the given model, else B scales from the median residual norms."""
+    """Noise of the reweighting steps: the given model, else B scales from median residual norms."""
     return noise if noise is not None else NoiseModel(B=robust_scales(_residuals(data, Ts)))
 
 
 def _inlier_refit(data, est, inliers, noise, max_nfev, passes=3):
-    """ML fit of the inliers alone (weights 0/1), the refiner estimating the noise from them; re-flag, repeat."""
+    """ML fit of the inliers alone (weights 0/1); re-flag the inliers, repeat.
+
+    The refiner estimates the noise from the inliers.
+    """
     for _ in range(passes):
         out = refine(
             data, est, objective="ml", noise=noise, weights=inliers.astype(float), max_nfev=max_nfev
@@ -206,7 +214,8 @@ def irls(
         raise ValueError(f"Expected `loss` to be one of {LOSSES}, got {loss!r}")
     t0 = time.perf_counter()
     out, w = estimate, None
-    for it in range(1, max_iter + 1):
+    # The count survives the loop: it is reported as the iteration count.
+    for it in range(1, max_iter + 1):  # noqa: B007
         model = _working_model(data, out.transforms, noise)
         w_new = loss_weights(model_whitened_norms(data, out.transforms, model), loss, c)
         if w is not None and np.max(np.abs(w_new - w)) < wtol:
@@ -315,7 +324,8 @@ def consensus(
             continue
         if ref is None:
             # Least median of squares needs one yardstick for all hypotheses (each one's own robust
-            # scales would give every hypothesis the same median): the first solvable subset's scales.
+            # scales would give every hypothesis the same median): the first solvable subset's
+            # scales.
             ref = robust_scales(r)
         score = float(np.median(whitened_norms(r, ref)))
         if best is None or score < best_score:
