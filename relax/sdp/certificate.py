@@ -55,7 +55,8 @@ __all__ = [
     "DEFAULT_TOL",
 ]
 
-#: Trace of every feasible moment matrix of the conditional problem: h^2 + |vec R_X|^2 + |vec R_Y|^2.
+#: Trace of every feasible moment matrix of the conditional problem:
+#: h^2 + |vec R_X|^2 + |vec R_Y|^2.
 CONDITIONAL_TRACE = 7.0
 #: Relative gap accepted for a certificate (Wise et al. accept about 1e-4).
 DEFAULT_TOL = 1e-4
@@ -115,7 +116,9 @@ def improve_joint_certificate(W, u, n, mu0, margin=1e-7, max_iter=300):
     :math:`\{N : (W - N)u = \lambda^\star u\}`; when they fail, this minimises
     the convex, once differentiable spectral function
 
-    .. math:: \phi(N) = \sum_j \max(0,\ \lambda_j(W - N - 10\,u u^\top) - \lambda^\star + \epsilon)^2
+    .. math::
+
+        \phi(N) = \sum_j \max(0,\ \lambda_j(W - N - 10\,u u^\top) - \lambda^\star + \epsilon)^2
 
     over that set (L-BFGS, the set's null-space projection applied to the
     gradient). :math:`\phi = 0` means every other eigenvalue is at least

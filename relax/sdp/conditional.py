@@ -94,7 +94,7 @@ def conditional_cost_matrix(A, B, C, RZ):
 
 
 def cost_matrix_19(K, n):
-    """Homogenised cost per measurement: ``v^T C v = f / n`` for ``v = [1; x; y]``, shape (19, 19)."""
+    """Homogenised cost per measurement (19, 19): ``v^T C v = f / n`` for ``v = [1; x; y]``."""
     Cm = np.zeros((DIM, DIM))
     Cm[0, 0] = 6.0
     Cm[_X : _X + 9, _Y : _Y + 9] = -K / n
@@ -111,13 +111,17 @@ def _sym(i, j, w=1.0):
 
 @cache
 def constraint_matrices():
-    """``A_k`` (k, 19, 19): ``h^2 = 1`` first, then the homogeneous SO(3) constraints of R_X and R_Y.
+    """``A_k`` (k, 19, 19): ``h^2 = 1``, then the homogeneous SO(3) constraints of R_X and R_Y.
 
     Linearly dependent ones (found by a pivoted QR of their ``svec``) are removed.
     """
     mats = [_sym(0, 0)]
     for off in (_X, _Y):
-        col = lambda j, i: off + 3 * j + i  # noqa: E731  entry i of column j (column-major vec)
+
+        def col(j, i, off=off):
+            # entry i of column j (column-major vec)
+            return off + 3 * j + i
+
         for a in range(3):
             for b in range(a, 3):
                 for kind in ("columns", "rows"):
@@ -178,7 +182,8 @@ def newton_xy(K, RX, RY, max_iter=30, tol=1e-14):
     shifted, so every step ascends. Independent of n.
     """
     H3 = np.stack([hat(e).T.ravel() for e in np.eye(3)], axis=1)  # vec(hat(w)) = H3 w
-    for it in range(max_iter):
+    # The count survives the loop: it is returned as the iteration count.
+    for it in range(max_iter):  # noqa: B007
         x, y = RX.T.ravel(), RY.T.ravel()
         DX = np.kron(np.eye(3), RX) @ H3  # d vec(R_X exp(w^)) / dw at 0
         DY = np.kron(np.eye(3), RY) @ H3
@@ -201,7 +206,10 @@ def newton_xy(K, RX, RY, max_iter=30, tol=1e-14):
 
 
 def solve_conditional(K, n, tol=DEFAULT_TOL, solver_tol=1e-8):
-    """Solve the conditional relaxation for ``K`` (9, 9) of ``n`` measurements (BLAS single-threaded)."""
+    """Solve the conditional relaxation for ``K`` (9, 9) of ``n`` measurements.
+
+    BLAS runs single-threaded.
+    """
     with single_thread():
         return _solve_conditional(K, n, tol, solver_tol)
 

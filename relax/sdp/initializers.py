@@ -56,7 +56,8 @@ def _check(data, name):
         raise ValueError(f"Expected `data` to be a CalibrationData, got {type(data).__name__}")
     if data.n < MIN_MEASUREMENTS:
         raise DegenerateMotionError(
-            f"Expected at least {MIN_MEASUREMENTS} joint measurements for init {name!r}, got {data.n}"
+            f"Expected at least {MIN_MEASUREMENTS} joint measurements for init {name!r}, "
+            f"got {data.n}"
         )
 
 
@@ -77,15 +78,17 @@ def _finish(diag, tol, n, refined_cost, bound):
     if diag.get("status") != SOLVED and diag["certified"]:
         msg = (
             f"{diag['problem']} relaxation: solver status {diag.get('status')!r} "
-            f"({diag.get('solver_error') or diag.get('solver_status')}); the certificate rests on the "
-            f"lower bound recomputed from the multipliers (relative gap {diag['gap_relative']:.3g})"
+            f"({diag.get('solver_error') or diag.get('solver_status')}); "
+            f"the certificate rests on the lower bound recomputed from the multipliers "
+            f"(relative gap {diag['gap_relative']:.3g})"
         )
         diag.setdefault("warnings", []).append(msg)
         warnings.warn(msg, SDPWarning, stacklevel=3)
     if not diag["certified"]:
         msg = (
-            f"{diag['problem']} relaxation: no certificate (relative gap {diag['gap_relative']:.3g} > "
-            f"{tol:g}, solver status {diag.get('status')!r}); the estimate may be a local optimum"
+            f"{diag['problem']} relaxation: no certificate "
+            f"(relative gap {diag['gap_relative']:.3g} > {tol:g}, "
+            f"solver status {diag.get('status')!r}); the estimate may be a local optimum"
         )
         diag.setdefault("warnings", []).append(msg)
         warnings.warn(msg, SDPWarning, stacklevel=3)
@@ -249,7 +252,9 @@ def conditional_sdp(data, z_step, tol=DEFAULT_TOL, fallback="dq"):
             }
         )
         bound = rec["lower_bound"]
-    else:  # no relaxation: the dq closed form's rotations, refined locally, still get the a-posteriori check
+    else:
+        # No relaxation: the dq closed form's rotations, refined locally, still get the
+        # a-posteriori check.
         bound = -np.inf
         RX = RY = None
     if RX is None or (diag["status"] != SOLVED and not rec["certified"]):

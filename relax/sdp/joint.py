@@ -1,5 +1,6 @@
-r"""Joint relaxation of :math:`\min \sum_i \|R_{A_i} R_X R_{B_i} - R_Y R_{C_i} R_Z\|_F^2` over SO(3)^3.
+r"""Joint relaxation of the rotation problem over SO(3)^3.
 
+The problem is :math:`\min \sum_i \|R_{A_i} R_X R_{B_i} - R_Y R_{C_i} R_Z\|_F^2`.
 The quaternion-tensor lift (:mod:`relax.sdp.lift`) turns the problem into
 
 .. math::
@@ -98,7 +99,10 @@ METHODS = ("certify", "scs", "clarabel")
 
 
 def round_product(v):
-    """Nearest product ``a (x) b (x) c`` direction to ``v`` (64,): leading singular vectors of the unfoldings."""
+    """Nearest product ``a (x) b (x) c`` direction to ``v`` (64,).
+
+    The factors are the leading singular vectors of the unfoldings.
+    """
     T = v.reshape(4, 4, 4)
     factors = []
     for axis in range(3):
@@ -114,7 +118,9 @@ def _unfoldings():
 
 
 def maximize_product(W, factors, max_iter=200, tol=1e-15):
-    r"""Alternating maximisation of :math:`u^\top W u` over unit a, b, c (each step a 4 x 4 eigenproblem).
+    r"""Alternating maximisation of :math:`u^\top W u` over unit a, b, c.
+
+    Each step is a 4 x 4 eigenproblem.
 
     Returns the factors and the number of sweeps; every step is monotone.
     """
@@ -122,7 +128,8 @@ def maximize_product(W, factors, max_iter=200, tol=1e-15):
     views = [W6.transpose(p).reshape(4, 4, 16, 16) for p in _unfoldings()]
     f = [np.asarray(x, float) / np.linalg.norm(x) for x in factors]
     prev = -np.inf
-    for sweep in range(1, max_iter + 1):
+    # The count survives the loop: it is returned as the number of sweeps.
+    for sweep in range(1, max_iter + 1):  # noqa: B007
         for k in range(3):
             others = [f[j] for j in range(3) if j != k]
             w = np.kron(*others)
@@ -151,7 +158,7 @@ def _primal_data(order):
 
 
 def _solve_sdp(W, solver):
-    """Primal moments U (64, 64) and the complement part of the dual matrix, from SCS or Clarabel."""
+    """Primal moments U (64, 64) and the complement part of the dual matrix (SCS or Clarabel)."""
     order = "scs" if solver == "scs" else "clarabel"
     A, b = _primal_data(order)
     q = -np.bincount(lift.moment_classes().ravel(), weights=W.ravel(), minlength=lift.N_MOMENTS)
@@ -167,7 +174,10 @@ def _candidate(W, v):
 
 
 def solve_joint(W, n, method="certify", tol=DEFAULT_TOL, escapes=3):
-    """Solve the joint relaxation (see :func:`_solve_joint`), BLAS single-threaded for its small kernels."""
+    """Solve the joint relaxation (see :func:`_solve_joint`).
+
+    BLAS runs single-threaded for its small kernels.
+    """
     with single_thread():
         return _solve_joint(W, n, method, tol, escapes)
 

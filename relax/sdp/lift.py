@@ -54,7 +54,11 @@ N_MOMENTS = 1000
 
 
 def measurement_vectors(A, B, C):
-    r"""The vectors :math:`m_i` (n, 64) with :math:`m_i^\top(q_X\otimes q_Y\otimes q_Z) = \langle q_A q_X q_B, q_Y q_C q_Z\rangle`."""
+    r"""The vectors :math:`m_i` (n, 64) of the lifted cost, one per measurement.
+
+    They satisfy
+    :math:`m_i^\top(q_X\otimes q_Y\otimes q_Z) = \langle q_A q_X q_B, q_Y q_C q_Z\rangle`.
+    """
     qA, qB, qC = (quaternion_from_matrix(T[:, :3, :3]) for T in (A, B, C))
     P = quaternion_left_matrix(qA) @ quaternion_right_matrix(qB)  # q_A a q_B = P a
     E = np.eye(4)
@@ -65,14 +69,14 @@ def measurement_vectors(A, B, C):
 
 
 def cost_matrix(A, B, C):
-    """``W_L``: the projection onto the moment subspace of ``W = mean_i m_i m_i^T``, shape (64, 64)."""
+    """``W_L``, shape (64, 64): ``W = mean_i m_i m_i^T`` projected onto the moment subspace."""
     m = measurement_vectors(A, B, C)
     return project_L(m.T @ m / len(m))
 
 
 @cache
 def moment_classes():
-    """Moment index (0..999) of each entry of the 64 x 64 moment matrix, shape (64, 64), read-only."""
+    """Moment index (0..999) of each entry of the moment matrix, shape (64, 64), read-only."""
     pair = np.zeros((4, 4), int)
     pair[np.triu_indices(4)] = np.arange(10)
     pair = pair + np.triu(pair, 1).T
@@ -83,7 +87,10 @@ def moment_classes():
 
 
 def project_L(M):
-    """Orthogonal projection of a symmetric (64, 64) matrix onto the structured subspace (class means)."""
+    """Orthogonal projection of a symmetric (64, 64) matrix onto the structured subspace.
+
+    Each entry becomes the mean of its moment class.
+    """
     mom = moment_classes()
     sums = np.bincount(mom.ravel(), weights=M.ravel(), minlength=N_MOMENTS)
     counts = np.bincount(mom.ravel(), minlength=N_MOMENTS)

@@ -76,7 +76,9 @@ def _controller():
 
 
 def svec_indices(d, order="clarabel"):
-    """Row and column indices of a solver's ``svec`` order and the entry scales, each (d (d+1) / 2,).
+    """Row and column indices of a solver's ``svec`` order and the entry scales.
+
+    Each has shape (d (d+1) / 2,).
 
     Clarabel: upper triangle column by column; SCS: lower triangle column by column.
     """
@@ -103,7 +105,7 @@ def smat(v, d, order="clarabel"):
 
 @dataclass
 class ConicSolution:
-    """What the solver returned, with its status mapped to ``solved`` / ``inaccurate`` / a failure."""
+    """What the solver returned, its status mapped to ``solved`` / ``inaccurate`` / a failure."""
 
     x: np.ndarray
     z: np.ndarray
