@@ -75,7 +75,7 @@ def log_se3(T):
 
 
 def _log_se3(T):
-    """:func:`log_se3` and, for :func:`_jac_right_inv`, the squared angles and the coefficient ``c``."""
+    """:func:`log_se3`, and the squared angles and coefficient ``c`` for :func:`_jac_right_inv`."""
     T = np.asarray(T, dtype=float)
     w = log_so3(T[..., :3, :3])
     t = T[..., :3, 3]
@@ -91,9 +91,10 @@ def _log_se3(T):
 
 
 def adjoint(T):
-    r"""Adjoint :math:`\mathrm{Ad}_T` with :math:`T\exp(\xi^\wedge)T^{-1} = \exp((\mathrm{Ad}_T\xi)^\wedge)`.
+    r"""Adjoint :math:`\mathrm{Ad}_T` of a transform T.
 
-    In the ``(omega, v)`` order, ``Ad_T = [[R, 0], [hat(t) R, R]]``.
+    It satisfies :math:`T\exp(\xi^\wedge)T^{-1} = \exp((\mathrm{Ad}_T\xi)^\wedge)`. In the
+    ``(omega, v)`` order, ``Ad_T = [[R, 0], [hat(t) R, R]]``.
 
     Parameters
     ----------
@@ -171,7 +172,10 @@ def jac_right_inv_se3(xi):
 
 
 def _se3_coefficients(th2):
-    r""":math:`a_I, a_P` of :func:`jac_right_inv_se3` for squared angles ``th2`` (...,), shape (..., 2)."""
+    r""":math:`a_I, a_P` of :func:`jac_right_inv_se3` for squared angles ``th2`` (...,).
+
+    The result has shape (..., 2).
+    """
     a = _power_series(th2, _SE3_SERIES)
     big = th2 >= _SERIES_TH2
     if big.any():
@@ -185,10 +189,11 @@ def _se3_coefficients(th2):
 
 
 def _jacobian_basis():
-    """Constant (35, 72) map from the features of :func:`_jac_right_inv` to J_r^-1 (first 36) and J_l^-1 (last 36).
+    """Constant (35, 72) map from the features of :func:`_jac_right_inv` to J_r^-1 and J_l^-1.
 
-    Features: 1 - c theta^2; phi (3); c phi phi^T (9); rho (3); c rho phi^T (9); p a_I; p a_P phi phi^T (9).
-    J_l^-1(xi) = J_r^-1(-xi) transposes each 3x3 block: only the rows of phi and rho change sign.
+    J_r^-1 fills the first 36 columns, J_l^-1 the last 36. Features: 1 - c theta^2; phi (3);
+    c phi phi^T (9); rho (3); c rho phi^T (9); p a_I; p a_P phi phi^T (9). J_l^-1(xi) = J_r^-1(-xi)
+    transposes each 3x3 block: only the rows of phi and rho change sign.
     """
     K = np.zeros((35, 6, 6))
     A, B = (slice(0, 3), slice(0, 3)), (slice(3, 6), slice(0, 3))
@@ -212,11 +217,12 @@ _JACOBIAN_BASIS = _jacobian_basis()
 
 
 def _jac_right_inv(xi, th2, c, left=False):
-    """:func:`jac_right_inv_se3` from the squared angles and ``c`` (shared with :func:`_log_se3`); with
-    ``left``, also :math:`J_l^{-1}(\\xi) = J_r^{-1}(-\\xi)`, shape (..., 2, 6, 6).
+    """:func:`jac_right_inv_se3` from the squared angles and ``c`` (shared with :func:`_log_se3`).
 
-    The entries are linear in a few products of phi, rho and the coefficients: one matrix product with
-    :data:`_JACOBIAN_BASIS` assembles them (each 3x3 block by hand costs several times more).
+    With ``left``, also :math:`J_l^{-1}(\\xi) = J_r^{-1}(-\\xi)`, shape (..., 2, 6, 6).
+
+    The entries are linear in a few products of phi, rho and the coefficients: one matrix product
+    with :data:`_JACOBIAN_BASIS` assembles them (each 3x3 block by hand costs several times more).
     """
     phi, rho = xi[..., :3], xi[..., 3:]
     a = _se3_coefficients(th2)

@@ -89,7 +89,7 @@ def se3_mean_covariance(T, tol=TOL, max_iter=MAX_ITER, validate=True):
     # Start from the projected arithmetic mean: inside the convex basin for any
     # set concentrated enough to have an exponential barycentre.
     M = make_transform(project_so3(T[:, :3, :3].mean(axis=0)), T[:, :3, 3].mean(axis=0))
-    for it in range(1, max_iter + 1):
+    for _ in range(1, max_iter + 1):
         xi = log_se3(inverse_transform(M) @ T)
         step = xi.mean(axis=0)
         M = M @ exp_se3(step)
@@ -97,8 +97,9 @@ def se3_mean_covariance(T, tol=TOL, max_iter=MAX_ITER, validate=True):
             break
     else:
         raise ValueError(
-            f"Expected the SE(3) mean of `T` ({T.shape[0]} transforms) to converge within {max_iter} "
-            f"iterations, got a last step of {np.linalg.norm(step):.3g}; the set is too spread"
+            f"Expected the SE(3) mean of `T` ({T.shape[0]} transforms) to converge "
+            f"within {max_iter} iterations, got a last step of {np.linalg.norm(step):.3g}; "
+            f"the set is too spread"
         )
     xi = log_se3(inverse_transform(M) @ T)
     return M, xi.T @ xi / T.shape[0]

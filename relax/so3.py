@@ -146,11 +146,15 @@ def _cross(a, b):
 
 
 def _hat_squared(w, th2):
-    """``hat(w) @ hat(w) = w w^T - |w|^2 I`` from ``w`` (..., 3) and ``th2`` (..., 1, 1), without a product."""
+    """``hat(w) @ hat(w) = w w^T - |w|^2 I`` from ``w`` (..., 3) and ``th2`` (..., 1, 1).
+
+    Computed without a matrix product.
+    """
     return w[..., :, None] * w[..., None, :] - th2 * np.eye(3)
 
 
-#: Taylor coefficients in theta^2 of :math:`c(\theta) = 1/\theta^2 - (1 + \cos\theta)/(2\theta\sin\theta)`.
+#: Taylor coefficients in theta^2 of
+#: :math:`c(\theta) = 1/\theta^2 - (1 + \cos\theta)/(2\theta\sin\theta)`.
 _C_SERIES = np.array(
     [1 / 12, 1 / 720, 1 / 30240, 1 / 1209600, 1 / 47900160, 691 / 1307674368000, 1 / 74724249600]
 )
@@ -161,18 +165,27 @@ _POWERS = np.arange(7)
 
 
 def _power_series(th2, coefficients):
-    """Power series in ``th2`` (...,) with coefficients (k, 7) of theta^0, theta^2, ...: shape (..., k)."""
+    """Power series in ``th2`` (...,), shape (..., k).
+
+    The coefficients (k, 7) multiply theta^0, theta^2, ..., theta^12.
+    """
     return (th2[..., None] ** _POWERS) @ coefficients.T
 
 
 def _jac_inv_closed(th):
-    r""":math:`c(\theta)` of :func:`jac_right_inv_so3` in closed form (for :math:`\theta^2 \ge` ``_SERIES_TH2``)."""
+    r""":math:`c(\theta)` of :func:`jac_right_inv_so3` in closed form.
+
+    Used for :math:`\theta^2 \ge` ``_SERIES_TH2``.
+    """
     # (1 + cos) / sin = cot(theta / 2): no cancellation of two vanishing terms near pi
     return 1.0 / th**2 - 1.0 / (2 * th * np.tan(th / 2))
 
 
 def _jac_inv_coefficient(th2):
-    r"""The :math:`[w]^2` coefficient of :math:`J_r^{-1}(w) = I + \tfrac12[w] + c[w]^2` for squared angles ``th2``."""
+    r"""The :math:`[w]^2` coefficient c of :math:`J_r^{-1}(w) = I + \tfrac12[w] + c[w]^2`.
+
+    ``th2`` holds the squared angles.
+    """
     c = _power_series(th2, _C_SERIES[None])[..., 0]
     big = th2 >= _SERIES_TH2
     if big.any():
@@ -181,8 +194,11 @@ def _jac_inv_coefficient(th2):
 
 
 def _jac_coefficients(th2):
-    r"""The coefficients of :math:`J_r(w) = I - a[w] + b[w]^2`, :math:`a = (1 - \cos\theta)/\theta^2` and
-    :math:`b = (\theta - \sin\theta)/\theta^3`, for squared angles ``th2`` (series near zero)."""
+    r"""The coefficients a, b of :math:`J_r(w) = I - a[w] + b[w]^2` for squared angles ``th2``.
+
+    Here :math:`a = (1 - \cos\theta)/\theta^2` and :math:`b = (\theta - \sin\theta)/\theta^3`,
+    evaluated as series near zero.
+    """
     th = np.sqrt(th2)
     small = th < 1e-4
     ths = np.where(small, 1.0, th)

@@ -70,7 +70,8 @@ def check_transforms(T, name, n=None, min_count=1):
     if bad.any():
         i = int(np.argmax(bad))
         raise ValueError(
-            f"Expected `{name}` to be finite, but `{name}[{i}]` contains {arr[i][~np.isfinite(arr[i])][0]}"
+            f"Expected `{name}` to be finite, "
+            f"but `{name}[{i}]` contains {arr[i][~np.isfinite(arr[i])][0]}"
         )
     bottom = arr[:, 3, :]
     bad = np.abs(bottom - [0.0, 0.0, 0.0, 1.0]).max(axis=1) > _BOTTOM_TOL
@@ -88,7 +89,8 @@ def check_transforms(T, name, n=None, min_count=1):
         i = int(np.argmax(bad))
         raise ValueError(
             f"Expected the rotation of `{name}[{i}]` to be orthonormal with det +1 "
-            f"(tolerance {ORTHO_REFUSE_TOL:g}), got max|R^T R - I| = {dev[i]:.3g}, det = {det[i]:.6g}"
+            f"(tolerance {ORTHO_REFUSE_TOL:g}), "
+            f"got max|R^T R - I| = {dev[i]:.3g}, det = {det[i]:.6g}"
         )
     fix = dev > ORTHO_WARN_TOL
     if fix.any():
