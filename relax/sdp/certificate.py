@@ -133,7 +133,11 @@ def improve_joint_certificate(W, u, n, mu0, margin=1e-7, max_iter=300):
     G = (J @ J.T).toarray()
     w, V = np.linalg.eigh(G)
     inv = np.where(w > 1e-12 * w[-1], 1.0 / np.where(w > 0, w, 1.0), 0.0)
-    project = lambda d: d - J.T @ (V @ (inv * (V.T @ (J @ d))))  # noqa: E731  onto null(J)
+
+    def project(d):
+        # onto null(J)
+        return d - J.T @ (V @ (inv * (V.T @ (J @ d))))
+
     base = W - 10.0 * np.outer(u, u)
     M0 = base - lift.complement_matrix(mu0)
 

@@ -32,7 +32,10 @@ def _model_variances(noise):
     r"""The :data:`COMPONENTS` variances (4,) of a :class:`NoiseModel`: translation noise of A and
     C adds to B's (:math:`\mathrm{Ad}\,E_v\mathrm{Ad}^\top = E_v`), their rotation noise is its
     own component."""
-    sq = lambda pair: (0.0, 0.0) if pair is None else (pair[0] ** 2, pair[1] ** 2)  # noqa: E731
+
+    def sq(pair):
+        return (0.0, 0.0) if pair is None else (pair[0] ** 2, pair[1] ** 2)
+
     (br, bt), (ar, at), (cr, ct) = sq(noise.B), sq(noise.A), sq(noise.C)
     return np.array([br, bt + at + ct, ar, cr])
 
@@ -336,7 +339,10 @@ def fit_variance_components(
 def _trace_start(S_emp, w):
     """B-only variances (rotation, translation, 0, 0) from the mean traces of the empirical
     covariances."""
-    tr = lambda b: float(w @ np.trace(b, axis1=1, axis2=2)) / (3 * w.sum())  # noqa: E731
+
+    def tr(b):
+        return float(w @ np.trace(b, axis1=1, axis2=2)) / (3 * w.sum())
+
     return np.array([tr(S_emp[:, :3, :3]), tr(S_emp[:, 3:, 3:]), 0.0, 0.0])
 
 
