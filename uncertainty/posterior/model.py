@@ -1,0 +1,257 @@
+r"""The log-posterior of X, Y, Z (and B's noise scales) in right-perturbation coordinates.
+
+The model is written out in :mod:`uncertainty.posterior` (and ``docs/uncertainty.md``):
+Gaussian tangent residuals of B, the Haar prior of :math:`SE(3)^3`, and B's unknown noise
+scales either integrated out in closed form or sampled. The residuals are evaluated for many
+parameter rows at once, as emcee's vectorised walkers need.
+"""
+
+from __future__ import annotations
+
+import hashlib
+
+import numpy as np
+
+from relax.data import CalibrationData
+from relax.estimate import Estimate
+from relax.noise import NoiseModel
+from relax.refiner import estimate_noise_scales
+from relax.residuals import tangent_residuals
+from relax.se3 import exp_se3, inverse_transform, log_se3
+
+from ..laplace import PARAMETER_NAMES, laplace_covariance
+
+__all__ = ["PosteriorModel"]
+
+_LOG_SIGMA_BOUNDS = (np.log(1e-9), np.log(1e3))
+
+
+def _affine_left(P):
+    """(13, n*12) matrix K with ``vec(P_i T)[:3, :4] = [vec(T[:3,:4]), 1] @ K`` (row-major)."""
+    n = P.shape[0]
+    K = np.zeros((13, n, 3, 4))
+    R, t = P[:, :3, :3], P[:, :3, 3]
+    for a in range(3):
+        for b in range(4):  # entry T[a, b] multiplies column a of R_P into column b
+            K[4 * a + b, :, :, b] = R[:, :, a]
+    K[12, :, :, 3] = t
+    return K.reshape(13, n * 12)
+
+
+def _affine_sandwich(U, V):
+    """(13, n*12) matrix K with ``vec(U_i T V_i)[:3, :4] = [vec(T[:3,:4]), 1] @ K``."""
+    n = U.shape[0]
+    K = np.zeros((13, n, 3, 4))
+    RU, tU, RV, tV = U[:, :3, :3], U[:, :3, 3], V[:, :3, :3], V[:, :3, 3]
+    for a in range(3):
+        for b in range(3):  # T[a, b]: rotation R_U[:, a] R_V[b, :], translation R_U[:, a] t_V[b]
+            K[4 * a + b, :, :, :3] = RU[:, :, a, None] * RV[:, None, b, :]
+            K[4 * a + b, :, :, 3] = RU[:, :, a] * tV[:, b, None]
+        K[4 * a + 3, :, :, 3] = RU[:, :, a]  # T[a, 3]
+    K[12, :, :, 3] = tU
+    return K.reshape(13, n * 12)
+
+
+def _top(T):
+    """[vec(T[..., :3, :4]), 1] of shape (..., 13)."""
+    top = T[..., :3, :4].reshape(T.shape[:-2] + (12,))
+    return np.concatenate([top, np.ones(T.shape[:-2] + (1,))], axis=-1)
+
+
+def _log_fast(R, t):
+    r"""``log_se3`` of transforms given as (R, t), fast for rotation angles below 90°.
+
+    Uses :math:`\theta = \operatorname{atan2}(\sin\theta, \cos\theta)` from the skew part and the
+    trace (no quaternion branches), which is exact below 90°; the rare entries above that go
+    through :func:`relax.se3.log_se3`. This is the sampler's hot path.
+    """
+    s = 0.5 * np.stack(
+        [R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0], R[..., 1, 0] - R[..., 0, 1]], -1
+    )
+    sn = np.sqrt(np.einsum("...i,...i->...", s, s))
+    c = 0.5 * (R[..., 0, 0] + R[..., 1, 1] + R[..., 2, 2] - 1.0)
+    th = np.arctan2(sn, c)
+    small = th < 1e-4
+    ths = np.where(small, 1.0, th)
+    f = np.where(small, 1.0 + th * th / 6.0, th / np.where(small, 1.0, sn))
+    w = f[..., None] * s
+    k = np.where(
+        small,
+        1.0 / 12.0 + th * th / 720.0,
+        1.0 / ths**2 - (1.0 + c) / (2.0 * ths * np.where(small, 1.0, sn)),
+    )
+    wt = np.cross(w, t)
+    v = t - 0.5 * wt + k[..., None] * np.cross(w, wt)
+    out = np.concatenate([w, v], axis=-1)
+    wide = c < 1e-6  # angles near or above 90°: the robust quaternion route
+    if np.any(wide):
+        T = np.zeros(R.shape[:-2] + (4, 4))
+        T[..., :3, :3], T[..., :3, 3], T[..., 3, 3] = R, t, 1.0
+        out[wide] = log_se3(T[wide])
+    return out
+
+
+def _log_haar(delta):
+    r"""Log-density (K,) of the Haar measure of :math:`SE(3)^3` in right-perturbation coordinates.
+
+    :math:`\det J_r(\xi) = \det J_r^{SO(3)}(\omega)^2 = \big(2(1-\cos\theta)/\theta^2\big)^2`.
+    """
+    th2 = np.sum(delta.reshape(-1, 3, 6)[:, :, :3] ** 2, axis=-1)
+    th = np.sqrt(th2)
+    small = th < 1e-3
+    ths = np.where(small, 1.0, th)
+    det = np.where(small, 1.0 - th2 / 12.0, 2.0 * (1.0 - np.cos(ths)) / ths**2)
+    return 2.0 * np.sum(np.log(np.maximum(det, 1e-300)), axis=-1)
+
+
+def _sums_of_squares(r):
+    """(S_r, S_t) of residuals (K, n, 6) -> (K, 2)."""
+    return np.stack(
+        [
+            np.einsum("kni,kni->k", r[..., :3], r[..., :3]),
+            np.einsum("kni,kni->k", r[..., 3:], r[..., 3:]),
+        ],
+        -1,
+    )
+
+
+class PosteriorModel:
+    """The log-posterior of ``(delta, [log sigma_r, log sigma_t])`` around an estimate.
+
+    Parameters
+    ----------
+    data : CalibrationData
+    estimate : Estimate
+        The refined (maximum-likelihood) X, Y, Z: the origin of the tangent coordinates.
+    noise : NoiseModel, optional
+        Known noise (scales fixed). ``None``: B's scales are unknown (and A, C exact).
+    sample_noise : bool
+        With ``noise=None``: sample ``log sigma`` of B explicitly (dimension 20) instead of
+        integrating it out in closed form (the two give the same posterior of ``delta``).
+
+    Attributes
+    ----------
+    ndim : int
+        18, or 20 with explicit noise scales.
+    mode : str
+        ``"fixed"``, ``"marginal"`` (scales integrated out) or ``"sampled"``.
+    """
+
+    def __init__(
+        self,
+        data: CalibrationData,
+        estimate: Estimate,
+        noise: NoiseModel | None = None,
+        sample_noise: bool = False,
+    ):
+        if not isinstance(data, CalibrationData):
+            raise ValueError(f"Expected `data` to be a CalibrationData, got {type(data).__name__}")
+        if noise is not None and not isinstance(noise, NoiseModel):
+            raise ValueError(
+                f"Expected `noise` to be a NoiseModel or None, got {type(noise).__name__}"
+            )
+        if data.n < 4:
+            raise ValueError(
+                f"Expected at least 4 joint measurements for a posterior over X, Y, Z, got {data.n}"
+            )
+        self.data, self.estimate, self.noise = data, estimate, noise
+        X, Y, Z = (np.asarray(T, dtype=float) for T in estimate.transforms)
+        self.transforms = (X, Y, Z)
+        n = self.n = data.n
+        U = inverse_transform(data.A @ X) @ Y
+        V = data.C @ Z
+        self._K_left = _affine_left(inverse_transform(data.B))  # B_i^-1 E_X^-1
+        self._K_mid = _affine_sandwich(U, V)  # U_i E_Y V_i
+        r0, _, P = tangent_residuals(data.A, data.B, data.C, X, Y, Z, jacobian=False)
+        self.residuals_at_mode = r0
+        if noise is None:
+            self.mode = "sampled" if sample_noise else "marginal"
+        else:
+            if sample_noise:
+                raise ValueError(
+                    "Expected `sample_noise=False` with a given `noise` (its scales are fixed)"
+                )
+            self.mode = "fixed"
+            self._L = noise.whitening(data.A, X, Z, P)  # evaluated at the mode (first-order model)
+            self._diag = np.diag(self._L[0]) if noise.b_only else None
+        self.ndim = 20 if self.mode == "sampled" else 18
+        self.names = PARAMETER_NAMES + (("log_sigma_r", "log_sigma_t") if self.ndim == 20 else ())
+        self._dof = 3.0 * n
+
+    # -- residuals -------------------------------------------------------------------------
+    def residuals(self, delta):
+        """Tangent residuals (K, n, 6) at parameter rows ``delta`` (K, >= 18)."""
+        delta = np.asarray(delta, dtype=float)
+        K = delta.shape[0]
+        E = exp_se3(delta[:, :18].reshape(K, 3, 6))
+        left = (_top(inverse_transform(E[:, 0])) @ self._K_left).reshape(K, self.n, 3, 4)
+        mid = (_top(E[:, 1]) @ self._K_mid).reshape(K, self.n, 3, 4)
+        RZ, tZ = E[:, 2, None, :3, :3], E[:, 2, None, :3, 3]
+        # M = left * mid * E_Z, composed as (R, t) pairs
+        R1 = left[..., :3] @ mid[..., :3]
+        t1 = np.einsum("knij,knj->kni", left[..., :3], mid[..., 3]) + left[..., 3]
+        R = R1 @ RZ
+        t = np.einsum("knij,kj->kni", R1, tZ[:, 0]) + t1
+        return _log_fast(R, t)
+
+    # -- log-probability -------------------------------------------------------------------
+    def log_prob(self, theta):
+        """Log-posterior (up to a constant) of parameter rows ``theta`` (K, ndim) -> (K,)."""
+        theta = np.atleast_2d(np.asarray(theta, dtype=float))
+        if theta.shape[1] != self.ndim:
+            raise ValueError(f"Expected `theta` to have shape (K, {self.ndim}), got {theta.shape}")
+        r = self.residuals(theta)
+        lp = _log_haar(theta[:, :18])
+        if self.mode == "fixed":
+            rw = r * self._diag if self._diag is not None else np.einsum("nij,knj->kni", self._L, r)
+            lp = lp - 0.5 * np.einsum("kni,kni->k", rw, rw)
+        elif self.mode == "marginal":
+            lp = lp - 0.5 * self._dof * np.sum(np.log(_sums_of_squares(r)), axis=1)
+        else:
+            ls = theta[:, 18:20]
+            inside = np.all((ls > _LOG_SIGMA_BOUNDS[0]) & (ls < _LOG_SIGMA_BOUNDS[1]), axis=1)
+            ls = np.clip(ls, *_LOG_SIGMA_BOUNDS)
+            S = _sums_of_squares(r)
+            lp = lp - 0.5 * np.sum(S * np.exp(-2 * ls), axis=1) - self._dof * np.sum(ls, axis=1)
+            lp = np.where(inside, lp, -np.inf)
+        return np.where(np.isfinite(lp), lp, -np.inf)
+
+    __call__ = log_prob
+
+    def laplace(self):
+        """Laplace approximation at the mode: mean (ndim,) and covariance (ndim, ndim)."""
+        noise = (
+            self.noise
+            if self.mode == "fixed"
+            else NoiseModel(B=estimate_noise_scales(self.residuals_at_mode))
+        )
+        cov = laplace_covariance(self.data, self.estimate, noise)
+        mean = np.zeros(self.ndim)
+        if self.ndim == 20:
+            mean[18:] = np.log(noise.B)
+            # sigma^2 | delta ~ S / chi^2_{3n}: var(log sigma) = var(log chi^2_k) / 4 ~ 1 / (2k)
+            cov = np.block(
+                [[cov, np.zeros((18, 2))], [np.zeros((2, 18)), np.eye(2) / (2 * self._dof)]]
+            )
+        return mean, cov
+
+    def draw_noise(self, delta, rng):
+        """Draws (K, 2) of (sigma_r, sigma_t) from their conditional given ``delta``.
+
+        Marginal mode only (B's scales integrated out of the sampled posterior).
+        """
+        S = np.concatenate(
+            [
+                _sums_of_squares(self.residuals(delta[k : k + 256]))
+                for k in range(0, len(delta), 256)
+            ]
+        )
+        return np.sqrt(S / rng.chisquare(self._dof, size=S.shape))
+
+    def fingerprint(self) -> str:
+        """A hash of the data, the estimate and the model, to refuse resuming a different run."""
+        h = hashlib.sha256()
+        for a in (self.data.A, self.data.B, self.data.C, *self.transforms):
+            h.update(np.ascontiguousarray(a).tobytes())
+        h.update(f"{self.mode}{self.ndim}{self.noise!r}".encode())
+        return h.hexdigest()[:32]

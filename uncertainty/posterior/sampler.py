@@ -1,0 +1,334 @@
+"""emcee's ensemble sampler over :class:`PosteriorModel`: the moves, the run, resumable storage.
+
+The walkers start from the Laplace approximation and the run stops once the chain is many
+autocorrelation times long (see :func:`sample_posterior`); an optional HDF5 backend saves the
+chain as it runs and resumes a chain of the same data and estimate.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import time
+import warnings
+
+import emcee
+import numpy as np
+
+from relax.calibrate import calibrate
+from relax.data import CalibrationData
+from relax.estimate import Estimate
+from relax.noise import NoiseModel
+from relax.refiner import refine
+
+from .model import PosteriorModel
+from .result import Posterior
+
+__all__ = ["MOVES", "laplace_independence_move", "sample_posterior"]
+
+#: Named move mixtures accepted by :func:`sample_posterior`.
+MOVES = ("laplace-de", "de", "stretch")
+
+
+def laplace_independence_move(mean, cov, inflation=1.1):
+    r"""An emcee move proposing from :math:`\mathcal N(\mu, c^2\Sigma)` independently of the walker.
+
+    Independence Metropolis–Hastings (Tierney 1994, https://doi.org/10.1214/aos/1176325750):
+    the acceptance ratio :math:`p(y)g(x)/(p(x)g(y))` keeps the posterior exact whatever
+    the proposal; an inflated Gaussian has heavier tails than a near-Gaussian posterior,
+    which keeps the kernel uniformly ergodic.
+
+    Parameters
+    ----------
+    mean : ndarray, shape (d,)
+    cov : ndarray, shape (d, d)
+    inflation : float
+        The scale factor ``c`` on the standard deviations.
+    """
+    mean = np.asarray(mean, dtype=float)
+    L = np.linalg.cholesky(np.asarray(cov, dtype=float)) * inflation
+    Li = np.linalg.inv(L)
+
+    def logg(x):
+        z = (x - mean) @ Li.T
+        return -0.5 * np.sum(z * z, axis=-1)
+
+    def proposal(coords, random):
+        y = mean + random.randn(*coords.shape) @ L.T
+        return y, logg(coords) - logg(y)
+
+    return emcee.moves.MHMove(proposal, ndim=mean.size)
+
+
+def _moves(name, mean, cov):
+    if name == "laplace-de":
+        # measured at n = 120 (docs/uncertainty.md): tau ~ 2.5 steps against ~8 at weight 0.5 or
+        # inflation 1.2, and ~65 for DE alone; DE keeps the chain moving where Laplace is poor.
+        return [
+            (laplace_independence_move(mean, cov), 0.8),
+            (emcee.moves.DEMove(), 0.16),
+            (emcee.moves.DESnookerMove(), 0.04),
+        ]
+    if name == "de":
+        return [(emcee.moves.DEMove(), 0.8), (emcee.moves.DESnookerMove(), 0.2)]
+    if name == "stretch":
+        return emcee.moves.StretchMove()
+    raise ValueError(f"Expected `moves` to be one of {MOVES}, got {name!r}")
+
+
+def _one_blas_thread():
+    """Limit BLAS to one thread while sampling, when threadpoolctl is installed.
+
+    The log-probability multiplies many small matrices; OpenBLAS threads on them cost
+    more than they give (measured 30x slower GEMM at 72 walkers on 2 busy cores).
+    """
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:  # optional: set OPENBLAS_NUM_THREADS=1 instead
+        return contextlib.nullcontext()
+    return threadpool_limits(1, user_api="blas")
+
+
+def _backend(path, model, walkers, resume):
+    try:
+        import h5py  # emcee's HDFBackend needs it too
+    except ImportError as exc:
+        raise ImportError(
+            "An HDF5 backend needs the optional package h5py (pip install 'axbycz[hdf5]')"
+        ) from exc
+
+    backend = emcee.backends.HDFBackend(str(path), name="axbycz_posterior")
+    fp = model.fingerprint()
+    existing = 0
+    try:
+        existing = backend.iteration
+    except (OSError, KeyError, AttributeError):
+        existing = 0
+    if existing and resume:
+        with h5py.File(str(path), "r") as f:
+            old = f["axbycz_posterior"].attrs.get("axbycz_fingerprint", "")
+        if old != fp:
+            raise ValueError(
+                f"Expected the HDF5 chain in {str(path)!r} to belong to this data set and "
+                "estimate; it does not (different data, estimate or noise model)"
+            )
+        return backend, existing
+    if existing and not resume:
+        raise ValueError(
+            f"Refusing to overwrite the chain in {str(path)!r} (pass resume=True to continue it)"
+        )
+    backend.reset(walkers, model.ndim)
+    with h5py.File(str(path), "a") as f:
+        f["axbycz_posterior"].attrs["axbycz_fingerprint"] = fp
+    return backend, 0
+
+
+def sample_posterior(
+    data: CalibrationData,
+    estimate: Estimate | None = None,
+    noise: NoiseModel | None = None,
+    *,
+    sample_noise: bool = False,
+    walkers: int | None = None,
+    moves: str = "laplace-de",
+    tau_multiple: float = 50.0,
+    max_steps: int = 20000,
+    check_every: int = 100,
+    min_ess: float = 0.0,
+    rng=None,
+    progress: bool = False,
+    backend=None,
+    resume: bool = False,
+    init: str = "dq",
+) -> Posterior:
+    r"""Sample the posterior over X, Y, Z (and B's noise scales) with emcee.
+
+    Parameters
+    ----------
+    data : CalibrationData
+    estimate : Estimate, optional
+        A starting estimate; default ``calibrate(data, init)``. It is refined under this
+        posterior's own noise model (``noise``, or B's scales estimated), so that the origin
+        of the tangent coordinates is the posterior's mode.
+    noise : NoiseModel, optional
+        Known noise (A and C terms allowed); ``None`` treats B's scales as unknown
+        (integrated out, or sampled with ``sample_noise``) and A, C as exact.
+    sample_noise : bool
+        See :class:`PosteriorModel`.
+    walkers : int, optional
+        Even, at least (and by default) ``4 * ndim``.
+    moves : {"laplace-de", "de", "stretch"}
+        The emcee moves (see the module docstring).
+    tau_multiple : float
+        Stop once the chain is longer than this many autocorrelation times (and the
+        estimate of tau changed by less than 10 % since the last check).
+    max_steps : int
+        The cap; reaching it without convergence gives a warning.
+    check_every : int
+        Steps between convergence checks.
+    min_ess : float
+        Also require at least this many effective samples.
+    rng : numpy.random.Generator or int or None
+    progress : bool
+        emcee's progress bar (uses tqdm when installed).
+    backend : str or path, optional
+        An HDF5 file (needs h5py): the chain is saved as it runs, and ``resume=True``
+        continues a saved chain of the same data and estimate.
+    init : str
+        Initializer used when ``estimate`` is None.
+
+    Returns
+    -------
+    Posterior
+    """
+    with _one_blas_thread():
+        return _run(
+            data,
+            estimate,
+            noise,
+            sample_noise,
+            walkers,
+            moves,
+            tau_multiple,
+            max_steps,
+            check_every,
+            min_ess,
+            rng,
+            progress,
+            backend,
+            resume,
+            init,
+        )
+
+
+def _run(
+    data,
+    estimate,
+    noise,
+    sample_noise,
+    walkers,
+    moves,
+    tau_multiple,
+    max_steps,
+    check_every,
+    min_ess,
+    rng,
+    progress,
+    backend,
+    resume,
+    init,
+):
+    if moves not in MOVES:
+        raise ValueError(f"Expected `moves` to be one of {MOVES}, got {moves!r}")
+    if not isinstance(data, CalibrationData):
+        raise ValueError(f"Expected `data` to be a CalibrationData, got {type(data).__name__}")
+    for name, val, low in (
+        ("tau_multiple", tau_multiple, 1),
+        ("max_steps", max_steps, 1),
+        ("check_every", check_every, 1),
+    ):
+        if not np.isfinite(val) or val < low:
+            raise ValueError(f"Expected `{name}` >= {low}, got {val!r}")
+    rng = np.random.default_rng(rng)
+    t0 = time.perf_counter()
+    if noise is not None and not isinstance(noise, NoiseModel):
+        raise ValueError(f"Expected `noise` to be a NoiseModel or None, got {type(noise).__name__}")
+    refine_noise = "B" if noise is None else noise
+    if estimate is None:
+        estimate = calibrate(data, init=init, noise=noise)  # re-refined below under this model
+    elif not isinstance(estimate, Estimate):
+        raise ValueError(
+            f"Expected `estimate` to be an Estimate or None, got {type(estimate).__name__}"
+        )
+    # The tangent origin must be this model's mode (the refiner's default may model other noise).
+    estimate = refine(data, estimate, noise=refine_noise)
+    model = PosteriorModel(data, estimate, noise, sample_noise=sample_noise)
+    ndim = model.ndim
+    walkers = 4 * ndim if walkers is None else int(walkers)
+    if walkers < 4 * ndim or walkers % 2:
+        raise ValueError(
+            f"Expected `walkers` to be even and >= {4 * ndim} (4 x dimension), got {walkers}"
+        )
+    mean0, cov0 = model.laplace()
+    sampler_backend, done = (
+        (None, 0) if backend is None else _backend(backend, model, walkers, resume)
+    )
+    sampler = emcee.EnsembleSampler(
+        walkers,
+        ndim,
+        model.log_prob,
+        vectorize=True,
+        moves=_moves(moves, mean0, cov0),
+        backend=sampler_backend,
+    )
+    sampler.random_state = np.random.RandomState(rng.integers(2**31)).get_state()
+    state = None if done else mean0 + rng.multivariate_normal(np.zeros(ndim), cov0, size=walkers)
+    if done and sampler_backend.shape != (walkers, ndim):
+        raise ValueError(
+            f"Expected the saved chain to have {sampler_backend.shape[0]} walkers, "
+            f"got walkers={walkers}"
+        )
+    old_tau, tau, converged = np.inf, None, False
+    while sampler.iteration < max_steps:
+        steps = min(check_every, max_steps - sampler.iteration)
+        state = sampler.run_mcmc(state, steps, progress=progress)
+        tau = sampler.get_autocorr_time(tol=0)
+        it = sampler.iteration
+        ess = walkers * (it - 2 * np.max(tau)) / np.max(tau)
+        if (
+            it > tau_multiple * np.max(tau)
+            and np.all(np.abs(old_tau - tau) < 0.1 * tau)
+            and ess >= min_ess
+        ):
+            converged = True
+            break
+        old_tau = tau
+    notes = []
+    if not converged:
+        length = sampler.iteration / np.max(tau)
+        why = (
+            f"{length:.1f} autocorrelation times (< {tau_multiple:g})"
+            if length <= tau_multiple
+            else f"{length:.1f} autocorrelation times but tau not yet stable"
+            + (f" or ESS < {min_ess:g}" if min_ess > 0 else "")
+        )
+        msg = (
+            f"emcee stopped at the cap of {max_steps} steps, {why}: the intervals are less reliable"
+        )
+        warnings.warn(msg, RuntimeWarning, stacklevel=3)
+        notes.append(msg)
+    it = sampler.iteration
+    burn = int(min(np.ceil(2 * np.max(tau)), it // 2))
+    thin = max(1, int(0.5 * np.min(tau)))
+    chain = sampler.get_chain(discard=burn, thin=thin, flat=True)
+    logp = sampler.get_log_prob(discard=burn, thin=thin, flat=True)
+    delta = chain[:, :18]
+    if model.mode == "marginal":
+        noise_samples = model.draw_noise(delta, rng)
+    elif model.mode == "sampled":
+        noise_samples = np.exp(chain[:, 18:20])
+    else:
+        noise_samples = None
+    ess = float(walkers * (it - burn) / np.max(tau))
+    return Posterior(
+        estimate=estimate,
+        samples=delta,
+        noise_samples=noise_samples,
+        mean=delta.mean(axis=0),
+        cov=np.cov(delta, rowvar=False),
+        laplace=cov0[:18, :18],
+        tau=tau,
+        acceptance=float(np.mean(sampler.acceptance_fraction)),
+        ess=ess,
+        steps=it,
+        walkers=walkers,
+        burn=burn,
+        thin=thin,
+        converged=converged,
+        wall_time=time.perf_counter() - t0,
+        mode=model.mode,
+        moves=moves,
+        names=model.names,
+        warnings=tuple(notes),
+        log_prob=logp,
+        noise=noise,
+    )
