@@ -1,1 +1,1 @@
-"""Simulated robots and scenarios, noise models, studies, figures and the ``axbycz`` command line."""
+"""Simulated robots and scenarios, noise models, studies, figures, the ``axbycz`` command line."""

@@ -1,13 +1,12 @@
 """Benchmark: every registered initializer and the refiner's objectives at n = 30, 120, 1000.
 
-Run as ``python -m studies.bench`` or ``axbycz bench``. BLAS is limited to one
-thread (the environment variables are set before numpy is imported), and the
-clock is the process's CPU time (:func:`time.process_time`), so the figures are
-single-core times that other load on the machine inflates less than wall time. Each cell is the median
-and, in brackets, the minimum over repeated calls on the paper's simulated data (two Puma560, Table 2 noise, 30 hand-eye
-measurements). Initializer rows time the registered function alone; the
-``pipeline`` row times the default ``calibrate(data)`` (dq, the default
-refiner and the diagnostics).
+Run as ``python -m studies.bench`` or ``axbycz bench``. BLAS is limited to one thread (the
+environment variables are set before numpy is imported), and the clock is the process's CPU time
+(:func:`time.process_time`), so the figures are single-core times that other load on the machine
+inflates less than wall time. Each cell is the median and, in brackets, the minimum over repeated
+calls on the paper's simulated data (two Puma560, Table 2 noise, 30 hand-eye measurements).
+Initializer rows time the registered function alone; the ``pipeline`` row times the default
+``calibrate(data)`` (dq, the default refiner and the diagnostics).
 """
 
 from __future__ import annotations
@@ -19,12 +18,14 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
 
 import argparse  # noqa: E402
 import time  # noqa: E402
+from functools import partial  # noqa: E402
 
 import numpy as np  # noqa: E402
 
 SIZES = (30, 120, 1000)
 #: Refiner variants: the default ML (noise model chosen by the data: with the simulation's A and C
-#: noise it estimates their rotation noise too), ML with B's scales only, and the two published objectives.
+#: noise it estimates their rotation noise too), ML with B's scales only, and the two published
+#: objectives.
 REFINERS = {
     "ml": {},
     "ml noise=B": {"noise": "B"},
@@ -49,7 +50,10 @@ def cpu_time(fn, min_total=0.3, min_reps=5, max_reps=200):
 
 
 def run(sizes=SIZES, methods=None, refiners=REFINERS, seed=0, quick=False):
-    """Rows ``(kind, name, n, (median, min) seconds)``; ``kind`` is 'initializer', 'refiner' or 'pipeline'."""
+    """Rows ``(kind, name, n, (median, min) seconds)``.
+
+    ``kind`` is 'initializer', 'refiner' or 'pipeline'.
+    """
     from relax.calibrate import calibrate
     from relax.refiner import refine
     from relax.registry import get_initializer, initializers
@@ -65,7 +69,7 @@ def run(sizes=SIZES, methods=None, refiners=REFINERS, seed=0, quick=False):
             # The initializer alone, as registered: calibrate() adds its data checks (timed below).
             init = get_initializer(name).function
             try:
-                t = cpu_time(lambda: init(data), **kw)
+                t = cpu_time(partial(init, data), **kw)
             except ValueError as exc:  # e.g. a method that needs data this set lacks
                 print(f"  skipped {name} at n = {n}: {exc}")
                 continue
@@ -73,11 +77,11 @@ def run(sizes=SIZES, methods=None, refiners=REFINERS, seed=0, quick=False):
         start = calibrate(data, init="dq", refine=False)
         for name, options in refiners.items():
             rows.append(
-                ("refiner", name, n, cpu_time(lambda: refine(data, start, **options), **kw))
+                ("refiner", name, n, cpu_time(partial(refine, data, start, **options), **kw))
             )
-        # What a user's default call costs end to end: dq, the default refiner, and the identifiability
-        # and consistency diagnostics.
-        rows.append(("pipeline", "calibrate", n, cpu_time(lambda: calibrate(data), **kw)))
+        # What a user's default call costs end to end: dq, the default refiner, and the
+        # identifiability and consistency diagnostics.
+        rows.append(("pipeline", "calibrate", n, cpu_time(partial(calibrate, data), **kw)))
     return rows
 
 

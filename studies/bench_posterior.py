@@ -76,14 +76,16 @@ def main(argv=None):
         print(dumps(rows, indent=2))
         return 0
     print(
-        f"{'moves':<11} {'seed':>4} {'walk':>4} {'steps':>6} {'tau':>7} {'acc':>5} {'ESS':>7} {'wall s':>7} "
-        f"{'cpu s':>6} {'ESS/s':>7} {'var/Laplace':>12}  target: ESS >= 2000 within 30 s"
+        f"{'moves':<11} {'seed':>4} {'walk':>4} {'steps':>6} {'tau':>7} {'acc':>5} {'ESS':>7} "
+        f"{'wall s':>7} {'cpu s':>6} {'ESS/s':>7} {'var/Laplace':>12}  "
+        "target: ESS >= 2000 within 30 s"
     )
     for r in rows:
         ok = r["ess"] >= 2000 and r["wall_s"] <= 30
         print(
-            f"{r['moves']:<11} {r['seed']:>4} {r['walkers']:>4} {r['steps']:>6} {r['tau_max']:>7.2f} "
-            f"{r['acceptance']:>5.2f} {r['ess']:>7.0f} {r['wall_s']:>7.2f} {r['cpu_s']:>6.2f} {r['ess_per_s']:>7.0f} "
+            f"{r['moves']:<11} {r['seed']:>4} {r['walkers']:>4} {r['steps']:>6} "
+            f"{r['tau_max']:>7.2f} {r['acceptance']:>5.2f} {r['ess']:>7.0f} {r['wall_s']:>7.2f} "
+            f"{r['cpu_s']:>6.2f} {r['ess_per_s']:>7.0f} "
             f"{r['var_ratio_min']:>5.2f}-{r['var_ratio_max']:<5.2f}  {'ok' if ok else 'MISSED'}"
         )
     return 0

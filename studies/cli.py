@@ -37,7 +37,8 @@ def _commands():
 def build_parser():
     parser = argparse.ArgumentParser(
         prog="axbycz",
-        description="Calibrate dual-robot systems: A X B = Y C Z (hand-eye X, robot-robot Y, flange-tool Z).",
+        description="Calibrate dual-robot systems: A X B = Y C Z (hand-eye X, robot-robot Y, "
+        "flange-tool Z).",
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True

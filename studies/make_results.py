@@ -1,4 +1,6 @@
-"""Regenerate ``studies/RESULTS.md``: run the comparative studies and write their figures and tables into one page.
+"""Regenerate ``studies/RESULTS.md``: run the comparative studies, write their figures and tables.
+
+All of them go into one page.
 
 ``python -m studies.make_results`` runs every study of :data:`STUDIES` (the
 full versions; ``--quick`` for all quick ones, ``--quick-only NAME,...`` for
@@ -42,7 +44,10 @@ HERE = Path(__file__).resolve().parent
 
 def _md_table(df, floatfmt="{:.4g}"):
     cols = list(df.columns)
-    fmt = lambda v: floatfmt.format(v) if isinstance(v, float) else str(v)  # noqa: E731
+
+    def fmt(v):
+        return floatfmt.format(v) if isinstance(v, float) else str(v)
+
     lines = ["| " + " | ".join(map(str, cols)) + " |", "|" + "---|" * len(cols)]
     lines += ["| " + " | ".join(fmt(v) for v in row) + " |" for row in df.itertuples(index=False)]
     return "\n".join(lines)
@@ -61,8 +66,8 @@ def _tables(name, out):
         )
         piv.columns = [f"{a.split(' ')[1]} n={b}" for a, b in piv.columns]
         return (
-            "Mean |α|,|β|,|γ| (deg) and |x|,|y|,|z| (mm) errors of B_cal on 100 noise-free held-out "
-            "configurations, median over trials:\n\n" + _md_table(piv.reset_index())
+            "Mean |α|,|β|,|γ| (deg) and |x|,|y|,|z| (mm) errors of B_cal on 100 noise-free "
+            "held-out configurations, median over trials:\n\n" + _md_table(piv.reset_index())
         )
     if name == "paper-fig4-5":
         t = pd.read_csv(out / "table.csv")
@@ -87,8 +92,8 @@ def _tables(name, out):
         piv2 = r.pivot(index="method", columns="noise", values="X_rot_deg")
         piv2.columns = [f"×{c:g}" for c in piv2.columns]
         text = (
-            "RMS error of Y's translation (mm) over trials against the noise level (rows `crb`, `crb-all`: the "
-            "bounds for the joint measurements and with the hand-eye group):\n\n"
+            "RMS error of Y's translation (mm) over trials against the noise level (rows `crb`, "
+            "`crb-all`: the bounds for the joint measurements and with the hand-eye group):\n\n"
             + _md_table(piv.reset_index())
             + "\n\nRMS error of X's rotation (deg):\n\n"
             + _md_table(piv2.reset_index())
@@ -106,8 +111,9 @@ def _tables(name, out):
             )
             piv.columns = [f"{v} {lv}" for v, lv in piv.columns]
             text += (
-                "\n\nWu et al. 2016's simulation (n = 30), RMS errors at its three noise levels (bounds: Gaussian "
-                "noise of the same covariance):\n\n" + _md_table(piv.reset_index())
+                "\n\nWu et al. 2016's simulation (n = 30), RMS errors at its three noise levels "
+                "(bounds: Gaussian noise of the same covariance):\n\n"
+                + _md_table(piv.reset_index())
             )
         return text
     if name == "basin":
@@ -121,8 +127,8 @@ def _tables(name, out):
         )
     if name == "real":
         return (
-            "Held-out errors on the NAO data, median over the random splits of each split's median:\n\n"
-            + _md_table(pd.read_csv(out / "summary.csv"))
+            "Held-out errors on the NAO data, median over the random splits of each split's "
+            "median:\n\n" + _md_table(pd.read_csv(out / "summary.csv"))
         )
     if name == "efficiency":
         e = pd.read_csv(out / "efficiency.csv")
@@ -132,8 +138,8 @@ def _tables(name, out):
             columns={c: c.replace("_ratio", "") for c in cols}
         )
         return (
-            f"Mean squared error / Cramér–Rao bound at n = {e['size'].max()}, noise ×1 (the full table with "
-            "standard errors, all n and noise levels: `efficiency.csv`):\n\n"
+            f"Mean squared error / Cramér–Rao bound at n = {e['size'].max()}, noise ×1 (the full "
+            "table with standard errors, all n and noise levels: `efficiency.csv`):\n\n"
             + _md_table(t.sort_values(["scenario", "variant"]), "{:.3g}")
         )
     # The other studies write their own summary table.
@@ -146,7 +152,10 @@ def _tables(name, out):
 
 
 def _worker_seconds(out):
-    """Total time the stored trials of a study folder took in their workers (records outside the grid included)."""
+    """Total time the stored trials of a study folder took in their workers.
+
+    Records outside the grid are included.
+    """
     total = 0.0
     for path in Path(out).rglob(RECORDS):
         for line in path.read_text().splitlines():
@@ -165,19 +174,19 @@ def _doc(mod):
 
 def write_page(results, page, runs):
     found, _ = discover()
+    shown = results.relative_to(HERE.parent) if results.is_relative_to(HERE.parent) else results
     lines = [
         "# Comparative studies: results",
         "",
-        "Regenerate this page with `python -m studies.make_results` (full versions; `--quick` for the quick ones). "
-        "Each study can also be run alone with the command shown under its heading; figures carry the command "
-        "that made them in their bottom-left corner. Tables are tidy (one row per trial) in "
-        f"`{results.relative_to(HERE.parent) if results.is_relative_to(HERE.parent) else results}/NAME/table.csv` "
-        "and `table.parquet`.",
+        "Regenerate this page with `python -m studies.make_results` (full versions; `--quick` for "
+        "the quick ones). Each study can also be run alone with the command shown under its "
+        "heading; figures carry the command that made them in their bottom-left corner. Tables are "
+        f"tidy (one row per trial) in `{shown}/NAME/table.csv` and `table.parquet`.",
         "",
-        "A study on a Dask cluster: `pip install 'axbycz[dask]'`, start a scheduler and workers, then "
-        "`axbycz study NAME --scheduler tcp://HOST:8786` (same table as a local run; see tests/test_runner.py). "
-        "An interrupted study resumes when run again: finished trials are kept in `NAME/trials.jsonl` "
-        "(not committed here; `--fresh` starts over).",
+        "A study on a Dask cluster: `pip install 'axbycz[dask]'`, start a scheduler and workers, "
+        "then `axbycz study NAME --scheduler tcp://HOST:8786` (same table as a local run; see "
+        "tests/test_runner.py). An interrupted study resumes when run again: finished trials are "
+        "kept in `NAME/trials.jsonl` (not committed here; `--fresh` starts over).",
         "",
         f"Made on a shared 2-core machine; initializers registered at the time: "
         f"{', '.join(sorted(__import__('relax').initializers()))}.",
@@ -194,9 +203,11 @@ def write_page(results, page, runs):
         quick = " --quick" if info["quick"] else ""
         lines += [
             f"Command: `axbycz study {name}{quick} --out {info['out_arg']} --jobs {info['jobs']}` "
-            f"({_worker_seconds(out):.0f} s of worker time over all stored trials, some of which may lie outside this grid; last run {info['wall_s']:.0f} s"
+            f"({_worker_seconds(out):.0f} s of worker time over all stored trials, some of which "
+            f"may lie outside this grid; last run {info['wall_s']:.0f} s"
             + (
-                f", load average {info['load_average'][0]}–{info['load_average'][1]} on the 2 shared cores"
+                f", load average {info['load_average'][0]}–{info['load_average'][1]} "
+                "on the 2 shared cores"
                 if "load_average" in info
                 else ""
             )
@@ -205,8 +216,9 @@ def write_page(results, page, runs):
         if info["quick"] and name != "paper-fig4-5":
             lines += [
                 "",
-                "**Quick version.** The full version was not run for this page (too heavy for the shared "
-                "machine within its time limits); run the command without `--quick` to make it.",
+                "**Quick version.** The full version was not run for this page (too heavy for the "
+                "shared machine within its time limits); run the command without `--quick` to make "
+                "it.",
             ]
         skipped = info["summary"].get("not applicable")
         if skipped:

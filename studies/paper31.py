@@ -97,23 +97,31 @@ def write_csv(rows, path):
 
 
 def format_table(summary):
-    """A plain-text table: B errors (mean over the test set, median over trials) and X, Y, Z errors."""
+    """A plain-text table: B errors (test-set mean, median over trials) and X, Y, Z errors."""
     lines = [
         f"{'method':>8} {'n':>4} | {'B: a,b,g (deg)':^26} | {'B: x,y,z (mm)':^26} | "
         f"{'X,Y,Z rotation (deg)':^26} | {'X,Y,Z translation (mm)':^26}"
     ]
     for s in summary:
-        f = lambda keys, fmt: " ".join(format(s[k], fmt) for k in keys)  # noqa: E731
         lines.append(
-            f"{s['method']:>8} {s['n']:>4} | {f(COMPONENTS[:3], '8.4f')} | {f(COMPONENTS[3:], '8.4f')} | "
-            f"{f(['X_rot_deg', 'Y_rot_deg', 'Z_rot_deg'], '8.4f')} | "
-            f"{f(['X_trans_mm', 'Y_trans_mm', 'Z_trans_mm'], '8.4f')}"
+            f"{s['method']:>8} {s['n']:>4} | {_cells(s, COMPONENTS[:3], '8.4f')} | "
+            f"{_cells(s, COMPONENTS[3:], '8.4f')} | "
+            f"{_cells(s, ['X_rot_deg', 'Y_rot_deg', 'Z_rot_deg'], '8.4f')} | "
+            f"{_cells(s, ['X_trans_mm', 'Y_trans_mm', 'Z_trans_mm'], '8.4f')}"
         )
     return "\n".join(lines)
 
 
+def _cells(row, keys, fmt):
+    """The entries ``keys`` of ``row``, each formatted with ``fmt``, joined by spaces."""
+    return " ".join(format(row[k], fmt) for k in keys)
+
+
 def plot_figure2(rows, path):
-    """Box plots of the six B error components against n, closed form and refined (paper Figure 2 style)."""
+    """Box plots of the six B error components against n, closed form and refined.
+
+    In the style of the paper's Figure 2.
+    """
     import matplotlib
 
     matplotlib.use("Agg")

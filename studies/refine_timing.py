@@ -7,6 +7,8 @@ the Table 2 levels as standard deviations), from a start 0.5 deg and 5 mm per ax
 
 from __future__ import annotations
 
+from functools import partial
+
 from .bench import cpu_time  # first: it sets one BLAS thread before numpy is loaded
 
 import numpy as np  # noqa: E402  (isort: skip)
@@ -44,7 +46,7 @@ def main(sizes=(30, 120, 1000)):
                 for solver in ("manifold", "scipy"):
                     reps = 4 if n >= 1000 else 9
                     t = cpu_time(
-                        lambda: refine(d, start, solver=solver, **kw), min_reps=reps, max_reps=reps
+                        partial(refine, d, start, solver=solver, **kw), min_reps=reps, max_reps=reps
                     )[1]
                     nfev = refine(d, start, solver=solver, **kw).diagnostics["nfev"]
                     cells += [f"{1e3 * t:.3g} ms", str(nfev)]

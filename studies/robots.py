@@ -1,4 +1,4 @@
-"""Serial robots from Denavit–Hartenberg parameters: forward kinematics, vectorised over configurations."""
+"""Serial robots from Denavit–Hartenberg parameters: forward kinematics, vectorised."""
 
 from __future__ import annotations
 
@@ -60,7 +60,7 @@ class DHRobot:
         return T
 
     def random_configurations(self, n, rng=None, margin=0.0) -> np.ndarray:
-        """``n`` configurations uniform within the joint limits (shrunk by ``margin`` rad), shape (n, dof)."""
+        """``n`` configurations (n, dof), uniform in the joint limits shrunk by ``margin`` rad."""
         rng = np.random.default_rng(rng)
         lo, hi = self.qlim[:, 0] + margin, self.qlim[:, 1] - margin
         return lo + (hi - lo) * rng.random((n, self.dof))
@@ -86,12 +86,15 @@ def puma560() -> DHRobot:
     )
 
 
-# --- Appended for the studies: the Panda (navigation robot of the paper's section 3.2) and a UR5 ---------------
+# --- Appended for the studies: the Panda (navigation robot of the paper's section 3.2), a UR5 ---
 
 
 @dataclass(frozen=True)
 class FlangedDHRobot(DHRobot):
-    """A DH arm with a fixed transform ``flange`` (4, 4) after its last joint (e.g. the Panda's flange offset)."""
+    """A DH arm with a fixed transform ``flange`` (4, 4) after its last joint.
+
+    For example the Panda's flange offset.
+    """
 
     flange: np.ndarray | None = None
 
@@ -101,10 +104,10 @@ class FlangedDHRobot(DHRobot):
 
 
 def panda() -> FlangedDHRobot:
-    """Franka Emika Panda, 7-DOF, in Franka's modified (Craig) DH parameters, flange 0.107 m past joint 7.
+    """Franka Emika Panda, 7-DOF, in Franka's modified (Craig) DH parameters.
 
-    Row k holds ``(a_{k-1}, d_k, alpha_{k-1})`` as in Franka's documentation,
-    with the joint limits published there.
+    Row k holds ``(a_{k-1}, d_k, alpha_{k-1})`` as in Franka's documentation, with the joint
+    limits published there; the flange is 0.107 m past joint 7.
 
     References
     ----------
@@ -136,7 +139,9 @@ def panda() -> FlangedDHRobot:
 
 
 def ur5() -> DHRobot:
-    """Universal Robots UR5, 6-DOF, standard DH parameters (joint limits +-2 pi, as the controller allows).
+    """Universal Robots UR5, 6-DOF, standard DH parameters.
+
+    Joint limits +-2 pi, as the controller allows.
 
     References
     ----------

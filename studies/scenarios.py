@@ -184,7 +184,10 @@ _WU_QC = np.array([0.0, -np.pi / 3, -np.pi / 6, 0.0, np.pi / 4, 0.0])
 
 
 def _wu_poses(T_std, n, rng):
-    """Wu et al.'s poses: R_std Rx(u) Ry(v) Rz(w), u, v ~ U(-pi/4, pi/4), w ~ U(-pi, pi); translation held."""
+    """Wu et al.'s poses: R_std Rx(u) Ry(v) Rz(w), u, v ~ U(-pi/4, pi/4), w ~ U(-pi, pi).
+
+    The translation is held.
+    """
     u = rng.uniform(-np.pi / 4, np.pi / 4, (n, 2))
     w = rng.uniform(-np.pi, np.pi, n)
     z = np.zeros(n)
@@ -198,7 +201,10 @@ def _wu_poses(T_std, n, rng):
 
 
 def _wu_noise(T, level, rng):
-    """Wu et al.'s noise: rotation about a random axis by U(0, a) on the right, translation by U(0, b) in a random direction."""
+    """Wu et al.'s noise: rotation about a random axis by U(0, a) on the right.
+
+    The translation moves by U(0, b) in a random direction.
+    """
     n = T.shape[0]
     axis = rng.uniform(-1, 1, (n, 3))
     axis /= np.linalg.norm(axis, axis=1, keepdims=True)
@@ -214,7 +220,8 @@ def _wu_noise(T, level, rng):
 def wu2016(size, noise, rng, m=30, n_test=100):
     if noise not in WU2016_NOISE:
         raise ValueError(
-            f"Expected `noise` for scenario 'wu2016' to be one of {sorted(WU2016_NOISE)}, got {noise!r}"
+            "Expected `noise` for scenario 'wu2016' to be one of "
+            f"{sorted(WU2016_NOISE)}, got {noise!r}"
         )
     lv = WU2016_NOISE[noise]
     robot = puma560()
@@ -247,7 +254,10 @@ def wu2016_noise_model(level) -> NoiseModel:
     same covariance, not a bound for this noise.
     """
     lv = WU2016_NOISE[level]
-    third = lambda p: (p[0] / 3, p[1] / 3)  # noqa: E731
+
+    def third(p):
+        return p[0] / 3, p[1] / 3
+
     return NoiseModel(B=third(lv["B"]), A=third(lv["A"]), C=third(lv["C"]))
 
 
@@ -272,7 +282,7 @@ _PRINTED_32 = {
 
 
 def restore_signs(magnitudes, tol=2e-3):
-    r"""A proper rotation with the given entry magnitudes (the text extraction lost the minus signs).
+    r"""A proper rotation with the given entry magnitudes (the text extraction lost the signs).
 
     Every sign pattern :math:`S \in \{\pm 1\}^{3\times3}` is tried; those for
     which :math:`R = S \circ |R|` has :math:`\det R > 0` and
@@ -309,11 +319,13 @@ def restore_signs(magnitudes, tol=2e-3):
     return project_so3(best[1])
 
 
-#: X, Y, Z of the paper's section 3.2, signs restored by :func:`restore_signs`, translations as printed.
+#: X, Y, Z of the paper's section 3.2, signs restored by :func:`restore_signs`, translations as
+#: printed.
 EXPERIMENT_TRUTH = tuple(make_transform(restore_signs(r), t) for r, t in _PRINTED_32.values())
 
 #: Tracker noise typical of an NDI Polaris (Vega: 0.12 mm RMS volumetric accuracy) for a marker
-#: array, and robot kinematic noise; Gaussian standard deviations per axis (rotation rad, translation m).
+#: array, and robot kinematic noise; Gaussian standard deviations per axis (rotation rad,
+#: translation m).
 POLARIS_NOISE = Noise(
     A=(deg_to_rad(0.02), mm_to_m(0.05)),
     B=(deg_to_rad(0.1), mm_to_m(0.1)),
@@ -327,7 +339,7 @@ VIEW = {"near": 0.95, "far": 2.4, "half_angle": deg_to_rad(25), "facing": deg_to
 
 
 def in_view(B, view=VIEW):
-    """Which tracker measurements B (n, 4, 4) see the tool: inside the volume and facing the tracker.
+    """Which tracker measurements B (n, 4, 4) see the tool: in the volume, facing the tracker.
 
     The tracker looks along its -z axis (tool positions have negative z, as a
     Polaris reports them); the tool's markers face along its +z axis.
@@ -346,7 +358,10 @@ def in_view(B, view=VIEW):
 
 
 def _visible(nav, op, n, rng, A_fixed=None, batch=20000, max_batches=200):
-    """``n`` noise-free (A, C, B) with the tool in view (rejection sampling over joint configurations)."""
+    """``n`` noise-free (A, C, B) with the tool in view.
+
+    Drawn by rejection sampling over joint configurations.
+    """
     X, Y, Z = EXPERIMENT_TRUTH
     got = []
     have = 0
@@ -379,7 +394,10 @@ def experiment32(size, noise, rng, m=30, pool=100):
     A, C, B = _visible(nav, op, n, rng)
     A0 = A[0]  # a navigation pose known to see the operation workspace, held for the Z0 group
     A_he, C_he, B_he = _visible(nav, op, m, rng, A_fixed=A0)
-    noisy = lambda T, p: perturb(T, p, nz.distribution, rng)  # noqa: E731
+
+    def noisy(T, p):
+        return perturb(T, p, nz.distribution, rng)
+
     An, Bn, Cn = noisy(A, nz.A), noisy(B, nz.B), noisy(C, nz.C)
     he = (noisy(A_he, nz.A), noisy(B_he, nz.B), noisy(C_he, nz.C))
     k = int(size) or n

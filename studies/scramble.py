@@ -182,7 +182,7 @@ def simulate_held_still(
         if kind not in ("A", "B", "C"):
             raise ValueError(f"Expected `kinds` among 'A', 'B', 'C', got {kind!r}")
         parts = []
-        for g in range(groups):
+        for _ in range(groups):
             if kind == "A":
                 A, C = still(nav), moving(op)
                 B = predict_B(A, C, X, Y, Z)

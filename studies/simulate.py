@@ -1,4 +1,4 @@
-"""The paper's simulation (section 3.1): two Puma560 robots, printed X, Y, Z truths, Table 2 noise."""
+"""The paper's simulation (section 3.1): two Puma560, the printed X, Y, Z truths, Table 2 noise."""
 
 from __future__ import annotations
 
@@ -62,8 +62,17 @@ class Noise:
     distribution: str = "uniform"
 
     def scaled(self, factor) -> Noise:
-        s = lambda p: None if p is None else (p[0] * factor, p[1] * factor)  # noqa: E731
-        return Noise(s(self.A), s(self.B), s(self.C), self.distribution)
+        return Noise(
+            _scaled(self.A, factor),
+            _scaled(self.B, factor),
+            _scaled(self.C, factor),
+            self.distribution,
+        )
+
+
+def _scaled(level, factor):
+    """A ``(rotation, translation)`` level times ``factor``; ``None`` stays ``None``."""
+    return None if level is None else (level[0] * factor, level[1] * factor)
 
 
 #: Table 2 of the paper: +-0.25 deg / 0.25 mm on A and C, +-0.5 deg / 0.5 mm on B, uniform.
@@ -156,20 +165,25 @@ def noise_model(noise: Noise) -> NoiseModel | None:
     if noise.B is None:
         return None
     f = 1.0 if noise.distribution == "gaussian" else 1 / np.sqrt(3)
-    s = lambda p: None if p is None else (p[0] * f, p[1] * f)  # noqa: E731
-    return NoiseModel(B=s(noise.B), A=s(noise.A), C=s(noise.C))
+    return NoiseModel(B=_scaled(noise.B, f), A=_scaled(noise.A, f), C=_scaled(noise.C, f))
 
 
 @functools.lru_cache(maxsize=8)
 def fixed_design(n, m=30, seed=0):
-    """A noise-free :class:`~studies.simulate.Simulation`: the paper's robots and truth, n joint, m hand-eye."""
+    """A noise-free :class:`~studies.simulate.Simulation`: the paper's robots and truth.
+
+    ``n`` joint and ``m`` hand-eye measurements.
+    """
     return simulate(n=n, m=m, noise=Noise(), rng=np.random.default_rng([int(seed), int(n), int(m)]))
 
 
 def noisy_data(sim, noise: Noise, rng) -> CalibrationData:
     """One noise draw on a fixed design: A, B, C (and the hand-eye group) right-perturbed."""
     d = sim.data
-    p = lambda T, level: perturb(T, level, noise.distribution, rng)  # noqa: E731
+
+    def p(T, level):
+        return perturb(T, level, noise.distribution, rng)
+
     he = {}
     if d.has_hand_eye:
         he = dict(
@@ -181,7 +195,13 @@ def noisy_data(sim, noise: Noise, rng) -> CalibrationData:
     return CalibrationData(p(d.A, noise.A), p(d.B, noise.B), p(d.C, noise.C), name=d.name, **he)
 
 
-def perturbed_start(truth, rng, rotation=deg_to_rad(2), translation=mm_to_m(20)) -> Estimate:
+#: Default per-axis standard deviations of :func:`perturbed_start` (rad, m).
+_START_ROTATION, _START_TRANSLATION = deg_to_rad(2), mm_to_m(20)
+
+
+def perturbed_start(
+    truth, rng, rotation=_START_ROTATION, translation=_START_TRANSLATION
+) -> Estimate:
     """The truth, each of X, Y, Z right-perturbed by Gaussian (rotation, translation) per axis."""
     xi = rng.standard_normal((3, 6)) * np.repeat([rotation, translation], 3)
     Ts = np.stack(truth) @ exp_se3(xi)

@@ -1,1 +1,4 @@
-"""Uncertainty of a calibration: Laplace approximation, Cramér–Rao bound, emcee posterior, accuracy budgets."""
+"""Uncertainty of a calibration: Laplace approximation, Cramér–Rao bound, posterior, budgets.
+
+The posterior is sampled with emcee; the accuracy budgets combine it with the tracker's error.
+"""

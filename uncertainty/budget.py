@@ -52,13 +52,14 @@ FRAMES = {
 
 #: The assumptions behind every budget; printed with it.
 ASSUMPTIONS = (
-    "Calibration error: the spread of the point predicted through posterior draws of X, Y, Z around its "
-    "prediction at the estimate, at the measured robot configurations; robot kinematics (A, C) taken as "
-    "exact at prediction time unless their noise was part of the model.",
-    "Combination rule: root-sum-square of 95 % bounds, total = sqrt(calibration^2 + tracker^2), valid for "
-    "independent errors of similar, near-Gaussian shape (exact for 1-D Gaussians; approximate for 3-D radial bounds).",
-    "The posterior is conditional on the model: Gaussian noise in B's tangent space (plus A and C noise where "
-    "given), no outliers, a rigid and time-invariant chain.",
+    "Calibration error: the spread of the point predicted through posterior draws of X, Y, Z "
+    "around its prediction at the estimate, at the measured robot configurations; robot "
+    "kinematics (A, C) taken as exact at prediction time unless their noise was part of the model.",
+    "Combination rule: root-sum-square of 95 % bounds, total = sqrt(calibration^2 + tracker^2), "
+    "valid for independent errors of similar, near-Gaussian shape (exact for 1-D Gaussians; "
+    "approximate for 3-D radial bounds).",
+    "The posterior is conditional on the model: Gaussian noise in B's tangent space (plus A and C "
+    "noise where given), no outliers, a rigid and time-invariant chain.",
 )
 
 
@@ -72,7 +73,10 @@ def _check(target, frame):
 
 
 def predict_point(X, Y, Z, A, C, target, frame):
-    """The target point in {B1}: shape (S, n, 3) for draws X, Y, Z (S, 4, 4) and configurations A, C (n, 4, 4)."""
+    """The target point in {B1}, shape (S, n, 3).
+
+    For draws X, Y, Z (S, 4, 4) and configurations A, C (n, 4, 4).
+    """
     p = np.append(_check(target, frame), 1.0)
     X, Y, Z = (np.asarray(T, dtype=float) for T in (X, Y, Z))
     if frame == "T":

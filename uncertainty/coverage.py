@@ -8,7 +8,8 @@ studies), for each data set
 - the truth's tangent coordinates :math:`\delta^\star = \log(\hat T^{-1}T^\star)^\vee`
   (right perturbation, the order of ``PARAMETER_NAMES``),
 - per coordinate, whether :math:`\delta^\star_k` lies in the 95 % interval, and
-- the squared Mahalanobis distance :math:`d^2 = (\delta^\star-\mu)^\top\Sigma^{-1}(\delta^\star-\mu)`.
+- the squared Mahalanobis distance
+  :math:`d^2 = (\delta^\star-\mu)^\top\Sigma^{-1}(\delta^\star-\mu)`.
 
 With a calibrated posterior each coverage rate is Binomial(N, 0.95) / N and
 :math:`d^2 \sim \chi^2_{18}`, so :math:`E[d^2] = 18` with standard deviation 6 per set.
@@ -37,7 +38,10 @@ __all__ = ["CoverageResult", "truth_offsets", "coverage_trial", "coverage_check"
 
 
 def truth_offsets(estimate, truth):
-    """Tangent coordinates (18,) of the truth around the estimate: ``log(T_hat^-1 T_true)`` per transform."""
+    """Tangent coordinates (18,) of the truth around the estimate, ``log(T_hat^-1 T_true)``.
+
+    One block of six per transform.
+    """
     return np.concatenate(
         [
             log_se3(inverse_transform(np.asarray(E)) @ np.asarray(T))
@@ -47,7 +51,10 @@ def truth_offsets(estimate, truth):
 
 
 def binomial_bounds(trials, p=0.95, prob=0.999):
-    """Two-sided acceptance region (low, high) of a coverage rate: Binomial(trials, p) quantiles / trials."""
+    """Two-sided acceptance region (low, high) of a coverage rate.
+
+    The quantiles of Binomial(trials, p), divided by ``trials``.
+    """
     a = (1 - prob) / 2
     return binom.ppf(a, trials, p) / trials, binom.ppf(1 - a, trials, p) / trials
 
@@ -65,7 +72,8 @@ def coverage_trial(draw, seed, noise=None, method="laplace", level=0.95, **sampl
     method : {"laplace", "emcee"}
     """
     data, truth = draw(seed)
-    # The refiner starts at the truth: it then finds the ML estimate without any initializer's failure modes.
+    # The refiner starts at the truth: it then finds the ML estimate without any initializer's
+    # failure modes.
     est = refine(data, Estimate(*truth, method="truth"), noise="B" if noise is None else noise)
     d = truth_offsets(est, truth)
     if method == "laplace":
@@ -117,7 +125,9 @@ class CoverageResult:
 def coverage_check(
     draw, sets=200, noise=None, method="laplace", level=0.95, seed=0, jobs=1, **sampler
 ) -> CoverageResult:
-    """Coverage of the ``level`` intervals and the mean squared Mahalanobis distance over ``sets`` data sets.
+    """Coverage of the ``level`` intervals and the mean squared Mahalanobis distance.
+
+    Computed over ``sets`` simulated data sets.
 
     Parameters
     ----------

@@ -32,7 +32,10 @@ PARTS = tuple(f"{T}_{p}" for T in "XYZ" for p in ("rotation", "translation"))
 
 
 def squared_errors(estimate, truth) -> np.ndarray:
-    """Squared rotation angle [rad^2] and translation error [m^2] of X, Y, Z, in :data:`PARTS` order (6,)."""
+    """Squared rotation angle [rad^2] and translation error [m^2] of X, Y, Z (6,).
+
+    Ordered as :data:`PARTS`.
+    """
     err = pose_errors(estimate, truth)
     return np.array([v**2 for T in "XYZ" for v in err[T]])
 
@@ -44,9 +47,9 @@ def bound_parts(crb) -> np.ndarray:
 
 
 def ratio_spread(crb) -> np.ndarray:
-    r"""Standard deviation of one trial's squared error over the bound, for an efficient estimator (6,).
+    r"""Standard deviation (6,) of one trial's squared error over the bound.
 
-    If :math:`e \sim \mathcal N(0, S)` then :math:`|e|^2` has mean
+    For an efficient estimator: if :math:`e \sim \mathcal N(0, S)` then :math:`|e|^2` has mean
     :math:`\operatorname{tr} S` and variance :math:`2\operatorname{tr} S^2`; the
     mean of N trials divided by :math:`\operatorname{tr} S` has standard
     deviation ``ratio_spread(crb) / sqrt(N)``.

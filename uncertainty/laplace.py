@@ -9,9 +9,10 @@ Parameters are the 18 right-perturbation coordinates
 
     \mathcal I = \sum_i J_i^\top \Sigma_i^{-1} J_i ,
 
-the Fisher information (:func:`relax.information.fisher_information`), the Cramér–Rao bound is :math:`\mathcal I^{-1}` evaluated at the truth with
-noise-free measurements, and the Laplace approximation is the same expression
-evaluated at the (maximum-likelihood) estimate on the measured data.
+the Fisher information (:func:`relax.information.fisher_information`), the Cramér–Rao
+bound is :math:`\mathcal I^{-1}` evaluated at the truth with noise-free measurements, and
+the Laplace approximation is the same expression evaluated at the (maximum-likelihood)
+estimate on the measured data.
 """
 
 from __future__ import annotations
@@ -62,7 +63,7 @@ def laplace_covariance(data, estimate, noise: NoiseModel | None = None) -> np.nd
 
 
 def cramer_rao_bound(A, C, truth, noise: NoiseModel) -> np.ndarray:
-    """Cramér–Rao bound (18, 18) for a design (A, C stacks), the true (X, Y, Z) and a noise model."""
+    """Cramér–Rao bound (18, 18) for a design (A, C stacks), the true (X, Y, Z) and noise model."""
     X, Y, Z = (np.asarray(T, dtype=float) for T in truth)
     A = np.asarray(A, dtype=float)
     C = np.asarray(C, dtype=float)

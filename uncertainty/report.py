@@ -27,14 +27,15 @@ __all__ = ["write_report", "posterior_predictive", "MODEL_ASSUMPTIONS"]
 
 #: The model's assumptions, printed in every report.
 MODEL_ASSUMPTIONS = (
-    "Likelihood: the residual of each predicted B against the measured B, log(B^-1 (A X)^-1 Y C Z), is Gaussian "
-    "in B's tangent space (right perturbation, rotation first), independent across measurements.",
-    "A and C noise, where given, enters to first order through adjoints, with each measurement's covariance "
-    "evaluated at the estimate.",
-    "Prior: uniform over X, Y, Z with respect to the Haar measure of SE(3)^3; unknown noise scales of B "
-    "(rotation, translation) get p(sigma) proportional to 1/sigma (uniform in log sigma).",
-    "Intervals are equal-tailed 95 % credible intervals of the tangent coordinates around the estimate "
-    "(X = X_hat exp(delta)), in degrees and millimetres.",
+    "Likelihood: the residual of each predicted B against the measured B, "
+    "log(B^-1 (A X)^-1 Y C Z), is Gaussian in B's tangent space (right perturbation, rotation "
+    "first), independent across measurements.",
+    "A and C noise, where given, enters to first order through adjoints, with each measurement's "
+    "covariance evaluated at the estimate.",
+    "Prior: uniform over X, Y, Z with respect to the Haar measure of SE(3)^3; unknown noise scales "
+    "of B (rotation, translation) get p(sigma) proportional to 1/sigma (uniform in log sigma).",
+    "Intervals are equal-tailed 95 % credible intervals of the tangent coordinates around the "
+    "estimate (X = X_hat exp(delta)), in degrees and millimetres.",
 )
 
 
@@ -238,11 +239,15 @@ def _matrix_html(T):
     return _table(["r1", "r2", "r3", "t"], rows)
 
 
-_CSS = """body{font-family:sans-serif;max-width:1150px;margin:1.5em auto;color:#222}
-h1{font-size:1.5em}h2{font-size:1.15em;border-bottom:1px solid #ccc;margin-top:1.6em}
-table{border-collapse:collapse;font-size:0.82em;margin:0.4em 0}td,th{border:1px solid #ccc;padding:2px 7px;text-align:right}
-th{background:#f0f0f0}img{max-width:100%}.warn{color:#a00;font-weight:bold}.small{font-size:0.85em;color:#555}
-.mats{display:flex;gap:1.5em;flex-wrap:wrap}"""
+_CSS = (
+    "body{font-family:sans-serif;max-width:1150px;margin:1.5em auto;color:#222}\n"
+    "h1{font-size:1.5em}h2{font-size:1.15em;border-bottom:1px solid #ccc;margin-top:1.6em}\n"
+    "table{border-collapse:collapse;font-size:0.82em;margin:0.4em 0}"
+    "td,th{border:1px solid #ccc;padding:2px 7px;text-align:right}\n"
+    "th{background:#f0f0f0}img{max-width:100%}.warn{color:#a00;font-weight:bold}"
+    ".small{font-size:0.85em;color:#555}\n"
+    ".mats{display:flex;gap:1.5em;flex-wrap:wrap}"
+)
 
 
 def write_report(
@@ -276,8 +281,8 @@ def write_report(
     f = _units(posterior.names[:18])
     parts = [
         f"<h1>{html.escape(title)}</h1>",
-        f"<p class='small'>{html.escape(source)} &middot; n = {data.n} joint measurements &middot; generated "
-        f"{datetime.now(UTC):%Y-%m-%d %H:%M} UTC by axbycz</p>",
+        f"<p class='small'>{html.escape(source)} &middot; n = {data.n} joint measurements "
+        f"&middot; generated {datetime.now(UTC):%Y-%m-%d %H:%M} UTC by axbycz</p>",
     ]
     for w in posterior.warnings:
         parts.append(f"<p class='warn'>Warning: {html.escape(w)}</p>")
@@ -332,15 +337,16 @@ def write_report(
         )
     )
     parts.append(
-        "<p class='small'>Coordinates of the right perturbation X = X_hat exp(delta): w = rotation (about "
-        "the transform's own axes), v = translation.</p>"
+        "<p class='small'>Coordinates of the right perturbation X = X_hat exp(delta): "
+        "w = rotation (about the transform's own axes), v = translation.</p>"
     )
     parts.append("<h2>Accuracy budget</h2>")
     target_mm = ", ".join(f"{v:.2f}" for v in m_to_mm(budget.target))
     parts.append(
         f"<p>Target point ({target_mm}) mm in frame "
-        f"<b>{html.escape(budget.frame)}</b>: {html.escape(FRAMES[budget.frame])}; position in the navigation "
-        f"robot's base {{B1}} at each of the {data.n} measured configurations ({budget.draws} posterior draws).</p>"
+        f"<b>{html.escape(budget.frame)}</b>: {html.escape(FRAMES[budget.frame])}; position in "
+        f"the navigation robot's base {{B1}} at each of the {data.n} measured configurations "
+        f"({budget.draws} posterior draws).</p>"
     )
     parts.append(
         _table(["term", "95 % bound [mm]"], [(lab, f"{v:.4f}") for lab, v in budget.rows()])
@@ -353,16 +359,17 @@ def write_report(
         )
     )
     parts.append(
-        f"<p><b>Rule:</b> total = sqrt(calibration&sup2; + tracker&sup2;) (root-sum-square) at the worst "
-        f"configuration ({budget.worst_pose}).</p>"
+        "<p><b>Rule:</b> total = sqrt(calibration&sup2; + tracker&sup2;) (root-sum-square) at "
+        f"the worst configuration ({budget.worst_pose}).</p>"
     )
     parts.append(f"<img alt='budget' src='{_budget_plot(posterior, data, budget)}'>")
     parts.append("<h2>Corner plots</h2>")
     for k, name in enumerate("XYZ"):
         block = posterior.samples[:, 6 * k : 6 * k + 6] * f[6 * k : 6 * k + 6]
-        parts.append(
-            f"<img alt='corner {name}' src='{_corner(block, posterior.names[6 * k : 6 * k + 6], f'posterior of {name} (tangent coordinates)')}'>"
+        src = _corner(
+            block, posterior.names[6 * k : 6 * k + 6], f"posterior of {name} (tangent coordinates)"
         )
+        parts.append(f"<img alt='corner {name}' src='{src}'>")
     parts.append(f"<img alt='correlation' src='{_correlation(posterior)}'>")
     parts.append("<h2>Residuals</h2>")
     parts.append(f"<img alt='residuals' src='{_residual_plots(posterior, data)}'>")
@@ -370,9 +377,9 @@ def write_report(
     obs, rep = posterior_predictive(posterior, data, rng=rng)
     img, pvals = _ppc_plot(obs, rep)
     parts.append(
-        "<p>RMS residuals of the data at posterior draws against replicated data sets drawn from the "
-        f"likelihood at the same draws; p-values near 0 or 1 flag misfit (here {pvals[0]:.2f} rotation, "
-        f"{pvals[1]:.2f} translation).</p>"
+        "<p>RMS residuals of the data at posterior draws against replicated data sets drawn from "
+        "the likelihood at the same draws; p-values near 0 or 1 flag misfit "
+        f"(here {pvals[0]:.2f} rotation, {pvals[1]:.2f} translation).</p>"
     )
     parts.append(f"<img alt='posterior predictive' src='{img}'>")
     parts.append("<h2>Sampler diagnostics</h2>")
@@ -405,7 +412,8 @@ def write_report(
     parts += [f"<li>{html.escape(a)}</li>" for a in MODEL_ASSUMPTIONS + tuple(budget.assumptions)]
     parts.append("</ul>")
     doc = (
-        f"<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'><title>{html.escape(title)}</title>"
+        "<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'>"
+        f"<title>{html.escape(title)}</title>"
         f"<style>{_CSS}</style></head><body>{''.join(parts)}</body></html>"
     )
     path = out / "report.html"

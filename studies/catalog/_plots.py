@@ -33,7 +33,10 @@ _COLORS = (
 
 
 def method_style(method):
-    """Line style of a method: one colour per initializer, one dash pattern per refiner objective (dotted: none)."""
+    """Line style of a method: a colour per initializer, a dash pattern per refiner objective.
+
+    Dotted: no refiner.
+    """
     import zlib
 
     init, _, obj = method.partition("+")

@@ -114,7 +114,10 @@ def b_error_samples(test, X, Y, Z, B_true=None):
 
 
 def _perturbed_truth(truth, size_deg, rng):
-    """Each of X, Y, Z moved by ``size_deg`` degrees about a random axis and ``size_deg`` cm in a random direction."""
+    """Each of X, Y, Z moved by ``size_deg`` degrees about a random axis and ``size_deg`` cm.
+
+    The translation is in a random direction.
+    """
     xi = np.zeros((3, 6))
     for k in range(3):
         w = rng.standard_normal(3)
@@ -137,7 +140,7 @@ def _estimate(method, d, rng):
 
 
 def _crb_row(d, hand_eye=False):
-    """The bound for the joint measurements (what the refiner uses), or with the hand-eye group too."""
+    """The bound for the joint measurements (what the refiner uses), or with the hand-eye group."""
     from uncertainty.laplace import cramer_rao_bound, summarize_covariance
 
     if d.truth is None or d.noise is None:
@@ -220,7 +223,10 @@ def method_trial(config, rng):
 
 
 def per_sample_trial(config, rng):
-    """As :func:`method_trial`, one row per evaluated measurement (``sample``) with its six error components."""
+    """As :func:`method_trial`, one row per evaluated measurement (``sample``).
+
+    Each row has the measurement's six error components.
+    """
     d = draw(config["scenario"], config["size"], config["noise"], rng)
     try:
         est = _estimate(config["method"], d, rng)

@@ -1,4 +1,5 @@
-"""``basin``: how often the refiner converges, from each initializer and from perturbed truths of growing size.
+"""``basin``: how often the refiner converges, from each initializer and from perturbed truths
+of growing size.
 
 Scenario ``paper31`` at the Table 2 noise, n = 40. Methods: every initializer
 followed by each refiner objective, and ``truth@S+OBJ``: the refiner started
@@ -79,8 +80,8 @@ def plot(table, out, quick):
     axes[1].set_ylim(0, 1.05)
     axes[1].set_title("from the initializers")
     fig.suptitle(
-        f"Refiner success (all errors < {SUCCESS['rotation_deg']:g} deg and {SUCCESS['translation_mm']:g} mm), "
-        "section 3.1 simulation, n = 40"
+        f"Refiner success (all errors < {SUCCESS['rotation_deg']:g} deg and "
+        f"{SUCCESS['translation_mm']:g} mm), section 3.1 simulation, n = 40"
     )
     fig.tight_layout(rect=(0, 0.04, 1, 1))
     return str(

@@ -67,12 +67,13 @@ __all__ = [
 
 
 _FIXED = {"fixed-b": B_ONLY, "fixed-abc": ABC}
-#: Suffixes of the rows of one initializer: alone, and refined with each objective; ``+ml-known-noise``
-#: is the ML refinement given the simulation's noise model instead of estimating B's scales.
+#: Suffixes of the rows of one initializer: alone, and refined with each objective;
+#: ``+ml-known-noise`` is the ML refinement given the simulation's noise model instead of
+#: estimating B's scales.
 VARIANTS = ("", "+ml", "+ml-known-noise", "+two-stage", "+frobenius")
 
 
-# -- one trial (a task of the study runner) -----------------------------------------------------------
+# -- one trial (a task of the study runner) -----------------------------------------------------
 
 
 def _draw(config, rng):
@@ -236,7 +237,9 @@ def _scenario_grid(quick):
 
 
 def run(out, quick=False, seed=0, jobs=1, scheduler=None, progress=True) -> dict:
-    """Run the study; write ``efficiency_trials.csv``, ``efficiency.csv`` and ``efficiency.png`` under ``out``.
+    """Run the study; write ``efficiency_trials.csv``, ``efficiency.csv``, ``efficiency.png``.
+
+    All three go under ``out``.
 
     Returns a summary: the table's path, the figure's and, per scenario, the
     ratios of each variant at its largest size.

@@ -79,7 +79,9 @@ def study_wu(quick=False, seed=0):
 
 
 def rms_table(df):
-    """Root-mean-square error over trials of each unknown's rotation and translation, per method and noise level.
+    """Root-mean-square error over trials of each unknown's rotation and translation.
+
+    One row per method and noise level.
 
     For ``crb`` the same statistic of the bound: the square root of the mean of
     the per-trial bound on the mean squared error.
@@ -100,8 +102,8 @@ def plot(
     name="noise.png",
     xlabel="noise level (× Table 2, Gaussian)",
     categorical=False,
-    title="Section 3.1 simulation, Gaussian noise, n = 40 (quick: 30); the refiner uses the joint measurements, "
-    "initializers with a Z0 step the hand-eye group too",
+    title="Section 3.1 simulation, Gaussian noise, n = 40 (quick: 30); the refiner uses the joint "
+    "measurements, initializers with a Z0 step the hand-eye group too",
 ):
     plt = _plots.pyplot()
     if categorical:  # named levels (Wu et al.'s): plot them in their order, evenly spaced

@@ -1,4 +1,5 @@
-"""``paper-fig2``: errors against training size n = 10..120 for every initializer, raw and refined (Qin 2022, Fig. 2).
+"""``paper-fig2``: errors against training size n = 10..120 for every initializer, raw and
+refined (Qin 2022, Fig. 2).
 
 Each task is one trial of :func:`studies.paper31.trial` (the lead's section
 3.1 set-up: two Puma560, Table 2 noise, 30 hand-eye measurements, errors of
@@ -20,7 +21,10 @@ from . import _plots
 from ._trials import applicable, methods, parse_method
 
 NAME = "paper-fig2"
-HELP = "Qin 2022 Fig. 2: B errors against training size n = 10..120, every initializer raw and refined (box plots)"
+HELP = (
+    "Qin 2022 Fig. 2: B errors against training size n = 10..120, every initializer raw and "
+    "refined (box plots)"
+)
 
 FULL = {"sizes": paper31.SIZES, "trials": 5, "objectives": ("ml", "two-stage", "frobenius")}
 QUICK = {"sizes": (10, 40, 120), "trials": 2, "objectives": ("ml",)}

@@ -1,4 +1,5 @@
-"""``paper-fig4-5``: the proposed method against Wu's at 30 and 100 training samples (Qin 2022, Figs. 4 and 5).
+"""``paper-fig4-5``: the proposed method against Wu's at 30 and 100 training samples (Qin 2022,
+Figs. 4 and 5).
 
 Scenario ``experiment32`` (a Panda carrying an NDI-Polaris-like tracker, a
 UR5, the X, Y, Z calibrated in the paper's section 3.2 as truth, only poses in
@@ -24,7 +25,10 @@ from . import _plots
 from ._trials import per_sample_trial
 
 NAME = "paper-fig4-5"
-HELP = "Qin 2022 Figs. 4-5: proposed vs Wu's method at 30 and 100 training samples on the modelled 3.2 experiment"
+HELP = (
+    "Qin 2022 Figs. 4-5: proposed vs Wu's method at 30 and 100 training samples on the modelled "
+    "3.2 experiment"
+)
 
 COMPONENTS = ("alpha_deg", "beta_deg", "gamma_deg", "x_mm", "y_mm", "z_mm")
 

@@ -4,8 +4,9 @@ Each trial splits the 298 measured triples at random into halves, calibrates
 on one and predicts B on the other: the rotation angle of
 :math:`B^{-1} B_{cal}` and the translation distance, median over the held-out
 half. The full version has 5 splits (the joint SDP initializer took 0.2-0.6 s
-a solve on 149 triples in the last run on the shared machine). (The reference figures in the design notes: Wu et al.'s code under
-Octave, median 0.62–0.67 deg and 1.05–1.08 mm.)
+a solve on 149 triples in the last run on the shared machine). (The reference
+figures in the design notes: Wu et al.'s code under Octave, median 0.62–0.67 deg
+and 1.05–1.08 mm.)
 
 The correspondence-free initializers (``prob1``, ``prob2``) are left out: they
 calibrate on the held-still groups, and the 298 triples are those groups'
@@ -77,7 +78,8 @@ def run(out, quick=False, seed=0, jobs=1, scheduler=None, progress=True):
     axes[0].set_ylabel("held-out median rotation error (deg)")
     axes[1].set_ylabel("held-out median translation error (mm)")
     fig.suptitle(
-        "NAO data (Ma et al. 2018): calibrate on a random half, predict B on the other; one box per method"
+        "NAO data (Ma et al. 2018): calibrate on a random half, predict B on the other; "
+        "one box per method"
     )
     fig.tight_layout(rect=(0, 0.04, 1, 1))
     fig_path = str(

@@ -1,4 +1,5 @@
-r"""``scramble``: errors against the fraction of scrambled correspondences, correspondence-free or not.
+r"""``scramble``: errors against the fraction of scrambled correspondences, correspondence-free
+or not.
 
 Reproduces the comparison of Ma et al. (2018, section 6 and their
 ``main_comparison_disorder.m``): a fraction 0–100 % of the rows of every
@@ -65,7 +66,10 @@ from ..simulate import Noise, simulate
 from . import _plots
 
 NAME = "scramble"
-HELP = "Ma et al. 2018: errors against the fraction of scrambled correspondences, prob1/prob2 against the others"
+HELP = (
+    "Ma et al. 2018: errors against the fraction of scrambled correspondences, prob1/prob2 "
+    "against the others"
+)
 
 #: Correspondence-free initializers (always run, with Ruan's refinement as their second variant).
 FREE = ("prob1", "prob2")
@@ -80,7 +84,7 @@ def methods() -> tuple:
 
 
 def _estimates(init, data):
-    """``[(variant, Estimate)]``: the initializer raw and refined (Ruan's, or the shared ML refiner)."""
+    """``[(variant, Estimate)]``: the initializer raw and refined (Ruan's or the ML refiner)."""
     if init in FREE:
         est = get_initializer(init).function(data, refine_iterative=True)
         return [("", est.initial), ("ruan", est)]
@@ -95,11 +99,15 @@ def _estimates(init, data):
 
 
 def nao_fold(data, k):
-    """Leave still pose ``k`` of both held-still kinds out: (calibration data, held-out (A, B, C))."""
+    """Leave still pose ``k`` of both held-still kinds out.
+
+    Returns (calibration data, held-out (A, B, C)).
+    """
     keep_a, keep_c = data.he_group != k, data.fc_group != k
     if keep_a.all() or keep_c.all():
         raise ValueError(
-            f"Expected `k` to be a still pose of the NAO groups {sorted(set(data.he_group))}, got {k!r}"
+            "Expected `k` to be a still pose of the NAO groups "
+            f"{sorted(set(data.he_group))}, got {k!r}"
         )
     he = dict(
         A_he=data.A_he[keep_a],
@@ -123,7 +131,7 @@ def nao_fold(data, k):
 
 
 def trial(config, rng):
-    """One initializer, raw and refined, at one scrambled percentage on one simulated data set or NAO fold."""
+    """One initializer, raw and refined, at one scrambled percentage of one data set or NAO fold."""
     method, fraction = config["method"], config["size"] / 100.0
     if config["scenario"] == "sim":
         sim = simulate_held_still(m=config["m"], groups=1, rng=rng)

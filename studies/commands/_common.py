@@ -20,7 +20,10 @@ def add_data_argument(parser):
 
 
 def add_noise_arguments(parser, help_template):
-    """``--noise-B``, ``--noise-A``, ``--noise-C`` (ROT_DEG,TRANS_MM); ``help_template`` has a ``{what}`` field."""
+    """``--noise-B``, ``--noise-A``, ``--noise-C`` (ROT_DEG,TRANS_MM).
+
+    ``help_template`` has a ``{what}`` field.
+    """
     for src, what in (("B", "tracker"), ("A", "navigation robot"), ("C", "operation robot")):
         parser.add_argument(
             f"--noise-{src}",

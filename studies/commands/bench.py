@@ -19,7 +19,8 @@ def add_arguments(p):
 
 
 def run(args):
-    # A fresh interpreter: studies.bench sets one BLAS thread before its numpy import (here numpy is loaded).
+    # A fresh interpreter: studies.bench sets one BLAS thread before its numpy import (here numpy
+    # is loaded already).
     cmd = [sys.executable, "-m", "studies.bench", "--sizes", args.sizes]
     if args.methods:
         cmd += ["--methods", args.methods]

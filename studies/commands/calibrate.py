@@ -49,7 +49,8 @@ def add_arguments(p):
     p.add_argument(
         "--accept-inconsistent",
         action="store_true",
-        help="print the estimate (with a warning) even when no X, Y, Z fits the data within plausible noise",
+        help="print the estimate (with a warning) even when no X, Y, Z fits the data within "
+        "plausible noise",
     )
     p.add_argument("--json", action="store_true", help="print one JSON object")
     add_noise_arguments(
@@ -117,8 +118,10 @@ def run(args):
     for name, T in zip("XYZ", est.transforms):
         print(f"{name} =\n{_matrix(T)}")
     print(
-        f"B residuals: median {summary['median_rotation_deg']:.4f} deg, {summary['median_translation_mm']:.4f} mm; "
-        f"RMS {summary['rms_rotation_deg']:.4f} deg, {summary['rms_translation_mm']:.4f} mm (n = {summary['n']})"
+        f"B residuals: median {summary['median_rotation_deg']:.4f} deg, "
+        f"{summary['median_translation_mm']:.4f} mm; "
+        f"RMS {summary['rms_rotation_deg']:.4f} deg, {summary['rms_translation_mm']:.4f} mm "
+        f"(n = {summary['n']})"
     )
     total = est.wall_time + (est.initial.wall_time if est.initial is not None else 0.0)
     print(f"time {1e3 * total:.2f} ms")

@@ -75,14 +75,16 @@ def _print(rep):
         rot = ", ".join(f"{v:.3g}" for v in sp["rotation_deg"])
         tr = ", ".join(f"{v:.3g}" for v in sp["translation_mm"])
         print(
-            f"  motion spread {key:8s} rotation RMS about principal axes [{rot}] deg; translation [{tr}] mm"
+            f"  motion spread {key:8s} rotation RMS about principal axes [{rot}] deg; "
+            f"translation [{tr}] mm"
         )
     cal = rep["calibration"]
     if "error" not in cal:
         cons = cal["consistency"]
         print(
             f"  residuals after {cal['method']}: median {cal['median_rotation_deg']:.4g} deg, "
-            f"{cal['median_translation_mm']:.4g} mm; RMS {cons.get('rms_rotation_deg', float('nan')):.4g} deg, "
+            f"{cal['median_translation_mm']:.4g} mm; "
+            f"RMS {cons.get('rms_rotation_deg', float('nan')):.4g} deg, "
             f"{cons.get('rms_translation_mm', float('nan')):.4g} mm"
         )
         if cal["scales"]:
@@ -99,7 +101,8 @@ def _print(rep):
             print(f"  predicted precision (1 sd, worst direction): {worst}")
         if "limit_whitened" in cons:
             print(
-                f"  against the expected noise: median whitened residual {cons['median_whitened']:.3g} "
+                "  against the expected noise: median whitened residual "
+                f"{cons['median_whitened']:.3g} "
                 f"(limit {cons['limit_whitened']:.3g})"
             )
         elif "limit_rotation_deg" in cons:
@@ -112,7 +115,8 @@ def _print(rep):
             print(f"  convention {row['convention']:22s} does not solve: {row['error']}")
         else:
             print(
-                f"  convention {row['convention']:22s} median residuals {row['median_rotation_deg']:.4g} deg, "
+                f"  convention {row['convention']:22s} "
+                f"median residuals {row['median_rotation_deg']:.4g} deg, "
                 f"{row['median_translation_mm']:.4g} mm"
             )
     for msg in rep["notes"]:

@@ -9,7 +9,10 @@ from .. import paper31
 from ._common import check_writable
 
 NAME = "demo"
-HELP = "run the paper's section 3.1 simulation study (sizes 10..120): a table and a Figure 2-style box plot"
+HELP = (
+    "run the paper's section 3.1 simulation study (sizes 10..120): a table and a Figure 2-style "
+    "box plot"
+)
 ORDER = 5
 
 
@@ -50,9 +53,9 @@ def run(args):
     paper31.write_csv(summary, paths[1])
     paper31.plot_figure2(rows, paths[2])
     print(
-        f"Qin et al. 2022, section 3.1: two Puma560, Table 2 noise, {args.trials} trials per size (seeds "
-        f"{args.seed}..{args.seed + args.trials - 1}); errors on 100 noise-free held-out configurations, "
-        "mean over configurations, median over trials"
+        f"Qin et al. 2022, section 3.1: two Puma560, Table 2 noise, {args.trials} trials per size "
+        f"(seeds {args.seed}..{args.seed + args.trials - 1}); errors on 100 noise-free held-out "
+        "configurations, mean over configurations, median over trials"
     )
     print(paper31.format_table(summary))
     print(f"wrote {', '.join(str(p) for p in paths)} in {time.perf_counter() - t0:.1f} s")

@@ -16,7 +16,10 @@ from ._common import (
 )
 
 NAME = "posterior"
-HELP = "sample the posterior over X, Y, Z (emcee): 95% intervals in mm and deg, covariance, diagnostics"
+HELP = (
+    "sample the posterior over X, Y, Z (emcee): 95% intervals in mm and deg, covariance, "
+    "diagnostics"
+)
 ORDER = 30
 
 
@@ -116,17 +119,20 @@ def run(args):
     print(f"  {'coordinate':<8} {'unit':<4} {'mean':>9} {'sd':>8} {'2.5%':>9} {'97.5%':>9}")
     for i in post.intervals():
         print(
-            f"  {i['name']:<8} {i['unit']:<4} {i['mean']:+9.4f} {i['sd']:8.4f} {i['lower']:+9.4f} {i['upper']:+9.4f}"
+            f"  {i['name']:<8} {i['unit']:<4} {i['mean']:+9.4f} {i['sd']:8.4f} "
+            f"{i['lower']:+9.4f} {i['upper']:+9.4f}"
         )
     s = post.summary()
     if "noise_B" in s:
         nb = s["noise_B"]
         print(
-            f"B noise (median, per axis): {nb['sigma_rotation_deg'][1]:.4f} deg, {nb['sigma_translation_mm'][1]:.4f} mm"
+            f"B noise (median, per axis): {nb['sigma_rotation_deg'][1]:.4f} deg, "
+            f"{nb['sigma_translation_mm'][1]:.4f} mm"
         )
     print(
         f"emcee: {post.walkers} walkers x {post.steps} steps, tau max {post.tau.max():.2f} steps, "
-        f"acceptance {post.acceptance:.3f}, ESS {post.ess:.0f}, {'converged' if post.converged else 'NOT converged'}, "
+        f"acceptance {post.acceptance:.3f}, ESS {post.ess:.0f}, "
+        f"{'converged' if post.converged else 'NOT converged'}, "
         f"{post.wall_time:.2f} s"
     )
     if args.samples is not None:

@@ -1,4 +1,7 @@
-"""``axbycz report FILE --target x,y,z --frame T --out DIR``: a self-contained HTML uncertainty report."""
+"""``axbycz report FILE --target x,y,z --frame T --out DIR``: a self-contained HTML report.
+
+The report shows the uncertainty of the calibration.
+"""
 
 from __future__ import annotations
 
@@ -11,7 +14,10 @@ from relax.units import mm_to_m
 from .posterior import add_sampler_arguments, sample
 
 NAME = "report"
-HELP = "write an HTML report: estimates, 95% intervals, accuracy budget of a target point, plots, diagnostics"
+HELP = (
+    "write an HTML report: estimates, 95% intervals, accuracy budget of a target point, plots, "
+    "diagnostics"
+)
 ORDER = 31
 
 
@@ -65,7 +71,8 @@ def run(args):
         raise ValueError(f"Expected `--out` to be a folder, got the file {str(out)!r}")
     if (out / "report.html").exists() and not args.force:
         raise ValueError(
-            f"Refusing to overwrite {str(out / 'report.html')!r} (pass --force or choose another folder)"
+            f"Refusing to overwrite {str(out / 'report.html')!r} "
+            "(pass --force or choose another folder)"
         )
     data, post = sample(args)
     budget = accuracy_budget(
@@ -82,7 +89,8 @@ def run(args):
     )
     print(f"report written to {path}")
     print(
-        f"target 95% bounds: calibration {budget.calibration_95:.3f} mm, tracker {budget.tracker_95:.3f} mm, "
+        f"target 95% bounds: calibration {budget.calibration_95:.3f} mm, "
+        f"tracker {budget.tracker_95:.3f} mm, "
         f"total (RSS) {budget.total_95:.3f} mm"
     )
     return 0

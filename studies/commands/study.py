@@ -1,4 +1,6 @@
-"""``axbycz study NAME``: run a named study of :mod:`studies.catalog`; ``axbycz study list`` lists them.
+"""``axbycz study NAME``: run a named study of :mod:`studies.catalog`.
+
+``axbycz study list`` lists them.
 
 A catalog module defines ``NAME``, ``HELP`` and ``run(out, quick=False,
 seed=0, jobs=1, **options)``; it is found automatically, so a new study
@@ -64,7 +66,8 @@ def add_arguments(p):
     p.add_argument(
         "--fresh",
         action="store_true",
-        help="discard the study's stored trials first (default: resume, computing only missing trials)",
+        help="discard the study's stored trials first (default: resume, computing only missing "
+        "trials)",
     )
     p.add_argument("--json", action="store_true", help="print each study's summary as JSON")
 
@@ -100,7 +103,8 @@ def run(args):
         if name not in found:
             hint = f" ({broken[name]})" if name in broken else ""
             raise ValueError(
-                f"Expected a study name from 'axbycz study list' ({', '.join(sorted(found))}), got {name!r}{hint}"
+                "Expected a study name from 'axbycz study list' "
+                f"({', '.join(sorted(found))}), got {name!r}{hint}"
             )
     for name in names:
         t0 = time.perf_counter()
