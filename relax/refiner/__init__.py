@@ -36,7 +36,7 @@ step in the metric of the information :math:`H = J^\top J`) falls below
 than :math:`10^{-5}` standard deviations of the estimate. ``solver="scipy"``
 keeps MINPACK's LM (:func:`scipy.optimize.least_squares`) with the chart
 Jacobian and alternating outer passes for the scales, as the reference; the
-two reach the same optimum (``tests/test_refine.py``) and the comparison of
+two reach the same optimum (``tests/unit/relax/test_refine.py``) and the comparison of
 their cost is in ``docs/noise-model.md``.
 
 Profiled scales

@@ -3,7 +3,7 @@
 It works in a chart at the start with the chart Jacobian, at a fixed weighting per pass; where the
 weighting moves with the iterate (estimated scales, A and C noise) it is re-weighted between
 passes until the cost settles. The manifold solver (:mod:`relax.refiner.lm`) reaches the same
-optimum (``tests/test_refine.py``).
+optimum (``tests/unit/relax/test_refine.py``).
 """
 
 from __future__ import annotations
