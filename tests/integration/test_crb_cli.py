@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from relax.io import save
-from studies.simulate import B_ONLY, fixed_design, noise_model, noisy_data
 from studies.cli import main
+from studies.simulate import B_ONLY, fixed_design, noise_model, noisy_data
 from uncertainty.laplace import PARAMETER_NAMES, cramer_rao_bound, summarize_covariance
 
 

@@ -1,4 +1,4 @@
-"""Held-out accuracy on the NAO humanoid data (Ma et al. 2018) for every initializer + the ML refiner.
+"""Held-out accuracy on the NAO humanoid data (Ma et al. 2018): each initializer + the ML refiner.
 
 Half of the 298 triples calibrate (``data.split(0.5, rng=seed)``), the other half
 is held out; the figures are the held-out median B errors (rotation angle of
@@ -42,7 +42,6 @@ import numpy as np
 import pytest
 
 from relax.calibrate import calibrate
-from relax.io import load_nao
 from relax.metrics import b_errors, summarize_b_errors
 
 SEEDS = (0, 1, 2)
@@ -56,15 +55,14 @@ def held_out(est, held):
 
 
 @pytest.fixture(scope="module")
-def results():
-    data = load_nao()
-    assert data.n == 298
+def results(nao, nao_halves):
+    assert nao.n == 298
     out = {}
     with warnings.catch_warnings():
         # NAO's head rotations nearly share one axis; the library says so with a warning.
         warnings.simplefilter("ignore")
         for seed in SEEDS:
-            cal, held = data.split(0.5, rng=seed)
+            cal, held = nao_halves(seed)
             for init in INITS:
                 est = calibrate(cal, init=init)
                 out[seed, init] = (est, held_out(est, held))
@@ -78,7 +76,8 @@ def _rotation_case(seed, init):
             seed,
             init,
             marks=pytest.mark.xfail(
-                reason=f"measured held-out median {MEASURED_DEG[seed]:.3f} deg > {TARGET_DEG} deg on split {seed}"
+                reason=f"measured held-out median {MEASURED_DEG[seed]:.3f} deg > {TARGET_DEG} deg "
+                f"on split {seed}"
             ),
         )
     return pytest.param(seed, init)
@@ -107,30 +106,30 @@ def test_every_initializer_reaches_the_same_refined_estimate(results, seed):
 
 @pytest.mark.parametrize("seed", SEEDS)
 def test_wu_alone_is_in_the_range_of_the_authors_code(results, seed):
-    # The authors' MATLAB code: 0.62-0.67 deg, 1.05-1.08 mm on such splits; allow 0.01 deg / 0.02 mm.
+    # The authors' MATLAB code: 0.62-0.67 deg, 1.05-1.08 mm on such splits; allow 0.01 deg /
+    # 0.02 mm.
     summary = results[seed, "wu-alone"][1]
     assert 0.61 <= summary["median_rotation_deg"] <= 0.68
     assert 1.03 <= summary["median_translation_mm"] <= 1.10
 
 
-def test_split_1_target_is_below_its_own_in_sample_fit():
+def test_split_1_target_is_below_its_own_in_sample_fit(nao, nao_halves):
     # Why split 1's xfail belongs to the data: calibrating on the held-out half itself (in sample,
     # rotations by least squares) or on all 298 triples still leaves its median above the target,
     # and a calibration from the other half can only add its own error to that.
-    data = load_nao()
-    _, held = data.split(0.5, rng=1)
+    _, held = nao_halves(1)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         in_sample = held_out(calibrate(held, init="wu", objective="two-stage"), held)
-        everything = held_out(calibrate(data, init="wu"), held)
+        everything = held_out(calibrate(nao, init="wu"), held)
     assert in_sample["median_rotation_deg"] > TARGET_DEG  # measured 0.679
     assert everything["median_rotation_deg"] > TARGET_DEG  # measured 0.700
 
 
-def test_split_2_ml_target_is_below_its_own_in_sample_fit():
+def test_split_2_ml_target_is_below_its_own_in_sample_fit(nao_halves):
     # The ML objective's own optimum for split 2's held-out half, fitted to that half, misses the
     # rotation target there: what the refiner estimates from the other half cannot be expected to.
-    _, held = load_nao().split(0.5, rng=2)
+    _, held = nao_halves(2)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         in_sample = held_out(calibrate(held, init="wu"), held)

@@ -1,4 +1,7 @@
-"""Held-still groups in the data model (A, B, C fixed): validation, subset/split, CSV and npz round trips, NAO."""
+"""Held-still groups in the data model (A, B, C fixed).
+
+Their validation, subset and split, the CSV and npz round trips, and the NAO files.
+"""
 
 import csv
 
@@ -6,7 +9,7 @@ import numpy as np
 import pytest
 
 from relax.data import CalibrationData
-from relax.io import load, load_nao, save, save_csv
+from relax.io import load, save, save_csv
 from relax.se3 import exp_se3
 
 
@@ -111,8 +114,8 @@ def test_subset_split_and_accessors_keep_the_groups(data):
     assert not data.B_fc.flags.writeable
 
 
-def test_nao_loads_both_held_still_files():
-    d = load_nao()
+def test_nao_loads_both_held_still_files(nao):
+    d = nao
     assert d.A_fc.shape == (149, 4, 4) and np.bincount(d.fc_group).tolist() == [49, 50, 50]
     # the hand (C) barely moves within a C-fixed group, while the head (A) turns
     for _, A, _, C in d.held_still("C"):

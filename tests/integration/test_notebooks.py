@@ -1,4 +1,4 @@
-"""The notebooks in studies/notebooks execute without error (quick settings) and are stored without outputs."""
+"""The notebooks in studies/notebooks run without error (quick settings), stored without outputs."""
 
 from __future__ import annotations
 

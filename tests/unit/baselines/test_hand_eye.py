@@ -168,7 +168,10 @@ def test_dq_initializer_takes_hand_eye_option(method):
 
 
 def test_tsai_recovers_a_half_turn_z_and_still_refuses_single_axis_motions():
-    """At exactly 180 deg Tsai's Gibbs vector is infinite; the rotated-frame solve recovers Z exactly."""
+    """At exactly 180 deg Tsai's Gibbs vector is infinite; the rotated-frame solve recovers Z.
+
+    It recovers Z exactly, and single-axis motions are still refused.
+    """
     rng = np.random.default_rng(11)
     Z = make_transform(exp_so3(np.pi * np.array([0.6, 0.0, 0.8])), [0.02, 0.05, 0.1])
     C = exp_se3(rng.standard_normal((10, 6)))
@@ -184,7 +187,7 @@ def test_tsai_recovers_a_half_turn_z_and_still_refuses_single_axis_motions():
 
 
 def test_pair_quaternions_match_converted_motions():
-    """The relative products q_Cj^* q_Ci (with w >= 0) are the quaternions of the motions themselves."""
+    """The relative products q_Cj^* q_Ci (with w >= 0) are the quaternions of the motions."""
     d = simulate(n=10, m=12, noise=TABLE2, rng=4).data
     group = np.repeat([0, 1], 6)
     M, N, (qm, qn) = hand_eye_motions(d.C_he, d.B_he, group, quaternions=True)
@@ -212,7 +215,11 @@ def test_given_quaternions_change_nothing_but_rounding(method):
 
 
 def test_robot_world_quaternions_are_those_of_the_projected_rotations():
-    """The nearest-rotation quaternion (leading eigenvector of Bar-Itzhack's matrix) is the SVD projection's."""
+    """The nearest-rotation quaternion (leading eigenvector of Bar-Itzhack's matrix) is the SVD
+    projection's.
+
+    Private kernel: ``_robot_world_quaternions``, the quaternions of the robot-world rotations.
+    """
     rng = np.random.default_rng(8)
     RA = exp_so3(rng.normal(size=(40, 3)))
     RX, RY = exp_so3(rng.normal(size=(2, 3)))
@@ -229,6 +236,7 @@ def test_robot_world_quaternions_are_those_of_the_projected_rotations():
 
 
 def test_least_squares_takes_lstsq_when_ill_conditioned():
+    """Private kernel: ``_least_squares`` solves the stack by ``lstsq`` when ill conditioned."""
     rng = np.random.default_rng(9)
     L, r = rng.normal(size=(300, 3)), rng.normal(size=300)
     x, rank = _least_squares(
@@ -245,9 +253,9 @@ def test_least_squares_takes_lstsq_when_ill_conditioned():
 
 @pytest.mark.parametrize("method", sorted(HAND_EYE_SOLVERS))
 def test_exact_half_turn_motions_with_the_poses_quaternions(method):
-    # Motions of exactly 180 degrees (w = 0): the quaternions built from the poses may take the other
-    # sign than the matrix conversion, and every solver must still recover Z exactly (Daniilidis,
-    # which uses the signs of both real parts, did not before it re-aligned them).
+    # Motions of exactly 180 degrees (w = 0): the quaternions built from the poses may take the
+    # other sign than the matrix conversion, and every solver must still recover Z exactly
+    # (Daniilidis, which uses the signs of both real parts, did not before it re-aligned them).
     rng = np.random.default_rng(0)
     Z = make_transform(
         exp_so3(0.7 * np.array([0.3, 0.2, 1.0]) / np.linalg.norm([0.3, 0.2, 1.0])),

@@ -21,7 +21,7 @@ def max_errors(est, truth):
 
 
 def one_axis_data(n=20, rng=0):
-    """Every rotation (A, C, and so B with the paper's truths) about z: R_X, R_Y, R_Z not determined."""
+    """Every rotation (A, C, so B with the paper's truths) about z: R_X, R_Y, R_Z undetermined."""
     rng = np.random.default_rng(rng)
     z = np.array([0.0, 0.0, 1.0])
     A = make_transform(exp_so3(rng.uniform(-3, 3, (n, 1)) * z), rng.normal(size=(n, 3)))
@@ -35,6 +35,7 @@ def test_registered():
 
 
 def test_gram_matches_the_stacked_system():
+    """Private kernel: ``_gram`` (the 9x9 Gram matrix) is ``K^T K`` of ``_system``'s stack."""
     d = simulate(n=15, m=0, rng=4).data
     R = [T[:, :3, :3] for T in (d.A, d.B, d.C)]
     K = _system(*R)
@@ -69,9 +70,9 @@ def test_rotations_about_one_axis_raise():
         kronecker_initializer(one_axis_data())
 
 
-def test_unknown_option_raises():
+def test_unknown_option_raises(paper_sim):
     with pytest.raises(ValueError, match="no options"):
-        kronecker_initializer(simulate(n=20, m=0, rng=0).data, hand_eye="park")
+        kronecker_initializer(paper_sim(20, 0, 0).data, hand_eye="park")
 
 
 @pytest.mark.parametrize("seed", [100, 101, 102])
@@ -101,17 +102,16 @@ def test_refinement_improves_rotation_on_average():
     assert np.mean(after) < np.mean(before)
 
 
-def test_poorly_separated_null_vector_warns_on_nao():
+def test_poorly_separated_null_vector_warns_on_nao(nao):
     # NAO's head and hand rotations nearly share one axis each: the noise fills the
     # near-null space (measured gap 1.007, rank-one ratio 0.99), so the closed form
     # says it is unreliable; at Table 2 noise on the Puma560 design the gap is about 100.
     import warnings
 
     from relax.errors import DegeneracyWarning
-    from relax.io import load_nao
 
     with pytest.warns(DegeneracyWarning, match="poorly separated"):
-        est = kronecker_initializer(load_nao())
+        est = kronecker_initializer(nao)
     assert est.diagnostics["null_space_gap"] < 3
     with warnings.catch_warnings():
         warnings.simplefilter("error", DegeneracyWarning)

@@ -15,13 +15,13 @@ from baselines.ma2018 import (
 from relax import calibrate
 from relax.data import CalibrationData
 from relax.errors import DegenerateMotionError
-from relax.io import load_nao
 from relax.metrics import b_errors, pose_errors, summarize_b_errors
 from relax.se3 import adjoint, exp_se3, inverse_transform
 from studies.scramble import scramble, simulate_held_still
 from studies.simulate import Noise
 
-#: Noise-free recovery achieved: about 4e-15 (rad and m) over seeds 0-4; the tolerance leaves room for rounding.
+#: Noise-free recovery achieved: about 4e-15 (rad and m) over seeds 0-4; the tolerance leaves room
+#: for rounding.
 EXACT = 1e-11
 
 
@@ -80,6 +80,7 @@ def test_eight_sign_candidates_four_proper_truth_among_them(clean):
 
 
 def test_covariance_jacobian_matches_finite_differences(clean):
+    """Private kernel: the Jacobian of ``_covariance_residual`` against central differences."""
     s = group_statistics(clean[0].data, "A")[0]
     U = exp_se3(np.array([0.3, -0.2, 0.5, 0.1, 0.2, -0.3]))
     r0, J = _covariance_residual(s, U)
@@ -104,7 +105,7 @@ def test_refinement_converges_back_from_a_perturbed_start(clean):
 
 
 def test_noisy_simulation_refinement_improves_prob1():
-    """Table 2 noise, 80 rows per group: Ruan's refinement reduces Prob1's rotation errors (3 seeds)."""
+    """Table 2 noise, 80 rows a group: Ruan's refinement lowers Prob1's rotation error (3 seeds)."""
     before, after = [], []
     for seed in range(3):
         sim = simulate_held_still(m=80, groups=1, kinds=("A", "C"), rng=seed)
@@ -151,13 +152,13 @@ def test_registry_and_known_noise_option(clean):
     np.testing.assert_allclose(e1.X, e0.X, atol=1e-9)
 
 
-def test_nao_held_out_scrambled_and_not():
-    """Leave one still pose of each kind out, calibrate on the other four, evaluate B on the left-out rows.
+def test_nao_held_out_scrambled_and_not(nao):
+    """Leave one still pose of each kind out, calibrate on the other four, evaluate B on those rows.
 
     Measured medians (prob1 + Ruan): 0.97 / 0.95 / 0.80 deg and 1.84 / 2.17 / 2.01 mm, identical
     when every row of the calibration groups is scrambled.
     """
-    d = load_nao()
+    d = nao
     mixed = scramble(d, 1.0, rng=0)
     for k in range(3):
         keep = [g for g in range(3) if g != k]

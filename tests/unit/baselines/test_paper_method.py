@@ -5,7 +5,7 @@ import pytest
 
 from baselines.hand_eye import hand_eye_motions, tsai_lenz
 from baselines.qin2022 import dual_quaternion_initializer, solve_xy_dual_quaternion
-from relax import CalibrationData, calibrate, load_nao, pose_errors, refine
+from relax import CalibrationData, calibrate, pose_errors, refine
 from relax.errors import DegenerateMotionError
 from relax.metrics import b_errors, euler_zyx, held_out_errors
 from relax.se3 import exp_se3, inverse_transform
@@ -130,7 +130,7 @@ def test_b_errors_match_the_paper_definition():
     np.testing.assert_allclose(euler_zyx(R), [0.01, 0, 0], atol=1e-15)
 
 
-def test_nao_held_out_errors():
+def test_nao_held_out_errors(nao_halves):
     """Real data, 50/50 splits: held-out median B errors <= 0.7 deg and <= 1.2 mm.
 
     Measured per split (seeds 0-4, dq + ml): 0.62-0.72 deg and 0.94-1.01 mm; the
@@ -138,10 +138,9 @@ def test_nao_held_out_errors():
     the bound is checked on the mean over five splits and each split is held to
     a 0.75 deg / 1.2 mm ceiling.
     """
-    data = load_nao()
     rot, trans = [], []
     for seed in range(5):
-        train, test = data.split(0.5, rng=seed)
+        train, test = nao_halves(seed)
         est = calibrate(train)
         s = held_out_errors(est, test)
         rot.append(s["median_rotation_deg"])
@@ -169,8 +168,12 @@ def test_degenerate_and_missing_inputs():
 
 
 def test_normal_matrix_and_residual_from_the_gram_matrix_match_the_stacked_system():
-    """sum G_i^T G_i from the 16x16 Gram matrix of h_i = [q_A; q'_A; q_M; q'_M] is that of the 8n x 16 stack,
-    and G_i [dx; dy] is eq. 10's residual q_A dx - dy q_M."""
+    """Sum G_i^T G_i from the 16x16 Gram matrix of h_i = [q_A; q'_A; q_M; q'_M] is that of the
+    8n x 16 stack, and G_i [dx; dy] is eq. 10's residual q_A dx - dy q_M.
+
+    Private kernel: ``_stacked_equations``, ``_NORMAL_MAP`` and ``_PHI`` of
+    :mod:`baselines.qin2022`.
+    """
     from baselines.qin2022 import _NORMAL_MAP, _PHI, _stacked_equations
     from relax.dual_quaternion import dual_quaternion_from_matrix, dual_quaternion_multiply
 

@@ -36,6 +36,7 @@ def test_registered():
 
 
 def test_right_operator_is_the_bilinear_product():
+    """Private kernel: ``_right_operator(q_C)`` applied to ``q_Y (x) q_Z`` is ``q_Y q_C q_Z``."""
     rng = np.random.default_rng(0)
     qY, qC, qZ = (q / np.linalg.norm(q, axis=1, keepdims=True) for q in rng.normal(size=(3, 6, 4)))
     WC = _right_operator(qC)
@@ -45,6 +46,7 @@ def test_right_operator_is_the_bilinear_product():
 
 
 def test_sign_patterns_are_all_distinct_with_first_fixed():
+    """Private kernel: ``_sign_patterns``, the quaternion signs Wu's method enumerates."""
     S = _sign_patterns(10)
     assert S.shape == (512, 10)
     assert np.all(S[:, 0] == 1)
@@ -91,8 +93,8 @@ def test_rotations_about_one_axis_raise():
         wu_initializer(CalibrationData(A, predict_B(A, C, *PAPER_TRUTH), C))
 
 
-def test_bad_options_raise():
-    d = simulate(n=20, m=0, rng=0).data
+def test_bad_options_raise(paper_sim):
+    d = paper_sim(20, 0, 0).data
     with pytest.raises(ValueError, match="max_iterations"):
         wu_initializer(d, max_iterations=-1)
     with pytest.raises(ValueError, match="tol"):

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from relax.data import CalibrationData
-from relax.io import load, load_nao, save
+from relax.io import load, save
 from relax.se3 import exp_se3
 from relax.validation import ReorthonormalisedWarning, check_transforms
 
@@ -134,8 +134,8 @@ def test_csv_errors_are_readable(tmp_path, triples):
         load(txt)
 
 
-def test_nao_loader():
-    d = load_nao()
+def test_nao_loader(nao):
+    d = nao
     assert d.n == 298 and d.A_he.shape == (149, 4, 4)
     assert np.bincount(d.he_group).tolist() == [49, 50, 50]
     # Within a held-still group the head pose A barely moves (millimetres).
@@ -144,8 +144,8 @@ def test_nao_loader():
         assert np.abs(Ag[:, :3, 3] - Ag[0, :3, 3]).max() < 5e-3
 
 
-def test_split_is_seeded_and_disjoint():
-    d = load_nao()
+def test_split_is_seeded_and_disjoint(nao):
+    d = nao
     a, b = d.split(0.5, rng=1)
     a2, _ = d.split(0.5, rng=1)
     assert a.n + b.n == d.n and a.n == 149

@@ -26,13 +26,13 @@ AXIS = np.array([0.3, 0.5, 0.8]) / np.linalg.norm([0.3, 0.5, 0.8])
 
 
 def about_axis(k, n, rng, spread=0.0):
-    """Rotations (n, 3, 3) about axis k, optionally with off-axis rotations of ``spread`` rad RMS."""
+    """Rotations (n, 3, 3) about axis k, optionally with off-axis parts of ``spread`` rad RMS."""
     w = rng.uniform(-2.0, 2.0, n)[:, None] * k + spread * rng.normal(size=(n, 3)) / np.sqrt(3)
     return exp_se3(np.concatenate([w, np.zeros((n, 3))], axis=1))[:, :3, :3]
 
 
 def build(A, C, rng, noise=None, m=20):
-    """Data for given A, C (and a well-spread hand-eye group), noise-free unless ``noise`` (a Noise)."""
+    """Data for given A, C and a well-spread hand-eye group, noise-free unless ``noise`` (Noise)."""
     A_he = np.repeat(exp_se3(rng.normal(size=(1, 6))), m, axis=0)
     C_he = exp_se3(rng.normal(size=(m, 6)))
     B, B_he = predict_B(A, C, X, Y, Z), predict_B(A_he, C_he, X, Y, Z)
@@ -64,7 +64,7 @@ def test_spread_of_single_axis_rotations():
     sp = motion_spread(make_transform(R, rng.normal(size=(30, 3))))
     assert sp.rotation_deg[0] > 30 and sp.rotation_deg[1] < 1e-10
     assert abs(abs(sp.axes[0] @ AXIS) - 1) < 1e-12
-    # the relative rotations' axis is expressed in the flange frame: a fixed base rotation does not move it
+    # the relative rotations' axis is in the flange frame: a fixed base rotation does not move it
     G = exp_se3(np.r_[1.0, -0.5, 0.3, 0, 0, 0])[:3, :3]
     sp2 = motion_spread(make_transform(G @ R, np.zeros(3)))
     assert abs(abs(sp2.axes[0] @ AXIS) - 1) < 1e-12
@@ -90,7 +90,7 @@ def test_operation_robot_single_axis_names_z_translation(noisy):
 
 
 def test_the_reported_direction_is_truly_unobservable():
-    """Independent check of the diagnosis: moving t_Z along the axis (and t_Y to match) changes no B."""
+    """Independent check of the diagnosis: moving t_Z along the axis (t_Y to match) changes no B."""
     rng = np.random.default_rng(2)
     n = 25
     A = random_poses(n, rng)
@@ -143,7 +143,8 @@ def test_pure_translations(robot):
     assert f"{unknown}'s translation is not determined" in errs[0].message
     with pytest.raises(DegenerateMotionError, match="does not rotate"):
         calibrate(data)
-    # the linearised problem agrees: exactly the three directions of that translation are lost (with Y's)
+    # the linearised problem agrees: exactly the three directions of that translation are lost
+    # (with Y's)
     lin = linearised(data, (X, Y, Z))
     assert lin.null_space.shape[0] == 3
     assert f"{unknown}'s translation (every direction)" in lin.findings[0].message
@@ -159,8 +160,11 @@ def test_well_spread_motions_give_no_finding_and_a_small_condition_number():
 
 
 def test_nearly_single_axis_warns_and_still_solves():
-    """1.5 deg RMS off the axis: determined, but poorly along it; the warning names the direction and its
-    predicted standard deviation, and that prediction covers the actual error."""
+    """1.5 deg RMS off the axis: determined, but poorly along it.
+
+    The warning names the direction and its predicted standard deviation, and that prediction
+    covers the actual error.
+    """
     rng = np.random.default_rng(5)
     n = 60
     C = make_transform(about_axis(AXIS, n, rng, spread=np.radians(1.5)), rng.normal(size=(n, 3)))
@@ -207,8 +211,8 @@ def test_too_few_measurements():
         check_motions(sim.data)
 
 
-def test_consistency_flags_shuffled_rows():
-    sim = simulate(60, 30, rng=1)
+def test_consistency_flags_shuffled_rows(paper_sim):
+    sim = paper_sim(60, 30, 1)
     ok = calibrate(sim.data)
     assert ok.diagnostics["consistency"]["consistent"]
     d = sim.data

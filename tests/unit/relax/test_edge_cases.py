@@ -62,8 +62,9 @@ ANGLES = {
 }
 
 
-# Exactly 180 deg includes a half-turn Z, where Tsai-Lenz's Gibbs vector (the Z0 step of dq and sdp-xy)
-# is infinite; the solver then works relative to a linear estimate of R_Z (baselines.hand_eye.tsai_lenz).
+# Exactly 180 deg includes a half-turn Z, where Tsai-Lenz's Gibbs vector (the Z0 step of dq and
+# sdp-xy) is infinite; the solver then works relative to a linear estimate of R_Z
+# (baselines.hand_eye.tsai_lenz).
 @pytest.mark.parametrize("init, label", [(i, lb) for lb in ANGLES for i in INITS])
 def test_truth_rotations_near_180_and_identity(init, label):
     rng = np.random.default_rng(0)
@@ -81,7 +82,7 @@ def test_truth_rotations_near_180_and_identity(init, label):
 
 @pytest.mark.parametrize("hand_eye", ["park", "daniilidis"])
 def test_dq_with_another_hand_eye_solver_at_180(hand_eye):
-    """The 180 deg limitation above is Tsai's alone: other Z0 solvers recover the same truth exactly."""
+    """The 180 deg limitation above is Tsai's alone: other Z0 solvers recover that truth exactly."""
     rng = np.random.default_rng(0)
     truth = (
         make_transform(rot([1, 2, 3], np.pi), [0.1, -0.2, 0.3]),
@@ -92,8 +93,9 @@ def test_dq_with_another_hand_eye_solver_at_180(hand_eye):
     assert max_error(calibrate(data, init="dq", init_options={"hand_eye": hand_eye}), truth) < 1e-9
 
 
-#: The linear closed forms find a larger null space when every motion is a half-turn, although the problem is
-#: well conditioned (condition number about 6 of the whitened Jacobian at the truth); they raise, not answer wrong.
+#: The linear closed forms find a larger null space when every motion is a half-turn, although the
+#: problem is well conditioned (condition number about 6 of the whitened Jacobian at the truth);
+#: they raise, not answer wrong.
 LINEAR_AT_HALF_TURNS = {"kron", "wu"}
 
 
@@ -114,7 +116,7 @@ LINEAR_AT_HALF_TURNS = {"kron", "wu"}
     ],
 )
 def test_motions_of_exactly_180_deg(init):
-    """Every A and C a half-turn (about random axes): the largest-pivot conversions must not lose the sign."""
+    """Every A and C a half-turn (random axes): the largest-pivot conversions must keep the sign."""
     rng = np.random.default_rng(1)
     n = max(12, get_initializer(init).requirements.min_measurements)
     ax = rng.normal(size=(2, n, 3))
@@ -128,23 +130,26 @@ def test_motions_of_exactly_180_deg(init):
     )
     truth = tuple(random_transforms(rng, 3, length=1.0))
     data = case(truth, n, rng, A=A, C=C)
-    # half-turns about spread axes are not a degenerate set: relative to the first half-turn, the rotations
-    # turn about axes perpendicular to its axis (a plane), so two spreads are large and the third vanishes
+    # half-turns about spread axes are not a degenerate set: relative to the first half-turn, the
+    # rotations turn about axes perpendicular to its axis (a plane), so two spreads are large and
+    # the third vanishes
     sp = motion_spread(A)
     assert sp.rotation_deg[1] > 10 and sp.rotation_deg[2] < 1e-8
     assert linearised(data, truth).condition < 100
     assert max_error(calibrate(data, init=init, refine=False), truth) < TOL
 
 
-# sdp at n = 3 takes about 12 s: its relaxation is not tight there and it retries from several starts.
+# sdp at n = 3 takes about 12 s: its relaxation is not tight there, and it retries from several
+# starts.
 @pytest.mark.parametrize(
     "init", [pytest.param(i, marks=pytest.mark.slow) if i == "sdp" else i for i in INITS]
 )
 def test_n_at_the_minimum_and_below(init):
-    """At each method's minimum: the exact answer, or a warning (never a quiet wrong answer); below it, an error.
+    """At each method's minimum: the exact answer, or a warning (never a quiet wrong answer).
 
-    With three joint measurements and no Z from a hand-eye group, the 18 equations for 18 unknowns can have
-    other exact solutions (seen here: sdp finds one, with zero residual, and says it is not certified).
+    Below the minimum, an error. With three joint measurements and no Z from a hand-eye group, the
+    18 equations for 18 unknowns can have other exact solutions (seen here: sdp finds one, with
+    zero residual, and says it is not certified).
     """
     rng = np.random.default_rng(2)
     truth = tuple(random_transforms(rng, 3, length=1.0))
@@ -234,7 +239,7 @@ def test_tiny_and_huge_translation_scales(init, scale):
 
 @pytest.mark.parametrize("scale", [1e-3, 1e3])
 def test_ml_estimate_is_scale_equivariant(scale):
-    """Scaling every translation (and so the translation noise) by s scales the ML translations by s."""
+    """Scaling every translation (so the translation noise) by s scales the ML translations by s."""
     rng = np.random.default_rng(7)
     truth = tuple(random_transforms(rng, 3, length=1.0))
     data = case(truth, 30, rng, noise=(np.radians(0.2), 5e-4))

@@ -21,14 +21,18 @@ CORRESPONDENCE_FREE = {"prob1", "prob2"}
 INITS = sorted(set(initializers()) - CORRESPONDENCE_FREE)
 FAST = settings(max_examples=8, deadline=None, derandomize=True)
 LONG = settings(max_examples=150, deadline=None, derandomize=True)
-#: Initializers are closed forms: on noise-free data they are exact to rounding (or to an SDP solver's tolerance).
+#: Initializers are closed forms: on noise-free data they are exact to rounding (or to an SDP
+#: solver's tolerance).
 INIT_TOL = 1e-6
 #: After the refiner, noise-free data are fitted to rounding.
 REFINED_TOL = 1e-9
 
 
 def random_transforms(rng, k, angle=np.pi, length=0.5):
-    """k random transforms: rotation axis uniform, angle uniform in [0, angle); translation N(0, length^2)."""
+    """k random transforms: rotation axis uniform, angle uniform in [0, angle).
+
+    Translations N(0, length^2).
+    """
     ax = rng.normal(size=(k, 3))
     ax /= np.linalg.norm(ax, axis=1, keepdims=True)
     w = ax * rng.uniform(0, angle, (k, 1))
@@ -36,7 +40,10 @@ def random_transforms(rng, k, angle=np.pi, length=0.5):
 
 
 def make_case(seed, n, m=8, noise=None):
-    """Random truth and motions (with a hand-eye group); B perturbed by Gaussian ``noise`` (rad, m) if given."""
+    """Random truth and motions (with a hand-eye group); B perturbed by Gaussian ``noise`` (rad, m).
+
+    Noise-free when ``noise`` is not given.
+    """
     rng = np.random.default_rng(seed)
     X, Y, Z = random_transforms(rng, 3, length=1.0)
     A, C = random_transforms(rng, n), random_transforms(rng, n)
@@ -151,8 +158,9 @@ def frame_changes(data, G, H, K_tool, K_cam):
 def _equivariance(seed, n, frame_seed):
     """The ML estimate moves with the frames: its cost is invariant under each change.
 
-    The tool-frame change uses a pure rotation K: with a lever arm the tangent residual's rotation and
-    translation blocks mix (Ad_K), so isotropic per-block noise is not invariant, and neither is the estimate.
+    The tool-frame change uses a pure rotation K: with a lever arm the tangent residual's rotation
+    and translation blocks mix (Ad_K), so isotropic per-block noise is not invariant, and neither is
+    the estimate.
     """
     data, truth = make_case(seed, n, noise=NOISE)
     rng = np.random.default_rng(frame_seed)
@@ -172,7 +180,7 @@ def test_frame_equivariance_of_the_ml_estimate(seed, n, frame_seed):
 
 
 def _noise_free_equivariance(init, seed, n, frame_seed):
-    """Every initializer on noise-free data follows any frame change, a lever arm in the tool frame included."""
+    """Each initializer follows any frame change on noise-free data, a tool-frame lever arm too."""
     data, truth = make_case(seed, n)
     rng = np.random.default_rng(frame_seed)
     G, H, K_tool, K_cam = random_transforms(rng, 4, length=1.0)

@@ -1,4 +1,4 @@
-"""The shared refiner: its residual, Jacobian and whitening math, the solvers, the stop rules, the scales."""
+"""The shared refiner: residual, Jacobian and whitening math, the solvers, stop rules, scales."""
 
 import numpy as np
 import pytest
@@ -92,7 +92,7 @@ def test_whitening_inverts_the_covariance():
 
 
 def test_propagated_covariance_matches_monte_carlo():
-    """Residual covariance at the truth under A, B, C noise, against 40000 simulated draws per measurement."""
+    """Residual covariance at the truth under A, B, C noise, against 40000 draws per measurement."""
     rng = np.random.default_rng(4)
     data, (X, Y, Z) = _problem(rng, n=4)
     A, C = data.A, data.C
@@ -109,8 +109,8 @@ def test_propagated_covariance_matches_monte_carlo():
     )
     r = tangent_residuals(An, Bn, Cn, X, Y, Z, jacobian=False)[0].reshape(4, k, 6)
     emp = np.einsum("nki,nkj->nij", r, r) / k
-    # Sampling error of a covariance entry: sqrt((S_ii S_jj + S_ij^2) / k); 5 of those, plus 3% for the
-    # second-order terms the first-order propagation leaves out.
+    # Sampling error of a covariance entry: sqrt((S_ii S_jj + S_ij^2) / k); 5 of those, plus 3% for
+    # the second-order terms the first-order propagation leaves out.
     d = np.sqrt(np.einsum("nii->ni", S))
     tol = (
         5 * np.sqrt((d[:, :, None] ** 2 * d[:, None, :] ** 2 + S**2) / k)
@@ -184,8 +184,10 @@ def test_stop_rule_and_evaluation_cap():
 
 
 def test_estimated_scales_are_the_profiled_maximum():
-    """At the result, the reported scales are the closed-form ones of its residuals, and X, Y, Z are the
-    weighted fit for those scales (a fixed point of the alternation)."""
+    """At the result, the reported scales are the closed-form ones of its residuals.
+
+    And X, Y, Z are the weighted fit for those scales (a fixed point of the alternation).
+    """
     rng = np.random.default_rng(7)
     sim = fixed_design(40, m=0, seed=1)
     data = noisy_data(sim, B_ONLY, rng)
@@ -200,8 +202,9 @@ def test_estimated_scales_are_the_profiled_maximum():
     lev = (h[:, :3].sum(), h[:, 3:].sum())
     assert np.isclose(sum(lev), 18.0)
     assert np.allclose(noise["B"], estimate_noise_scales(r, leverage=lev), rtol=1e-6)
-    # Rotation rows take far fewer than half of the 18 degrees of freedom here (the translations carry
-    # most of the rotation information through lever arms), so the even split would bias the scales.
+    # Rotation rows take far fewer than half of the 18 degrees of freedom here (the translations
+    # carry most of the rotation information through lever arms), so the even split would bias the
+    # scales.
     assert lev[0] < 6
 
 
@@ -256,7 +259,7 @@ def test_bad_arguments():
 
 
 def _component_residuals(rng, sim, s, draws=1):
-    """Residuals drawn exactly from the covariance sum_k s_k G_k at the truth, shape (draws, n, 6)."""
+    """Residuals drawn exactly from the covariance sum_k s_k G_k at the truth: (draws, n, 6)."""
     X, Y, Z = sim.truth
     G = variance_components(sim.data.A, X, Z, sim.data.B)
     chol = np.linalg.cholesky(np.tensordot(s, G, axes=1))
@@ -370,7 +373,8 @@ def test_coupling_of_estimated_scales_matches_finite_differences():
 
     Hs = component_hessian(s, G, r, problem.D)
     pred = np.linalg.solve(Hs, c.T)
-    # 10% (measured 4.5%): the correction D and the adjoints in G also move with X, Y, Z, which K leaves out
+    # 10% (measured 4.5%): the correction D and the adjoints in G also move with X, Y, Z, which
+    # K leaves out
     assert np.abs(ds - pred).max() < 0.10 * np.abs(ds).max()
     K = problem.coupling(raw)
     assert np.allclose(K, c @ pred) and np.all(np.linalg.eigvalsh(K) > -1e-9 * np.abs(K).max())
@@ -391,20 +395,19 @@ def test_coupling_of_estimated_scales_matches_finite_differences():
     assert np.allclose(fd, Hs, rtol=1e-4, atol=1e-4 * np.abs(Hs).max())
 
 
-def test_far_start_keeps_the_likelier_of_the_direct_and_chordal_routes():
+def test_far_start_keeps_the_likelier_of_the_direct_and_chordal_routes(nao_halves):
     # NAO, split seed 9: the Kronecker closed form starts 162 degrees off (its null space is not
     # identified there), and ML from it alone ended 89 degrees off the common optimum (measured
     # before the chordal route existed). Both routes now run and the likelier end is kept.
     import warnings
 
     from relax.calibrate import calibrate
-    from relax.io import load_nao
     from relax.metrics import pose_errors
     from relax.refiner import FAR_START_DEG
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # NAO's head rotations nearly share one axis
-        cal, _ = load_nao().split(0.5, rng=9)
+        cal, _ = nao_halves(9)
         kron = calibrate(cal, init="kron", refine=False)
         ref = calibrate(cal, init="wu")
     out = refine(cal, kron)
@@ -427,8 +430,9 @@ def test_abc_needs_four_measurements_and_keeps_b_variances_positive():
     start = perturbed_start(sim.truth, rng)
     with pytest.raises(ValueError, match="at least 4 joint measurements"):
         refine(data, start, noise="ABC", weights=np.r_[np.ones(3), np.zeros(3)])
-    # Six measurements cannot separate four variances well; B's stayed positive only by a floor fixed
-    # for the whole fit (a floor relative to each step's own variances let them reach zero here).
+    # Six measurements cannot separate four variances well; B's stayed positive only by a floor
+    # fixed for the whole fit (a floor relative to each step's own variances let them reach zero
+    # here).
     import warnings
 
     with warnings.catch_warnings():

@@ -44,6 +44,7 @@ def test_a_third_party_initializer_registers_and_calibrates(tmp_path, monkeypatc
     (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: oracle-plugin\nVersion: 1.0\n")
     (dist / "entry_points.txt").write_text(f"[{ENTRY_POINT_GROUP}]\noracle = oracle_plugin:SPEC\n")
     monkeypatch.syspath_prepend(str(tmp_path))
+    # The registry has no public way to unregister: the test removes its plug-in itself.
     monkeypatch.delitem(relax.registry._REGISTRY, "oracle", raising=False)
     refresh()
     try:

@@ -24,7 +24,7 @@ from studies.simulate import simulate
 
 
 def contaminate(data, fraction, rng, deg=(10.0, 40.0), m=(0.01, 0.05)):
-    """Replace ``fraction`` of the joint B by gross outliers: random axes, tens of degrees, centimetres."""
+    """Replace ``fraction`` of the joint B by gross outliers: random axes, tens of degrees, cm."""
     n = data.n
     k = int(round(fraction * n))
     idx = np.sort(rng.choice(n, k, replace=False))
@@ -41,7 +41,10 @@ def contaminate(data, fraction, rng, deg=(10.0, 40.0), m=(0.01, 0.05)):
 
 
 def initial(data):
-    """The dq initializer's estimate; on contaminated data it is (rightly) flagged inconsistent: not the point here."""
+    """The dq initializer's estimate.
+
+    On contaminated data it is (rightly) flagged inconsistent: not the point here.
+    """
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", InconsistentDataWarning)
         return calibrate(data, refine=False)
@@ -73,7 +76,7 @@ def test_robust_scales_recover_gaussian_sigma_under_contamination():
     )
     r[:800] *= 100.0  # 20% gross outliers
     s_r, s_t = robust_scales(r)
-    # the median of a 20%-contaminated set sits at the inliers' 62.5% point: about 15% high, not 100x
+    # the median of a 20%-contaminated set sits at the inliers' 62.5% point: 15% high, not 100x
     assert 1.0 < s_r / 0.01 < 1.3 and 1.0 < s_t / 0.002 < 1.3
     assert np.allclose(robust_scales(r[800:]), (0.01, 0.002), rtol=0.05)
 
@@ -88,8 +91,9 @@ def test_robust_on_clean_data_matches_ml_and_flags_nearly_all_inliers():
         assert inl.mean() >= 0.95, (
             robust
         )  # false-alarm rate of the 0.999 chi^2 cut is well below 5%
-        # on clean data the robust estimate is about as accurate as ML (rotation and translation errors of
-        # X, Y, Z together); a dropped inlier and re-estimated scales move it by a fraction of the error
+        # on clean data the robust estimate is about as accurate as ML (rotation and translation
+        # errors of X, Y, Z together); a dropped inlier and re-estimated scales move it by a
+        # fraction of the error
         er, em = errors(est, sim.truth), errors(ml, sim.truth)
         assert np.all(np.linalg.norm(er, axis=0) <= 1.5 * np.linalg.norm(em, axis=0)), robust
 
@@ -103,10 +107,10 @@ def test_robust_on_clean_data_matches_ml_and_flags_nearly_all_inliers():
     ],
 )
 def test_twenty_percent_gross_outliers(robust):
-    """The issue's acceptance test: errors within twice the clean-data errors, >= 90% of outliers flagged.
+    """The issue's acceptance test: errors within twice the clean ones, >= 90% of outliers flagged.
 
-    The errors are compared as root mean squares over five seeded data sets (one draw's clean error can be
-    arbitrarily small); each of X, Y, Z, rotation and translation separately.
+    The errors are compared as root mean squares over five seeded data sets (one draw's clean error
+    can be arbitrarily small); each of X, Y, Z, rotation and translation separately.
     """
     clean, rob, flagged, false = [], [], [], []
     for seed in range(5):
@@ -126,7 +130,7 @@ def test_twenty_percent_gross_outliers(robust):
 
 
 def test_outliers_ruin_the_plain_estimate():
-    """Negative control: without robust estimation the same outliers cost far more than a factor of two."""
+    """Negative control: without robust estimation the same outliers cost far more than twice."""
     sim = simulate(60, 30, rng=0)
     bad, _ = contaminate(sim.data, 0.2, np.random.default_rng(100))
     plain = errors(calibrate(bad), sim.truth)
@@ -134,8 +138,8 @@ def test_outliers_ruin_the_plain_estimate():
     assert np.max(plain / clean) > 3.0
 
 
-def test_consensus_is_seeded_and_stops_adaptively():
-    sim = simulate(60, 30, rng=1)
+def test_consensus_is_seeded_and_stops_adaptively(paper_sim):
+    sim = paper_sim(60, 30, 1)
     bad, idx = contaminate(sim.data, 0.2, np.random.default_rng(7))
     a = consensus(bad, rng=5)
     b = consensus(bad, rng=5)
@@ -162,7 +166,10 @@ def test_given_noise_is_used_for_the_weights():
 
 
 def test_irls_flags_follow_the_chi2_cut():
-    """Flags are the chi^2_6 cut of residuals whitened by the final noise model (A's and C's parts included)."""
+    """Flags are the chi^2_6 cut of residuals whitened by the final noise model.
+
+    A's and C's parts of that model included.
+    """
     sim = simulate(40, 30, rng=4)
     bad, idx = contaminate(sim.data, 0.1, np.random.default_rng(4))
     est = irls(bad, initial(bad), "cauchy")

@@ -1,4 +1,7 @@
-"""SDP relaxations (relax.sdp): lift identities, exact recovery, certificates checked independently, failures."""
+"""SDP relaxations (relax.sdp): lift identities, exact recovery, certificates, failures.
+
+The certificates are checked independently of the solver.
+"""
 
 import json
 import warnings
@@ -71,7 +74,8 @@ def test_complement_basis_is_orthonormal_and_vanishes_on_products():
 
 
 def test_joint_bound_is_valid_for_arbitrary_multipliers(noisy):
-    # Weak duality: 8n(1 - lambda_max(W - N)) is below the cost of every rotation triple, for every N.
+    # Weak duality: 8n(1 - lambda_max(W - N)) is below the cost of every rotation triple, for
+    # every N.
     d = noisy.data
     W = lift.cost_matrix(d.A, d.B, d.C)
     rng = np.random.default_rng(2)
@@ -248,9 +252,9 @@ def _missing(*args, **kwargs):
     raise ImportError("No module named 'clarabel'")
 
 
-def test_missing_solver_joint_is_reported_and_the_bound_still_checked(monkeypatch):
+def test_missing_solver_joint_is_reported_and_the_bound_still_checked(monkeypatch, paper_sim):
     monkeypatch.setattr(joint, "solve_conic", _missing)
-    d = simulate(20, 0, TABLE2, rng=12).data
+    d = paper_sim(20, 0, 12).data
     with pytest.warns(SDPWarning, match="recomputed"):
         est = joint_sdp_initializer(d, method="clarabel")
     dg = est.diagnostics
@@ -259,18 +263,17 @@ def test_missing_solver_joint_is_reported_and_the_bound_still_checked(monkeypatc
     assert dg["certified"] and dg["gap_relative"] <= 1e-4
 
 
-def test_missing_solver_and_no_certificate_falls_back_to_kron(monkeypatch):
+def test_missing_solver_and_no_certificate_falls_back_to_kron(monkeypatch, paper_sim):
     monkeypatch.setattr(joint, "solve_conic", _missing)
     monkeypatch.setattr(joint, "solve_conic_scs", _missing)
-    never = lambda W, u, n, mu0=None, **kw: {
-        "cost": 8 * n * (1 - u @ W @ u),
-        "lower_bound": -np.inf,  # noqa: E731
-        "mu": np.zeros(1080),
-    }
+
+    def never(W, u, n, mu0=None, **kw):
+        return {"cost": 8 * n * (1 - u @ W @ u), "lower_bound": -np.inf, "mu": np.zeros(1080)}
+
     monkeypatch.setattr(joint, "joint_certificate", never)
     monkeypatch.setattr(joint, "improve_joint_certificate", never)
     monkeypatch.setattr(initializers, "joint_certificate", never)
-    d = simulate(20, 0, TABLE2, rng=12).data
+    d = paper_sim(20, 0, 12).data
     with pytest.warns(SDPWarning, match="fell back to 'kron'"):
         est = joint_sdp_initializer(d)
     dg = est.diagnostics
@@ -310,7 +313,8 @@ def test_unconverged_solver_is_reported(monkeypatch, noisy):
         and dg["solver_status"] == "MaxIterations"
         and dg["iterations"] == 1
     )
-    # One interior-point iteration rounds to the right basin; the claim rests on the recomputed bound.
+    # One interior-point iteration rounds to the right basin; the claim rests on the recomputed
+    # bound.
     assert dg["certified"] and dg["lower_bound"] <= dg["refined_cost"] + 1e-9
 
 

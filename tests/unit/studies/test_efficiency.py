@@ -5,19 +5,20 @@ import pandas as pd
 
 import studies.catalog.efficiency as eff
 from relax.registry import initializers
+from uncertainty.efficiency import PARTS, bound_parts
 
 
-def test_trial_rows_cover_every_variant_with_the_bound():
+def test_trial_rows_cover_every_variant_with_the_bound(fixed_b_crb):
     rows = eff.trial(
         {"scenario": "fixed-b", "method": "dq", "size": 30, "noise": 1.0, "trial": 0},
         np.random.default_rng(0),
     )
     assert [r["variant"] for r in rows] == [f"dq{v}" for v in eff.VARIANTS]
-    bound = eff.bound_parts(eff._fixed_bound(30, 0, "fixed-b", 1.0))
+    bound = bound_parts(fixed_b_crb)
     for r in rows:
         assert not r["failed"]
-        assert np.allclose([r[f"{p}_bound"] for p in eff.PARTS], bound)
-        assert all(np.isfinite(r[f"{p}_sq"]) for p in eff.PARTS)
+        assert np.allclose([r[f"{p}_bound"] for p in PARTS], bound)
+        assert all(np.isfinite(r[f"{p}_sq"]) for p in PARTS)
     # the refinements from one start: ML beats the closed form on X's rotation by far here
     assert rows[1]["X_rotation_sq"] < rows[0]["X_rotation_sq"]
 
@@ -26,7 +27,7 @@ def test_summarize_ratio_and_standard_error():
     rng = np.random.default_rng(1)
     b = np.full(400, 2.0)
     e = 2.0 * rng.chisquare(3, 400) / 3  # an efficient estimator's squared errors: mean = bound
-    cols = {f"{p}_sq": 3 * e for p in eff.PARTS} | {f"{p}_bound": b for p in eff.PARTS}
+    cols = {f"{p}_sq": 3 * e for p in PARTS} | {f"{p}_bound": b for p in PARTS}
     table = pd.DataFrame(
         {
             "scenario": "s",
@@ -44,16 +45,6 @@ def test_summarize_ratio_and_standard_error():
     assert np.isclose(s["X_rotation_ratio_se"], np.sqrt(2 / 3) * 3 / np.sqrt(400), rtol=0.15)
 
 
-def test_ratio_spread_matches_simulation():
-    crb = eff._fixed_bound(30, 0, "fixed-b", 1.0)
-    rng = np.random.default_rng(2)
-    e = rng.multivariate_normal(np.zeros(18), crb, size=20000)
-    sq = np.stack([np.sum(e[:, 3 * k : 3 * k + 3] ** 2, axis=1) for k in range(6)], axis=1)
-    rel = sq / eff.bound_parts(crb)
-    assert np.allclose(rel.mean(axis=0), 1, atol=0.04)
-    assert np.allclose(rel.std(axis=0), eff.ratio_spread(crb), rtol=0.06)
-
-
 def test_quick_study_end_to_end(tmp_path, monkeypatch):
     keep = {k: v for k, v in initializers().items() if k in ("dq", "kron")}
     monkeypatch.setattr(eff, "initializers", lambda: keep)
@@ -64,9 +55,9 @@ def test_quick_study_end_to_end(tmp_path, monkeypatch):
     assert {"dq", "dq+ml", "dq+two-stage", "dq+frobenius", "dq+ml-known-noise"} <= set(
         table["variant"]
     )
-    for p in eff.PARTS:
+    for p in PARTS:
         assert f"{p}_ratio" in table and f"{p}_ratio_se" in table
     ml = table[(table["variant"] == "dq+ml") & (table["scenario"] == "fixed-b")].iloc[0]
     # 12 trials: the ML refinement is within 4 of its standard errors of the bound (about +-0.95)
-    assert all(abs(ml[f"{p}_ratio"] - 1) < 4 * np.sqrt(2 / 3) / np.sqrt(12) for p in eff.PARTS)
+    assert all(abs(ml[f"{p}_ratio"] - 1) < 4 * np.sqrt(2 / 3) / np.sqrt(12) for p in PARTS)
     assert out["failed"] == 0 and out["figures"] == [str(tmp_path / "efficiency.png")]

@@ -1,4 +1,4 @@
-"""The study runner: grid and seeds, resuming after an interruption, joblib and Dask giving the same table."""
+"""The study runner: grid and seeds, resuming after an interruption, joblib and Dask alike."""
 
 from __future__ import annotations
 
@@ -32,7 +32,7 @@ HERE = Path(__file__).resolve().parent
 
 
 def counting_trial(config, rng):
-    """Draws from the task's rng (so the table checks the seeding) and leaves one marker file per call."""
+    """Draws from the task's rng (so the table checks the seeding); a marker file per call."""
     marks = Path(config["marks"])
     (marks / f"{config['method']}-{config['size']}-{config['trial']}-{time.time_ns()}").touch()
     fail_after = config.get("fail_after")
@@ -77,9 +77,12 @@ def test_grid_covers_every_cell_once_and_seeds_ignore_the_method(tmp_path):
     assert len(cfgs) == len(st) == 2 * 2 * 3
     assert len({task_key(c) for c in cfgs}) == len(cfgs)
     # the same data for every method: the seed depends on everything but the method
-    s = lambda **k: (
-        trial_seed(7, "s", k.get("size", 10), 1.0, k.get("trial", 0)).generate_state(4).tolist()
-    )  # noqa: E731
+
+    def s(**k):
+        return (
+            trial_seed(7, "s", k.get("size", 10), 1.0, k.get("trial", 0)).generate_state(4).tolist()
+        )
+
     assert s() == s()
     assert s(size=20) != s() and s(trial=1) != s()
     assert (
@@ -115,13 +118,14 @@ def test_exception_after_k_trials_then_resume_recomputes_nothing_finished(tmp_pa
     out = tmp_path / "out"
     with pytest.raises(RuntimeError, match="injected"):
         run_study(_study(marks, fail_after=5), out, progress=False)
-    stored = [json.loads(l)["key"] for l in (out / RECORDS).read_text().splitlines()]
+    stored = [json.loads(line)["key"] for line in (out / RECORDS).read_text().splitlines()]
     assert len(stored) == 5
     first = _calls(marks)
     df = run_study(_study(marks), out, progress=False)
     calls = _calls(marks)
     assert len(df) == 12
-    # before the stop: 5 stored + 1 that raised; after: the 7 cells not stored (the one that raised among them)
+    # before the stop: 5 stored + 1 that raised; after: the 7 cells not stored (the one that
+    # raised among them)
     assert sum(calls.values()) == 6 + 7
     done = {tuple(json.loads(k)[i] for i in (1, 2, 4)) for k in stored}
     for method, size, trial in done:
@@ -156,7 +160,7 @@ def test_killed_subprocess_then_resume(tmp_path):
     finally:
         os.kill(proc.pid, signal.SIGKILL)
         proc.wait()
-    stored = {json.loads(l)["key"] for l in rec.read_text().splitlines() if l.strip()}
+    stored = {json.loads(line)["key"] for line in rec.read_text().splitlines() if line.strip()}
     assert 4 <= len(stored) < 12
     df = run_study(_study(marks), out, progress=False)
     calls = _calls(marks)
@@ -231,4 +235,4 @@ def test_a_record_cut_short_by_a_kill_is_ignored_and_recomputed(tmp_path):
     again = run_study(_study(marks), out, progress=False)
     pd.testing.assert_frame_equal(_values(again), _values(ref))
     assert sum(_calls(marks).values()) == 12 + 1  # only the cut record was computed again
-    assert len([json.loads(l) for l in (out / RECORDS).read_text().splitlines()[-1:]]) == 1
+    assert len([json.loads(line) for line in (out / RECORDS).read_text().splitlines()[-1:]]) == 1

@@ -51,7 +51,8 @@ def test_scramble_permutes_one_stream_per_part():
             a, b = getattr(d, m + sfx), getattr(s, m + sfx)
             if m == moved:
                 changed = ~np.all(np.isclose(a, b), axis=(1, 2))
-                if sfx:  # 10 of the 20 rows of each still pose (the joint rows of a B-fixed pose share B)
+                if sfx:
+                    # 10 of the 20 rows of each still pose (a B-fixed pose's joint rows share B)
                     assert changed.sum() == 20
                 # the same rows, in another order
                 np.testing.assert_allclose(

@@ -38,6 +38,7 @@ AXBYCZ = [
 
 
 def test_restored_truths_are_proper_rotations_with_the_printed_magnitudes():
+    """Private kernel: ``_PRINTED_32``, the section 3.2 truths as the paper prints them."""
     for (mags, t), T in zip(_PRINTED_32.values(), EXPERIMENT_TRUTH):
         R = T[:3, :3]
         np.testing.assert_allclose(R.T @ R, np.eye(3), atol=1e-12)
@@ -55,7 +56,8 @@ def test_restore_signs_recovers_a_rotation_up_to_the_stated_ambiguity():
         S = restore_signs(np.round(np.abs(R), 4))
         assert np.linalg.det(S) == pytest.approx(1.0)
         assert np.abs(np.abs(S) - np.abs(R)).max() < 1e-3
-        # orthonormality fixes signs only up to row and column flips, S = D1 R D2: the sign ratio is rank one
+        # orthonormality fixes signs only up to row and column flips, S = D1 R D2: the sign ratio
+        # is rank one
         M = np.sign(S) * np.sign(R)
         np.testing.assert_array_equal(M, np.outer(M[:, 0], M[0, :]) * M[0, 0])
     with pytest.raises(ValueError, match="rotation"):
@@ -141,20 +143,19 @@ def test_experiment32_keeps_the_tool_in_view_of_the_tracker():
     assert depth.min() > 0.95 and depth.max() < 2.4
 
 
-def test_nao_scenario_holds_out_disjoint_triples():
+def test_nao_scenario_holds_out_disjoint_triples(nao):
     d = draw("nao", 0, 0, 0)
     assert d.data.n + d.test.n == 298 and d.truth is None and d.B_true is None
-    from relax.io import load_nao
 
-    full = load_nao()
-    key = lambda D: sorted(
-        np.concatenate([D.A, D.B, D.C], axis=1).reshape(D.n, -1).tobytes()[i * 384 : (i + 1) * 384]  # noqa: E731
-        for i in range(D.n)
-    )
-    assert key(d.data) + key(d.test) != [] and sorted(key(d.data) + key(d.test)) == key(full)
+    def key(D):
+        rows = np.concatenate([D.A, D.B, D.C], axis=1).reshape(D.n, -1).tobytes()
+        return sorted(rows[i * 384 : (i + 1) * 384] for i in range(D.n))
+
+    assert key(d.data) + key(d.test) != [] and sorted(key(d.data) + key(d.test)) == key(nao)
 
 
 def test_method_trial_rows_crb_and_recorded_failures():
+    """Private kernel: ``studies.catalog._trials.method_trial``, the trial the studies share."""
     base = {"scenario": "paper31-gaussian", "size": 30, "noise": 1.0, "trial": 0}
     row = method_trial({**base, "method": "dq+ml"}, np.random.default_rng(0))[0]
     assert row["ok"] and row["success"] and row["time_s"] > 0
@@ -176,7 +177,8 @@ def test_study_list_shows_every_catalog_module(monkeypatch, tmp_path, capsys):
     pkg.mkdir()
     (pkg / "fake_study.py").write_text(
         "NAME = 'fake'\nHELP = 'a study added by someone else'\n"
-        "def run(out, quick=False, seed=0, jobs=1):\n    (out / 'done.txt').write_text(str(quick))\n"
+        "def run(out, quick=False, seed=0, jobs=1):\n"
+        "    (out / 'done.txt').write_text(str(quick))\n"
         "    return {'ok': True}\n"
     )
     (pkg / "broken_study.py").write_text("raise ImportError('half written')\n")
@@ -252,7 +254,8 @@ def test_paper_fig2_quick_under_two_minutes_writes_table_and_figure(tmp_path):
     pd.testing.assert_frame_equal(pd.read_csv(out / "table.csv"), df)
 
 
-# paper-fig4-5 runs in the default suite through the study notebook; noise is the slowest quick study
+# paper-fig4-5 runs in the default suite through the study notebook; noise is the slowest
+# quick study
 @pytest.mark.parametrize(
     "name",
     [
@@ -274,6 +277,7 @@ def test_other_studies_quick(tmp_path, name):
 
 
 def test_wu2016_noise_model_is_the_covariance_of_wus_noise():
+    """Private kernel: ``_wu_noise``, Wu et al.'s (2016) perturbation of a pose."""
     from relax.se3 import log_se3
     from studies.scenarios import _wu_noise, wu2016_noise_model
 
@@ -290,6 +294,7 @@ def test_wu2016_noise_model_is_the_covariance_of_wus_noise():
 
 
 def test_more_measurements_tighten_the_bound():
+    """Private kernel: ``method_trial``'s bound with and without the hand-eye measurements."""
     base = {"scenario": "paper31-gaussian", "size": 20, "noise": 1.0, "trial": 0}
     joint = method_trial({**base, "method": "crb"}, np.random.default_rng(1))[0]
     both = method_trial({**base, "method": "crb-all"}, np.random.default_rng(1))[0]

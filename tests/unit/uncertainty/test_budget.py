@@ -80,7 +80,7 @@ def test_predict_point_chains():
 
 
 def test_radial_bound_of_a_known_gaussian():
-    """Isotropic Gaussian translation error of Y (sd s): the B2 point's 95 % bound is sqrt(chi2_3(.95)) s."""
+    """Isotropic Gaussian error of Y's translation (sd s): B2's 95 % bound: sqrt(chi2_3(.95)) s."""
     sim = simulate(4, 0, TABLE2, rng=24)
     est = Estimate(*sim.truth, method="truth")
     s = 0.4e-3

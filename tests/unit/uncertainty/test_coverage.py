@@ -30,7 +30,10 @@ def test_truth_offsets_recover_a_known_perturbation():
 
 
 def test_laplace_coverage_fast():
-    """200 data sets, n = 30, A, B, C noise known (Laplace): every rate in the 99.9 % band, mean d2 within 10 %."""
+    """200 data sets, n = 30, A, B, C noise known (Laplace): every rate in the 99.9 % band.
+
+    And the mean d2 within 10 % of 18.
+    """
     r = coverage_check(partial(simulated_set, n=30), 200, noise_model(ABC), "laplace", seed=0)
     lo, hi = binomial_bounds(200)  # (0.905, 0.985)
     assert np.all((r.rates >= lo) & (r.rates <= hi)), dict(r.table())
@@ -38,7 +41,7 @@ def test_laplace_coverage_fast():
 
 
 def test_emcee_coverage_fast():
-    """8 data sets with emcee (B-only noise known, n = 30): mean d2 within 4 sd (6 / sqrt(8)) of 18."""
+    """8 sets with emcee (B-only noise known, n = 30): mean d2 within 4 sd (6 / sqrt(8)) of 18."""
     noise = Noise(B=(0.5 * DEG, 0.5 * MM), distribution="gaussian")
     model = NoiseModel(B=noise.B)
     r = coverage_check(
@@ -70,7 +73,7 @@ def test_bad_arguments():
 
 @pytest.mark.slow
 def test_laplace_coverage_1000_sets_n120():
-    """The issue's check: 1000 sets (>= 200), n = 120: each rate in 92-98 %, mean d2 within 10 % of 18."""
+    """The issue's check: 1000 sets (>= 200), n = 120: each rate in 92-98 %, mean d2 within 10 %."""
     r = coverage_check(partial(simulated_set, n=120), 1000, noise_model(ABC), "laplace", seed=10)
     assert np.all((r.rates >= 0.92) & (r.rates <= 0.98)), dict(r.table())
     assert abs(r.mean_d2 - 18) < 1.8, r.mean_d2
@@ -78,20 +81,11 @@ def test_laplace_coverage_1000_sets_n120():
 
 @pytest.mark.slow
 def test_emcee_coverage_40_sets():
-    """40 sets with the emcee posterior (A, B, C noise known, n = 30): rates in the 99.9 % band, d2 within 4 sd."""
+    """40 sets with the emcee posterior (A, B, C noise known, n = 30): rates in the 99.9 % band.
+
+    And the mean d2 within 4 sd of 18.
+    """
     r = coverage_check(partial(simulated_set, n=30), 40, noise_model(ABC), "emcee", seed=11)
     lo, hi = binomial_bounds(40)
     assert np.all((r.rates >= lo) & (r.rates <= hi)), dict(r.table())
     assert abs(r.mean_d2 - 18) < 4 * 6 / np.sqrt(40), r.mean_d2
-
-
-@pytest.mark.slow
-def test_coverage_study_quick(tmp_path):
-    from studies.catalog import coverage as study
-
-    summary = study.run(tmp_path, quick=True, seed=0)
-    assert (tmp_path / "coverage.png").stat().st_size > 10_000
-    rows = (tmp_path / "coverage.csv").read_text().splitlines()
-    assert len(rows) == 1 + 2 * 19
-    lo, hi = binomial_bounds(100)
-    assert lo <= summary["laplace"]["min_rate"] and summary["laplace"]["max_rate"] <= hi

@@ -75,11 +75,11 @@ def _ratios(sq, crb):
     return sq.mean(axis=0) / bound_parts(crb), ratio_spread(crb) / np.sqrt(len(sq))
 
 
-# -- the bound itself ------------------------------------------------------------------------------------
+# -- the bound itself ------------------------------------------------------------------------------
 
 
 def test_fisher_information_matches_finite_differences():
-    """The information from the analytic Jacobian against one from central differences of the whitened residual."""
+    """Information of the analytic Jacobian against central differences of the whitened residual."""
     sim = fixed_design(15, m=0, seed=4)
     X, Y, Z = sim.truth
     d = sim.data
@@ -141,7 +141,7 @@ def test_laplace_at_the_ml_estimate_is_close_to_the_bound():
     assert np.allclose(lap, _bound(B_ONLY), rtol=0.02, atol=0.02 * np.abs(np.diag(lap)).min())
 
 
-# -- efficiency: fast versions ------------------------------------------------------------------------
+# -- efficiency: fast versions ---------------------------------------------------------------------
 
 
 def test_ml_refinement_attains_the_bound_b_only():
@@ -153,19 +153,24 @@ def test_ml_refinement_attains_the_bound_b_only():
     assert np.all(np.abs(ratio - 1) <= 4 * sd), dict(zip(PARTS, np.round(ratio, 3)))
     m = np.einsum("ki,ij,kj->k", tan, np.linalg.inv(crb), tan) / 18
     assert abs(m.mean() - 1) <= 4 * np.sqrt(2 / 18 / len(m))
-    # the estimated scales are unbiased (leverage-corrected): E[s^2] = sigma^2 within 4 sd of the mean
+    # the estimated scales are unbiased (leverage-corrected): E[s^2] = sigma^2 within 4 sd of
+    # the mean
     rel = np.array([d["B"] for d in scales]) ** 2 / np.square(B_ONLY.B)
     assert np.all(np.abs(rel.mean(axis=0) - 1) <= 4 * rel.std(axis=0, ddof=1) / np.sqrt(len(rel)))
     # The default looked for A and C noise, found none and kept B's model. The score statistic is
-    # chi-square with 2 degrees of freedom at the true X, Y, Z (tests/test_refine.py); at the fit, which
-    # absorbs part of the residuals' variation, it is smaller (conservative): mean below 2 + 4 sd.
+    # chi-square with 2 degrees of freedom at the true X, Y, Z (tests/unit/relax/test_refine.py); at
+    # the fit, which absorbs part of the residuals' variation, it is smaller (conservative): mean
+    # below 2 + 4 sd.
     stat = np.array([d["abc_score"] for d in scales])
     assert 0.5 < stat.mean() < 2 + 4 * 2 / np.sqrt(len(stat))
     assert np.mean([d["estimated_components"] == "B" for d in scales]) > 0.95  # the test's level
 
 
 def test_frobenius_refinement_fails_the_same_check():
-    """The check has power: the unweighted Frobenius LM is far from the bound on X's rotation (DESIGN: 13x)."""
+    """The check has power: the unweighted Frobenius LM is far from the bound on X's rotation.
+
+    The DESIGN measured 13x.
+    """
     crb = _bound(B_ONLY)
     sq, _, _ = _draws(B_ONLY, 100, seed=2, objective="frobenius")
     ratio, sd = _ratios(sq, crb)
@@ -173,7 +178,7 @@ def test_frobenius_refinement_fails_the_same_check():
 
 
 def test_ml_refinement_attains_the_bound_abc_given_noise():
-    """Noise on A, B, C (Table 2 levels as Gaussian standard deviations), the noise model given: 300 draws."""
+    """Noise on A, B, C (Table 2 levels as Gaussian sd), its model given: 300 draws."""
     crb = _bound(ABC)
     sq, _, _ = _draws(ABC, 300, seed=3, given=True)
     ratio, sd = _ratios(sq, crb)
@@ -181,8 +186,11 @@ def test_ml_refinement_attains_the_bound_abc_given_noise():
 
 
 def test_default_refinement_attains_the_bound_abc_estimated_noise():
-    """Noise on A, B, C and no noise model given: the default detects A's and C's rotation noise, estimates
-    it, and is efficient (100 draws, 4 sd); the scales it reports are right on average."""
+    """Noise on A, B, C and no noise model given: the default detects A's and C's rotation noise.
+
+    It estimates that noise and is efficient (100 draws, 4 sd); the scales it reports are right on
+    average.
+    """
     crb = _bound(ABC)
     sq, _, noise = _draws(ABC, 100, seed=5)
     ratio, sd = _ratios(sq, crb)
@@ -202,8 +210,10 @@ def test_default_refinement_attains_the_bound_abc_estimated_noise():
 
 
 def test_start_does_not_matter():
-    """From the dual-quaternion initializer (hand-eye group of 30) the refiner reaches the optimum it
-    reaches from the perturbed truth."""
+    """From the dual-quaternion start (hand-eye group of 30) the refiner reaches the same optimum.
+
+    The same as from the perturbed truth.
+    """
     sim = fixed_design(N_DESIGN, m=30, seed=0)
     rng = np.random.default_rng(4)
     for _ in range(3):
@@ -215,7 +225,7 @@ def test_start_does_not_matter():
             assert np.abs(d[:3]).max() < 1e-8 and np.abs(d[3:]).max() < 1e-8
 
 
-# -- efficiency: the issue's criteria (slow) -----------------------------------------------------------
+# -- efficiency: the issue's criteria (slow) -------------------------------------------------------
 
 
 @pytest.mark.slow

@@ -76,7 +76,7 @@ def test_fast_log_handles_large_rotations():
 
 
 def test_laplace_and_emcee_agree_at_paper_noise(paper120):
-    """Variances of the 18 coordinates within 20 % of the Laplace approximation (n = 120, Table 2)."""
+    """Variances of the 18 coordinates within 20 % of the Laplace approximation (n=120, Table 2)."""
     _, _, post = paper120
     ratio = np.diag(post.cov) / np.diag(post.laplace)
     assert np.all((ratio > 0.8) & (ratio < 1.2)), ratio
@@ -91,7 +91,7 @@ def test_laplace_and_emcee_agree_at_paper_noise(paper120):
 
 
 def test_posterior_near_the_cramer_rao_bound():
-    """Known Gaussian B noise, n = 120: posterior variances within 20 % of the bound at the truth."""
+    """Known Gaussian B noise, n=120: posterior variances within 20 % of the bound at the truth."""
     from uncertainty.laplace import cramer_rao_bound
 
     noise = Noise(B=(0.5 * DEG, 0.5 * MM), distribution="gaussian")
@@ -119,14 +119,15 @@ def test_posterior_outputs(paper120):
     np.testing.assert_allclose(widths / sd, 3.92, rtol=0.08)
     ns = post.noise_samples
     assert ns.shape == (S, 2)
-    # the data carry uniform noise of half-width 0.5 deg on B plus A, C noise: B's sd is at least 0.5/sqrt(3)
+    # the data carry uniform noise of half-width 0.5 deg on B plus A, C noise: B's sd is at
+    # least 0.5/sqrt(3)
     assert 0.5 / np.sqrt(3) * DEG < np.median(ns[:, 0]) < 1.0 * DEG
     summary = post.summary()
     assert summary["diagnostics"]["converged"] and len(summary["intervals_95"]) == 18
 
 
 def _importance_reference(model, draws, rng):
-    """Self-normalised importance sampling from a wide multivariate t around the Laplace Gaussian."""
+    """Self-normalised importance sampling from a wide multivariate t about the Laplace Gaussian."""
     mean, cov = model.laplace()
     nu, d = 4.0, mean.size
     L = np.linalg.cholesky(cov) * 1.5
@@ -193,7 +194,7 @@ def test_sampled_noise_scales_match_marginal():
 
 
 def test_fixed_noise_with_A_and_C():
-    """Known A, B, C noise: 18-d posterior, covariance near the Laplace one from the propagated model."""
+    """Known A, B, C noise: 18-d posterior, covariance near Laplace's from the propagated model."""
     noise = Noise(
         A=(0.25 * DEG, 0.25 * MM),
         B=(0.5 * DEG, 0.5 * MM),

@@ -1,4 +1,4 @@
-"""The HTML report: self-contained, figures decodable, sections present; the posterior-predictive check."""
+"""The HTML report: self-contained, figures decodable, sections present; the predictive check."""
 
 import base64
 import io
@@ -47,7 +47,7 @@ class _Tags(HTMLParser):
 
 
 def test_report_command_writes_a_self_contained_page(tmp_path, capsys):
-    """``axbycz report`` end to end; the page has every section and decodable figures, nothing external."""
+    """``axbycz report`` end to end: every section and decodable figures, nothing external."""
     import matplotlib.image as mpimg
 
     from studies.cli import main
