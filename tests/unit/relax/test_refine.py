@@ -184,9 +184,9 @@ def test_stop_rule_and_evaluation_cap():
 
 
 def test_estimated_scales_are_the_profiled_maximum():
-    """At the result, the reported scales are the closed-form ones of its residuals.
+    """The reported scales are the closed-form ones of the result's residuals.
 
-    And X, Y, Z are the weighted fit for those scales (a fixed point of the alternation).
+    X, Y, Z in turn are the weighted fit for those scales (a fixed point of the alternation).
     """
     rng = np.random.default_rng(7)
     sim = fixed_design(40, m=0, seed=1)

@@ -168,7 +168,7 @@ def test_given_noise_is_used_for_the_weights():
 def test_irls_flags_follow_the_chi2_cut():
     """Flags are the chi^2_6 cut of residuals whitened by the final noise model.
 
-    A's and C's parts of that model included.
+    The model's A and C parts included.
     """
     sim = simulate(40, 30, rng=4)
     bad, idx = contaminate(sim.data, 0.1, np.random.default_rng(4))

@@ -1,6 +1,6 @@
 """SDP relaxations (relax.sdp): lift identities, exact recovery, certificates, failures.
 
-The certificates are checked independently of the solver.
+Each certificate is checked independently.
 """
 
 import json

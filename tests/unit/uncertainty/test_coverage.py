@@ -32,7 +32,7 @@ def test_truth_offsets_recover_a_known_perturbation():
 def test_laplace_coverage_fast():
     """200 data sets, n = 30, A, B, C noise known (Laplace): every rate in the 99.9 % band.
 
-    And the mean d2 within 10 % of 18.
+    The mean d2 is within 10 % of 18.
     """
     r = coverage_check(partial(simulated_set, n=30), 200, noise_model(ABC), "laplace", seed=0)
     lo, hi = binomial_bounds(200)  # (0.905, 0.985)
@@ -83,7 +83,7 @@ def test_laplace_coverage_1000_sets_n120():
 def test_emcee_coverage_40_sets():
     """40 sets with the emcee posterior (A, B, C noise known, n = 30): rates in the 99.9 % band.
 
-    And the mean d2 within 4 sd of 18.
+    The mean d2 is within 4 sd of 18.
     """
     r = coverage_check(partial(simulated_set, n=30), 40, noise_model(ABC), "emcee", seed=11)
     lo, hi = binomial_bounds(40)

@@ -210,9 +210,9 @@ def test_default_refinement_attains_the_bound_abc_estimated_noise():
 
 
 def test_start_does_not_matter():
-    """From the dual-quaternion start (hand-eye group of 30) the refiner reaches the same optimum.
+    """The refiner reaches one optimum from the dual-quaternion start and from the perturbed truth.
 
-    The same as from the perturbed truth.
+    The dual-quaternion initializer uses a hand-eye group of 30.
     """
     sim = fixed_design(N_DESIGN, m=30, seed=0)
     rng = np.random.default_rng(4)
