@@ -156,7 +156,8 @@ def jac_right_inv_se3(xi):
 
     Barfoot's :math:`-A Q(-\rho, -\phi) A` (section 7.1.5), reduced with
     :math:`[a][b] = b a^\top - (a\cdot b) I` (checked against the product form and finite
-    differences in ``tests/unit/relax/test_geometry.py``); elementwise terms instead of 3x3 products.
+    differences in ``tests/unit/relax/test_geometry.py``); elementwise terms instead of 3x3
+    products.
 
     Parameters
     ----------

@@ -19,6 +19,7 @@ from relax.refiner.frobenius import FrobeniusProblem
 from relax.refiner.tangent import TangentProblem
 from relax.residuals import predict_B, tangent_residuals
 from relax.se3 import exp_se3, inverse_transform, log_se3
+from relax.units import deg_to_rad, mm_to_m
 from studies.simulate import (
     ABC,
     B_ONLY,
@@ -27,8 +28,6 @@ from studies.simulate import (
     noisy_data,
     perturbed_start,
 )
-
-DEG, MM = np.pi / 180, 1e-3
 
 
 def _random_transforms(rng, n, t_scale=0.5):
@@ -126,7 +125,7 @@ def test_propagated_covariance_matches_monte_carlo():
 def test_exact_recovery_on_noise_free_data(objective, solver):
     sim = fixed_design(20, m=0, seed=3)
     start = perturbed_start(
-        sim.truth, np.random.default_rng(0), rotation=3 * DEG, translation=30 * MM
+        sim.truth, np.random.default_rng(0), rotation=deg_to_rad(3), translation=mm_to_m(30)
     )
     est = refine(sim.data, start, objective=objective, solver=solver)
     for T, E in zip(sim.truth, est.transforms):

@@ -12,10 +12,9 @@ import numpy as np
 import pytest
 
 from relax.noise import NoiseModel
+from relax.units import deg_to_rad, mm_to_m
 from studies.simulate import ABC, Noise, noise_model, simulated_set
 from uncertainty.coverage import binomial_bounds, coverage_check, truth_offsets
-
-DEG, MM = np.pi / 180, 1e-3
 
 
 def test_truth_offsets_recover_a_known_perturbation():
@@ -42,7 +41,7 @@ def test_laplace_coverage_fast():
 
 def test_emcee_coverage_fast():
     """8 sets with emcee (B-only noise known, n = 30): mean d2 within 4 sd (6 / sqrt(8)) of 18."""
-    noise = Noise(B=(0.5 * DEG, 0.5 * MM), distribution="gaussian")
+    noise = Noise(B=(deg_to_rad(0.5), mm_to_m(0.5)), distribution="gaussian")
     model = NoiseModel(B=noise.B)
     r = coverage_check(
         partial(simulated_set, n=30, noise=noise), 8, model, "emcee", seed=3, check_every=50

@@ -10,10 +10,9 @@ from relax.noise import NoiseModel
 from relax.refiner import refine
 from relax.residuals import tangent_residuals
 from relax.se3 import exp_se3
+from relax.units import DEG_PER_RAD, MM_PER_M, deg_to_rad, mm_to_m
 from studies.simulate import TABLE2, Noise, simulate
 from uncertainty.posterior import PosteriorModel, sample_posterior
-
-DEG, MM = np.pi / 180, 1e-3
 
 
 def _refined(n, noise, seed, model_noise=None):
@@ -94,7 +93,7 @@ def test_posterior_near_the_cramer_rao_bound():
     """Known Gaussian B noise, n=120: posterior variances within 20 % of the bound at the truth."""
     from uncertainty.laplace import cramer_rao_bound
 
-    noise = Noise(B=(0.5 * DEG, 0.5 * MM), distribution="gaussian")
+    noise = Noise(B=(deg_to_rad(0.5), mm_to_m(0.5)), distribution="gaussian")
     model = NoiseModel(B=noise.B)
     sim, est = _refined(120, noise, 12, model_noise=model)
     post = sample_posterior(sim.data, est, model, rng=6)
@@ -114,14 +113,14 @@ def test_posterior_outputs(paper120):
     sd = np.sqrt(np.diag(post.cov))
     # a Gaussian's 95 % interval is 3.92 sd wide
     widths = np.array([i["upper"] - i["lower"] for i in iv]) / np.tile(
-        np.r_[[1 / DEG] * 3, [1 / MM] * 3], 3
+        np.r_[[DEG_PER_RAD] * 3, [MM_PER_M] * 3], 3
     )
     np.testing.assert_allclose(widths / sd, 3.92, rtol=0.08)
     ns = post.noise_samples
     assert ns.shape == (S, 2)
     # the data carry uniform noise of half-width 0.5 deg on B plus A, C noise: B's sd is at
     # least 0.5/sqrt(3)
-    assert 0.5 / np.sqrt(3) * DEG < np.median(ns[:, 0]) < 1.0 * DEG
+    assert deg_to_rad(0.5 / np.sqrt(3)) < np.median(ns[:, 0]) < deg_to_rad(1.0)
     summary = post.summary()
     assert summary["diagnostics"]["converged"] and len(summary["intervals_95"]) == 18
 
@@ -182,7 +181,7 @@ def test_differential_evolution_alone_agrees():
 
 def test_sampled_noise_scales_match_marginal():
     """Sampling log-sigma explicitly (20-d) gives the posterior of integrating it out (18-d)."""
-    sim, est = _refined(30, Noise(B=(0.5 * DEG, 0.5 * MM), distribution="gaussian"), 6)
+    sim, est = _refined(30, Noise(B=(deg_to_rad(0.5), mm_to_m(0.5)), distribution="gaussian"), 6)
     m = sample_posterior(sim.data, est, rng=3)
     s = sample_posterior(sim.data, est, sample_noise=True, rng=4)
     assert s.mode == "sampled" and m.mode == "marginal" and s.tau.shape == (20,)
@@ -196,9 +195,9 @@ def test_sampled_noise_scales_match_marginal():
 def test_fixed_noise_with_A_and_C():
     """Known A, B, C noise: 18-d posterior, covariance near Laplace's from the propagated model."""
     noise = Noise(
-        A=(0.25 * DEG, 0.25 * MM),
-        B=(0.5 * DEG, 0.5 * MM),
-        C=(0.25 * DEG, 0.25 * MM),
+        A=(deg_to_rad(0.25), mm_to_m(0.25)),
+        B=(deg_to_rad(0.5), mm_to_m(0.5)),
+        C=(deg_to_rad(0.25), mm_to_m(0.25)),
         distribution="gaussian",
     )
     model = NoiseModel(B=noise.B, A=noise.A, C=noise.C)

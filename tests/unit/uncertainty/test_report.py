@@ -10,13 +10,13 @@ import pytest
 
 from relax.estimate import Estimate
 from relax.noise import NoiseModel
+from relax.units import deg_to_rad, mm_to_m
 from studies.simulate import Noise, simulate
 from uncertainty.budget import accuracy_budget
 from uncertainty.posterior import sample_posterior
 from uncertainty.report import posterior_predictive, write_report
 
-DEG, MM = np.pi / 180, 1e-3
-NOISE = Noise(B=(0.5 * DEG, 0.5 * MM), distribution="gaussian")
+NOISE = Noise(B=(deg_to_rad(0.5), mm_to_m(0.5)), distribution="gaussian")
 
 
 @pytest.fixture(scope="module")
