@@ -186,7 +186,8 @@ def write_page(results, page, runs):
         "A study on a Dask cluster: `pip install 'axbycz[dask]'`, start a scheduler and workers, "
         "then `axbycz study NAME --scheduler tcp://HOST:8786` (same table as a local run; see "
         "tests/unit/studies/test_runner.py). An interrupted study resumes when run again: "
-        "finished trials are kept in `NAME/trials.jsonl` (not committed here; `--fresh` starts over).",
+        "finished trials are kept in `NAME/trials.jsonl` (not committed here; `--fresh` starts "
+        "over).",
         "",
         f"Made on a shared 2-core machine; initializers registered at the time: "
         f"{', '.join(sorted(__import__('relax').initializers()))}.",
