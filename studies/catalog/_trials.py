@@ -23,6 +23,7 @@ from relax.se3 import exp_se3, inverse_transform
 from relax.so3 import rotation_angle
 from relax.units import deg_to_rad, m_to_mm, rad_to_deg
 
+from ..runner import Study
 from ..scenarios import draw
 
 __all__ = [
@@ -249,3 +250,23 @@ def per_sample_trial(config, rng):
         }
         for i in range(k)
     ]
+
+
+def paper31_study(name, trial, config, seed=0):
+    """A study of ``trial`` on the paper's section 3.1 simulation, and the methods left out.
+
+    ``config`` gives ``objectives``, ``sizes`` and ``trials``; every applicable initializer
+    is run alone and with each objective, at the paper's noise level.
+    """
+    ms, skipped = applicable(methods(config["objectives"]), "paper31")
+    study = Study(
+        name,
+        trial,
+        scenarios=("paper31",),
+        methods=ms,
+        sizes=config["sizes"],
+        noise_levels=(1.0,),
+        trials=config["trials"],
+        seed=seed,
+    )
+    return study, skipped

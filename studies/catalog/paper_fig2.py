@@ -18,7 +18,7 @@ import numpy as np
 from .. import paper31
 from ..runner import Study, run_study
 from . import _plots
-from ._trials import applicable, methods, parse_method
+from ._trials import paper31_study, parse_method
 
 NAME = "paper-fig2"
 HELP = (
@@ -46,18 +46,7 @@ def trial(config, rng):
 
 def study(quick=False, seed=0) -> Study:
     """The study, and the initializers left out because the scenario lacks data they need."""
-    cfg = QUICK if quick else FULL
-    ms, skipped = applicable(methods(cfg["objectives"]), "paper31")
-    return Study(
-        NAME,
-        trial,
-        scenarios=("paper31",),
-        methods=ms,
-        sizes=cfg["sizes"],
-        noise_levels=(1.0,),
-        trials=cfg["trials"],
-        seed=seed,
-    ), skipped
+    return paper31_study(NAME, trial, QUICK if quick else FULL, seed)
 
 
 def _command(quick):

@@ -10,9 +10,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ..runner import Study, run_study
+from ..runner import run_study
 from . import _plots
-from ._trials import applicable, method_trial, methods
+from ._trials import method_trial, paper31_study
 
 NAME = "timing"
 HELP = "every method's time against n = 10..120 (initializer and refiner)"
@@ -27,18 +27,7 @@ QUICK = {"sizes": (10, 60), "trials": 2, "objectives": ("ml",)}
 
 def study(quick=False, seed=0):
     """The study, and the initializers left out because the scenario lacks data they need."""
-    cfg = QUICK if quick else FULL
-    ms, skipped = applicable(methods(cfg["objectives"]), "paper31")
-    return Study(
-        NAME,
-        method_trial,
-        scenarios=("paper31",),
-        methods=ms,
-        sizes=cfg["sizes"],
-        noise_levels=(1.0,),
-        trials=cfg["trials"],
-        seed=seed,
-    ), skipped
+    return paper31_study(NAME, method_trial, QUICK if quick else FULL, seed)
 
 
 def run(out, quick=False, seed=0, jobs=1, scheduler=None, progress=True):

@@ -8,6 +8,7 @@ chain as it runs and resumes a chain of the same data and estimate.
 from __future__ import annotations
 
 import contextlib
+import functools
 import time
 import warnings
 
@@ -88,6 +89,17 @@ def _one_blas_thread():
     return threadpool_limits(1, user_api="blas")
 
 
+def _in_one_blas_thread(fn):
+    """Run ``fn`` with BLAS limited to one thread (:func:`_one_blas_thread`)."""
+
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        with _one_blas_thread():
+            return fn(*args, **kwargs)
+
+    return wrapper
+
+
 def _backend(path, model, walkers, resume):
     try:
         import h5py  # emcee's HDFBackend needs it too
@@ -122,6 +134,7 @@ def _backend(path, model, walkers, resume):
     return backend, 0
 
 
+@_in_one_blas_thread
 def sample_posterior(
     data: CalibrationData,
     estimate: Estimate | None = None,
@@ -180,43 +193,6 @@ def sample_posterior(
     -------
     Posterior
     """
-    with _one_blas_thread():
-        return _run(
-            data,
-            estimate,
-            noise,
-            sample_noise,
-            walkers,
-            moves,
-            tau_multiple,
-            max_steps,
-            check_every,
-            min_ess,
-            rng,
-            progress,
-            backend,
-            resume,
-            init,
-        )
-
-
-def _run(
-    data,
-    estimate,
-    noise,
-    sample_noise,
-    walkers,
-    moves,
-    tau_multiple,
-    max_steps,
-    check_every,
-    min_ess,
-    rng,
-    progress,
-    backend,
-    resume,
-    init,
-):
     if moves not in MOVES:
         raise ValueError(f"Expected `moves` to be one of {MOVES}, got {moves!r}")
     if not isinstance(data, CalibrationData):
