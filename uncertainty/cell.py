@@ -38,6 +38,7 @@ __all__ = [
     "TargetCloud",
     "cell_figure",
     "cell_frames",
+    "cell_section",
     "ellipsoid_axes",
     "target_cloud",
 ]
@@ -276,18 +277,31 @@ def _draw_closeup(ax, cloud: TargetCloud, level, max_points):
 def _legend(fig, ax, triad_mm, with_target):
     from matplotlib.lines import Line2D
 
-    handles, _ = ax.get_legend_handles_labels()
-    handles = [Line2D([], [], color=c, lw=2, label=f"{a} axis") for a, c in zip("xyz", "rgb")] + (
-        handles
-    )
-    handles[0].set_label(f"x axis (triads {triad_mm:.0f} mm long)")
+    def proxy(line):  # the 3-px configuration points, enlarged to be seen in the legend
+        if line.get_marker() != ".":
+            return line
+        return Line2D(
+            [], [], ls="", marker=".", ms=8, color=line.get_color(), label=line.get_label()
+        )
+
+    axes = [Line2D([], [], color=c, lw=2, label=f"{a} axis") for a, c in zip("xyz", "rgb")]
+    axes[0].set_label(f"x axis (triads {triad_mm:.0f} mm long)")
+    handles = axes + [proxy(h) for h in ax.get_legend_handles_labels()[0]]
     if with_target:
         handles += [
             Line2D(
                 [], [], ls="", marker="*", ms=10, color="gold", mec="k", label="target (estimate)"
             ),
             Line2D([], [], color="tab:red", label="95 % ellipsoid and its semi-axes"),
-            Line2D([], [], ls="", marker=".", color="0.35", label="target through posterior draws"),
+            Line2D(
+                [],
+                [],
+                ls="",
+                marker=".",
+                ms=6,
+                color="0.35",
+                label="target through posterior draws",
+            ),
         ]
     fig.legend(
         handles=handles,
@@ -295,7 +309,6 @@ def _legend(fig, ax, triad_mm, with_target):
         bbox_to_anchor=(0.01, 0.05),
         fontsize=7,
         ncol=3 if with_target else 2,
-        markerscale=2,
         frameon=False,
     )
 
@@ -377,6 +390,51 @@ def cell_figure(
         names += f". Target ({where}) mm in {{{target.frame}}}"
     # Figure.text does not wrap outside pyplot's layout engine: wrap by hand
     fig.text(0.01, 0.005, textwrap.fill(names, 180), ha="left", va="bottom", fontsize=7)
-    fig.suptitle(title or "Calibrated cell", fontsize=11)
-    fig.subplots_adjust(left=0.0, right=1.0, bottom=0.2, top=0.92, wspace=0.05)
+    fig.suptitle(title or "Calibrated cell", fontsize=11, y=0.98)
+    fig.subplots_adjust(left=0.0, right=1.0, bottom=0.2, top=0.86, wspace=0.05)
     return fig
+
+
+def cell_section(posterior: Posterior, data: CalibrationData, budget: Budget, level: float = 0.95):
+    """The report's picture of the cell and a note of what it shows.
+
+    Parameters
+    ----------
+    posterior : Posterior
+    data : CalibrationData
+    budget : Budget
+        Its target is drawn at its worst configuration.
+    level : float
+        Probability content of the ellipsoid.
+
+    Returns
+    -------
+    fig : matplotlib.figure.Figure
+        From :func:`cell_figure`.
+    note : str
+        Plain text: the configuration, the frames' origins in {B1} (mm), the triads' length,
+        the ellipsoid's semi-axes and how they relate to the budget's radial bound.
+    """
+    cloud = target_cloud(posterior, data, budget)
+    X, Y, Z = posterior.estimate.transforms
+    fig = cell_figure(X, Y, Z, data, target=cloud, level=level, title="The calibrated cell")
+    i = cloud.configuration
+    frames = cell_frames(X, Y, Z, data.A[i], data.C[i])
+    where = ", ".join(
+        f"{{{k}}} ({', '.join(f'{v:.0f}' for v in T[:3, 3] * MM_PER_M)})"
+        for k, T in frames.items()
+        if k != "B1"
+    )
+    radii, _ = ellipsoid_axes(cloud.cov * MM_PER_M**2, level)
+    axes = ", ".join(f"{r:.3f}" for r in radii[::-1])
+    note = (
+        f"Left: the frames as axes triads (x red, y green, z blue) at configuration {i}, "
+        f"the budget's worst, in the navigation robot's base {{B1}} (mm, equal scale); "
+        f"origins {where} mm; the points are the origins of {{F1}}, {{E}}, {{F2}} and {{T}} "
+        f"at all {data.n} measured configurations. Right: the target at true scale around "
+        f"its prediction, with its {100 * level:.0f} % ellipsoid (semi-axes {axes} mm; the "
+        f"Gaussian region of the covariance of the target through the posterior draws shown). "
+        f"The budget's 95 % radial bound, {cloud.radial_95_mm:.3f} mm, is a quantile of the "
+        f"distance alone and so lies inside the ellipsoid's longest semi-axis."
+    )
+    return fig, note

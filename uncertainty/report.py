@@ -20,6 +20,7 @@ import numpy as np
 from relax.units import DEG_PER_RAD, MM_PER_M, m_to_mm, rad_to_deg
 
 from .budget import FRAMES, Budget
+from .cell import cell_section
 from .posterior import Posterior
 
 __all__ = ["write_report", "posterior_predictive", "MODEL_ASSUMPTIONS"]
@@ -357,6 +358,9 @@ def write_report(
         f"configuration ({budget.worst_pose}).</p>"
     )
     parts.append(f"<img alt='budget' src='{_budget_plot(posterior, data, budget)}'>")
+    fig, note = cell_section(posterior, data, budget)
+    parts.append(f"<h2>The cell</h2><p>{html.escape(note)}</p>")
+    parts.append(f"<img alt='the cell' src='{_png(fig)}'>")
     parts.append("<h2>Corner plots</h2>")
     for k, name in enumerate("XYZ"):
         block = posterior.samples[:, 6 * k : 6 * k + 6] * f[6 * k : 6 * k + 6]
