@@ -435,6 +435,6 @@ def cell_section(posterior: Posterior, data: CalibrationData, budget: Budget, le
         f"its prediction, with its {100 * level:.0f} % ellipsoid (semi-axes {axes} mm; the "
         f"Gaussian region of the covariance of the target through the posterior draws shown). "
         f"The budget's 95 % radial bound, {cloud.radial_95_mm:.3f} mm, is a quantile of the "
-        f"distance alone and so lies inside the ellipsoid's longest semi-axis."
+        f"distance alone; for a Gaussian it cannot exceed the ellipsoid's longest semi-axis."
     )
     return fig, note

@@ -76,7 +76,7 @@ def test_report_command_writes_a_self_contained_page(tmp_path, capsys):
     tags = _Tags()
     tags.feed(page)
     assert not tags.stack and not tags.external
-    assert len(tags.imgs) >= 7  # budget, 3 corners, correlation, residuals, predictive
+    assert len(tags.imgs) >= 8  # budget, the cell, 3 corners, correlation, residuals, predictive
     for src in tags.imgs:
         assert src.startswith("data:image/png;base64,")
         img = mpimg.imread(io.BytesIO(base64.b64decode(src.split(",", 1)[1])), format="png")
@@ -87,6 +87,7 @@ def test_report_command_writes_a_self_contained_page(tmp_path, capsys):
         "Estimates",
         "95 % credible intervals",
         "Accuracy budget",
+        "The cell",
         "Corner plots",
         "Residuals",
         "Posterior predictive check",
