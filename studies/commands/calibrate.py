@@ -15,6 +15,7 @@ from relax.registry import initializers
 from relax.robust import ROBUST
 
 from ._common import add_data_argument, add_noise_arguments, load_data, noise_from_args, print_json
+from ._export import add_export_arguments, export_targets, write_exports
 
 NAME = "calibrate"
 HELP = "calibrate X, Y, Z from a file of measurements"
@@ -60,6 +61,7 @@ def add_arguments(p):
         action="store_true",
         help="report the Cramér-Rao bound of this design at the estimate",
     )
+    add_export_arguments(p)
 
 
 def _matrix(T):
@@ -67,6 +69,7 @@ def _matrix(T):
 
 
 def run(args):
+    exports = export_targets(args)
     data = load_data(args.file)
     opts = {"hand_eye": args.hand_eye} if args.hand_eye else {}
     check_magnitudes(data)
@@ -106,6 +109,7 @@ def run(args):
         from uncertainty.laplace import bound_report
 
         crb = bound_report(data, est, noise_from_args(args))
+    write_exports(args, exports, est, data)
     if args.json:
         out = est.to_dict()
         out["residuals"] = summary
