@@ -226,14 +226,15 @@ _QUATERNION = {c: {f"q{c}", f"quat_{c}", f"orientation_{c}", f"rotation_{c}"} fo
 _QUATERNION_DOTTED = ("orientation.", "rotation.")
 
 
-def _column(header, exact, dotted, suffix, name, source):
+def _column(header, label, exact, dotted, suffix, name, source):
     hits = [
         k for k, h in enumerate(header) if h in exact or any(h.endswith(d + suffix) for d in dotted)
     ]
     if len(hits) != 1:
         what = "no column" if not hits else f"{len(hits)} columns"
+        accepted = ", ".join(sorted(exact) + [f"*{d}{suffix}" for d in dotted])
         raise ValueError(
-            f"Expected one column for {sorted(exact)[0]} in the header of `{name}` file "
+            f"Expected one column for {label} ({accepted}) in the header of `{name}` file "
             f"{source!r}, got {what} among {', '.join(header)}"
         )
     return hits[0]
@@ -267,9 +268,12 @@ def read_poses(path, name="T", quat_order="xyzw", lines=None) -> np.ndarray:
     else:
         header = [h.strip().lower().lstrip("%") for h in first]
         width = len(header)
-        xyz = [_column(header, _POSITION[a], _POSITION_DOTTED, a, name, path.name) for a in "xyz"]
+        xyz = [
+            _column(header, a, _POSITION[a], _POSITION_DOTTED, a, name, path.name) for a in "xyz"
+        ]
         q = [
-            _column(header, _QUATERNION[c], _QUATERNION_DOTTED, c, name, path.name) for c in "wxyz"
+            _column(header, f"q{c}", _QUATERNION[c], _QUATERNION_DOTTED, c, name, path.name)
+            for c in "wxyz"
         ]
         lines = lines[1:]
     if not lines:
