@@ -7,10 +7,11 @@ file, in one of three layouts, told apart by content:
   other (as ``numpy.savetxt``, MATLAB's ``dlmwrite`` and C++ tools write them); separators are
   spaces, tabs, commas or semicolons; ``#`` and ``%`` start comments; blank lines are ignored;
 - **poses** (text): one pose per line, position x y z then a quaternion, in the order
-  ``quat_order`` (``"xyzw"``, ROS and scipy, by default; or ``"wxyz"``). With a header line the
-  columns are found by name instead (``x``/``tx``/``*.position.x``/``*.translation.x`` and
-  ``qx``/``*.orientation.x``/``*.rotation.x``, as ``rostopic echo -p`` and pose CSVs name them),
-  and other columns (time stamps, frame ids) are ignored;
+  ``quat_order`` (``"xyzw"``, ROS and scipy, by default; or ``"wxyz"``). With a header line
+  (plain, or a ``#`` / ``%`` comment naming quaternion columns, as ``numpy.savetxt`` and
+  ``rostopic echo -p`` write it) the columns are found by name instead (``x``, ``tx``,
+  ``*.position.x``, ``*.translation.x`` and ``qx``, ``*.orientation.x``, ``*.rotation.x``, as
+  ROS tools and pose CSVs name them), and other columns (time stamps, frame ids) are ignored;
 - **MATLAB** ``.mat`` (by suffix): a 4x4xn or nx4x4 numeric array, or a cell array of 4x4
   matrices, under the variable ``mat_key``; a cell array of such cell arrays (as the NAO files of
   Ma et al. 2018 hold their held-still groups) gives one still pose per outer cell.
@@ -129,18 +130,32 @@ def read_transforms(
 
 
 def _lines(path):
-    """``(line number, [fields])`` of the non-blank, non-comment lines."""
+    """``(line number, [fields])`` of the non-blank lines: comments dropped, a header kept."""
     with open(path, encoding="utf-8-sig") as fh:
         for k, line in enumerate(fh, start=1):
-            text = _COMMENT.split(line, maxsplit=1)[0] if not _is_header(line) else line
-            fields = [f for f in _SEPARATORS.split(text.strip()) if f]
+            header = _header_fields(line)
+            text = _COMMENT.split(line, maxsplit=1)[0]
+            fields = header or [f for f in _SEPARATORS.split(text.strip()) if f]
             if fields:
                 yield k, fields
 
 
-def _is_header(line):
-    # rostopic echo -p writes its header as "%time,field...": a header, not a comment
-    return line.startswith("%time")
+def _header_fields(line):
+    """The column names of a commented header line, else None.
+
+    ``rostopic echo -p`` writes its header as ``%time,field...`` and ``numpy.savetxt`` as
+    ``# x,y,z,...``: read as comments, a quaternion's order would silently fall back to the
+    default, so a comment line naming quaternion columns is a header.
+    """
+    if not _COMMENT.match(line):
+        return None
+    fields = [f for f in _SEPARATORS.split(line.lstrip("#% \t").strip()) if f]
+    names = {f.lower() for f in fields}
+    quaternion = set().union(*_QUATERNION.values())
+    dotted = any(n.endswith(d + c) for n in names for d in _QUATERNION_DOTTED for c in "xyzw")
+    if fields and not any(_is_number(f) for f in fields) and (names & quaternion or dotted):
+        return fields
+    return None
 
 
 def _numbers(fields, line, name, source):
@@ -266,7 +281,7 @@ def read_poses(path, name="T", quat_order="xyzw", lines=None) -> np.ndarray:
         xyz = [0, 1, 2]
         q = [6, 3, 4, 5] if quat_order == "xyzw" else [3, 4, 5, 6]  # -> w, x, y, z
     else:
-        header = [h.strip().lower().lstrip("%") for h in first]
+        header = [h.strip().lower() for h in first]
         width = len(header)
         xyz = [
             _column(header, a, _POSITION[a], _POSITION_DOTTED, a, name, path.name) for a in "xyz"

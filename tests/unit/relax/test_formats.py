@@ -57,6 +57,11 @@ def test_pose_header_names_the_columns(tmp_path, stack):
     path = tmp_path / "p.csv"
     np.savetxt(path, rows, delimiter=",", fmt="%.17g", header="qy,qw,x,y,z,qz,qx", comments="")
     np.testing.assert_allclose(read_transforms(path, "C").T, stack, rtol=0, atol=1e-14)
+    # numpy's default header is a comment ("# ..."): naming the quaternion columns, it decides
+    rows = np.hstack([stack[:, :3, 3], q])
+    np.savetxt(path, rows, fmt="%.17g", header="x y z qw qx qy qz")
+    assert path.read_text().startswith("# x y z qw")
+    np.testing.assert_allclose(read_transforms(path, "C").T, stack, rtol=0, atol=1e-14)
     path.write_text("x,y,z,qw,qx,qy\n0,0,0,1,0,0\n")
     with pytest.raises(
         ValueError, match=r"one column for qz \(orientation_z, .*\) .* got no column among x, y, z"
