@@ -201,4 +201,5 @@ INITIALIZER = Initializer(
     "least squares for the translations",
     "G. Wang et al., IEEE T-RO 37(4):1172-1185, 2021. https://doi.org/10.1109/TRO.2020.3043688",
     Requirements(min_measurements=MIN_MEASUREMENTS),
+    auto_rank=30,  # init="auto": last, it needs the most measurements
 )

@@ -222,4 +222,6 @@ INITIALIZER = Initializer(
     Requirements(
         min_measurements=MIN_MEASUREMENTS, held_still=("A",), motion_groups=("A",), given_Z=True
     ),
+    # init="auto": first wherever its hand-eye group exists (the paper's method, and the fastest).
+    auto_rank=0,
 )

@@ -276,4 +276,5 @@ INITIALIZER = Initializer(
     "Quaternion closed form with sign enumeration, iterative rotation refinement, translation solve",
     "L. Wu et al., IEEE T-RO 32(2):413-428, 2016. https://doi.org/10.1109/TRO.2016.2530079",
     Requirements(min_measurements=MIN_MEASUREMENTS),
+    auto_rank=20,  # init="auto": if the relaxation fails outright
 )

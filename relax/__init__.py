@@ -12,6 +12,7 @@ from .errors import (
     DegeneracyWarning,
     DegenerateMotionError,
     InconsistentDataWarning,
+    InitializerFallbackWarning,
     ReorthonormalisedWarning,
     SDPWarning,
 )
@@ -48,4 +49,5 @@ __all__ = [
     "ConvergenceWarning",
     "ReorthonormalisedWarning",
     "SDPWarning",
+    "InitializerFallbackWarning",
 ]

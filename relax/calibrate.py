@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import inspect
 import time
 import warnings
 
@@ -9,11 +10,16 @@ import numpy as np
 
 from .data import CalibrationData
 from .diagnostics import analyze_motions, check_consistency, check_motions, predicted_precision
-from .errors import DegeneracyWarning, DegenerateMotionError, InconsistentDataWarning
+from .errors import (
+    DegeneracyWarning,
+    DegenerateMotionError,
+    InconsistentDataWarning,
+    InitializerFallbackWarning,
+)
 from .estimate import Estimate
 from .noise import NoiseModel
 from .refiner import refine as _refine
-from .registry import get_initializer
+from .registry import AUTO, HELD_STILL, auto_plan, get_initializer
 from .robust import robust_refine
 
 __all__ = ["calibrate"]
@@ -21,7 +27,7 @@ __all__ = ["calibrate"]
 
 def calibrate(
     data: CalibrationData,
-    init="dq",
+    init=AUTO,
     refine=True,
     objective="ml",
     noise=None,
@@ -35,7 +41,12 @@ def calibrate(
     ----------
     data : CalibrationData
     init : str
-        A registered initializer (see ``relax.initializers()``; ``axbycz methods``).
+        A registered initializer (see ``relax.initializers()``; ``axbycz methods``), or
+        ``"auto"`` (default): chosen from the data by the initializers' declared requirements
+        (:func:`relax.registry.auto_plan`): ``dq`` where a hand-eye group exists, else the
+        certified ``sdp``; a candidate that fails hands over to the next with an
+        :class:`InitializerFallbackWarning`. ``diagnostics["init_choice"]`` says which was
+        used and why (:class:`relax.contracts.InitChoiceRecord`).
     refine : bool
         Run the shared Levenberg–Marquardt refiner after the initializer.
     objective : {"ml", "frobenius", "two-stage"}
@@ -44,7 +55,8 @@ def calibrate(
         For the ``"ml"`` objective: the noise scales, or which of them to
         estimate from the data (see :func:`relax.refine`); default ``"auto"``.
     init_options : dict, optional
-        Passed to the initializer (for example ``{"hand_eye": "park"}``).
+        Passed to the initializer (for example ``{"hand_eye": "park"}``); with ``"auto"``, each
+        candidate gets the options its signature accepts (the others are recorded as ignored).
     robust : {None, "huber", "cauchy", "consensus", "consensus+huber", "consensus+cauchy"}
         Robust estimation after the initializer (see :mod:`relax.robust`):
         a consensus stage over random subsets with ``init`` (seeded), and/or
@@ -70,42 +82,34 @@ def calibrate(
         When the data lack a held-still group the initializer declared
         (:class:`relax.registry.Requirements`).
     DegenerateMotionError
-        When there are fewer joint measurements than the initializer declared, or
-        the motions leave part of X, Y, Z undetermined; the message says which
-        (see :mod:`relax.diagnostics`).
+        When there are fewer joint measurements than the initializer declared (with
+        ``"auto"``: than every candidate declared), or the motions leave part of X, Y, Z
+        undetermined; the message says which (see :mod:`relax.diagnostics`).
     """
     if not isinstance(data, CalibrationData):
         raise ValueError(f"Expected `data` to be a CalibrationData, got {type(data).__name__}")
-    spec = get_initializer(init)
-    groups = spec.requirements.motion_groups
     if robust is not None and (not refine or objective != "ml"):
         raise ValueError(
             f"Expected `robust` with refine=True and objective='ml', got refine={refine}, "
             f"objective={objective!r}"
         )
-    t0 = time.perf_counter()
-    try:
-        spec.check(data)
-        est = spec(data, **(init_options or {}))
-    except DegenerateMotionError as exc:
-        report = analyze_motions(data)
-        found = [f.message for f in report.errors(groups)]
-        if not found:
-            raise
-        raise DegenerateMotionError(f"{exc}; {'; '.join(found)}") from exc
-    if est.wall_time == 0.0:
-        est = est.with_(wall_time=time.perf_counter() - t0)
+    spec, est, choice, options = _initialize(data, init, init_options or {})
+    groups = spec.requirements.motion_groups
     # The checks need a noise model; what the refiner is asked to estimate ("auto", ...) is not one.
     model = noise if isinstance(noise, NoiseModel) else None
     if not refine:
         return est.with_(
-            diagnostics={**est.diagnostics, "consistency": _consistency(data, est, model)}
+            diagnostics={
+                **est.diagnostics,
+                "consistency": _consistency(data, est, model),
+                "init_choice": choice,
+            }
         )
     # The refiner needs the joint measurements to determine X, Y, Z, whatever the initializer: say what
     # they leave undetermined rather than return an arbitrary point of a flat valley.
     ident = check_motions(data, motion_groups=groups, estimate=est, noise=model)
     if robust is not None:
-        out = robust_refine(data, est, robust, init=init, init_options=init_options, noise=model)
+        out = robust_refine(data, est, robust, init=spec.name, init_options=options, noise=model)
         inliers = out.diagnostics["inliers"]
     else:
         out = _refine(data, est, objective=objective, noise=noise, **refine_options)
@@ -130,10 +134,107 @@ def calibrate(
         diagnostics={
             **out.diagnostics,
             "init": est.diagnostics,
+            "init_choice": choice,
             "consistency": consistency,
             "identifiability": ident.to_dict(),
         }
     )
+
+
+def _run_initializer(spec, data, options):
+    """``spec(data, **options)`` after its declared checks; degenerate motions explained."""
+    t0 = time.perf_counter()
+    try:
+        spec.check(data)
+        est = spec(data, **options)
+    except DegenerateMotionError as exc:
+        found = [f.message for f in analyze_motions(data).errors(spec.requirements.motion_groups)]
+        if not found:
+            raise
+        raise DegenerateMotionError(f"{exc}; {'; '.join(found)}") from exc
+    if est.wall_time == 0.0:
+        est = est.with_(wall_time=time.perf_counter() - t0)
+    return est
+
+
+def _accepted(spec, options):
+    """The ``options`` that ``spec``'s function takes by name (all of them if it takes ``**``)."""
+    params = inspect.signature(spec.function).parameters.values()
+    if any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params):
+        return dict(options)
+    names = {p.name for p in params}
+    return {k: v for k, v in options.items() if k in names}
+
+
+def _first_line(exc):
+    return str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+
+
+def _initialize(data, init, options):
+    """Run the named initializer, or ``"auto"``'s choice.
+
+    Returns
+    -------
+    spec : Initializer
+        The one whose estimate is returned.
+    estimate : Estimate
+    choice : dict
+        :class:`relax.contracts.InitChoiceRecord`.
+    options : dict
+        The options ``spec`` was given (for a consensus stage that runs it again).
+    """
+    if init != AUTO:
+        spec = get_initializer(init)
+        est = _run_initializer(spec, data, options)
+        choice = {"requested": init, "used": init, "reason": "named by the caller"}
+        return spec, est, {**choice, "skipped": [], "failed": [], "options_ignored": []}, options
+    eligible, skipped = auto_plan(data)
+    failed, errors = [], []
+    for spec in eligible:
+        opts = _accepted(spec, options)
+        try:
+            est = _run_initializer(spec, data, opts)
+        except (ValueError, np.linalg.LinAlgError) as exc:
+            # Visible, never quiet: the next candidate runs, and the warning and record say why.
+            failed.append({"name": spec.name, "reason": _first_line(exc)})
+            errors.append(exc)
+            continue
+        reason = _auto_reason(spec, skipped, failed)
+        if failed:
+            warnings.warn(
+                f"init 'auto': used {spec.name!r} because {reason}",
+                InitializerFallbackWarning,
+                stacklevel=3,
+            )
+        choice = {
+            "requested": AUTO,
+            "used": spec.name,
+            "reason": reason,
+            "skipped": skipped,
+            "failed": failed,
+            "options_ignored": sorted(set(options) - set(opts)),
+        }
+        return spec, est, choice, opts
+    kind = (
+        DegenerateMotionError
+        if all(isinstance(e, DegenerateMotionError) for e in errors)
+        else ValueError
+    )
+    raise kind(
+        "init 'auto': every initializer that accepts these data failed: "
+        + "; ".join(f"{f['name']}: {f['reason']}" for f in failed)
+    ) from errors[0]
+
+
+def _auto_reason(spec, skipped, failed):
+    """Why ``"auto"`` used ``spec``: the candidates ranked before it that were skipped or failed."""
+    before = [s["reason"] for s in skipped if get_initializer(s["name"]).auto_rank < spec.auto_rank]
+    before += [f"{f['name']!r} failed: {f['reason']}" for f in failed]
+    if before:
+        return "; ".join(before)
+    needs = [HELD_STILL[k].split(" (")[0] for k in spec.requirements.held_still]
+    have = f" (the data have {' and '.join(needs)})" if needs else ""
+    return f"{spec.name!r} is init 'auto''s first choice for these data{have}"
 
 
 def _consistency(data, est, model, inliers=None):

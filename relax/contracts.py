@@ -42,6 +42,7 @@ __all__ = [
     "ScalesRecord",
     "ConsensusRecord",
     "RobustRecord",
+    "InitChoiceRecord",
     "CalibrateDiagnostics",
     "UnrefinedDiagnostics",
     "CertificateDiagnostics",
@@ -238,11 +239,35 @@ class RobustRecord(TypedDict):
     wall_time_s: NotRequired[float]
 
 
+class InitChoiceRecord(TypedDict):
+    """``diagnostics["init_choice"]``: which initializer :func:`relax.calibrate` ran, and why.
+
+    With ``init="auto"`` the rule of :func:`relax.registry.auto_plan`: the candidates with a
+    declared ``auto_rank``, lowest first, skipping those whose :class:`relax.registry.Requirements`
+    the data do not meet, the next one tried when one fails.
+    """
+
+    #: ``init`` as given (``"auto"`` or a registered name).
+    requested: str
+    #: The initializer whose estimate was refined.
+    used: str
+    #: Why, in words (the candidates skipped or failed before it; "named by the caller").
+    reason: str
+    #: ``{"name", "reason"}`` per candidate whose requirements the data do not meet.
+    skipped: list[dict[str, str]]
+    #: ``{"name", "reason"}`` per eligible candidate that raised (each one also warned).
+    failed: list[dict[str, str]]
+    #: ``init_options`` keys the used initializer does not take (``"auto"`` only).
+    options_ignored: list[str]
+
+
 class CalibrateDiagnostics(RefineDiagnostics):
     """Diagnostics of :func:`relax.calibrate` with ``refine=True``."""
 
     #: The initializer's own diagnostics (method-specific).
     init: dict[str, Any]
+    #: Which initializer ran and why.
+    init_choice: InitChoiceRecord
     consistency: ConsistencyRecord
     identifiability: IdentifiabilityRecord
     #: ``robust=...``: the robust stage.
@@ -255,6 +280,7 @@ class UnrefinedDiagnostics(TypedDict):
     """Diagnostics of :func:`relax.calibrate` with ``refine=False``: the initializer's, and this."""
 
     consistency: ConsistencyRecord
+    init_choice: InitChoiceRecord
 
 
 class CertificateDiagnostics(TypedDict):

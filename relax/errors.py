@@ -14,6 +14,7 @@ __all__ = [
     "ConvergenceWarning",
     "ReorthonormalisedWarning",
     "SDPWarning",
+    "InitializerFallbackWarning",
 ]
 
 
@@ -39,3 +40,7 @@ class ReorthonormalisedWarning(UserWarning):
 
 class SDPWarning(UserWarning):
     """The relaxation gave no certificate, or a fall-back was used."""
+
+
+class InitializerFallbackWarning(UserWarning):
+    """``init="auto"``: the first eligible initializer failed and the next one was used."""

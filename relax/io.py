@@ -23,6 +23,7 @@ from .data import HELD_STILL, CalibrationData
 from .errors import ReorthonormalisedWarning
 from .quaternion import matrix_from_quaternion, quaternion_from_matrix
 from .se3 import make_transform
+from .validation import precision_tolerance, reorthonormalise, significant_digits
 
 __all__ = ["load", "save", "load_csv", "save_csv", "load_npz", "save_npz", "load_nao"]
 
@@ -110,6 +111,9 @@ def load_csv(path) -> CalibrationData:
     fields = _Q_FIELDS if layout == "quaternion" else _M_FIELDS
     names = [f"{m}_{f}" for m in "ABC" for f in fields]
     values = np.empty((len(rows), len(names)))
+    # The most digits any rotation entry of each of A, B, C was printed with (matrix layout).
+    digits = dict.fromkeys("ABC", 0)
+    rotation_cells = {f"{m}_r{i}c{j}": m for m in "ABC" for i in range(3) for j in range(3)}
     for r, row in enumerate(rows, start=2):
         if len(row) != len(header):
             raise ValueError(
@@ -123,6 +127,9 @@ def load_csv(path) -> CalibrationData:
                 raise ValueError(
                     f"Expected a number for `{name}` in row {r} of {path.name!r}, got {cell!r}"
                 ) from None
+            if name in rotation_cells:
+                m = rotation_cells[name]
+                digits[m] = max(digits[m], significant_digits(cell))
     parsed = [
         _parse_group(row[col["group"]] if "group" in col else "", r)
         for r, row in enumerate(rows, 2)
@@ -146,6 +153,15 @@ def load_csv(path) -> CalibrationData:
         else:
             top = v.reshape(-1, 3, 4)
             mats[m] = np.concatenate([top, np.broadcast_to([0.0, 0, 0, 1], (len(v), 1, 4))], axis=1)
+            # Rounding to the printed digits is no finding: project silently up to what it explains,
+            # once here for all rows, so that no later step (subsets, refits) sees it again.
+            mats[m] = reorthonormalise(
+                mats[m],
+                m,
+                precision_tolerance(digits=digits[m]),
+                f", what {digits[m]} printed significant digits explain",
+                stacklevel=3,
+            )
     joint = kinds == ""
     if not joint.any():
         raise ValueError(
@@ -213,6 +229,17 @@ def load_npz(path) -> CalibrationData:
     if missing:
         raise ValueError(f"Expected arrays A, B, C in {path.name!r}, missing {', '.join(missing)}")
     keys = [f"{m}_{sfx}" for sfx, _ in HELD_STILL.values() for m in "ABC"]
+    for k in ["A", "B", "C"] + keys:
+        a = arrays.get(k)
+        if a is not None and a.ndim == 3 and a.shape[1:] == (4, 4) and np.isfinite(a).all():
+            # Stored as float32 (or from a single-precision tool): silent up to what that explains.
+            arrays[k] = reorthonormalise(
+                np.array(a, dtype=float),
+                k,
+                precision_tolerance(dtype=a.dtype),
+                f", what {a.dtype} storage explains" if a.dtype != np.float64 else "",
+                stacklevel=3,
+            )
     keys += [f"{sfx}_group" for sfx, _ in HELD_STILL.values()]
     return CalibrationData(
         arrays["A"],

@@ -15,6 +15,15 @@ and the core never names a method's module. The entry points are read on the fir
 
 The core reads only the declared requirements (:meth:`Requirements.check`, and
 ``motion_groups`` in the identifiability checks), never a method's name or its module.
+
+``init="auto"`` (the default of :func:`relax.calibrate` and of every command) is chosen by the same
+declarations, in :func:`auto_plan`: the candidates are the initializers that declare an
+``auto_rank`` (lowest first); each is *eligible* when the data have every held-still group its
+:class:`Requirements` name and at least its ``min_measurements`` joint measurements. The first
+eligible candidate is run, and when it fails (raises ``ValueError``, degenerate motions included)
+the next is tried, visibly (:class:`relax.errors.InitializerFallbackWarning`). The shipped ranks
+give ``dq`` (needs a hand-eye group) first, then the certified ``sdp``, then ``wu`` and ``kron``;
+``sdp-xy``, ``prob1`` and ``prob2`` declare none and are used only when named.
 """
 
 from __future__ import annotations
@@ -34,7 +43,12 @@ __all__ = [
     "refresh",
     "ENTRY_POINT_GROUP",
     "HELD_STILL",
+    "AUTO",
+    "auto_plan",
 ]
+
+#: The ``init`` value that chooses the initializer from the data (see :func:`auto_plan`).
+AUTO = "auto"
 
 #: The entry-point group initializers are published under.
 ENTRY_POINT_GROUP = "axbycz.initializers"
@@ -85,6 +99,18 @@ class Requirements:
             k for k in (self.held_still if kinds is None else kinds) if not data.has_held_still(k)
         ]
 
+    def unmet(self, data, name):
+        """Why ``data`` cannot be given to initializer ``name`` (one sentence), or None."""
+        missing = [HELD_STILL[k] for k in self.missing(data)]
+        if missing:
+            return f"{name!r} needs {' and '.join(missing)}, and this data set has none"
+        if data.n < self.min_measurements:
+            return (
+                f"{name!r} needs at least {self.min_measurements} joint measurements, "
+                f"and this data set has {data.n}"
+            )
+        return None
+
     def check(self, data, name):
         """Raise when ``data`` lacks what initializer ``name`` declared.
 
@@ -116,6 +142,8 @@ class Initializer:
     summary: str
     reference: str
     requirements: Requirements = field(default_factory=Requirements)
+    #: Preference of ``init="auto"`` (lowest first, see :func:`auto_plan`); None: only when named.
+    auto_rank: int | None = None
 
     def __call__(self, data, **options):
         return self.function(data, **options)
@@ -187,3 +215,41 @@ def get_initializer(name) -> Initializer:
 def initializers() -> dict[str, Initializer]:
     """The registered initializers, by name."""
     return dict(_registry())
+
+
+def auto_plan(data):
+    """The initializers ``init="auto"`` tries on ``data``, in order, and those it skips.
+
+    Candidates are the registered initializers with an ``auto_rank``, lowest rank first (ties by
+    name); a candidate is eligible when :meth:`Requirements.unmet` finds nothing wanting.
+
+    Returns
+    -------
+    eligible : list of Initializer
+        To be tried in this order until one succeeds.
+    skipped : list of dict
+        ``{"name", "reason"}`` for each candidate whose requirements ``data`` does not meet.
+
+    Raises
+    ------
+    DegenerateMotionError
+        When no candidate is eligible (each one's reason named: a missing held-still group or
+        its fewest joint measurements).
+    """
+    ranked = sorted(
+        (s for s in _registry().values() if s.auto_rank is not None),
+        key=lambda s: (s.auto_rank, s.name),
+    )
+    eligible, skipped = [], []
+    for spec in ranked:
+        reason = spec.requirements.unmet(data, spec.name)
+        if reason is None:
+            eligible.append(spec)
+        else:
+            skipped.append({"name": spec.name, "reason": reason})
+    if not eligible:
+        why = "; ".join(s["reason"] for s in skipped) or "no initializer declares an auto_rank"
+        raise DegenerateMotionError(
+            f"Expected data that an initializer of init='auto' accepts: {why}"
+        )
+    return eligible, skipped

@@ -49,6 +49,7 @@ https://doi.org/10.1006/cviu.1999.0832
 
 from __future__ import annotations
 
+import math
 import time
 
 import numpy as np
@@ -267,8 +268,12 @@ def consensus(
     init_options : dict, optional
     subset_size : int, optional
         Measurements per subset; default one more than the initializer's
-        declared ``min_measurements``.
+        declared ``min_measurements``, adapted to small data sets: at most
+        ``n - 1``, never below ``min_measurements``, and all ``n`` (a single
+        hypothesis, the stage then only flags and refits) when ``n - 1`` is
+        below the minimum. A value given here is used as given.
     max_trials, min_trials : int
+        Also capped at the number of distinct subsets, ``comb(n, subset_size)``.
     confidence : float
         Stop once a subset of inliers has been drawn with this probability,
         :math:`N = \log(1-p)/\log(1-\varepsilon^s)` for the inlier fraction
@@ -295,9 +300,15 @@ def consensus(
             data, **opts
         ).Z  # Z0 comes from the held-still groups alone: the same in every subset
     n = data.n
-    s = subset_size or fn.requirements.min_measurements + 1
-    if not 1 <= s < n:
-        raise ValueError(f"Expected `subset_size` between 1 and n - 1 = {n - 1}, got {s}")
+    if subset_size is None:
+        s = _default_subset_size(fn.requirements.min_measurements, n)
+    else:
+        s = int(subset_size)
+        if not 1 <= s < n:
+            raise ValueError(f"Expected `subset_size` between 1 and n - 1 = {n - 1}, got {s}")
+    # Fewer distinct subsets than trials (small n): drawing more would only repeat fits.
+    distinct = math.comb(n, s)
+    max_trials, min_trials = min(max_trials, distinct), min(min_trials, distinct)
     ref = tuple(noise.B) if noise is not None else None
     best, best_score, best_r = None, np.inf, None
     trials, failures, needed = 0, 0, max_trials
@@ -362,6 +373,14 @@ def consensus(
         diagnostics=diag,
         initial=best,
     )
+
+
+def _default_subset_size(minimum, n):
+    """One more than the initializer's minimum, within what ``n`` measurements allow."""
+    minimum = max(int(minimum), 1)
+    if n - 1 < minimum:
+        return n  # no proper subset is solvable: one hypothesis from all, then the inlier refit
+    return min(minimum + 1, n - 1)
 
 
 def _trials_needed(eps, s, confidence):

@@ -292,4 +292,6 @@ INITIALIZER = Initializer(
     "SDP relaxation of the joint rotation problem (certifiable), then translations and refinement",
     "Shor relaxation; cf. Giamou et al., RA-L 4(2), 2019 and Wise et al., MFI 2020",
     Requirements(min_measurements=MIN_MEASUREMENTS),
+    # init="auto" without a hand-eye group: joint measurements alone, and a certificate.
+    auto_rank=10,
 )
