@@ -233,8 +233,7 @@ def _auto_reason(spec, skipped, failed):
     if before:
         return "; ".join(before)
     needs = [HELD_STILL[k].split(" (")[0] for k in spec.requirements.held_still]
-    have = f" (the data have {' and '.join(needs)})" if needs else ""
-    return f"{spec.name!r} is init 'auto''s first choice for these data{have}"
+    return f"the data have {' and '.join(needs)}" if needs else "its first choice"
 
 
 def _consistency(data, est, model, inliers=None):

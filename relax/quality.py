@@ -23,7 +23,7 @@ from .diagnostics import (
     check_units,
     median_residuals,
 )
-from .registry import get_initializer
+from .registry import AUTO, auto_plan, get_initializer
 from .units import m_to_mm, rad_to_deg
 
 __all__ = ["DataReport", "check_data"]
@@ -53,6 +53,9 @@ class DataReport:
         :func:`relax.diagnostics.check_conventions`'s rows.
     findings : list of Finding
         Level ``"error"``: a problem; any other level: a note.
+    init_choice : dict or None
+        The calibration's :class:`relax.contracts.InitChoiceRecord` (None when it failed);
+        ``init`` is the initializer it used (with ``"auto"``, the one chosen).
     """
 
     init: str
@@ -63,6 +66,7 @@ class DataReport:
     outliers: list | None = None
     conventions: list = field(default_factory=list)
     findings: list = field(default_factory=list)
+    init_choice: dict | None = None
 
     @property
     def problems(self):
@@ -79,6 +83,7 @@ class DataReport:
     def to_dict(self):
         out = {
             "init": self.init,
+            "init_choice": self.init_choice,
             "counts": self.counts,
             "motions": self.motions.to_dict(),
             "units": self.units,
@@ -158,7 +163,8 @@ def check_data(data, init, noise=None, robust="consensus+huber") -> DataReport:
     ----------
     data : CalibrationData
     init : str
-        A registered initializer.
+        A registered initializer, or ``"auto"`` (see :func:`relax.calibrate`): the motion
+        findings that matter and the convention fits then follow the initializer it chose.
     noise : NoiseModel, optional
         The expected noise; default: plausible noise (:data:`relax.diagnostics.PLAUSIBLE_NOISE`).
     robust : str or None
@@ -175,6 +181,14 @@ def check_data(data, init, noise=None, robust="consensus+huber") -> DataReport:
         unknown ``init``.
     """
     check_magnitudes(data)
+    est, err, caught = attempt(partial(calibrate, init=init, noise=noise, robust=robust), data)
+    if est is not None:
+        choice = est.diagnostics["init_choice"]
+        init = choice["used"]
+    elif init == AUTO:
+        choice, init = None, auto_plan(data)[0][0].name  # what auto would try first
+    else:
+        choice = None
     groups = get_initializer(init).requirements.motion_groups
     motions = analyze_motions(data)
     findings = motions.relevant(groups)
@@ -185,8 +199,8 @@ def check_data(data, init, noise=None, robust="consensus+huber") -> DataReport:
         _counts(data),
         motions,
         [f.message for f in units] or ["translations are plausible in metres"],
+        init_choice=choice,
     )
-    est, err, caught = attempt(partial(calibrate, init=init, noise=noise, robust=robust), data)
     base = (np.inf, np.inf)
     if est is None:
         rep.calibration = {"error": err}

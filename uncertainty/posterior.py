@@ -573,7 +573,7 @@ def sample_posterior(
     progress: bool = False,
     backend=None,
     resume: bool = False,
-    init: str = "dq",
+    init: str = "auto",
 ) -> Posterior:
     r"""Sample the posterior over X, Y, Z (and B's noise scales) with emcee.
 
@@ -609,7 +609,8 @@ def sample_posterior(
         An HDF5 file (needs h5py): the chain is saved as it runs, and ``resume=True``
         continues a saved chain of the same data and estimate.
     init : str
-        Initializer used when ``estimate`` is None.
+        Initializer used when ``estimate`` is None (default ``"auto"``, see
+        :func:`relax.calibrate`; the choice is kept in ``estimate.diagnostics["init_choice"]``).
 
     Returns
     -------
@@ -675,7 +676,10 @@ def _run(
             f"Expected `estimate` to be an Estimate or None, got {type(estimate).__name__}"
         )
     # The tangent origin must be this model's mode (the refiner's default may model other noise).
+    choice = estimate.diagnostics.get("init_choice")
     estimate = refine(data, estimate, noise=refine_noise)
+    if choice is not None:  # which initializer started it stays readable
+        estimate = estimate.with_(diagnostics={**estimate.diagnostics, "init_choice": choice})
     model = PosteriorModel(data, estimate, noise, sample_noise=sample_noise)
     ndim = model.ndim
     walkers = 4 * ndim if walkers is None else int(walkers)

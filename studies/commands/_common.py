@@ -1,4 +1,9 @@
-"""Helpers shared by the subcommands: loading input files, writing outputs safely."""
+"""Helpers shared by the subcommands: loading input files, writing outputs safely.
+
+Every command that takes FILE reads it through :func:`load_data` (a ``.csv`` or ``.npz`` file, or a
+bundled data set by name) and takes ``--init`` from :func:`add_init_argument` (default ``auto``),
+so that all of them accept the same inputs.
+"""
 
 from __future__ import annotations
 
@@ -15,8 +20,53 @@ def add_data_argument(parser):
     parser.add_argument(
         "file",
         metavar="FILE",
-        help="measurements (.csv or .npz, see README), or 'nao' for the bundled NAO data",
+        help="measurements (.csv or .npz, see README), or "
+        + " / ".join(repr(k) for k in BUILTIN)
+        + " for the bundled data",
     )
+
+
+def add_init_argument(parser):
+    """``--init NAME``, default ``auto`` (see :func:`relax.calibrate`)."""
+    from relax.registry import AUTO, initializers
+
+    parser.add_argument(
+        "--init",
+        default=AUTO,
+        help=f"initializer: {AUTO}, {', '.join(sorted(initializers()))} (default {AUTO}: dq where "
+        "the data have a hand-eye group, else the certified sdp; the choice is printed)",
+    )
+
+
+#: What ``--robust`` given alone means: consensus over small subsets, then the Huber loss.
+ROBUST_DEFAULT = "consensus+huber"
+
+
+def add_robust_argument(parser, default=None):
+    """``--robust [METHOD]``: alone it means :data:`ROBUST_DEFAULT`; ``default`` when absent."""
+    from relax.robust import ROBUST
+
+    parser.add_argument(
+        "--robust",
+        nargs="?",
+        const=ROBUST_DEFAULT,
+        default=default,
+        metavar="METHOD",
+        choices=ROBUST,
+        help=f"robust estimation: {', '.join(ROBUST)}; alone: {ROBUST_DEFAULT} "
+        f"(default {default or 'none'})",
+    )
+
+
+def init_line(choice):
+    """One line saying which initializer ran and why (an ``init_choice`` record)."""
+    if choice["requested"] != choice["used"]:
+        text = f"initializer {choice['used']} ({choice['requested']}: {choice['reason']})"
+    else:
+        text = f"initializer {choice['used']}"
+    if choice.get("options_ignored"):
+        text += f"; options not used by it: {', '.join(choice['options_ignored'])}"
+    return text
 
 
 def add_noise_arguments(parser, help_template):
@@ -54,8 +104,12 @@ def noise_from_args(args):
 
 
 def load_data(name):
-    """A data set from a file path, or a bundled one by name."""
-    if name in BUILTIN and not Path(name).exists():
+    """A data set from a file path, or a bundled one by name (every command's FILE).
+
+    A bundled name wins over a folder or a file of the same name (``--out nao`` of an earlier
+    run): without a ``.csv`` or ``.npz`` suffix neither could be read.
+    """
+    if name in BUILTIN:
         return BUILTIN[name]()
     return load(name)
 

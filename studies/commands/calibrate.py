@@ -11,10 +11,17 @@ from relax.diagnostics import check_magnitudes
 from relax.errors import InconsistentDataWarning
 from relax.metrics import b_errors, summarize_b_errors
 from relax.refiner import OBJECTIVES
-from relax.registry import initializers
-from relax.robust import ROBUST
 
-from ._common import add_data_argument, add_noise_arguments, load_data, noise_from_args, print_json
+from ._common import (
+    add_data_argument,
+    add_init_argument,
+    add_noise_arguments,
+    add_robust_argument,
+    init_line,
+    load_data,
+    noise_from_args,
+    print_json,
+)
 
 NAME = "calibrate"
 HELP = "calibrate X, Y, Z from a file of measurements"
@@ -23,11 +30,7 @@ ORDER = 10
 
 def add_arguments(p):
     add_data_argument(p)
-    p.add_argument(
-        "--init",
-        default="dq",
-        help=f"initializer: {', '.join(sorted(initializers()))} (default dq)",
-    )
+    add_init_argument(p)
     p.add_argument(
         "--no-refine",
         action="store_true",
@@ -39,13 +42,7 @@ def add_arguments(p):
     p.add_argument(
         "--hand-eye", default=None, help="hand-eye solver for the Z0 step of 'dq' (default tsai)"
     )
-    p.add_argument(
-        "--robust",
-        default=None,
-        metavar="LOSS",
-        choices=ROBUST,
-        help=f"robust estimation: {', '.join(ROBUST)} (default none)",
-    )
+    add_robust_argument(p)
     p.add_argument(
         "--accept-inconsistent",
         action="store_true",
@@ -114,6 +111,7 @@ def run(args):
         print_json(out)
         return 0
     print(f"{data!r}  method={est.method}")
+    print(init_line(est.diagnostics["init_choice"]))
     for name, T in zip("XYZ", est.transforms):
         print(f"{name} =\n{_matrix(T)}")
     print(

@@ -12,10 +12,19 @@ command formats its report. Exits 1 when it finds a problem, 0 otherwise.
 from __future__ import annotations
 
 from relax.quality import check_data
-from relax.registry import initializers
 from relax.units import m_to_mm, rad_to_deg
 
-from ._common import add_data_argument, add_noise_arguments, load_data, noise_from_args, print_json
+from ._common import (
+    ROBUST_DEFAULT,
+    add_data_argument,
+    add_init_argument,
+    add_noise_arguments,
+    add_robust_argument,
+    init_line,
+    load_data,
+    noise_from_args,
+    print_json,
+)
 
 NAME = "check"
 HELP = (
@@ -26,37 +35,18 @@ ORDER = 15
 
 def add_arguments(p):
     add_data_argument(p)
-    p.add_argument(
-        "--init",
-        default=None,
-        help=f"initializer: {', '.join(sorted(initializers()))} (default dq with a hand-eye group)",
-    )
+    add_init_argument(p)
     add_noise_arguments(
         p, "expected {what} noise, per-axis standard deviations (as for `calibrate`)"
     )
-    p.add_argument(
-        "--robust", default="consensus+huber", help="robust estimation (default consensus+huber)"
-    )
+    add_robust_argument(p, default=ROBUST_DEFAULT)
     p.add_argument("--json", action="store_true", help="print one JSON object")
-
-
-def _default_init(data):
-    names = initializers()
-    if "dq" in names and data.has_hand_eye:
-        return "dq"
-    for name in ("kron", "wu", "sdp"):
-        if name in names:
-            return name
-    raise ValueError(
-        "Expected a hand-eye group (for 'dq') or a correspondence-based initializer without one "
-        f"(kron, wu, sdp); available: {sorted(names)}"
-    )
 
 
 def run(args):
     data = load_data(args.file)
     noise = noise_from_args(args)
-    report = check_data(data, args.init or _default_init(data), noise, args.robust)
+    report = check_data(data, args.init, noise, args.robust)
     out = {"file": str(args.file), **report.to_dict()}
     if args.json:
         print_json(out)
@@ -69,7 +59,8 @@ def _print(rep):
     c = rep["counts"]
     print(
         f"{rep['file']}: {c['joint']} joint measurements, {c['hand_eye']} hand-eye measurements "
-        f"in {c['hand_eye_groups']} group(s); initializer {rep['init']}"
+        f"in {c['hand_eye_groups']} group(s); "
+        + (init_line(rep["init_choice"]) if rep["init_choice"] else f"initializer {rep['init']}")
     )
     for key, sp in rep["motions"]["spreads"].items():
         rot = ", ".join(f"{v:.3g}" for v in sp["rotation_deg"])

@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from relax.registry import initializers
-
 from ._common import (
     add_data_argument,
+    add_init_argument,
     add_noise_arguments,
     check_writable,
+    init_line,
     load_data,
     noise_from_args,
     print_json,
@@ -23,11 +23,7 @@ ORDER = 30
 def add_sampler_arguments(p):
     """Options shared with ``axbycz report``."""
     add_data_argument(p)
-    p.add_argument(
-        "--init",
-        default="dq",
-        help=f"initializer: {', '.join(sorted(initializers()))} (default dq)",
-    )
+    add_init_argument(p)
     add_noise_arguments(
         p,
         "known {what} noise, per-axis standard deviations (default: B's scales unknown "
@@ -112,6 +108,8 @@ def run(args):
         print_json(out)
         return 0
     print(f"{data!r}  estimate={post.estimate.method}  noise={post.mode}")
+    if "init_choice" in post.estimate.diagnostics:
+        print(init_line(post.estimate.diagnostics["init_choice"]))
     print("95% credible intervals (right perturbation X = X_hat exp(delta)):")
     print(f"  {'coordinate':<8} {'unit':<4} {'mean':>9} {'sd':>8} {'2.5%':>9} {'97.5%':>9}")
     for i in post.intervals():
