@@ -8,6 +8,7 @@ import numpy as np
 
 from relax.units import mm_to_m
 
+from ._common import init_line
 from .posterior import add_sampler_arguments, sample
 
 NAME = "report"
@@ -68,6 +69,8 @@ def run(args):
             f"Refusing to overwrite {str(out / 'report.html')!r} (pass --force or choose another folder)"
         )
     data, post = sample(args)
+    choice = post.estimate.diagnostics.get("init_choice")
+    started = f"; {init_line(choice)}" if choice else ""
     budget = accuracy_budget(
         post, data, target, args.frame, tracker_95_mm=args.tracker_mm, rng=args.seed
     )
@@ -77,10 +80,12 @@ def run(args):
         budget,
         out,
         title=f"Calibration report: {Path(args.file).name}",
-        source=f"input {args.file}",
+        source=f"input {args.file}{started}",
         rng=args.seed,
     )
     print(f"report written to {path}")
+    if choice:
+        print(init_line(choice))
     print(
         f"target 95% bounds: calibration {budget.calibration_95:.3f} mm, tracker {budget.tracker_95:.3f} mm, "
         f"total (RSS) {budget.total_95:.3f} mm"

@@ -76,7 +76,7 @@ def _broken(data):
 
 @pytest.fixture
 def plugins():
-    """Two run-time plug-ins ranked before dq: one needing a C-fixed group, one that always fails."""
+    """Two plug-ins ranked before dq: one needing a C-fixed group, one that always fails."""
     specs = [
         Initializer("c-oracle", _truth_of, "truth", "a test", Requirements(held_still=("C",)), -2),
         Initializer("broken", _broken, "fails", "a test", Requirements(min_measurements=3), -1),

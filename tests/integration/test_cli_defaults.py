@@ -1,0 +1,125 @@
+"""First contact: the commands with their defaults on joint-only, small and 8-digit files."""
+
+import json
+
+import numpy as np
+import pytest
+
+from relax.io import load_nao, save
+from relax.se3 import inverse_transform, log_se3
+from relax.units import m_to_mm, rad_to_deg
+from studies.cli import main
+from studies.commands._common import load_data
+from studies.simulate import B_ONLY, simulate
+from tests.unit.relax.test_file_precision import write_matrix_csv
+
+
+@pytest.fixture(scope="module")
+def joint_only(tmp_path_factory):
+    sim = simulate(30, 0, B_ONLY, rng=21)
+    return save(sim.data, tmp_path_factory.mktemp("j") / "joint.csv"), sim
+
+
+@pytest.fixture(scope="module")
+def ten_8digit(tmp_path_factory):
+    """A consistent 10-measurement set, printed to 8 significant digits as C++ and MATLAB write."""
+    sim = simulate(10, 0, B_ONLY, rng=22)
+    d = sim.data
+    path = tmp_path_factory.mktemp("t") / "ten.csv"
+    return write_matrix_csv(d.A, d.B, d.C, path, lambda v: f"{v:.7e}"), sim
+
+
+def _ortho_warnings(err):
+    return [line for line in err.splitlines() if "orthonormality" in line]
+
+
+def test_default_pipeline_on_joint_only_data_is_the_sdp_optimum(joint_only, capsys):
+    path, _ = joint_only
+    assert main(["calibrate", str(path), "--json"]) == 0
+    auto = json.loads(capsys.readouterr().out)
+    assert main(["calibrate", str(path), "--init", "sdp", "--json"]) == 0
+    sdp = json.loads(capsys.readouterr().out)
+    for k in "XYZ":
+        np.testing.assert_array_equal(auto[k], sdp[k])
+    assert auto["diagnostics"]["init_choice"]["used"] == "sdp"
+    assert main(["calibrate", str(path)]) == 0
+    out = capsys.readouterr().out
+    assert "initializer sdp (auto: 'dq' needs a hand-eye group" in out
+
+
+def test_posterior_and_report_run_with_defaults_on_joint_only_data(joint_only, tmp_path, capsys):
+    path, _ = joint_only
+    assert main(["posterior", str(path), "--max-steps", "800"]) == 0
+    out = capsys.readouterr().out
+    assert "estimate=sdp+ml" in out and "initializer sdp (auto:" in out
+    rep = tmp_path / "rep"
+    argv = ["report", str(path), "--target", "0,0,100", "--out", str(rep), "--max-steps", "800"]
+    assert main(argv) == 0
+    assert "initializer sdp (auto:" in capsys.readouterr().out
+    html = (rep / "report.html").read_text()
+    assert len(html) > 10_000 and "initializer sdp (auto:" in html
+
+
+def test_robust_alone_is_consensus_huber(joint_only, capsys):
+    path, _ = joint_only
+    assert main(["calibrate", str(path), "--robust", "--json"]) == 0
+    alone = json.loads(capsys.readouterr().out)
+    assert main(["calibrate", str(path), "--robust", "consensus+huber", "--json"]) == 0
+    named = json.loads(capsys.readouterr().out)
+    assert alone["method"] == named["method"] == "consensus(sdp)+ml[huber]"
+    for k in "XYZ":
+        np.testing.assert_array_equal(alone[k], named[k])
+
+
+def test_ten_measurements_at_eight_digits_check_calibrate_posterior(ten_8digit, capsys):
+    path, sim = ten_8digit
+    assert main(["check", str(path), "--json"]) == 0
+    cap = capsys.readouterr()
+    rep = json.loads(cap.out)
+    assert (
+        rep["ok"] and rep["init"] == "sdp" and rep["calibration"]["method"].startswith("consensus")
+    )
+    # Residuals at the simulated noise (0.2 deg, 0.5 mm per axis: medians ~0.3 deg, ~0.8 mm).
+    assert 0.05 < rep["calibration"]["median_rotation_deg"] < 1.0
+    assert 0.1 < rep["calibration"]["median_translation_mm"] < 3.0
+    errs = [cap.err]
+    assert main(["calibrate", str(path), "--json"]) == 0
+    cap = capsys.readouterr()
+    errs.append(cap.err)
+    est = json.loads(cap.out)
+    sd = est["diagnostics"]["identifiability"]["predicted_sd"]
+    for k, T in zip("XYZ", sim.truth):
+        xi = log_se3(inverse_transform(T) @ np.array(est[k]))
+        # Within 5 predicted standard deviations (worst direction) of the truth.
+        assert rad_to_deg(np.linalg.norm(xi[:3])) < 5 * sd[k]["rotation_deg"][0] * np.sqrt(3)
+        assert m_to_mm(np.linalg.norm(xi[3:])) < 5 * sd[k]["translation_mm"][0] * np.sqrt(3)
+    assert main(["posterior", str(path), "--max-steps", "800", "--json"]) == 0
+    cap = capsys.readouterr()
+    errs.append(cap.err)
+    post = json.loads(cap.out)
+    assert post["diagnostics"]["acceptance_fraction"] > 0.1 and len(post["intervals_95"]) == 18
+    for err in errs:  # 8 digits explain the deviations: at most one warning per argument
+        lines = _ortho_warnings(err)
+        assert all(sum(f"`{m}`" in line for line in lines) <= 1 for m in "ABC")
+
+
+def test_below_the_minimum_the_cli_names_the_minimum_and_the_method(joint_only, tmp_path, capsys):
+    _, sim = joint_only
+    few = save(sim.data.subset(np.arange(2)), tmp_path / "two.csv")
+    assert main(["calibrate", str(few)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("axbycz: error:") and "'sdp' needs at least 3 joint measurements" in err
+    nine = save(sim.data.subset(np.arange(9)), tmp_path / "nine.csv")
+    assert main(["calibrate", str(nine), "--init", "kron"]) == 2
+    assert "at least 10 joint measurements for init 'kron', got 9" in capsys.readouterr().err
+    ten = save(sim.data.subset(np.arange(10)), tmp_path / "ten.csv")
+    assert main(["check", str(ten), "--init", "kron"]) == 0  # consensus adapts its subsets
+    assert "subset_size" not in capsys.readouterr().out
+
+
+def test_a_folder_named_like_the_bundled_data_does_not_hide_it(tmp_path, monkeypatch):
+    (tmp_path / "nao").mkdir()  # e.g. an earlier `axbycz report nao --out nao`
+    monkeypatch.chdir(tmp_path)
+    d = load_data("nao")
+    ref = load_nao()
+    assert d.n == ref.n == 298 and np.array_equal(d.A, ref.A)
