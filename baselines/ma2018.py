@@ -103,6 +103,8 @@ __all__ = [
     "SIGN_MATRICES",
     "PROB1",
     "PROB2",
+    "PROB3",
+    "prob3_initializer",
 ]
 
 #: The eight diagonal sign matrices diag(±1, ±1, ±1) of the eigenvector ambiguity.
@@ -439,6 +441,55 @@ PROB1 = Initializer(
     "prob1",
     prob1_initializer,
     "Correspondence-free: SE(3) means and covariances of an A-fixed and a C-fixed group",
+    "Q. Ma et al., Autonomous Robots 42, 2018. https://doi.org/10.1007/s10514-018-9744-8",
+    Requirements(min_measurements=0, held_still=("A", "C")),
+)
+
+
+def prob3_initializer(data, groups_A=None, groups_C=None, noise=None, refine_options=None):
+    r"""Ma et al.'s Prob3: Prob1's estimate refined over the groups' mean and covariance equations.
+
+    The paper's Prob3 (``axbyczProb3.m`` in ruansp/axbycz_calibration) linearises
+    :math:`X \leftarrow X\exp(\xi_X^\wedge)` (and Y, Z) in the A-fixed group's
+    :math:`M_A X M_B = Y M_C Z`, :math:`\Sigma_B = R_Z^\top \Sigma_C R_Z`-type
+    equations and the C-fixed group's, and iterates Gauss–Newton steps from
+    Prob1's answer: :func:`prob1_initializer` with ``refine_iterative=True``
+    (:func:`ruan_refinement`; its deviations from the source are in the module
+    docstring). The source stops at a step below ``1e-5`` (500 iterations at
+    most); here the default ``tol`` is ``1e-10``, so the answer is the
+    equations' least-squares point to rounding error.
+
+    Parameters
+    ----------
+    data : CalibrationData
+        The A-fixed and C-fixed groups (as Prob1).
+    groups_A, groups_C, noise
+        As for :func:`prob1_initializer`.
+    refine_options : dict, optional
+        ``max_iter``, ``tol``, ``covariance_weight`` of :func:`ruan_refinement`.
+
+    Returns
+    -------
+    Estimate
+        ``method="prob3"``.
+    """
+    est = prob1_initializer(
+        data,
+        groups_A,
+        groups_C,
+        noise=noise,
+        refine_iterative=True,
+        refine_options=refine_options,
+    )
+    # One answer of one method: the time is Prob1's and the refinement's together.
+    return est.with_(method="prob3", wall_time=est.wall_time + est.initial.wall_time, initial=None)
+
+
+PROB3 = Initializer(
+    "prob3",
+    prob3_initializer,
+    "Correspondence-free: prob1 refined by Gauss-Newton over the groups' mean and covariance "
+    "equations",
     "Q. Ma et al., Autonomous Robots 42, 2018. https://doi.org/10.1007/s10514-018-9744-8",
     Requirements(min_measurements=0, held_still=("A", "C")),
 )
