@@ -28,7 +28,7 @@ HELP = "held-out B errors on the NAO real data (random halves) for every method"
 FULL = {"trials": 5, "objectives": ("ml", "two-stage", "frobenius")}
 QUICK = {"trials": 2, "objectives": ("ml",)}
 #: Initializers that calibrate on the held-still groups (see the module docstring).
-CORRESPONDENCE_FREE = ("prob1", "prob2")
+CORRESPONDENCE_FREE = ("prob1", "prob2", "prob3")
 
 
 def study(quick=False, seed=0):

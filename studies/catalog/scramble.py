@@ -72,7 +72,7 @@ HELP = (
 )
 
 #: Correspondence-free initializers (always run, with Ruan's refinement as their second variant).
-FREE = ("prob1", "prob2")
+FREE = ("prob1", "prob2", "prob3")
 FULL = {"percent": (0, 20, 40, 60, 80, 100), "trials": 6}
 QUICK = {"percent": (0, 50, 100), "trials": 2}
 _NAO_FOLDS = 3

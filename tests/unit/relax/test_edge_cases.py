@@ -16,7 +16,7 @@ from relax.se3 import exp_se3, inverse_transform, make_transform
 from relax.so3 import exp_so3
 from studies.simulate import perturb
 
-INITS = sorted(set(initializers()) - {"prob1", "prob2"})
+INITS = sorted(n for n, s in initializers().items() if set(s.requirements.held_still) <= {"A"})
 TOL = 1e-6  # closed forms on noise-free data (as in test_properties)
 
 

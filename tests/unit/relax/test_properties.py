@@ -17,7 +17,7 @@ from relax.residuals import predict_B
 from relax.se3 import exp_se3, inverse_transform
 from studies.simulate import perturb
 
-CORRESPONDENCE_FREE = {"prob1", "prob2"}
+CORRESPONDENCE_FREE = {"prob1", "prob2", "prob3"}
 INITS = sorted(set(initializers()) - CORRESPONDENCE_FREE)
 FAST = settings(max_examples=8, deadline=None, derandomize=True)
 LONG = settings(max_examples=150, deadline=None, derandomize=True)
