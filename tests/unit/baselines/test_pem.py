@@ -67,3 +67,30 @@ def test_bad_options_name_the_argument():
         pem_initializer(d, restarts=0)
     with pytest.raises(ValueError, match="max_iterations"):
         pem_initializer(d, max_iterations=1.5)
+
+
+def test_half_turn_truth_is_recovered_with_enough_restarts():
+    """The closed forms' 180-degree edge case (tests/unit/relax/test_edge_cases.py) for PEM.
+
+    PEM is a search from random starts, so there it is tested with its own option: a start
+    among 12 lands in the truth's basin and the kept run is exact.
+    """
+    from relax.residuals import predict_B
+    from relax.se3 import exp_se3, make_transform
+    from relax.so3 import exp_so3
+
+    def rot(axis, angle):
+        return exp_so3(angle * np.asarray(axis, float) / np.linalg.norm(axis))
+
+    truth = (
+        make_transform(rot([1, 2, 3], np.pi), [0.1, -0.2, 0.3]),
+        make_transform(rot([-2, 1, 0.5], np.pi), [1.0, 0.5, -0.2]),
+        make_transform(rot([0, 0, 1], np.pi), [0.02, 0.05, 0.1]),
+    )
+    rng = np.random.default_rng(0)
+    A, C = (exp_se3(rng.normal(size=(12, 6))) for _ in range(2))
+    B = predict_B(A, C, *truth)
+    X, Y, Z, info = pem_solve(A, B, C, restarts=12, rng=0)
+    assert info["cost"] < 1e-20
+    for T, R in zip((X, Y, Z), truth):
+        assert np.max(np.abs(T - R)) < 1e-8

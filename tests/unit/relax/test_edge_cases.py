@@ -1,6 +1,7 @@
 """Numerical edge cases: rotations near 180 deg and near identity, n at each method's minimum,
 duplicated measurements, tiny and huge translation scales."""
 
+import inspect
 import warnings
 
 import numpy as np
@@ -16,7 +17,14 @@ from relax.se3 import exp_se3, inverse_transform, make_transform
 from relax.so3 import exp_so3
 from studies.simulate import perturb
 
-INITS = sorted(n for n, s in initializers().items() if set(s.requirements.held_still) <= {"A"})
+#: The closed forms that run on joint measurements and a hand-eye group: an initializer seeded by
+#: ``rng`` (pem) is a local search from random starts, tested at these edge cases in its own file.
+INITS = sorted(
+    n
+    for n, s in initializers().items()
+    if set(s.requirements.held_still) <= {"A"}
+    and "rng" not in inspect.signature(s.function).parameters
+)
 TOL = 1e-6  # closed forms on noise-free data (as in test_properties)
 
 

@@ -1,10 +1,14 @@
 """Property tests (hypothesis): exact recovery, permutation invariance and frame equivariance.
 
-Every registered correspondence-based initializer is tested (``prob1``/``prob2``
-are correspondence-free and need held-still groups: they are left to their own
-tests). The default run draws a bounded number of examples (derandomized, so it
-is reproducible); the ``slow`` variants draw many more.
+Every registered closed-form initializer that runs on joint measurements and a
+hand-eye group is tested: ``prob1``/``prob2``/``prob3`` (correspondence-free) and ``fu``
+need C-held-still groups, and an initializer seeded by ``rng`` (``pem``) is a local
+search from random starts, not a closed form; they are left to their own tests. The
+default run draws a bounded number of examples (derandomized, so it is reproducible); the
+``slow`` variants draw many more.
 """
+
+import inspect
 
 import numpy as np
 import pytest
@@ -17,8 +21,14 @@ from relax.residuals import predict_B
 from relax.se3 import exp_se3, inverse_transform
 from studies.simulate import perturb
 
-CORRESPONDENCE_FREE = {"prob1", "prob2", "prob3"}
-INITS = sorted(set(initializers()) - CORRESPONDENCE_FREE)
+
+def _closed_form_on_hand_eye_data(spec):
+    """Needs no group but the hand-eye one, and is not a search from random (``rng``) starts."""
+    random_starts = "rng" in inspect.signature(spec.function).parameters
+    return set(spec.requirements.held_still) <= {"A"} and not random_starts
+
+
+INITS = sorted(n for n, s in initializers().items() if _closed_form_on_hand_eye_data(s))
 FAST = settings(max_examples=8, deadline=None, derandomize=True)
 LONG = settings(max_examples=150, deadline=None, derandomize=True)
 #: Initializers are closed forms: on noise-free data they are exact to rounding (or to an SDP
