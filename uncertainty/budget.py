@@ -16,12 +16,24 @@ frame       meaning                                prediction in {B1}
 For every posterior draw :math:`(X_s, Y_s, Z_s)` the error is
 :math:`e_{s,i} = p_{s,i} - \hat p_i` against the prediction at the estimate;
 the calibration's 95 % bound is the 0.95 quantile of :math:`|e|` (a radial
-bound, mm), and per axis the equal-tailed 95 % interval. A tracker error term
-(its 95 % radial bound) is combined by root-sum-square,
+bound, mm), and per axis the equal-tailed 95 % interval.
+
+At use time the robot that carries the point does not reach its commanded pose exactly: a
+point predicted through :math:`C` (frames ``T``, ``F2``) moves with the operation robot's pose
+error :math:`C\exp(\gamma^\wedge)`, one predicted through :math:`A` (frame ``E``) with the
+navigation robot's. For a point :math:`q` in the robot's flange frame the error is
+:math:`R(-q^\wedge\omega + v)`, of covariance
+:math:`\sigma_r^2(|q|^2 I - qq^\top) + \sigma_t^2 I` in the flange's axes (the rotation
+:math:`R` leaves its radial bound unchanged): the robot term is that Gaussian's 95 % radial
+bound. Its per-axis scales come, in this order, from ``robot_sd`` (a data sheet), from a noise
+model given to the posterior (given) or from the posterior's own draws of the robot's rotation
+noise (estimated; its translation noise is not separable from B's, ``docs/noise-model.md``, so
+it is 0 unless given). The tracker term (its 95 % radial bound, given) and the robot term are
+combined with the calibration term by root-sum-square,
 
 .. math::
 
-    b_{total} = \sqrt{b_{calibration}^2 + b_{tracker}^2},
+    b_{total} = \sqrt{b_{calibration}^2 + b_{tracker}^2 + b_{robot}^2},
 
 which assumes the two errors independent and of similar (near-Gaussian)
 shape; :data:`ASSUMPTIONS` states it and the rest, and every report prints them.
@@ -39,7 +51,15 @@ from relax.units import MM_PER_M
 
 from .posterior import Posterior, draws_to_transforms
 
-__all__ = ["FRAMES", "ASSUMPTIONS", "Budget", "accuracy_budget", "predict_point", "point_jacobian"]
+__all__ = [
+    "FRAMES",
+    "ASSUMPTIONS",
+    "Budget",
+    "accuracy_budget",
+    "predict_point",
+    "point_jacobian",
+    "robot_scales",
+]
 
 
 #: Frames a target point may be given in, with their meaning.
@@ -55,7 +75,8 @@ ASSUMPTIONS = (
     "Calibration error: the spread of the point predicted through posterior draws of X, Y, Z "
     "around its prediction at the estimate, at the measured robot configurations; robot "
     "kinematics (A, C) taken as exact at prediction time unless their noise was part of the model.",
-    "Combination rule: root-sum-square of 95 % bounds, total = sqrt(calibration^2 + tracker^2), "
+    "Combination rule: root-sum-square of 95 % bounds, "
+    "total = sqrt(calibration^2 + tracker^2 + robot^2), "
     "valid for independent errors of similar, near-Gaussian shape (exact for 1-D Gaussians; "
     "approximate for 3-D radial bounds).",
     "The posterior is conditional on the model: Gaussian noise in B's tangent space (plus A and C "
@@ -149,6 +170,9 @@ class Budget:
     linear_95: float
     draws: int
     assumptions: tuple = ASSUMPTIONS
+    robot_95: float = 0.0
+    robot_source: str = "none: the robot taken as exact at use time"
+    tracker_source: str = "given"
 
     def rows(self):
         """Table rows (label, value in mm)."""
@@ -156,7 +180,8 @@ class Budget:
             ("calibration, 95 % radial bound at the worst configuration", self.calibration_95),
             ("calibration, 95 % radial bound, median configuration", self.median_calibration_95),
             ("calibration, same from the Laplace covariance (linear)", self.linear_95),
-            ("tracker, 95 % radial bound (given)", self.tracker_95),
+            (f"tracker, 95 % radial bound ({self.tracker_source})", self.tracker_95),
+            (f"robot pose at use time, 95 % radial bound ({self.robot_source})", self.robot_95),
             ("total, root-sum-square", self.total_95),
         ]
 
@@ -170,12 +195,15 @@ class Budget:
             "median_calibration_95_mm": self.median_calibration_95,
             "linear_calibration_95_mm": self.linear_95,
             "tracker_95_mm": self.tracker_95,
+            "tracker_source": self.tracker_source,
+            "robot_95_mm": self.robot_95,
+            "robot_source": self.robot_source,
             "total_95_mm": self.total_95,
             "worst_pose": w,
             "axis_95_mm_at_worst": self.axis_95[w].tolist(),
             "rms_mm_at_worst": float(self.per_pose[w, 1]),
             "draws": self.draws,
-            "rule": "total = sqrt(calibration^2 + tracker^2)",
+            "rule": "total = sqrt(calibration^2 + tracker^2 + robot^2)",
             "assumptions": list(self.assumptions),
         }
 
@@ -184,6 +212,58 @@ def _radial_quantile_gaussian(cov, level, rng, draws=20000):
     L = np.linalg.cholesky(cov + 1e-30 * np.eye(3))
     e = rng.standard_normal((draws, 3)) @ L.T
     return float(np.quantile(np.linalg.norm(e, axis=1), level))
+
+
+def _flange_point(Z, p, frame):
+    """The point in the flange of the robot that carries it (3,), and that robot, or None."""
+    if frame == "T":
+        return (np.asarray(Z) @ np.append(p, 1.0))[:3], "C"
+    if frame == "F2":
+        return p, "C"
+    if frame == "E":
+        return p, "A"  # A_i X p: the point sits in {E}, carried by A through X
+    return None, None
+
+
+def robot_scales(posterior: Posterior, robot, robot_sd=None):
+    """The robot's per-axis (rotation rad, translation m) pose error and its source.
+
+    Parameters
+    ----------
+    posterior : Posterior
+    robot : {"A", "C"}
+    robot_sd : (float, float), optional
+        From a data sheet; taken first.
+
+    Returns
+    -------
+    (float, float) or None, str
+    """
+    if robot_sd is not None:
+        sd = np.asarray(robot_sd, dtype=float)
+        if sd.shape != (2,) or not np.all(np.isfinite(sd)) or np.any(sd < 0):
+            raise ValueError(
+                f"Expected `robot_sd` to be (rotation rad, translation m) >= 0, got {robot_sd!r}"
+            )
+        return (float(sd[0]), float(sd[1])), "from a data sheet"
+    given = posterior.noise
+    if given is not None and getattr(given, robot) is not None:
+        return getattr(given, robot), "given"
+    if posterior.mode == "components":
+        col = 2 if robot == "A" else 3
+        sd = float(np.median(posterior.noise_samples[:, col]))
+        return (sd, 0.0), (
+            f"estimated: {robot}'s rotation noise, posterior median; its translation noise is "
+            "not separable from B's and is left out"
+        )
+    return None, "none: the robot taken as exact at use time"
+
+
+def _robot_term(q, sd, level, rng):
+    """95 % radial bound (mm) of the point error ``R(-q^ w + v)`` for a robot pose error ``sd``."""
+    q = np.asarray(q, dtype=float)
+    cov = sd[0] ** 2 * (q @ q * np.eye(3) - np.outer(q, q)) + sd[1] ** 2 * np.eye(3)
+    return _radial_quantile_gaussian(cov * MM_PER_M**2, level, rng)
 
 
 def accuracy_budget(
@@ -195,6 +275,8 @@ def accuracy_budget(
     level=0.95,
     max_draws=4000,
     rng=None,
+    robot_sd=None,
+    tracker_source="given",
 ) -> Budget:
     """Propagate posterior draws to a target point and combine with a tracker error.
 
@@ -214,7 +296,13 @@ def accuracy_budget(
     max_draws : int
         Posterior draws used (evenly spaced subset).
     rng : numpy.random.Generator or int or None
-        For the Monte Carlo of the linear cross-check.
+        For the Monte Carlo of the linear cross-check and of the robot term.
+    robot_sd : (float, float), optional
+        Per-axis pose error (rotation rad, translation m) of the robot that carries the point
+        at use time (C for frames ``T`` and ``F2``, A for ``E``), from its data sheet; default
+        the posterior's noise model (module docstring).
+    tracker_source : str
+        Where ``tracker_95_mm`` comes from (for example ``"data sheet"``), for the table.
 
     Returns
     -------
@@ -254,6 +342,11 @@ def accuracy_budget(
     Jw = point_jacobian(X, Y, Z, data.A[w : w + 1], data.C[w : w + 1], p, frame)[0] * MM_PER_M
     linear = _radial_quantile_gaussian(Jw @ posterior.laplace @ Jw.T, level, rng)
     calib = float(per_pose[w, 0])
+    q, robot = _flange_point(Z, p, frame)
+    robot_95, robot_source = 0.0, "none: frame B2 is not carried by a robot"
+    if robot is not None:
+        sd, robot_source = robot_scales(posterior, robot, robot_sd)
+        robot_95 = 0.0 if sd is None else _robot_term(q, sd, level, rng)
     return Budget(
         target=tuple(float(v) for v in p),
         frame=frame,
@@ -262,8 +355,11 @@ def accuracy_budget(
         calibration_95=calib,
         median_calibration_95=float(np.median(per_pose[:, 0])),
         tracker_95=float(tracker_95_mm),
-        total_95=float(np.hypot(calib, tracker_95_mm)),
+        total_95=float(np.sqrt(calib**2 + tracker_95_mm**2 + robot_95**2)),
         worst_pose=w,
         linear_95=linear,
         draws=len(idx),
+        robot_95=float(robot_95),
+        robot_source=robot_source,
+        tracker_source=str(tracker_source) if tracker_95_mm > 0 else "none given",
     )

@@ -31,10 +31,14 @@ MODEL_ASSUMPTIONS = (
     "Likelihood: the residual of each predicted B against the measured B, "
     "log(B^-1 (A X)^-1 Y C Z), is Gaussian in B's tangent space (right perturbation, rotation "
     "first), independent across measurements.",
-    "A and C noise, where given, enters to first order through adjoints, with each measurement's "
-    "covariance evaluated at the estimate.",
-    "Prior: uniform over X, Y, Z with respect to the Haar measure of SE(3)^3; unknown noise scales "
-    "of B (rotation, translation) get p(sigma) proportional to 1/sigma (uniform in log sigma).",
+    "A and C noise, where given or estimated, enters to first order through adjoints, with each "
+    "measurement's covariance evaluated at the estimate; estimated, it is A's and C's rotation "
+    "noise (their translation noise is not separable from B's and is part of its translation "
+    "scale).",
+    "Prior: uniform over X, Y, Z with respect to the Haar measure of SE(3)^3; B's unknown noise "
+    "scales get p(sigma) proportional to 1/sigma (uniform in log sigma), except that with A's and "
+    "C's rotation noise unknown too, the translation scale and A's and C's rotation scales get a "
+    "uniform prior on sigma (proper at zero).",
     "Intervals are equal-tailed 95 % credible intervals of the tangent coordinates around the "
     "estimate (X = X_hat exp(delta)), in degrees and millimetres.",
 )
@@ -101,6 +105,21 @@ def _correlation(post):
     return _png(fig)
 
 
+def _noise_choice(posterior: Posterior) -> str:
+    """One sentence: which noise model the posterior used, and why."""
+    sel = posterior.noise_selection or {}
+    model = sel.get("model")
+    if model is None or model == "given":
+        return "Noise model: " + ("given by the user." if posterior.noise else posterior.mode + ".")
+    unknown = "B's, A's and C's rotation" if model == "ABC" else "B's"
+    why = f"requested {sel.get('requested')!r}"
+    if sel.get("abc_score") is not None:
+        why += f", score test for A and C noise {sel['abc_score']:.2f}"
+        if sel.get("threshold") is not None:
+            why += f" (threshold {sel['threshold']:.2f})"
+    return f"Noise model {model}: {unknown} noise scales unknown and sampled ({why})."
+
+
 def posterior_predictive(posterior: Posterior, data, draws=300, rng=None):
     """Observed and replicated RMS residuals (rotation rad, translation m) under posterior draws.
 
@@ -114,6 +133,9 @@ def posterior_predictive(posterior: Posterior, data, draws=300, rng=None):
     theta = posterior.samples[idx]
     if model.ndim == 20:
         theta = np.concatenate([theta, np.log(posterior.noise_samples[idx])], axis=1)
+    elif model.ndim == 22:
+        ns = posterior.noise_samples[idx]
+        theta = np.concatenate([theta, np.log(ns[:, :1]), ns[:, 1:]], axis=1)
     r = model.residuals(theta)
     n = data.n
     obs = np.stack(
@@ -126,6 +148,11 @@ def posterior_predictive(posterior: Posterior, data, draws=300, rng=None):
     z = rng.standard_normal((len(idx), n, 6))
     if model.mode == "fixed":
         rep = np.einsum("nij,snj->sni", np.linalg.inv(model._L), z)
+    elif model.mode == "components":  # each draw's own covariances, Sigma_i(s)
+        chol = np.linalg.cholesky(
+            [model._components.covariances(v) for v in posterior.noise_samples[idx] ** 2]
+        )
+        rep = np.einsum("snij,snj->sni", chol, z)
     else:
         rep = z * np.repeat(posterior.noise_samples[idx], 3, axis=1)[:, None, :]
     rep = np.stack(
@@ -291,15 +318,24 @@ def write_report(
     for name, T in zip("XYZ", posterior.estimate.transforms):
         parts.append(f"<div><b>{name}</b>{_matrix_html(T)}</div>")
     parts.append("</div>")
+    parts.append(f"<p>{html.escape(_noise_choice(posterior))}</p>")
     if posterior.noise_samples is not None:
         q = np.quantile(posterior.noise_samples, [0.025, 0.5, 0.975], axis=0)
         deg, mm = rad_to_deg(q[:, 0]), m_to_mm(q[:, 1])
+        of = " (A, B and C together)" if q.shape[1] == 4 else ""
         parts.append(
             f"<p>Noise of B (estimated; median and 95 % interval): "
             f"rotation {deg[1]:.4f} deg [{deg[0]:.4f}, {deg[2]:.4f}], "
-            f"translation {mm[1]:.4f} mm "
+            f"translation{of} {mm[1]:.4f} mm "
             f"[{mm[0]:.4f}, {mm[2]:.4f}] per axis.</p>"
         )
+        for col, name in ((2, "A (navigation robot)"), (3, "C (operation robot)")):
+            if q.shape[1] > col:
+                d = rad_to_deg(q[:, col])
+                parts.append(
+                    f"<p>Rotation noise of {name} (estimated): {d[1]:.4f} deg "
+                    f"[{d[0]:.4f}, {d[2]:.4f}] per axis.</p>"
+                )
     elif posterior.noise is not None:
         nz = posterior.noise
         sources = (("B", nz.B), ("A", nz.A), ("C", nz.C))

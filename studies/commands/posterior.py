@@ -33,8 +33,16 @@ def add_sampler_arguments(p):
     )
     add_noise_arguments(
         p,
-        "known {what} noise, per-axis standard deviations (default: B's scales unknown "
-        "and sampled, A and C exact)",
+        "known {what} noise, per-axis standard deviations (default: the scales are unknown "
+        "and sampled, see --noise-estimate)",
+    )
+    p.add_argument(
+        "--noise-estimate",
+        choices=("auto", "B", "ABC"),
+        default="auto",
+        help="with no --noise-*: which noise scales are unknown, as the refiner chooses: B's "
+        "only, also A's and C's rotation scales (ABC), or auto (ABC where the refiner's score "
+        "test finds robot noise; the default)",
     )
     p.add_argument(
         "--sample-noise",
@@ -75,9 +83,10 @@ def sample(args):
     from uncertainty.posterior import sample_posterior
 
     data = load_data(args.file)
+    given = noise_from_args(args)
     post = sample_posterior(
         data,
-        noise=noise_from_args(args),
+        noise=args.noise_estimate if given is None else given,
         sample_noise=args.sample_noise,
         walkers=args.walkers,
         max_steps=args.max_steps,
@@ -90,6 +99,21 @@ def sample(args):
     return data, post
 
 
+def noise_line(post):
+    """One line: which noise model the posterior used, and why."""
+    sel = post.noise_selection or {}
+    model = sel.get("model", post.mode)
+    if model == "given":
+        return "noise model: given (--noise-*), scales fixed"
+    why = f"requested {sel.get('requested')}"
+    if sel.get("abc_score") is not None:
+        why += f"; score test for A and C noise {sel['abc_score']:.2f}"
+        if sel.get("threshold") is not None:
+            why += f" vs {sel['threshold']:.2f}"
+    unknown = "B, A and C rotation" if model == "ABC" else "B"
+    return f"noise model: {model} ({unknown} scales unknown, sampled; {why})"
+
+
 def run(args):
     if args.samples is not None:
         if not str(args.samples).endswith(".npz"):
@@ -98,7 +122,9 @@ def run(args):
     data, post = sample(args)
     if args.samples is not None:
         X, Y, Z = post.transforms
-        extra = {} if post.noise_samples is None else {"sigma_B": post.noise_samples}
+        extra = {} if post.noise_samples is None else {"sigma_B": post.noise_samples[:, :2]}
+        if post.mode == "components":
+            extra["sigma_AC_rotation"] = post.noise_samples[:, 2:]
         np.savez_compressed(
             path,
             X=X,
@@ -115,6 +141,7 @@ def run(args):
         print_json(out)
         return 0
     print(f"{data!r}  estimate={post.estimate.method}  noise={post.mode}")
+    print(noise_line(post))
     print("95% credible intervals (right perturbation X = X_hat exp(delta)):")
     print(f"  {'coordinate':<8} {'unit':<4} {'mean':>9} {'sd':>8} {'2.5%':>9} {'97.5%':>9}")
     for i in post.intervals():
@@ -125,10 +152,18 @@ def run(args):
     s = post.summary()
     if "noise_B" in s:
         nb = s["noise_B"]
+        of = " (A, B and C together)" if "noise_A" in s else ""
         print(
             f"B noise (median, per axis): {nb['sigma_rotation_deg'][1]:.4f} deg, "
-            f"{nb['sigma_translation_mm'][1]:.4f} mm"
+            f"{nb['sigma_translation_mm'][1]:.4f} mm{of}"
         )
+    for key in ("noise_A", "noise_C"):
+        if key in s:
+            q = s[key]["sigma_rotation_deg"]
+            print(
+                f"{key[-1]} rotation noise (median, 95% interval, per axis): {q[1]:.4f} deg "
+                f"[{q[0]:.4f}, {q[2]:.4f}]"
+            )
     print(
         f"emcee: {post.walkers} walkers x {post.steps} steps, tau max {post.tau.max():.2f} steps, "
         f"acceptance {post.acceptance:.3f}, ESS {post.ess:.0f}, "

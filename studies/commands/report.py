@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from relax.units import mm_to_m
+from relax.units import deg_to_rad, mm_to_m
 
 from .posterior import add_sampler_arguments, sample
 
@@ -39,6 +39,13 @@ def add_arguments(p):
         default=0.0,
         help="the tracker's 95%% radial error bound in mm, combined by root-sum-square (default 0)",
     )
+    p.add_argument(
+        "--robot-sd",
+        default=None,
+        metavar="ROT_DEG,TRANS_MM",
+        help="per-axis pose error of the robot that carries the target at use time (C for "
+        "frames T and F2, A for E), from its data sheet (default: the posterior's noise model)",
+    )
     p.add_argument("--out", required=True, metavar="DIR", help="folder for report.html")
     p.add_argument("--force", action="store_true", help="overwrite an existing report")
 
@@ -55,6 +62,21 @@ def _target(text):
             f"Expected `--target` as X,Y,Z in millimetres (three numbers), got {text!r}"
         )
     return mm_to_m(v)
+
+
+def _robot_sd(text):
+    """``--robot-sd`` ROT_DEG,TRANS_MM as (rad, m), or None."""
+    if text is None:
+        return None
+    try:
+        rot, trans = (float(x) for x in text.split(","))
+    except ValueError:
+        raise ValueError(
+            f"Expected `--robot-sd` as ROT_DEG,TRANS_MM (two numbers), got {text!r}"
+        ) from None
+    if not (np.isfinite(rot) and np.isfinite(trans)) or rot < 0 or trans < 0:
+        raise ValueError(f"Expected `--robot-sd` >= 0 and finite, got {text!r}")
+    return deg_to_rad(rot), mm_to_m(trans)
 
 
 def run(args):
@@ -74,9 +96,17 @@ def run(args):
             f"Refusing to overwrite {str(out / 'report.html')!r} "
             "(pass --force or choose another folder)"
         )
+    robot_sd = _robot_sd(args.robot_sd)
     data, post = sample(args)
     budget = accuracy_budget(
-        post, data, target, args.frame, tracker_95_mm=args.tracker_mm, rng=args.seed
+        post,
+        data,
+        target,
+        args.frame,
+        tracker_95_mm=args.tracker_mm,
+        rng=args.seed,
+        robot_sd=robot_sd,
+        tracker_source="given (--tracker-mm)",
     )
     path = write_report(
         post,
@@ -91,6 +121,7 @@ def run(args):
     print(
         f"target 95% bounds: calibration {budget.calibration_95:.3f} mm, "
         f"tracker {budget.tracker_95:.3f} mm, "
+        f"robot {budget.robot_95:.3f} mm ({budget.robot_source}), "
         f"total (RSS) {budget.total_95:.3f} mm"
     )
     return 0

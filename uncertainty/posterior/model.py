@@ -12,18 +12,24 @@ import hashlib
 
 import numpy as np
 
+from relax.contracts import noise_model
 from relax.data import CalibrationData
 from relax.estimate import Estimate
 from relax.noise import NoiseModel
 from relax.refiner import estimate_noise_scales
 from relax.residuals import tangent_residuals
 from relax.se3 import exp_se3, inverse_transform, log_se3
+from relax.variance import fit_variance_components, variance_components
+from relax.variance.components import _model_variances
 
 from ..laplace import PARAMETER_NAMES, laplace_covariance
+from .components import NOISE_NAMES, ComponentLikelihood, observed_laplace
 
 __all__ = ["PosteriorModel"]
 
 _LOG_SIGMA_BOUNDS = (np.log(1e-9), np.log(1e3))
+#: Scale draws the Laplace approximation with unknown robot noise averages over.
+_SCALE_DRAWS = 32
 
 
 def _affine_left(P):
@@ -123,32 +129,37 @@ class PosteriorModel:
     data : CalibrationData
     estimate : Estimate
         The refined (maximum-likelihood) X, Y, Z: the origin of the tangent coordinates.
-    noise : NoiseModel, optional
-        Known noise (scales fixed). ``None``: B's scales are unknown (and A, C exact).
+    noise : NoiseModel or {"B", "ABC"}, optional
+        Known noise (scales fixed). ``None`` or ``"B"``: B's scales are unknown (and A, C
+        exact). ``"ABC"``: the four identifiable variance components of the ML refiner's
+        ``noise="ABC"`` model are unknown and sampled (:mod:`.components`; dimension 22).
     sample_noise : bool
-        With ``noise=None``: sample ``log sigma`` of B explicitly (dimension 20) instead of
+        With B's scales unknown: sample ``log sigma`` of B explicitly (dimension 20) instead of
         integrating it out in closed form (the two give the same posterior of ``delta``).
 
     Attributes
     ----------
     ndim : int
-        18, or 20 with explicit noise scales.
+        18, 20 with B's explicit noise scales, 22 with A's and C's too.
     mode : str
-        ``"fixed"``, ``"marginal"`` (scales integrated out) or ``"sampled"``.
+        ``"fixed"``, ``"marginal"`` (B's scales integrated out), ``"sampled"`` (B's scales
+        sampled) or ``"components"`` (B's, A's and C's sampled).
     """
 
     def __init__(
         self,
         data: CalibrationData,
         estimate: Estimate,
-        noise: NoiseModel | None = None,
+        noise: NoiseModel | str | None = None,
         sample_noise: bool = False,
     ):
         if not isinstance(data, CalibrationData):
             raise ValueError(f"Expected `data` to be a CalibrationData, got {type(data).__name__}")
-        if noise is not None and not isinstance(noise, NoiseModel):
+        if noise == "B":
+            noise = None
+        if noise is not None and noise != "ABC" and not isinstance(noise, NoiseModel):
             raise ValueError(
-                f"Expected `noise` to be a NoiseModel or None, got {type(noise).__name__}"
+                f"Expected `noise` to be a NoiseModel, 'B', 'ABC' or None, got {noise!r}"
             )
         if data.n < 4:
             raise ValueError(
@@ -166,6 +177,10 @@ class PosteriorModel:
         self.residuals_at_mode = r0
         if noise is None:
             self.mode = "sampled" if sample_noise else "marginal"
+        elif noise == "ABC":
+            self.mode, self.noise = "components", None
+            self._components = ComponentLikelihood.at(X, Z, P)
+            self.variances_at_mode = _start_variances(data, estimate, r0, X, Z, P)
         else:
             if sample_noise:
                 raise ValueError(
@@ -174,8 +189,11 @@ class PosteriorModel:
             self.mode = "fixed"
             self._L = noise.whitening(data.A, X, Z, P)  # evaluated at the mode (first-order model)
             self._diag = np.diag(self._L[0]) if noise.b_only else None
-        self.ndim = 20 if self.mode == "sampled" else 18
-        self.names = PARAMETER_NAMES + (("log_sigma_r", "log_sigma_t") if self.ndim == 20 else ())
+        self.ndim = {"sampled": 20, "components": 22}.get(self.mode, 18)
+        self.names = PARAMETER_NAMES + {
+            20: ("log_sigma_r", "log_sigma_t"),
+            22: NOISE_NAMES,
+        }.get(self.ndim, ())
         self._dof = 3.0 * n
 
     # -- residuals -------------------------------------------------------------------------
@@ -207,6 +225,8 @@ class PosteriorModel:
             lp = lp - 0.5 * np.einsum("kni,kni->k", rw, rw)
         elif self.mode == "marginal":
             lp = lp - 0.5 * self._dof * np.sum(np.log(_sums_of_squares(r)), axis=1)
+        elif self.mode == "components":
+            lp = lp + self._components_term(r, theta[:, 18:22])
         else:
             ls = theta[:, 18:20]
             inside = np.all((ls > _LOG_SIGMA_BOUNDS[0]) & (ls < _LOG_SIGMA_BOUNDS[1]), axis=1)
@@ -218,8 +238,27 @@ class PosteriorModel:
 
     __call__ = log_prob
 
+    def _components_term(self, r, coords):
+        """Log-likelihood and log-prior of the scale coordinates (K, 4) (:mod:`.components`)."""
+        sd = self.scales(coords)
+        inside = (coords[:, 0] > _LOG_SIGMA_BOUNDS[0]) & np.all(sd < 1e3, axis=1)
+        inside &= np.all(sd[:, 1:] > 0, axis=1)
+        sd = np.where(inside[:, None], sd, 1.0)
+        # the coordinates are log sigma for B's rotation (prior 1/sigma: flat) and sigma itself
+        # for the translation and A's and C's rotation (uniform prior on sigma: flat too)
+        ll = self._components.log_likelihood(r, sd * sd)
+        return np.where(inside, ll, -np.inf)
+
+    def scales(self, coords):
+        """Standard deviations (K, 4) of :data:`relax.variance.COMPONENTS` from the sampled
+        scale coordinates (K, 4) (``"components"`` mode, :data:`.components.NOISE_NAMES`)."""
+        coords = np.asarray(coords, dtype=float)
+        return np.concatenate([np.exp(coords[:, :1]), coords[:, 1:]], axis=1)
+
     def laplace(self):
         """Laplace approximation at the mode: mean (ndim,) and covariance (ndim, ndim)."""
+        if self.mode == "components":
+            return self._components_laplace()
         noise = (
             self.noise
             if self.mode == "fixed"
@@ -233,6 +272,49 @@ class PosteriorModel:
             cov = np.block(
                 [[cov, np.zeros((18, 2))], [np.zeros((2, 18)), np.eye(2) / (2 * self._dof)]]
             )
+        return mean, cov
+
+    def plug_in_noise(self) -> NoiseModel | None:
+        """The noise model at the mode's variances (``"components"`` mode), else the given one.
+
+        Translation noise of A, B and C is one component; it is written as B's.
+        """
+        if self.mode != "components":
+            return self.noise
+        return _components_noise(self.variances_at_mode)
+
+    def _components_laplace(self):
+        r"""Laplace approximation of the posterior with B's, A's and C's scales unknown.
+
+        First the observed information of the log-posterior in :math:`(\delta, u)` at its mode
+        (:func:`.components.observed_laplace`, from the estimated variances plugged in). Its
+        :math:`\delta` block alone is too narrow: the posterior of X, Y, Z is a mixture over
+        the scales, and its variance is the conditional one averaged over them (measured
+        1.3-1.5 times the plug-in at n = 40). So the :math:`\delta` block is replaced by that
+        average, :math:`E_u[\mathcal I(u)^{-1}] + \Sigma_{\delta u}\Sigma_{uu}^{-1}
+        \Sigma_{u\delta}`, the inverse Fisher information at :data:`_SCALE_DRAWS` scales drawn
+        from the Gaussian of :math:`u`, plus the spread of the conditional mean.
+        """
+        cov18 = laplace_covariance(self.data, self.estimate, self.plug_in_noise())
+        mean_u, cov_u = self._components.log_sigma_laplace(self.variances_at_mode)
+        # to the sampled coordinates: log sigma for B's rotation, sigma for the others
+        sd = np.exp(mean_u)
+        jac = np.diag(np.r_[1.0, sd[1:]])
+        mean = np.concatenate([np.zeros(18), [mean_u[0]], sd[1:]])
+        cov = np.block([[cov18, np.zeros((18, 4))], [np.zeros((4, 18)), jac @ cov_u @ jac]])
+        mean, cov = observed_laplace(self.log_prob, mean, cov)
+        Suu, Sdu = cov[18:, 18:], cov[:18, 18:]
+        z = np.random.default_rng(0).standard_normal((_SCALE_DRAWS, 4))  # fixed: deterministic
+        u = self.scales(mean[18:] + z @ np.linalg.cholesky(Suu).T)
+        inner = np.mean(
+            [
+                laplace_covariance(self.data, self.estimate, _components_noise(row**2))
+                for row in np.abs(u)
+            ],
+            axis=0,
+        )
+        cov = cov.copy()
+        cov[:18, :18] = inner + Sdu @ np.linalg.solve(Suu, Sdu.T)
         return mean, cov
 
     def draw_noise(self, delta, rng):
@@ -255,3 +337,18 @@ class PosteriorModel:
             h.update(np.ascontiguousarray(a).tobytes())
         h.update(f"{self.mode}{self.ndim}{self.noise!r}".encode())
         return h.hexdigest()[:32]
+
+
+def _components_noise(s) -> NoiseModel:
+    """The :class:`NoiseModel` of variances (4,) of :data:`relax.variance.COMPONENTS`."""
+    sd = np.sqrt(np.maximum(np.asarray(s, dtype=float), 0.0))
+    return NoiseModel(B=(sd[0], sd[1]), A=(sd[2], 0.0), C=(sd[3], 0.0))
+
+
+def _start_variances(data, estimate, r0, X, Z, P):
+    """The variances (4,) at the mode: the refiner's, when it estimated A's and C's, else a fit."""
+    recorded = noise_model(estimate)
+    record = estimate.diagnostics.get("noise") or {}
+    if recorded is not None and record.get("estimated_components") == "ABC":
+        return _model_variances(recorded)
+    return fit_variance_components(r0, variance_components(data.A, X, Z, P), iterations=20)

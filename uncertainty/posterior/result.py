@@ -27,8 +27,10 @@ class Posterior:
         The refined estimate; the origin of the tangent coordinates.
     samples : ndarray, shape (S, 18)
         Draws of ``delta`` (burn-in discarded, thinned), order ``PARAMETER_NAMES``.
-    noise_samples : ndarray, shape (S, 2) or None
-        Draws of (sigma_r [rad], sigma_t [m]) when they were unknown.
+    noise_samples : ndarray, shape (S, 2), (S, 4) or None
+        Draws of B's (sigma_r [rad], sigma_t [m]) when they were unknown, followed by A's and
+        C's rotation sigma [rad] when those were too (``mode="components"``; sigma_t then stands
+        for the translation noise of A, B and C together).
     mean : ndarray, shape (18,)
         Posterior mean of ``delta``.
     cov : ndarray, shape (18, 18)
@@ -65,10 +67,12 @@ class Posterior:
     log_prob: np.ndarray | None = None
     noise: NoiseModel | None = None
     extra: dict = field(default_factory=dict)
+    noise_selection: dict | None = None
 
     def model(self, data):
         """The :class:`PosteriorModel` these draws came from (for residuals, predictive checks)."""
-        return PosteriorModel(data, self.estimate, self.noise, sample_noise=self.mode == "sampled")
+        noise = "ABC" if self.mode == "components" else self.noise
+        return PosteriorModel(data, self.estimate, noise, sample_noise=self.mode == "sampled")
 
     @property
     def transforms(self):
@@ -138,6 +142,12 @@ class Posterior:
                 "sigma_translation_mm": m_to_mm(q[:, 1]).tolist(),
                 "quantiles": [0.025, 0.5, 0.975],
             }
+            if self.noise_samples.shape[1] == 4:
+                out["noise_A"] = {"sigma_rotation_deg": rad_to_deg(q[:, 2]).tolist()}
+                out["noise_C"] = {"sigma_rotation_deg": rad_to_deg(q[:, 3]).tolist()}
+                out["noise_B"]["translation_is_of"] = "A, B and C together"
+        if self.noise_selection is not None:
+            out["noise_selection"] = self.noise_selection
         return out
 
     def to_arviz(self):
@@ -157,6 +167,9 @@ class Posterior:
                 self.noise_samples[None, :, 0],
                 self.noise_samples[None, :, 1],
             )
+            if self.noise_samples.shape[1] == 4:
+                post["sigma_A_r"] = self.noise_samples[None, :, 2]
+                post["sigma_C_r"] = self.noise_samples[None, :, 3]
         return (
             arviz.from_dict({"posterior": post})
             if _arviz_new(arviz)

@@ -19,7 +19,8 @@ from relax.calibrate import calibrate
 from relax.data import CalibrationData
 from relax.estimate import Estimate
 from relax.noise import NoiseModel
-from relax.refiner import refine
+from relax.refiner import NOISE_ESTIMATES, refine
+from relax.refiner.tangent import ABC_SCORE_THRESHOLD
 
 from .model import PosteriorModel
 from .result import Posterior
@@ -138,7 +139,7 @@ def _backend(path, model, walkers, resume):
 def sample_posterior(
     data: CalibrationData,
     estimate: Estimate | None = None,
-    noise: NoiseModel | None = None,
+    noise: NoiseModel | str | None = None,
     *,
     sample_noise: bool = False,
     walkers: int | None = None,
@@ -162,9 +163,13 @@ def sample_posterior(
         A starting estimate; default ``calibrate(data, init)``. It is refined under this
         posterior's own noise model (``noise``, or B's scales estimated), so that the origin
         of the tangent coordinates is the posterior's mode.
-    noise : NoiseModel, optional
-        Known noise (A and C terms allowed); ``None`` treats B's scales as unknown
-        (integrated out, or sampled with ``sample_noise``) and A, C as exact.
+    noise : NoiseModel or {"auto", "B", "ABC"}, optional
+        Known noise (A and C terms allowed), or which scales are unknown, chosen as the ML
+        refiner chooses them (``relax.refine``): ``"B"`` B's (integrated out, or sampled with
+        ``sample_noise``; A and C exact), ``"ABC"`` also A's and C's rotation scales (the four
+        identifiable variance components sampled), ``"auto"`` (``None``, the default) ``"B"``
+        unless the refiner's score test finds A or C noise. The choice is in
+        ``Posterior.noise_selection``.
     sample_noise : bool
         See :class:`PosteriorModel`.
     walkers : int, optional
@@ -206,25 +211,37 @@ def sample_posterior(
             raise ValueError(f"Expected `{name}` >= {low}, got {val!r}")
     rng = np.random.default_rng(rng)
     t0 = time.perf_counter()
-    if noise is not None and not isinstance(noise, NoiseModel):
-        raise ValueError(f"Expected `noise` to be a NoiseModel or None, got {type(noise).__name__}")
-    refine_noise = "B" if noise is None else noise
+    noise = "auto" if noise is None else noise
+    if not isinstance(noise, NoiseModel) and noise not in NOISE_ESTIMATES:
+        raise ValueError(
+            f"Expected `noise` to be a NoiseModel or one of {NOISE_ESTIMATES}, got {noise!r}"
+        )
     if estimate is None:
         estimate = calibrate(data, init=init, noise=noise)  # re-refined below under this model
     elif not isinstance(estimate, Estimate):
         raise ValueError(
             f"Expected `estimate` to be an Estimate or None, got {type(estimate).__name__}"
         )
-    # The tangent origin must be this model's mode (the refiner's default may model other noise).
-    estimate = refine(data, estimate, noise=refine_noise)
-    model = PosteriorModel(data, estimate, noise, sample_noise=sample_noise)
+    # The tangent origin must be this model's mode (the estimate may be of another model).
+    estimate = refine(data, estimate, noise=noise)
+    selection = _noise_selection(noise, estimate)
+    if sample_noise and selection["model"] == "ABC":
+        raise ValueError(
+            "Expected `sample_noise=False` with A's and C's noise unknown (their scales are "
+            "always sampled)"
+        )
+    model_noise = noise if isinstance(noise, NoiseModel) else selection["model"]
+    model = PosteriorModel(data, estimate, model_noise, sample_noise=sample_noise)
     ndim = model.ndim
     walkers = 4 * ndim if walkers is None else int(walkers)
     if walkers < 4 * ndim or walkers % 2:
         raise ValueError(
             f"Expected `walkers` to be even and >= {4 * ndim} (4 x dimension), got {walkers}"
         )
-    mean0, cov0 = model.laplace()
+    mean0, cov0 = laplace = model.laplace()
+    start = mean0 + rng.multivariate_normal(np.zeros(ndim), cov0, size=walkers)
+    if model.mode == "components" and moves == "laplace-de":
+        mean0, cov0, start = _warm_up(model, walkers, mean0, cov0, start, rng)
     sampler_backend, done = (
         (None, 0) if backend is None else _backend(backend, model, walkers, resume)
     )
@@ -237,7 +254,7 @@ def sample_posterior(
         backend=sampler_backend,
     )
     sampler.random_state = np.random.RandomState(rng.integers(2**31)).get_state()
-    state = None if done else mean0 + rng.multivariate_normal(np.zeros(ndim), cov0, size=walkers)
+    state = None if done else start
     if done and sampler_backend.shape != (walkers, ndim):
         raise ValueError(
             f"Expected the saved chain to have {sampler_backend.shape[0]} walkers, "
@@ -282,6 +299,8 @@ def sample_posterior(
         noise_samples = model.draw_noise(delta, rng)
     elif model.mode == "sampled":
         noise_samples = np.exp(chain[:, 18:20])
+    elif model.mode == "components":
+        noise_samples = model.scales(chain[:, 18:22])
     else:
         noise_samples = None
     ess = float(walkers * (it - burn) / np.max(tau))
@@ -291,7 +310,7 @@ def sample_posterior(
         noise_samples=noise_samples,
         mean=delta.mean(axis=0),
         cov=np.cov(delta, rowvar=False),
-        laplace=cov0[:18, :18],
+        laplace=laplace[1][:18, :18],
         tau=tau,
         acceptance=float(np.mean(sampler.acceptance_fraction)),
         ess=ess,
@@ -306,5 +325,61 @@ def sample_posterior(
         names=model.names,
         warnings=tuple(notes),
         log_prob=logp,
-        noise=noise,
+        noise=noise if isinstance(noise, NoiseModel) else None,
+        noise_selection=selection,
     )
+
+
+#: Steps of the warm-up chain that adapts the independence proposal with unknown robot noise.
+WARM_UP_STEPS = 100
+
+
+def _warm_up(model, walkers, mean, cov, start, rng):
+    r"""A discarded warm-up chain whose moments replace the Laplace proposal (robot noise unknown).
+
+    With A's and C's scales unknown the posterior of X, Y, Z is a scale mixture: its variance
+    is the conditional one averaged over the scales, measured up to 1.4 times the Laplace
+    approximation's at n = 40, and the scales are correlated with the translations. An
+    independence proposal from the Laplace Gaussian then accepts seldom; one from the mean and
+    covariance of :data:`WARM_UP_STEPS` steps of the same sampler fits. The warm-up is thrown
+    away and the proposal then stays fixed, so the main chain is an exact (non-adaptive)
+    Metropolis–Hastings chain.
+
+    Returns
+    -------
+    mean : ndarray, shape (ndim,)
+    cov : ndarray, shape (ndim, ndim)
+    start : ndarray, shape (walkers, ndim)
+        The walkers at the end of the warm-up.
+    """
+    warm = emcee.EnsembleSampler(
+        walkers, model.ndim, model.log_prob, vectorize=True, moves=_moves("laplace-de", mean, cov)
+    )
+    warm.random_state = np.random.RandomState(rng.integers(2**31)).get_state()
+    state = warm.run_mcmc(start, WARM_UP_STEPS)
+    chain = warm.get_chain(discard=WARM_UP_STEPS // 2, flat=True)
+    emp = np.cov(chain, rowvar=False)
+    return chain.mean(axis=0), emp + 1e-12 * np.diag(np.diag(emp)), state.coords
+
+
+def _noise_selection(noise, estimate):
+    """Which noise model the posterior uses, and why: the ``noise_selection`` record.
+
+    ``model`` is ``"given"``, ``"B"`` or ``"ABC"``; ``requested`` what the caller asked for;
+    ``abc_score`` the refiner's score statistic for A and C noise (``"auto"``), with its
+    ``threshold``; ``refiner_noise`` the refiner's scales (rad, m).
+    """
+    record = estimate.diagnostics.get("noise") or {}
+    if isinstance(noise, NoiseModel):
+        model, requested = "given", "given"
+    else:
+        requested = noise
+        model = "ABC" if record.get("estimated_components") == "ABC" else "B"
+    out = {
+        "requested": requested,
+        "model": model,
+        "abc_score": estimate.diagnostics.get("abc_score"),
+        "threshold": ABC_SCORE_THRESHOLD if requested == "auto" else None,
+        "refiner_noise": {k: record.get(k) for k in ("A", "B", "C")} if record else None,
+    }
+    return out

@@ -117,11 +117,16 @@ def test_posterior_outputs(paper120):
     )
     np.testing.assert_allclose(widths / sd, 3.92, rtol=0.08)
     ns = post.noise_samples
-    assert ns.shape == (S, 2)
-    # the data carry uniform noise of half-width 0.5 deg on B plus A, C noise: B's sd is at
-    # least 0.5/sqrt(3)
-    assert deg_to_rad(0.5 / np.sqrt(3)) < np.median(ns[:, 0]) < deg_to_rad(1.0)
+    # Table 2 puts noise on A and C too: the default ("auto") finds it and samples A's and C's
+    # rotation scales beside B's; uniform half-widths 0.5 deg (B) and 0.25 deg (A, C) are
+    # standard deviations 0.289 deg and 0.144 deg
+    assert post.mode == "components" and post.noise_selection["model"] == "ABC"
+    assert ns.shape == (S, 4)
+    med = np.rad2deg(np.median(ns, axis=0))
+    assert 0.2 < med[0] < 0.4 and 0.08 < med[2] < 0.22 and 0.05 < med[3] < 0.3, med
     summary = post.summary()
+    assert summary["noise_selection"]["abc_score"] > summary["noise_selection"]["threshold"]
+    assert len(summary["noise_C"]["sigma_rotation_deg"]) == 3
     assert summary["diagnostics"]["converged"] and len(summary["intervals_95"]) == 18
 
 

@@ -1,0 +1,197 @@
+r"""The likelihood of the posterior with unknown robot noise: B's, A's and C's scales sampled.
+
+Each residual's covariance is the ML refiner's (``relax.refine(noise="ABC")``),
+:math:`\Sigma_i(s) = \sum_k s_k G_{k,i}` over the four identifiable variance components of
+:data:`relax.variance.COMPONENTS` (B's rotation, the translation of A, B and C together, A's
+rotation, C's rotation), with the factors :math:`G_{k,i}` evaluated once at the refined estimate,
+as the fixed-noise posterior evaluates its whitening there. In the blocks
+:math:`\Sigma_i = [[aI, Q_i^\top], [Q_i, R_i]]` (:class:`relax.variance.components._Factors`),
+
+.. math::
+
+    r_i^\top\Sigma_i^{-1}r_i = \frac{|\omega_i|^2}{a} + u_i^\top K_i^{-1}u_i,\quad
+    u_i = v_i - Q_i\omega_i/a,\quad K_i = R_i - Q_iQ_i^\top/a,\quad
+    \log\det\Sigma_i = 3\log a + \log\det K_i,
+
+so one walker costs a 3x3 determinant and adjugate per measurement, vectorised over walkers.
+
+Priors, in the sampled coordinates :math:`u_k = \log\sigma_k`: B's rotation scale gets the
+scale-invariant :math:`p(\sigma) \propto 1/\sigma` (flat in :math:`u`, as in the B-only
+posterior). The translation scale and A's and C's rotation scales get the uniform prior on
+:math:`\sigma` (Gelman 2006, https://doi.org/10.1214/06-BA117A), a density :math:`e^{u}` in
+:math:`u`, proper at zero where :math:`1/\sigma` is not: the lever arms of A's and C's rotation
+noise (metres) can explain the translation residuals alone, leaving the translation's own scale
+unbounded below, and A's or C's scale may be zero. All four are bounded to
+:math:`[10^{-9}, 10^{3}]`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from relax.variance import component_information
+from relax.variance.components import _Factors
+
+__all__ = ["ComponentLikelihood", "NOISE_NAMES"]
+
+#: Names of the sampled scale coordinates, in order (rad, m): B's rotation scale in logs, the
+#: others as they are (their posterior may reach zero, where a log would stretch it without end).
+NOISE_NAMES = ("log_sigma_B_r", "sigma_t", "sigma_A_r", "sigma_C_r")
+
+#: Smallest proposal scale of A's and C's rotation noise, as a fraction of B's: an estimate at
+#: zero would give the Laplace proposal no width in log sigma.
+_PROPOSAL_FLOOR = 0.1
+
+
+#: The six entries (row, column) of a symmetric 3x3 matrix: 00, 01, 02, 11, 12, 22.
+_UPPER = (np.array([0, 0, 0, 1, 1, 2]), np.array([0, 1, 2, 1, 2, 2]))
+
+
+def _det_quad3(K, u):
+    """Determinants (K, n) and ``u^T adj(S) u`` (K, n) of symmetric 3x3 matrices given by their
+    :data:`_UPPER` entries ``K`` (K, n, 6), with ``u`` (K, n, 3)."""
+    a, b, c, d, e, f = (K[..., j] for j in range(6))
+    A, B, C = d * f - e * e, c * e - b * f, b * e - c * d
+    D, E, F = a * f - c * c, b * c - a * e, a * d - b * b
+    x, y, z = u[..., 0], u[..., 1], u[..., 2]
+    quad = A * x * x + D * y * y + F * z * z + 2.0 * (B * x * y + C * x * z + E * y * z)
+    return a * A + b * B + c * C, quad
+
+
+class ComponentLikelihood:
+    """Gaussian log-likelihood of tangent residuals for many rows of variance components.
+
+    Parameters
+    ----------
+    factors : relax.variance.components._Factors
+        The components' factors at the refined estimate.
+    """
+
+    def __init__(self, factors: _Factors):
+        self.factors = factors
+        n = factors.T2.shape[0]
+        self.T2 = factors.T2  # (n, 3, 3)
+        self.T3 = np.broadcast_to(factors.T3, (n, 3, 3))
+        # the upper entries (n, 6) of the three matrices the Schur complement K is made of
+        self.TT2, self.TT3, self.C23 = (
+            np.ascontiguousarray(np.broadcast_to(M, (n, 3, 3))[:, _UPPER[0], _UPPER[1]])
+            for M in (factors.TT2, factors.TT3, factors.C23)
+        )
+        self._eye = np.eye(3)[_UPPER]
+
+    @classmethod
+    def at(cls, X, Z, B_pred):
+        """At the estimate (X, Z) with the predicted B (n, 4, 4)."""
+        return cls(_Factors.at(X, Z, B_pred))
+
+    def log_likelihood(self, r, s):
+        r""":math:`-\tfrac12\sum_i(\log\det\Sigma_i(s) + r_i^\top\Sigma_i(s)^{-1}r_i)`.
+
+        Parameters
+        ----------
+        r : ndarray, shape (K, n, 6)
+            Residuals, one row of measurements per walker.
+        s : ndarray, shape (K, 4)
+            Variances of :data:`relax.variance.COMPONENTS`, per walker.
+
+        Returns
+        -------
+        ndarray, shape (K,)
+        """
+        s0, s1, s2, s3 = (s[:, k, None, None] for k in range(4))  # (K, 1, 1)
+        a = s0 + s2 + s3
+        K = (s2 - s2 * s2 / a) * self.TT2 + (s3 - s3 * s3 / a) * self.TT3
+        K = K - (s2 * s3 / a) * self.C23 + s1 * self._eye
+        w, v = r[..., :3], r[..., 3:]
+        Qw = s2 * np.einsum("nij,knj->kni", self.T2, w) + s3 * np.einsum("nij,knj->kni", self.T3, w)
+        det, quad = _det_quad3(K, v - Qw / a)
+        a = a[:, 0, 0]
+        n = r.shape[1]
+        total = np.einsum("kni,kni->k", w, w) / a + np.sum(quad / det, axis=1)
+        logdet = 3.0 * n * np.log(a) + np.sum(np.log(np.maximum(det, 1e-300)), axis=1)
+        return np.where(np.all(det > 0, axis=1), -0.5 * (logdet + total), -np.inf)
+
+    def covariances(self, s):
+        """Residual covariances (n, 6, 6) at one row of variances ``s`` (4,)."""
+        return self.factors.covariances(np.asarray(s, dtype=float))
+
+    def log_sigma_laplace(self, s, weights=None):
+        r"""Proposal mean (4,) and covariance (4, 4) of :math:`u = \log\sigma` at variances ``s``.
+
+        The inverse Fisher information of the variances carried to :math:`u`
+        (:math:`ds/du = 2s`); A's and C's scales are first raised to at least
+        ``_PROPOSAL_FLOOR`` of B's rotation scale, so that an estimate at zero still gives the
+        proposal a width. Only the sampler's speed depends on this, never what it samples.
+        """
+        s = np.asarray(s, dtype=float).copy()
+        s[2:] = np.maximum(s[2:], _PROPOSAL_FLOOR**2 * s[0])
+        G = np.moveaxis(self.factors.g.reshape(-1, 6, 4, 3), 2, 0)
+        F = component_information(s, G @ G.swapaxes(-1, -2), weights)
+        J = np.diag(2.0 * s)
+        cov = np.linalg.inv(J @ F @ J)
+        return 0.5 * np.log(s), cov
+
+
+def _hessian(f, z0, h):
+    """Gradient (d,) and Hessian (d, d) of a vectorised ``f`` at ``z0`` by central differences."""
+    d = z0.size
+    E = np.eye(d) * h
+    rows = [z0, *(z0 + E), *(z0 - E)]
+    pairs = [(i, j) for i in range(d) for j in range(i + 1, d)]
+    for i, j in pairs:
+        rows += [z0 + E[i] + E[j], z0 - E[i] - E[j], z0 + E[i] - E[j], z0 - E[i] + E[j]]
+    v = f(np.array(rows))
+    f0, fp, fm = v[0], v[1 : d + 1], v[d + 1 : 2 * d + 1]
+    g = (fp - fm) / (2 * h)
+    H = np.diag((fp - 2 * f0 + fm) / h**2)
+    q = v[2 * d + 1 :].reshape(-1, 4)
+    for k, (i, j) in enumerate(pairs):
+        H[i, j] = H[j, i] = (q[k, 0] + q[k, 1] - q[k, 2] - q[k, 3]) / (4 * h * h)
+    return g, H
+
+
+def observed_laplace(log_prob, mean, cov, steps=2, h=0.2):
+    r"""The Laplace approximation of ``log_prob`` from its observed information at its mode.
+
+    Newton steps from ``mean`` with the gradient and Hessian by central differences, taken in
+    the coordinates :math:`z = L^{-1}(\theta - \mu)` of a first guess ``cov`` :math:`= LL^\top`
+    (so that one step ``h`` fits every coordinate); a step is kept only where it raises
+    ``log_prob``, and the covariance is the inverse of the negative Hessian at the last point
+    (``cov`` where that is not positive definite).
+
+    Parameters
+    ----------
+    log_prob : callable
+        Vectorised, rows (K, d) -> (K,).
+    mean : ndarray, shape (d,)
+    cov : ndarray, shape (d, d)
+    steps : int
+    h : float
+        The difference step, in standard deviations of ``cov``.
+
+    Returns
+    -------
+    mean : ndarray, shape (d,)
+    cov : ndarray, shape (d, d)
+    """
+    L = np.linalg.cholesky(cov)
+
+    def f(z):
+        return log_prob(mean + z @ L.T)
+
+    z = np.zeros(mean.size)
+    best = f(z[None])[0]
+    for _ in range(steps + 1):
+        g, H = _hessian(f, z, h)
+        w, V = np.linalg.eigh(-H)
+        if w[0] <= 0:
+            return mean + L @ z, cov
+        cov_z = (V / w) @ V.T
+        step = cov_z @ g
+        if _ == steps:
+            break
+        trial = f((z + step)[None])[0]
+        if not trial > best:
+            break
+        z, best = z + step, trial
+    return mean + L @ z, L @ cov_z @ L.T
