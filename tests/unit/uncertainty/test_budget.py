@@ -14,7 +14,9 @@ from uncertainty.posterior import Posterior, sample_posterior
 @pytest.fixture(scope="module")
 def sampled():
     sim = simulate(40, 0, TABLE2, rng=21)
-    post = sample_posterior(sim.data, Estimate(*sim.truth, method="truth"), rng=0)
+    # B's noise alone in the model: the robot term is then none, and the calibration term is
+    # the near-Gaussian posterior these checks compare with the linear propagation
+    post = sample_posterior(sim.data, Estimate(*sim.truth, method="truth"), "B", rng=0)
     return sim, post
 
 
@@ -132,3 +134,62 @@ def test_budget_bad_input(sampled):
         accuracy_budget(post, sim.data, [0, 0, 0], "T", tracker_95_mm=-1)
     with pytest.raises(ValueError, match="posterior"):
         accuracy_budget(None, sim.data, [0, 0, 0], "T")
+
+
+def _robot_monte_carlo(est, C, target, sd, frame, draws, rng):
+    """95 % radial bound (mm) of the point moved by C exp(gamma), by brute force."""
+    X, Y, Z = est.transforms
+    xi = rng.standard_normal((draws, 6)) * np.repeat(sd, 3)
+    Cs = C[None] @ exp_se3(xi)
+    p = np.append(target, 1.0)
+    moved = (Y @ Cs @ (Z @ p if frame == "T" else p))[:, :3]
+    ref = (Y @ C @ (Z @ p if frame == "T" else p))[:3]
+    return np.quantile(np.linalg.norm(moved - ref, axis=1), 0.95) * 1e3
+
+
+@pytest.mark.parametrize("frame", ["T", "F2"])
+def test_robot_term_matches_monte_carlo_and_combines(frame):
+    """The robot term against perturbing C itself; total = RSS of the three; sources named."""
+    rng = np.random.default_rng(3)
+    sim = simulate(20, 0, TABLE2, rng=2)
+    est = Estimate(*sim.truth, method="truth")
+    post = _synthetic_posterior(est, rng.standard_normal((4000, 18)) * 1e-4)
+    tip, sd = [0.01, -0.02, 0.12], (np.deg2rad(0.05), 0.2e-3)
+    b = accuracy_budget(post, sim.data, tip, frame, 0.3, rng=0, robot_sd=sd, tracker_source="x")
+    oracle = _robot_monte_carlo(est, sim.data.C[0], tip, sd, frame, 400_000, rng)
+    assert b.robot_95 == pytest.approx(oracle, rel=0.03)  # 20000 draws: quantile error ~1 %
+    assert b.total_95 == pytest.approx(np.sqrt(b.calibration_95**2 + 0.3**2 + b.robot_95**2))
+    assert b.robot_source == "from a data sheet" and b.tracker_source == "x"
+    d = b.to_dict()
+    assert d["robot_95_mm"] == b.robot_95 and "robot^2" in d["rule"]
+    with pytest.raises(ValueError, match="robot_sd"):
+        accuracy_budget(post, sim.data, tip, frame, robot_sd=(-1.0, 0.0))
+
+
+def test_robot_term_sources():
+    """Estimated (C's posterior rotation noise), given (a NoiseModel), none (B only, frame B2)."""
+    from dataclasses import replace
+
+    from relax.noise import NoiseModel
+
+    rng = np.random.default_rng(4)
+    sim = simulate(20, 0, TABLE2, rng=2)
+    est = Estimate(*sim.truth, method="truth")
+    base = _synthetic_posterior(est, rng.standard_normal((2000, 18)) * 1e-4)
+    none = accuracy_budget(base, sim.data, [0, 0, 0.1], "T", rng=0)
+    assert none.robot_95 == 0.0 and none.robot_source.startswith("none")
+    assert none.total_95 == pytest.approx(none.calibration_95)
+    ns = np.column_stack(
+        [np.full(2000, 0.01), np.full(2000, 1e-3), np.full(2000, 0.002), np.full(2000, 0.003)]
+    )
+    estimated = replace(base, mode="components", noise_samples=ns)
+    b = accuracy_budget(estimated, sim.data, [0, 0, 0.1], "F2", rng=0)
+    # rotation only: the point at |q| = 0.1 m moves 0.003 * 0.1 m per axis across q (2 axes)
+    expect = 0.003 * 0.1 * 1e3 * np.sqrt(chi2.ppf(0.95, 2))
+    assert b.robot_95 == pytest.approx(expect, rel=0.03) and b.robot_source.startswith("estimated")
+    given = replace(base, noise=NoiseModel(B=(0.01, 1e-3), C=(0.0, 1e-3)))
+    g = accuracy_budget(given, sim.data, [0, 0, 0.1], "T", rng=0)
+    assert g.robot_95 == pytest.approx(np.sqrt(chi2.ppf(0.95, 3)), rel=0.03)
+    assert g.robot_source == "given"
+    b2 = accuracy_budget(estimated, sim.data, [0, 0, 0.1], "B2", rng=0)
+    assert b2.robot_95 == 0.0

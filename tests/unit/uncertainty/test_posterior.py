@@ -264,3 +264,66 @@ def test_to_arviz(paper120):
     assert idata.posterior["Y_vx"].shape == (1, len(post.samples))
     assert float(idata.posterior["Y_vx"].std()) == pytest.approx(np.sqrt(post.cov[9, 9]), rel=1e-3)
     assert float(az.ess(idata, var_names=["Y_vx"])["Y_vx"]) > 1000
+
+
+def test_component_likelihood_matches_scipy():
+    """The 3x3 Schur-complement likelihood against scipy's Gaussian with Sigma_i(s) built whole."""
+    from scipy.stats import multivariate_normal
+
+    from uncertainty.posterior.components import ComponentLikelihood
+
+    sim = simulate(8, 0, TABLE2, rng=3)
+    X, Y, Z = sim.truth
+    d = sim.data
+    r, _, P = tangent_residuals(d.A, d.B, d.C, X, Y, Z, jacobian=False)
+    lik = ComponentLikelihood.at(X, Z, P)
+    rng = np.random.default_rng(1)
+    s = np.exp(rng.normal(-9, 1.5, (4, 4)))
+    rr = r[None] + rng.normal(0, 1e-3, (4,) + r.shape)
+    ours = lik.log_likelihood(rr, s)
+    ref = [
+        sum(
+            multivariate_normal(np.zeros(6), S).logpdf(x) for x, S in zip(rr[k], lik.covariances(v))
+        )
+        + 3 * d.n * np.log(2 * np.pi)
+        for k, v in enumerate(s)
+    ]
+    np.testing.assert_allclose(ours, ref, rtol=1e-10)
+
+
+def test_components_log_prob_and_noise_choice():
+    """ "ABC": 22-d log-posterior = Haar + Gaussian likelihood of Sigma_i(s) (uniform-sigma priors);
+    "auto" follows the refiner's score test; bad choices are refused."""
+    from uncertainty.posterior.components import ComponentLikelihood
+    from uncertainty.posterior.model import _log_haar
+
+    sim, est = _refined(30, TABLE2, 5, model_noise="auto")
+    assert est.diagnostics["noise"]["estimated_components"] == "ABC"
+    model = PosteriorModel(sim.data, est, "ABC")
+    assert model.ndim == 22 and model.mode == "components"
+    rng = np.random.default_rng(2)
+    # A's or C's scale may be estimated at zero: draw around a floor of a tenth of B's rotation
+    sd = np.sqrt(np.maximum(model.variances_at_mode, 0.01 * model.variances_at_mode[0]))
+    sd = sd * rng.uniform(0.7, 1.3, (3, 4))
+    theta = np.concatenate([rng.normal(0, 1e-4, (3, 18)), np.log(sd[:, :1]), sd[:, 1:]], axis=1)
+    r = model.residuals(theta)
+    X, _, Z = est.transforms
+    P = tangent_residuals(sim.data.A, sim.data.B, sim.data.C, *est.transforms, jacobian=False)[2]
+    ll = ComponentLikelihood.at(X, Z, P).log_likelihood(r, sd**2)
+    np.testing.assert_allclose(model.log_prob(theta), ll + _log_haar(theta[:, :18]), rtol=1e-12)
+    bad = theta.copy()
+    bad[0, 20] = -1e-3  # a negative scale
+    assert model.log_prob(bad)[0] == -np.inf
+    with pytest.raises(ValueError, match="noise"):
+        sample_posterior(sim.data, est, noise="AB")
+    with pytest.raises(ValueError, match="sample_noise"):
+        sample_posterior(sim.data, est, noise="ABC", sample_noise=True)
+
+
+def test_auto_keeps_b_only_data_b_only():
+    """B-only noise: the score test finds no robot noise, so the default is the B-only posterior."""
+    sim, est = _refined(30, Noise(B=(deg_to_rad(0.5), mm_to_m(0.5)), distribution="gaussian"), 6)
+    post = sample_posterior(sim.data, est, rng=3)
+    assert post.mode == "marginal" and post.noise_selection["model"] == "B"
+    assert post.noise_selection["abc_score"] < post.noise_selection["threshold"]
+    assert post.summary()["noise_selection"]["requested"] == "auto"
