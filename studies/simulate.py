@@ -53,7 +53,8 @@ class Noise:
 
     ``distribution="uniform"`` draws each tangent component uniformly in
     ``[-level, level]`` (the paper's Table 2); ``"gaussian"`` uses ``level`` as
-    the standard deviation. Applied as a right perturbation ``T exp(xi)``.
+    the standard deviation, and ``"student-t"`` too, with Student's t of 4 degrees of freedom
+    (heavy tails). Applied as a right perturbation ``T exp(xi)``.
     """
 
     A: tuple | None = None
@@ -83,6 +84,10 @@ TABLE2 = Noise(
 )
 
 
+#: Degrees of freedom of the heavy-tailed ``"student-t"`` noise (finite variance).
+_T_DOF = 4.0
+
+
 def perturb(T, level, distribution, rng):
     """Right-perturb transforms (n, 4, 4) by noise of ``level`` (rotation, translation)."""
     if level is None:
@@ -93,8 +98,12 @@ def perturb(T, level, distribution, rng):
         xi = rng.uniform(-1.0, 1.0, (n, 6)) * scale
     elif distribution == "gaussian":
         xi = rng.standard_normal((n, 6)) * scale
+    elif distribution == "student-t":  # 4 degrees of freedom, scaled to standard deviation level
+        xi = rng.standard_t(_T_DOF, (n, 6)) * scale / np.sqrt(_T_DOF / (_T_DOF - 2))
     else:
-        raise ValueError(f"Expected `distribution` 'uniform' or 'gaussian', got {distribution!r}")
+        raise ValueError(
+            f"Expected `distribution` 'uniform', 'gaussian' or 'student-t', got {distribution!r}"
+        )
     return T @ exp_se3(xi)
 
 
@@ -164,7 +173,7 @@ def noise_model(noise: Noise) -> NoiseModel | None:
     """
     if noise.B is None:
         return None
-    f = 1.0 if noise.distribution == "gaussian" else 1 / np.sqrt(3)
+    f = 1 / np.sqrt(3) if noise.distribution == "uniform" else 1.0
     return NoiseModel(B=_scaled(noise.B, f), A=_scaled(noise.A, f), C=_scaled(noise.C, f))
 
 

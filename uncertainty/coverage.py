@@ -67,17 +67,20 @@ def coverage_trial(draw, seed, noise=None, method="laplace", level=0.95, **sampl
     draw : callable
         ``draw(seed) -> (CalibrationData, (X, Y, Z) truth)``.
     seed : int
-    noise : NoiseModel, optional
-        The (true) noise model given to the posterior; ``None``: B's scales unknown.
+    noise : NoiseModel or {"auto", "B", "ABC"}, optional
+        The (true) noise model given to the posterior, or which scales are unknown (as
+        :func:`uncertainty.posterior.sample_posterior` takes it); ``None``: ``"B"``.
     method : {"laplace", "emcee"}
+        ``"laplace"`` with unknown scales plugs in the refiner's estimates.
     """
     data, truth = draw(seed)
+    noise = "B" if noise is None else noise
     # The refiner starts at the truth: it then finds the ML estimate without any initializer's
     # failure modes.
-    est = refine(data, Estimate(*truth, method="truth"), noise="B" if noise is None else noise)
+    est = refine(data, Estimate(*truth, method="truth"), noise=noise)
     d = truth_offsets(est, truth)
     if method == "laplace":
-        cov = laplace_covariance(data, est, noise)
+        cov = laplace_covariance(data, est, noise if isinstance(noise, NoiseModel) else None)
         z = norm.ppf(0.5 + level / 2)
         inside = np.abs(d) <= z * np.sqrt(np.diag(cov))
         d2 = float(d @ np.linalg.solve(cov, d))
@@ -117,6 +120,24 @@ class CoverageResult:
     def mean_d2(self) -> float:
         return float(np.mean(self.d2))
 
+    @property
+    def distance_ratio(self) -> float:
+        """Mean squared Mahalanobis distance over its calibrated value, 18 (1 when calibrated)."""
+        return self.mean_d2 / len(self.names)
+
+    def part_rates(self) -> dict:
+        """Mean coverage per unknown and part: ``{"X.rotation": rate, ..., "rotation": ...,
+        "translation": ..., "overall": ...}``."""
+        rates = np.asarray(self.rates).reshape(3, 2, 3)
+        out = {}
+        for k, T in enumerate("XYZ"):
+            for j, part in enumerate(("rotation", "translation")):
+                out[f"{T}.{part}"] = float(rates[k, j].mean())
+        out["rotation"] = float(rates[:, 0].mean())
+        out["translation"] = float(rates[:, 1].mean())
+        out["overall"] = float(rates.mean())
+        return out
+
     def table(self):
         """Rows (name, coverage rate)."""
         return list(zip(self.names, (float(r) for r in self.rates)))
@@ -134,8 +155,9 @@ def coverage_check(
     draw : callable
         ``draw(seed) -> (CalibrationData, truth)``; picklable when ``jobs > 1``.
     sets : int
-    noise : NoiseModel, optional
-        The true noise model (given to the posterior); ``None``: B's scales unknown.
+    noise : NoiseModel or {"auto", "B", "ABC"}, optional
+        The true noise model (given to the posterior), or which scales are unknown
+        (:func:`coverage_trial`); ``None``: B's.
     method : {"laplace", "emcee"}
     level : float
     seed : int
@@ -147,8 +169,14 @@ def coverage_check(
     """
     if int(sets) < 1:
         raise ValueError(f"Expected `sets` >= 1, got {sets!r}")
-    if noise is not None and not isinstance(noise, NoiseModel):
-        raise ValueError(f"Expected `noise` to be a NoiseModel or None, got {type(noise).__name__}")
+    if (
+        noise is not None
+        and not isinstance(noise, NoiseModel)
+        and noise not in ("auto", "B", "ABC")
+    ):
+        raise ValueError(
+            f"Expected `noise` to be a NoiseModel, 'auto', 'B', 'ABC' or None, got {noise!r}"
+        )
     seeds = np.random.SeedSequence(seed).generate_state(int(sets)).tolist()
     t0 = time.perf_counter()
     from functools import partial

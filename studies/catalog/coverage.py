@@ -12,6 +12,10 @@ posterior is least Gaussian and a sampler costs least) repeats the check.
 Outputs: ``coverage.csv`` (coverage per coordinate and method),
 ``coverage.png`` (rates with the binomial band; the distribution of
 :math:`d^2` against :math:`\chi^2_{18}`), and a summary.
+
+Then the robot-noise scenarios of :mod:`._robot_coverage` (B only, A-B-C known, A-B-C
+unknown, heavy tails, a correlated robot error; the default posterior as a user runs it):
+``coverage_robots.csv`` and ``coverage_robots.png``, and ``robot_noise`` in the summary.
 """
 
 from __future__ import annotations
@@ -27,7 +31,7 @@ from uncertainty.coverage import binomial_bounds, coverage_check
 from uncertainty.laplace import PARAMETER_NAMES
 
 from ..simulate import ABC, noise_model, simulated_set
-from . import _plots
+from . import _plots, _robot_coverage
 
 NAME = "coverage"
 HELP = (
@@ -117,4 +121,5 @@ def run(out, quick=False, seed=0, jobs=1):
             "mean_d2": r.mean_d2,
             "wall_time_s": r.wall_time,
         }
+    summary["robot_noise"] = _robot_coverage.run(out, quick, seed, jobs)
     return summary
