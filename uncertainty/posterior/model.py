@@ -23,7 +23,7 @@ from relax.variance import fit_variance_components, variance_components
 from relax.variance.components import _model_variances
 
 from ..laplace import PARAMETER_NAMES, laplace_covariance
-from .components import NOISE_NAMES, ComponentLikelihood, observed_laplace
+from .components import NOISE_NAMES, ComponentLikelihood
 
 __all__ = ["PosteriorModel"]
 
@@ -286,35 +286,32 @@ class PosteriorModel:
     def _components_laplace(self):
         r"""Laplace approximation of the posterior with B's, A's and C's scales unknown.
 
-        First the observed information of the log-posterior in :math:`(\delta, u)` at its mode
-        (:func:`.components.observed_laplace`, from the estimated variances plugged in). Its
-        :math:`\delta` block alone is too narrow: the posterior of X, Y, Z is a mixture over
-        the scales, and its variance is the conditional one averaged over them (measured
-        1.3-1.5 times the plug-in at n = 40). So the :math:`\delta` block is replaced by that
-        average, :math:`E_u[\mathcal I(u)^{-1}] + \Sigma_{\delta u}\Sigma_{uu}^{-1}
-        \Sigma_{u\delta}`, the inverse Fisher information at :data:`_SCALE_DRAWS` scales drawn
-        from the Gaussian of :math:`u`, plus the spread of the conditional mean.
+        The scales' block is the inverse Fisher information of the log-scales at the refiner's
+        estimates (restricted likelihood: the variance the fit of X, Y, Z took is added back),
+        carried to the sampled coordinates. The :math:`\delta` block is not the plug-in inverse
+        Fisher information at those estimates: the posterior of X, Y, Z is a mixture over the
+        scales, whose variance is the conditional one averaged over them (measured 1.2-1.6
+        times the plug-in at n = 40). So it is :math:`E_u[\mathcal I(u)^{-1}]`, averaged over
+        :data:`_SCALE_DRAWS` log-scales drawn from their Gaussian (the expected information
+        has no cross terms between :math:`\delta` and the scales). The joint mode is no
+        centre for it: like the ML variances it leaves out the 18 degrees of freedom of
+        X, Y, Z, and its narrower scales give a narrower :math:`\delta` block.
         """
-        cov18 = laplace_covariance(self.data, self.estimate, self.plug_in_noise())
         mean_u, cov_u = self._components.log_sigma_laplace(self.variances_at_mode)
+        z = np.random.default_rng(0).standard_normal((_SCALE_DRAWS, 4))  # fixed: deterministic
+        u = mean_u + z @ np.linalg.cholesky(cov_u).T
+        inner = np.mean(
+            [
+                laplace_covariance(self.data, self.estimate, _components_noise(np.exp(2 * row)))
+                for row in u
+            ],
+            axis=0,
+        )
         # to the sampled coordinates: log sigma for B's rotation, sigma for the others
         sd = np.exp(mean_u)
         jac = np.diag(np.r_[1.0, sd[1:]])
         mean = np.concatenate([np.zeros(18), [mean_u[0]], sd[1:]])
-        cov = np.block([[cov18, np.zeros((18, 4))], [np.zeros((4, 18)), jac @ cov_u @ jac]])
-        mean, cov = observed_laplace(self.log_prob, mean, cov)
-        Suu, Sdu = cov[18:, 18:], cov[:18, 18:]
-        z = np.random.default_rng(0).standard_normal((_SCALE_DRAWS, 4))  # fixed: deterministic
-        u = self.scales(mean[18:] + z @ np.linalg.cholesky(Suu).T)
-        inner = np.mean(
-            [
-                laplace_covariance(self.data, self.estimate, _components_noise(row**2))
-                for row in np.abs(u)
-            ],
-            axis=0,
-        )
-        cov = cov.copy()
-        cov[:18, :18] = inner + Sdu @ np.linalg.solve(Suu, Sdu.T)
+        cov = np.block([[inner, np.zeros((18, 4))], [np.zeros((4, 18)), jac @ cov_u @ jac]])
         return mean, cov
 
     def draw_noise(self, delta, rng):
