@@ -69,6 +69,17 @@ def test_posterior_text_output(datafile, capsys):
     )
 
 
+def test_posterior_noise_choice(datafile, capsys):
+    """--noise-estimate B: B's scales only, said in --json and in the text; the default is auto."""
+    capsys.readouterr()
+    assert main(["posterior", str(datafile), "--noise-estimate", "B", "--json"]) == 0
+    res = json.loads(capsys.readouterr().out)
+    assert res["noise_selection"]["requested"] == "B" and res["noise_selection"]["model"] == "B"
+    assert res["diagnostics"]["noise_mode"] == "marginal" and "noise_A" not in res
+    assert main(["posterior", str(datafile), "--noise-estimate", "B", "--max-steps", "200"]) == 0
+    assert "noise model: B (B scales unknown, sampled; requested B" in capsys.readouterr().out
+
+
 def test_posterior_bad_input(datafile, tmp_path, capsys):
     _one_line_error(capsys, ["posterior", str(tmp_path / "missing.npz")], "")
     _one_line_error(
