@@ -2,7 +2,9 @@
 
 Target (issue 5): at least 2000 effective samples in at most 30 s at n = 120 on
 2 cores. Each run simulates the paper's data (Table 2 noise, uniform), refines,
-and samples the posterior with B's noise scales unknown (integrated out) to the
+and samples the posterior with the noise scales unknown (the default, ``"auto"``: Table 2 puts
+noise on A and C too, so the refiner's score test finds it and A's and C's rotation scales are
+sampled beside B's, 22 dimensions; before issue 17, B's scales alone, integrated out) to the
 stopping rule (chain longer than 50 autocorrelation times, tau stable), then
 prints walkers, steps, tau, acceptance, ESS, wall and CPU time, ESS per second.
 

@@ -88,3 +88,20 @@ def test_emcee_coverage_40_sets():
     lo, hi = binomial_bounds(40)
     assert np.all((r.rates >= lo) & (r.rates <= hi)), dict(r.table())
     assert abs(r.mean_d2 - 18) < 4 * 6 / np.sqrt(40), r.mean_d2
+
+
+def test_unknown_robot_noise_laplace_calibrated():
+    """A, B, C noise of unknown level (n = 40): the default model ("auto") is calibrated, B-only
+    was overconfident (measured on these sets: distance ratio 1.22 against 1.08; 40 sets do not
+    separate the two decisively, paired t = 2.2, so that is not asserted). Bounds, 40 sets: the mean coverage of 18 correlated coordinates, each
+    Binomial(40, 0.95) (sd 3.4 %), within 0.95 +- 0.07; the distance ratio, a mean of 40
+    chi-square(18) / 18 (sd 0.053), within 1 +- 0.21 (4 sd)."""
+    from functools import partial
+
+    from studies.simulate import ABC, simulated_set
+
+    draw = partial(simulated_set, n=40, noise=ABC)
+    auto = coverage_check(draw, 40, "auto", "laplace", seed=11)
+    parts = auto.part_rates()
+    assert 0.88 <= parts["overall"] <= 1.0 and 0.79 <= auto.distance_ratio <= 1.21, (parts, auto)
+    assert parts["rotation"] >= 0.85 and parts["translation"] >= 0.85, parts
