@@ -91,11 +91,14 @@ def test_emcee_coverage_40_sets():
 
 
 def test_unknown_robot_noise_laplace_calibrated():
-    """A, B, C noise of unknown level (n = 40): the default model ("auto") is calibrated, B-only
-    was overconfident (measured on these sets: distance ratio 1.22 against 1.08; 40 sets do not
-    separate the two decisively, paired t = 2.2, so that is not asserted). Bounds, 40 sets: the
-    mean coverage of 18 correlated coordinates, each Binomial(40, 0.95) (sd 3.4 %), within 0.95 +- 0.07; the distance ratio, a mean of 40
-    chi-square(18) / 18 (sd 0.053), within 1 +- 0.21 (4 sd)."""
+    """A, B, C noise of unknown level (n = 40): the default model ("auto") is calibrated.
+
+    Bounds, 40 sets: the mean coverage of 18 correlated coordinates, each Binomial(40, 0.95)
+    (sd 3.4 %), within 0.95 +- 0.07; the distance ratio, a mean of 40 chi-square(18) / 18
+    (sd 0.053), within 1 +- 0.21 (4 sd). B-only was overconfident (measured on these sets:
+    distance ratio 1.22 against 1.08; 40 sets do not separate the two decisively, paired
+    t = 2.2, so that is not asserted).
+    """
     from functools import partial
 
     from studies.simulate import ABC, simulated_set
