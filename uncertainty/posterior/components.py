@@ -121,7 +121,7 @@ class ComponentLikelihood:
         The inverse Fisher information of the variances carried to :math:`u`
         (:math:`ds/du = 2s`); A's and C's scales are first raised to at least
         ``_PROPOSAL_FLOOR`` of B's rotation scale, so that an estimate at zero still gives the
-        proposal a width. Only the sampler's speed depends on this, never what it samples.
+        proposal a width, and no standard deviation of ``u`` exceeds one. Only the sampler's speed depends on this, never what it samples.
         """
         s = np.asarray(s, dtype=float).copy()
         s[2:] = np.maximum(s[2:], _PROPOSAL_FLOOR**2 * s[0])
@@ -129,4 +129,8 @@ class ComponentLikelihood:
         F = component_information(s, G @ G.swapaxes(-1, -2), weights)
         J = np.diag(2.0 * s)
         cov = np.linalg.inv(J @ F @ J)
-        return 0.5 * np.log(s), cov
+        # A scale the data leave near zero has a log without bound below: its Gaussian is no
+        # approximation there, so its standard deviation in the log is capped at one (a factor
+        # e either way), correlations kept.
+        cap = np.minimum(1.0, 1.0 / np.sqrt(np.diag(cov)))
+        return 0.5 * np.log(s), cov * np.outer(cap, cap)

@@ -100,8 +100,10 @@ def test_report_command_writes_a_self_contained_page(tmp_path, capsys):
     rows = dict(re.findall(r"<tr><td>([^<]+)</td><td>([\d.]+)</td></tr>", page))
     calib = float(rows["calibration, 95 % radial bound at the worst configuration"])
     total = float(rows["total, root-sum-square"])
-    assert float(rows["tracker, 95 % radial bound (given)"]) == 0.25
-    assert total == pytest.approx(np.hypot(calib, 0.25), abs=2e-4)
+    assert float(rows["tracker, 95 % radial bound (given (--tracker-mm))"]) == 0.25
+    robot = [float(v) for k, v in rows.items() if k.startswith("robot pose at use time")]
+    assert len(robot) == 1  # its source, in the label, says where its scales come from
+    assert total == pytest.approx(np.sqrt(calib**2 + 0.25**2 + robot[0] ** 2), abs=3e-4)
     # an existing report is not overwritten without --force: one line on stderr
     assert main(argv) == 2
     err = capsys.readouterr().err.strip().splitlines()
