@@ -73,12 +73,14 @@ PARTS = ("overall", "rotation", "translation") + tuple(
 )
 
 
-def run(out, quick, seed, jobs):
+def run(out, quick, seed, jobs, sets=None):
     """Run the scenarios; write ``coverage_robots.csv`` and ``coverage_robots.png``.
 
+    ``sets`` (method -> data sets) overrides the quick and full counts.
     Returns the summary ``{scenario: {method: {"sets", "distance_ratio", **part rates}}}``.
     """
-    sets = {"laplace": 40, "emcee": 4} if quick else {"laplace": 400, "emcee": 24}
+    if sets is None:
+        sets = {"laplace": 40, "emcee": 4} if quick else {"laplace": 400, "emcee": 24}
     summary = {}
     for k, (name, (draw, noise)) in enumerate(SCENARIOS.items()):
         summary[name] = {}
@@ -116,14 +118,12 @@ def _figure(summary, out, quick, seed):
     fig, axes = plt.subplots(1, 2, figsize=(12, 4.2), gridspec_kw={"width_ratios": [3, 1]})
     names = list(summary)
     x = np.arange(len(names))
-    for j, (method, part, mark) in enumerate(
-        [
-            ("laplace", "rotation", "o"),
-            ("laplace", "translation", "s"),
-            ("emcee", "rotation", "^"),
-            ("emcee", "translation", "v"),
-        ]
-    ):
+    methods = list(summary[names[0]])
+    marks = {("laplace", "rotation"): "o", ("laplace", "translation"): "s"}
+    marks.update({("emcee", "rotation"): "^", ("emcee", "translation"): "v"})
+    for j, ((method, part), mark) in enumerate(marks.items()):
+        if method not in methods:
+            continue
         y = [100 * summary[n][method][part] for n in names]
         sets = summary[names[0]][method]["sets"]
         axes[0].plot(x + 0.08 * (j - 1.5), y, mark, label=f"{method} (N = {sets}), {part}")
@@ -133,7 +133,7 @@ def _figure(summary, out, quick, seed):
     axes[0].set_ylabel("95 % intervals containing the truth [%]")
     axes[0].legend(fontsize=7, loc="lower left", ncol=2)
     axes[0].set_title(f"coverage with robot noise (n = {N_MEASUREMENTS})")
-    for j, method in enumerate(("laplace", "emcee")):
+    for j, method in enumerate(methods):
         axes[1].plot(
             x + 0.1 * j, [summary[n][method]["distance_ratio"] for n in names], "o", label=method
         )
