@@ -121,7 +121,8 @@ class ComponentLikelihood:
         The inverse Fisher information of the variances carried to :math:`u`
         (:math:`ds/du = 2s`); A's and C's scales are first raised to at least
         ``_PROPOSAL_FLOOR`` of B's rotation scale, so that an estimate at zero still gives the
-        proposal a width, and no standard deviation of ``u`` exceeds one. Only the sampler's speed depends on this, never what it samples.
+        proposal a width, and no standard deviation of ``u`` exceeds one. Only the sampler's
+        speed and the Laplace approximation depend on this, never what the sampler samples.
         """
         s = np.asarray(s, dtype=float).copy()
         s[2:] = np.maximum(s[2:], _PROPOSAL_FLOOR**2 * s[0])
