@@ -263,7 +263,11 @@ def _robot_term(q, sd, level, rng):
     """95 % radial bound (mm) of the point error ``R(-q^ w + v)`` for a robot pose error ``sd``."""
     q = np.asarray(q, dtype=float)
     cov = sd[0] ** 2 * (q @ q * np.eye(3) - np.outer(q, q)) + sd[1] ** 2 * np.eye(3)
-    return _radial_quantile_gaussian(cov * MM_PER_M**2, level, rng)
+    # rank 2 without translation noise (no error along q): a square root by eigenvalues, not
+    # a Cholesky factor, which rounding can make fail
+    w, V = np.linalg.eigh(cov * MM_PER_M**2)
+    e = rng.standard_normal((20000, 3)) @ (V * np.sqrt(np.maximum(w, 0.0))).T
+    return float(np.quantile(np.linalg.norm(e, axis=1), level))
 
 
 def accuracy_budget(

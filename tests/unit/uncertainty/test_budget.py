@@ -193,3 +193,8 @@ def test_robot_term_sources():
     assert g.robot_source == "given"
     b2 = accuracy_budget(estimated, sim.data, [0, 0, 0.1], "B2", rng=0)
     assert b2.robot_95 == 0.0
+    # no translation noise and q off the axes: a rank-2 covariance, still a bound
+    tip = np.array([0.03, -0.05, 0.08])
+    off = accuracy_budget(estimated, sim.data, tip, "F2", rng=0)
+    expect = 0.003 * np.linalg.norm(tip) * 1e3 * np.sqrt(chi2.ppf(0.95, 2))
+    assert off.robot_95 == pytest.approx(expect, rel=0.03)
