@@ -21,7 +21,7 @@ from .noise import NoiseModel
 from .refiner import estimate_noise_scales
 from .residuals import tangent_residuals
 
-__all__ = ["fisher_information", "recorded_noise"]
+__all__ = ["fisher_information", "fisher_contributions", "recorded_noise"]
 
 
 def fisher_information(A, B, C, X, Y, Z, noise: NoiseModel) -> np.ndarray:
@@ -37,10 +37,35 @@ def fisher_information(A, B, C, X, Y, Z, noise: NoiseModel) -> np.ndarray:
     -------
     ndarray, shape (18, 18)
     """
+    W = _whitened_jacobians(A, B, C, X, Y, Z, noise).reshape(-1, 18)
+    return W.T @ W
+
+
+def fisher_contributions(A, B, C, X, Y, Z, noise: NoiseModel) -> np.ndarray:
+    """Each measurement's term of :func:`fisher_information` (they sum to it).
+
+    What an experiment design weighs candidate by candidate (:mod:`uncertainty.design`).
+
+    Parameters
+    ----------
+    A, B, C : ndarray, shape (n, 4, 4)
+    X, Y, Z : ndarray, shape (4, 4)
+    noise : NoiseModel
+
+    Returns
+    -------
+    ndarray, shape (n, 18, 18)
+        ``J_i^T Sigma_i^{-1} J_i`` of measurement *i*.
+    """
+    W = _whitened_jacobians(A, B, C, X, Y, Z, noise)
+    return np.einsum("nki,nkj->nij", W, W)
+
+
+def _whitened_jacobians(A, B, C, X, Y, Z, noise):
+    """``L_i J_i`` (n, 6, 18): the whitened Jacobians both information functions are made of."""
     _, J, P = tangent_residuals(A, B, C, X, Y, Z)
     L = noise.whitening(A, X, Z, P)
-    W = (L @ J).reshape(-1, 18)
-    return W.T @ W
+    return L @ J
 
 
 def recorded_noise(data, estimate) -> NoiseModel:
