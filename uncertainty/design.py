@@ -58,6 +58,8 @@ __all__ = [
     "plan",
     "random_figures",
     "check_determined",
+    "information_of",
+    "learning_curve",
 ]
 
 #: The criteria by name.
@@ -167,7 +169,7 @@ def check_determined(info, what="the candidates"):
     )
 
 
-def _quantile_draws(rng=0, draws=4000):
+def _quantile_draws(rng=0, draws=2000):
     return np.random.default_rng(rng).standard_normal((draws, 3)) ** 2
 
 
@@ -295,7 +297,9 @@ def _relax_on(contributions, I0, criterion: Criterion, N):
         FD = FD / np.sqrt(criterion.value(uniform))  # objective near 1 for the solver
         objective = cp.Minimize(cp.matrix_frac(FD.T, info))
     problem = cp.Problem(objective, [w >= 0, w <= 1, cp.sum(w) == N])
-    problem.solve(solver=cp.CLARABEL)
+    with warnings.catch_warnings():  # "inaccurate" is judged by the certified bound instead
+        warnings.simplefilter("ignore", UserWarning)
+        problem.solve(solver=cp.CLARABEL)
     if w.value is None or problem.status not in ("optimal", "optimal_inaccurate"):
         raise RuntimeError(f"relaxation ended {problem.status}")
     return np.clip(np.asarray(w.value), 0.0, 1.0)
@@ -399,12 +403,16 @@ def plan(contributions, N, criterion: Criterion, I0=None, relax=True) -> Design:
     return Design(order, value, min(bound, value), method, weights, info, criterion.name)
 
 
-def random_figures(contributions, N, criterion, I0=None, subsets=100, rng=0) -> dict:
+def random_figures(
+    contributions, N, criterion, I0=None, subsets=100, rng=0, progress=False
+) -> dict:
     """The median over random N-subsets of each of :func:`design_figures`' figures."""
+    from tqdm import tqdm
+
     rng = np.random.default_rng(rng)
     I0 = np.zeros((18, 18)) if I0 is None else I0
     rows = []
-    for _ in range(subsets):
+    for _ in tqdm(range(subsets), desc="random subsets", disable=not progress, leave=False):
         pick = rng.choice(len(contributions), size=N, replace=False)
         rows.append(design_figures(I0 + contributions[pick].sum(0), criterion))
     return {key: float(np.median([r[key] for r in rows])) for key in rows[0]}
@@ -413,3 +421,26 @@ def random_figures(contributions, N, criterion, I0=None, subsets=100, rng=0) -> 
 def information_of(data, prior, noise) -> np.ndarray:
     """Fisher information (18, 18) of measured data at the prior: a sequential design's I0."""
     return fisher_information(data.A, data.B, data.C, *prior, noise)
+
+
+def learning_curve(contributions, sizes, criterion, I0=None, subsets=50, rng=0) -> list:
+    """Planned and random (median) figures for each N of ``sizes``: what more data would buy.
+
+    Returns
+    -------
+    list of dict
+        ``{"n": N, "planned": design_figures(...), "random": random_figures(...),
+        "bound": the relaxation's certified bound}`` per N.
+    """
+    out = []
+    for N in sizes:
+        d = plan(contributions, N, criterion, I0)
+        out.append(
+            {
+                "n": int(N),
+                "planned": design_figures(d.info, criterion),
+                "random": random_figures(contributions, N, criterion, I0, subsets, rng),
+                "bound": d.bound,
+            }
+        )
+    return out
