@@ -1,0 +1,91 @@
+"""``axbycz candidates`` and ``axbycz plan`` end to end, and their bad-input lines."""
+
+import json
+
+import numpy as np
+import pytest
+
+from studies.cli import main
+from studies.scenarios import EXPERIMENT_TRUTH
+
+
+@pytest.fixture(scope="module")
+def files(tmp_path_factory):
+    d = tmp_path_factory.mktemp("plan")
+    assert (
+        main(["candidates", "--restricted", "30,150", "--n", "80", "--out", str(d / "pool.csv")])
+        == 0
+    )
+    prior = {k: T.tolist() for k, T in zip("XYZ", EXPERIMENT_TRUTH)}
+    (d / "prior.json").write_text(json.dumps(prior))
+    return d
+
+
+def _plan(files, *extra):
+    return ["plan", str(files / "pool.csv"), "--prior", str(files / "prior.json"), *extra]
+
+
+def test_plan_json_and_plan_csv(files, capsys):
+    capsys.readouterr()
+    out = files / "plan.csv"
+    argv = _plan(files, "--n", "10", "--noise-B", "0.1,0.25", "--random", "20", "--json")
+    assert main([*argv, "--out", str(out)]) == 0
+    res = json.loads(capsys.readouterr().out)
+    assert len(res["selected"]) == 10 and len(set(res["selected"])) == 10
+    p, r = res["predicted"], res["random"]
+    assert p["bound"] <= p["criterion"] and p["rounding_gap"] >= 0
+    assert p["target_rms_mm"] < r["target_rms_mm"]
+    rows = (files / "pool.csv").read_text().splitlines()
+    chosen = out.read_text().splitlines()
+    assert chosen[0] == rows[0] and chosen[1:] == [rows[1 + i] for i in res["selected"]]
+    assert main([*argv, "--out", str(out)]) == 2  # not overwritten without --force
+
+
+@pytest.mark.parametrize(
+    "extra, message",
+    [
+        (["--n", "81", "--noise-B", "0.1,0.25"], "between 1 and the 80 candidates"),
+        (["--n", "5", "--noise-B", "0.1,0.25", "--frame", "W"], "`--frame`"),
+        (["--n", "5"], "--noise-B"),
+    ],
+)
+def test_bad_input_is_one_line_exit_2(files, capsys, extra, message):
+    capsys.readouterr()
+    assert main(_plan(files, *extra)) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("axbycz: error:") and message in err and "\n" not in err
+
+
+def test_bad_prior_and_undetermined_pool(files, capsys, tmp_path):
+    bad = {k: np.eye(4).tolist() for k in "XYZ"}
+    bad["Y"][0][0] = 2.0
+    (tmp_path / "bad.json").write_text(json.dumps(bad))
+    pool = files / "pool.csv"
+    capsys.readouterr()
+    argv = [
+        "plan",
+        str(pool),
+        "--prior",
+        str(tmp_path / "bad.json"),
+        "--n",
+        "3",
+        "--noise-B",
+        "0.1,0.25",
+    ]
+    assert main(argv) == 2
+    assert "`--prior` Y to be a rigid transform" in capsys.readouterr().err
+    one = tmp_path / "one.csv"
+    one.write_text("\n".join(pool.read_text().splitlines()[:2]) + "\n")
+    argv = [
+        "plan",
+        str(one),
+        "--prior",
+        str(files / "prior.json"),
+        "--n",
+        "1",
+        "--noise-B",
+        "0.1,0.25",
+    ]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert "determine X, Y, Z" in err and "undetermined direction" in err
