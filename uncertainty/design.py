@@ -342,6 +342,8 @@ def _exchange(contributions, I0, criterion, selected, max_passes=30, shortlist=1
             # The swaps worth evaluating: the unchosen with the steepest gradient (to first
             # order the gain of adding one) — a shortlist that keeps a pass fast on big pools.
             free = np.flatnonzero(~chosen)
+            if free.size == 0:  # every candidate chosen: nothing to exchange
+                break
             if free.size > shortlist:
                 g = criterion.gradient(info - contributions[j], contributions[free])
                 free = free[np.argsort(g)[:shortlist]]

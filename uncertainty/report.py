@@ -227,6 +227,56 @@ def _budget_plot(posterior, data, budget):
     return _png(fig)
 
 
+def _more_data_section(posterior, data, budget):
+    """ "What more data would buy": the target's 95 % bound against N, planned and random.
+
+    The candidates are the measured configurations themselves, the prior the estimate and the
+    noise the refiner's (:func:`relax.information.recorded_noise`): the curve says how many of
+    these poses, chosen well, reach the bound, and how many a random choice needs.
+    """
+    from matplotlib import pyplot as plt
+
+    from relax.information import recorded_noise
+
+    from . import design
+
+    est = posterior.estimate
+    prior, noise = est.transforms, recorded_noise(data, est)
+    crit = design.make_criterion("target", prior, (data.A, data.C), budget.target, budget.frame)
+    parts = design.candidate_information(data.A, data.C, prior, noise)
+    lo = min(data.n, max(6, data.n // 8))
+    sizes = np.unique(np.linspace(lo, data.n, 6).astype(int))
+    try:
+        curve = design.learning_curve(parts, sizes, crit, subsets=30)
+    except ValueError as exc:  # a subset of the data that cannot determine X, Y, Z
+        return ["<h2>What more data would buy</h2>", f"<p>{html.escape(str(exc))}</p>"]
+    rows = [
+        (
+            c["n"],
+            f"{c['planned']['target_95_mm']:.4f}",
+            f"{c['random']['target_95_mm']:.4f}",
+            f"{c['planned']['target_rms_mm']:.4f}",
+        )
+        for c in curve
+    ]
+    fig, ax = plt.subplots(figsize=(6, 3.5))
+    ns = [c["n"] for c in curve]
+    ax.plot(ns, [c["planned"]["target_95_mm"] for c in curve], "o-", label="planned")
+    ax.plot(ns, [c["random"]["target_95_mm"] for c in curve], "s--", label="random (median)")
+    ax.set_xlabel("number of poses N")
+    ax.set_ylabel("target 95 % bound [mm] (Cramér–Rao)")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    return [
+        "<h2>What more data would buy</h2>",
+        "<p>The target's 95 % radial bound by the Cramér–Rao covariance, pooled over the measured "
+        "configurations, for N of the measured poses chosen by <code>axbycz plan</code> and for "
+        "random N-subsets (median of 30), at the estimate and the refiner's noise.</p>",
+        _table(["N", "planned 95 % [mm]", "random 95 % [mm]", "planned RMS [mm]"], rows),
+        f"<img alt='what more data would buy' src='{_png(fig)}'>",
+    ]
+
+
 def _table(header, rows):
     h = "".join(f"<th>{html.escape(str(c))}</th>" for c in header)
     body = "".join(
@@ -364,6 +414,7 @@ def write_report(
         f"the worst configuration ({budget.worst_pose}).</p>"
     )
     parts.append(f"<img alt='budget' src='{_budget_plot(posterior, data, budget)}'>")
+    parts += _more_data_section(posterior, data, budget)
     fig, note = cell_section(posterior, data, budget)
     parts.append(f"<h2>The cell</h2><p>{html.escape(note)}</p>")
     parts.append(f"<img alt='the cell' src='{_png(fig)}'>")

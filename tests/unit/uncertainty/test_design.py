@@ -37,13 +37,13 @@ def test_contributions_sum_to_the_fisher_information(pool, noise):
 
 
 def test_target_criterion_is_the_mean_squared_tip_error_of_the_crb(pool):
-    I = design.candidate_information(pool.A, pool.C, pool.truth, NOISE)
+    Ic = design.candidate_information(pool.A, pool.C, pool.truth, NOISE)
     crit = design.make_criterion("target", pool.truth, (pool.A, pool.C), TIP, "T")
     pick = np.arange(0, 60, 3)
     crb = cramer_rao_bound(pool.A[pick], pool.C[pick], pool.truth, NOISE)  # the oracle
     G = point_jacobian(*pool.truth, pool.A, pool.C, TIP, "T")
     mse = np.mean(np.trace(G @ crb @ G.transpose(0, 2, 1), axis1=1, axis2=2))
-    info = I[pick].sum(0)
+    info = Ic[pick].sum(0)
     assert crit.value(info) == pytest.approx(mse, rel=1e-9)
     figures = design.design_figures(info, crit)
     assert figures["target_rms_mm"] == pytest.approx(1e3 * np.sqrt(mse), rel=1e-9)
@@ -57,59 +57,59 @@ def test_target_criterion_is_the_mean_squared_tip_error_of_the_crb(pool):
 
 @pytest.mark.parametrize("name", ["target", "a", "d"])
 def test_gradient_matches_finite_differences(pool, name):
-    I = design.candidate_information(pool.A, pool.C, pool.truth, NOISE)
+    Ic = design.candidate_information(pool.A, pool.C, pool.truth, NOISE)
     crit = design.make_criterion(name, pool.truth, (pool.A, pool.C), TIP, "T")
-    info = I[:25].sum(0)
-    g = crit.gradient(info, I[25:28])
+    info = Ic[:25].sum(0)
+    g = crit.gradient(info, Ic[25:28])
     h = 1e-4
-    fd = [(crit.value(info + h * Ik) - crit.value(info - h * Ik)) / (2 * h) for Ik in I[25:28]]
+    fd = [(crit.value(info + h * Ik) - crit.value(info - h * Ik)) / (2 * h) for Ik in Ic[25:28]]
     np.testing.assert_allclose(g, fd, rtol=1e-5)
 
 
 @pytest.mark.parametrize("name", ["target", "a", "d"])
 def test_bound_is_below_the_exhaustive_optimum_and_the_design(name):
     small = restricted_pool(12, 30.0, 0.15, rng=5)
-    I = design.candidate_information(small.A, small.C, small.truth, NOISE)
+    Ic = design.candidate_information(small.A, small.C, small.truth, NOISE)
     crit = design.make_criterion(name, small.truth, (small.A, small.C), TIP, "T")
     N = 5
-    best = min(crit.value(I[list(s)].sum(0)) for s in itertools.combinations(range(12), N))
-    d = design.plan(I, N, crit)
+    best = min(crit.value(Ic[list(s)].sum(0)) for s in itertools.combinations(range(12), N))
+    d = design.plan(Ic, N, crit)
     assert d.method == "relaxation+exchange"
     tol = 1e-9 * abs(best)
     assert d.bound <= best + tol and best <= d.value + tol
-    assert d.value == pytest.approx(crit.value(I[d.selected].sum(0)), rel=1e-12)
+    assert d.value == pytest.approx(crit.value(Ic[d.selected].sum(0)), rel=1e-12)
     assert sorted(d.selected) == sorted(set(d.selected.tolist())) and len(d.selected) == N
     assert d.gap >= 0
 
 
 def test_planned_beats_random_and_greedy_agrees(pool):
-    I = design.candidate_information(pool.A, pool.C, pool.truth, NOISE)
+    Ic = design.candidate_information(pool.A, pool.C, pool.truth, NOISE)
     crit = design.make_criterion("target", pool.truth, (pool.A, pool.C), TIP, "T")
-    d = design.plan(I, 12, crit)
-    g = design.plan(I, 12, crit, relax=False)
-    rnd = design.random_figures(I, 12, crit, subsets=50)
+    d = design.plan(Ic, 12, crit)
+    g = design.plan(Ic, 12, crit, relax=False)
+    rnd = design.random_figures(Ic, 12, crit, subsets=50)
     planned = design.design_figures(d.info, crit)
     assert planned["target_rms_mm"] < rnd["target_rms_mm"]
     assert d.bound <= g.value and d.bound <= d.value
 
 
 def test_sequential_design_counts_the_data_already_measured(pool):
-    I = design.candidate_information(pool.A, pool.C, pool.truth, NOISE)
+    Ic = design.candidate_information(pool.A, pool.C, pool.truth, NOISE)
     crit = design.make_criterion("target", pool.truth, (pool.A, pool.C), TIP, "T")
-    first = design.plan(I, 10, crit)
-    I0 = I[first.selected].sum(0)
+    first = design.plan(Ic, 10, crit)
+    I0 = Ic[first.selected].sum(0)
     rest = np.setdiff1d(np.arange(60), first.selected)
-    nxt = design.plan(I[rest], 4, crit, I0=I0)
-    assert nxt.value == pytest.approx(crit.value(I0 + I[rest][nxt.selected].sum(0)), rel=1e-12)
+    nxt = design.plan(Ic[rest], 4, crit, I0=I0)
+    assert nxt.value == pytest.approx(crit.value(I0 + Ic[rest][nxt.selected].sum(0)), rel=1e-12)
     assert nxt.value < first.value and nxt.bound <= nxt.value
 
 
 def test_undetermined_pool_names_the_coordinates(pool):
-    I = design.candidate_information(pool.A[:1], pool.C[:1], pool.truth, NOISE)
+    Ic = design.candidate_information(pool.A[:1], pool.C[:1], pool.truth, NOISE)
     crit = design.make_criterion("d")
     with pytest.raises(ValueError, match="undetermined direction"):
-        design.plan(I, 1, crit)
+        design.plan(Ic, 1, crit)
     with pytest.raises(ValueError, match="`n`"):
-        design.plan(I, 2, crit)
+        design.plan(Ic, 2, crit)
     with pytest.raises(ValueError, match="`frame`"):
         design.make_criterion("target", pool.truth, (pool.A, pool.C), TIP, "W")

@@ -76,6 +76,13 @@ def test_report_command_writes_a_self_contained_page(tmp_path, capsys):
     tags = _Tags()
     tags.feed(page)
     assert not tags.stack and not tags.external
+    # What more data would buy: at every N the planned bound is at most the random one.
+    more = page.split("What more data would buy", 1)[1].split("<img", 1)[0]
+    rows = more.split("<tbody>", 1)[1].split("<tr>")[1:]
+    assert len(rows) >= 3, more[:300]
+    for r in rows:
+        cells = [c.split("</td>")[0] for c in r.split("<td>")[1:]]
+        assert float(cells[1]) <= float(cells[2]) * (1 + 1e-9)
     assert len(tags.imgs) >= 8  # budget, the cell, 3 corners, correlation, residuals, predictive
     for src in tags.imgs:
         assert src.startswith("data:image/png;base64,")
@@ -87,6 +94,7 @@ def test_report_command_writes_a_self_contained_page(tmp_path, capsys):
         "Estimates",
         "95 % credible intervals",
         "Accuracy budget",
+        "What more data would buy",
         "The cell",
         "Corner plots",
         "Residuals",
