@@ -65,19 +65,32 @@ def _nominal(rng, view=VIEW):
     raise RuntimeError("no nominal configuration with the marker in view")
 
 
-def restricted_pool(n=600, rotation_deg=20.0, translation_m=0.15, rng=None, view=VIEW) -> Pool:
-    """``n`` candidates within +-``rotation_deg`` (each axis) and +-``translation_m`` of a nominal
-    pose of both flanges, marker in view (:func:`studies.scenarios.in_view`), truth
+def restricted_pool(
+    n=600, rotation_deg=20.0, translation_m=0.15, rng=None, view=VIEW, rotations="axes"
+) -> Pool:
+    """``n`` candidates within +-``rotation_deg`` and +-``translation_m`` of a nominal pose of
+    both flanges, marker in view (:func:`studies.scenarios.in_view`), truth
     :data:`studies.scenarios.EXPERIMENT_TRUTH`.
+
+    Each flange's pose is ``R0 Exp(w)`` (the rotation perturbed about the flange's own axes) at
+    position ``p0 + t``, ``t`` uniform in the +-``translation_m`` box of the robot's base frame
+    (so the translations are exactly the stated range, whatever the rotation). ``rotations``:
+    'axes' draws each coordinate of ``w`` uniform in +-``rotation_deg`` (each axis within the
+    range, as DESIGN's restricted workspace states it); 'ball' draws the rotation uniformly (Haar
+    measure) among those within ``rotation_deg`` of the nominal (geodesic angle), a narrower pool
+    for the same figure.
     """
+    if rotations not in ("axes", "ball"):
+        raise ValueError(f"Expected `rotations` 'axes' or 'ball', got {rotations!r}")
     rng = np.random.default_rng(rng)
     A0, C0 = _nominal(rng, view or VIEW)
     X, Y, Z = EXPERIMENT_TRUTH
+    angle = deg_to_rad(rotation_deg)
     got, have = [], 0
     for _ in range(1000):
         m = 4 * n
-        A = A0 @ exp_se3(_offsets(m, deg_to_rad(rotation_deg), translation_m, rng))
-        C = C0 @ exp_se3(_offsets(m, deg_to_rad(rotation_deg), translation_m, rng))
+        A = _perturbed(A0, m, angle, translation_m, rotations, rng)
+        C = _perturbed(C0, m, angle, translation_m, rotations, rng)
         ok = in_view(predict_B(A, C, X, Y, Z), view) if view else np.ones(m, bool)
         got.append((A[ok], C[ok]))
         have += int(ok.sum())
@@ -87,10 +100,28 @@ def restricted_pool(n=600, rotation_deg=20.0, translation_m=0.15, rng=None, view
     return Pool(A, C)
 
 
-def _offsets(m, angle, translation, rng):
-    """Tangent offsets (m, 6), each rotation and translation coordinate uniform in
-    +-``angle`` rad and +-``translation`` m."""
-    return rng.uniform(-1, 1, (m, 6)) * np.repeat([angle, translation], 3)
+def _perturbed(T0, m, angle, translation, rotations, rng):
+    """``m`` poses (m, 4, 4) around ``T0``: see :func:`restricted_pool`."""
+    w = _rotation_offsets(m, angle, rotations, rng)
+    T = T0 @ exp_se3(np.hstack([w, np.zeros((m, 3))]))
+    T[:, :3, 3] = T0[:3, 3] + rng.uniform(-translation, translation, (m, 3))
+    return T
+
+
+def _rotation_offsets(m, angle, rotations, rng):
+    """Rotation vectors (m, 3): each coordinate within +-``angle`` ('axes'), or Haar-uniform
+    within geodesic angle ``angle`` ('ball'; rejection from the cube, the Haar density in
+    exponential coordinates being proportional to 2 (1 - cos t) / t^2, t = |w|)."""
+    if rotations == "axes":
+        return rng.uniform(-angle, angle, (m, 3))
+    out = np.empty((0, 3))
+    while len(out) < m:
+        w = rng.uniform(-angle, angle, (4 * m, 3))
+        t = np.linalg.norm(w, axis=1)
+        haar = np.where(t > 1e-9, 2 * (1 - np.cos(t)) / np.maximum(t, 1e-9) ** 2, 1.0)
+        keep = (t <= angle) & (rng.random(len(w)) < haar)
+        out = np.vstack([out, w[keep]])
+    return out[:m]
 
 
 def robot_pool(names, n=600, truth=EXPERIMENT_TRUTH, view=VIEW, rng=None, max_batches=200):
@@ -131,10 +162,16 @@ def _robot(spec):
 
 @dataclass(frozen=True, eq=False)
 class UrdfRobot:
-    """A serial chain of a URDF file: forward kinematics from the base link to the last link."""
+    """A serial chain of a URDF file, from the link ``base`` to the link ``tip``.
+
+    ``steps`` holds, per joint on the path, ``(origin (4, 4), kind, axis (3,))``: the joint's
+    fixed transform (child in parent at zero angle, from pytransform3d) and, for a movable one,
+    its motion ``Rot(axis, q)`` or ``Trans(axis q)`` after it, as URDF defines a joint. ``joints``
+    names the movable ones, in order, with limits ``qlim`` (dof, 2).
+    """
 
     name: str
-    manager: object
+    steps: tuple
     joints: tuple
     qlim: np.ndarray
     base: str
@@ -145,13 +182,16 @@ class UrdfRobot:
         return len(self.joints)
 
     def fkine(self, q) -> np.ndarray:
-        q = np.atleast_2d(q)
-        out = np.empty((len(q), 4, 4))
-        for i, row in enumerate(q):
-            for joint, angle in zip(self.joints, row):
-                self.manager.set_joint(joint, angle)
-            out[i] = self.manager.get_transform(self.tip, self.base)
-        return out
+        """Tip poses in the base frame, ``q`` (n, dof) -> (n, 4, 4), vectorised over n."""
+        q = np.atleast_2d(np.asarray(q, dtype=float))
+        T = np.broadcast_to(np.eye(4), (len(q), 4, 4)).copy()
+        k = 0
+        for origin, kind, axis in self.steps:
+            T = T @ origin
+            if kind in _MOVABLE:
+                T = T @ _motion(kind, axis, q[:, k])
+                k += 1
+        return T
 
     def random_configurations(self, n, rng=None, margin=0.0):
         rng = np.random.default_rng(rng)
@@ -159,33 +199,109 @@ class UrdfRobot:
         return lo + (hi - lo) * rng.random((n, self.dof))
 
 
-def urdf_robot(path, base=None, tip=None) -> UrdfRobot:
-    """The serial chain of the URDF file ``path`` (movable joints with their limits).
+def _motion(kind, axis, q):
+    """Joint motions (n, 4, 4): rotation by ``q`` about ``axis``, or translation ``q axis``."""
+    M = np.broadcast_to(np.eye(4), (len(q), 4, 4)).copy()
+    if kind == "prismatic":
+        M[:, :3, 3] = q[:, None] * axis
+        return M
+    K = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+    s, c = np.sin(q)[:, None, None], np.cos(q)[:, None, None]
+    M[:, :3, :3] = np.eye(3) + s * K + (1 - c) * (K @ K)  # Rodrigues
+    return M
 
-    ``base`` and ``tip`` default to the root link and the link farthest from it.
+
+def urdf_robot(path, base=None, tip=None) -> UrdfRobot:
+    """The serial chain of the URDF file ``path``: its movable joints from ``base`` to ``tip``.
+
+    ``base`` defaults to the root link (no joint's child), ``tip`` to the link farthest from
+    it. The tree is read with :mod:`xml.etree` (pytransform3d has no public listing of joints);
+    forward kinematics and joint limits come from pytransform3d's ``UrdfTransformManager``.
+    Continuous joints (no limits) range over +-pi.
     """
     from pytransform3d.urdf import UrdfTransformManager
 
-    text = open(path).read()
+    try:
+        text = open(path).read()
+    except OSError as exc:
+        raise ValueError(
+            f"Expected a readable URDF file, got {str(path)!r}: {exc.strerror}"
+        ) from None
     tm = UrdfTransformManager()
     try:
         tm.load_urdf(text)
-    except Exception as exc:
+        joints = _urdf_joints(text)
+    except Exception as exc:  # pytransform3d and ElementTree raise several kinds
         raise ValueError(f"Expected a URDF robot in {str(path)!r}, got: {exc}") from None
-    joints = {
-        name: (child, parent, lim)
-        for name, (child, parent, _, _, lim, kind) in tm._joints.items()
-        if kind in ("revolute", "prismatic", "continuous")
-    }
-    links = list(tm.nodes) if hasattr(tm, "nodes") else []
-    parents = {child: parent for child, parent, _ in joints.values()}
-    base = base or next(iter(tm._joints.values()))[1] if base is None else base
-    tip = tip or max(links or parents, key=lambda link: _depth(link, parents))
-    chain = [n for n, (child, _, _) in joints.items() if _is_ancestor(child, tip, parents)]
+    parents = {child: (parent, name) for name, _, parent, child, _ in joints}
+    links = set(parents) | {parent for parent, _ in parents.values()}
+    roots = sorted(links - set(parents))
+    base = base if base is not None else (roots[0] if roots else None)
+    tip = tip if tip is not None else max(sorted(links), key=lambda k: _depth(k, parents))
+    for what, link in (("base", base), ("tip", tip)):
+        if link not in links:
+            raise ValueError(
+                f"Expected the {what} link to be a link of {str(path)!r}, got {link!r}"
+            )
+    kinds = {name: kind for name, kind, _, _, _ in joints}
+    ends = {name: (parent, child) for name, _, parent, child, _ in joints}
+    axes = {name: axis for name, *_, axis in joints}
+    chain = [j for j in _path(base, tip, parents) if kinds[j] in _MOVABLE]
     if not chain:
-        raise ValueError(f"Expected movable joints between {base!r} and {tip!r} in {path!r}")
-    lim = np.array([_finite(joints[n][2]) for n in chain])
-    return UrdfRobot(str(path), tm, tuple(chain), lim, base, tip)
+        raise ValueError(f"Expected movable joints between {base!r} and {tip!r} in {str(path)!r}")
+    lim = np.array([_finite(tm.get_joint_limits(j)) for j in chain])
+    steps = tuple(
+        (_origin(tm, j, *ends[j], kinds[j], axes[j]), kinds[j], axes[j])
+        for j in _path(base, tip, parents)
+    )
+    return UrdfRobot(str(path), steps, tuple(chain), lim, base, tip)
+
+
+_MOVABLE = ("revolute", "prismatic", "continuous")
+
+
+def _origin(tm, joint, parent, child, kind, axis):
+    """A joint's fixed transform (4, 4), child in parent with its motion taken out.
+
+    pytransform3d clips a joint's value to its limits, so it is set to the admissible value
+    nearest zero, and that motion is undone.
+    """
+    T = tm.get_transform(child, parent)
+    if kind not in _MOVABLE:
+        return T
+    lo, hi = tm.get_joint_limits(joint)
+    q = float(np.clip(0.0, lo, hi))
+    tm.set_joint(joint, q)
+    T = tm.get_transform(child, parent)
+    return T @ np.linalg.inv(_motion(kind, axis, np.array([q]))[0])
+
+
+def _urdf_joints(text):
+    """``(name, type, parent link, child link, unit axis (3,))`` of every joint of a URDF text
+    (the axis defaults to x, as the URDF specification says)."""
+    import xml.etree.ElementTree as ET
+
+    out = []
+    for j in ET.fromstring(text).iter("joint"):
+        el = j.find("axis")
+        axis = np.array([float(v) for v in (el.get("xyz") if el is not None else "1 0 0").split()])
+        if j.get("type") in _MOVABLE and not np.linalg.norm(axis) > 0:
+            raise ValueError(f"joint {j.get('name')!r} has a zero axis")
+        axis = axis / max(np.linalg.norm(axis), 1e-300)
+        parent, child = j.find("parent").get("link"), j.find("child").get("link")
+        out.append((j.get("name"), j.get("type"), parent, child, axis))
+    return out
+
+
+def _path(base, tip, parents):
+    """The joints from ``base`` down to ``tip``, base first; a ValueError if tip is not below."""
+    out, link = [], tip
+    while link != base:
+        if link not in parents:
+            raise ValueError(f"Expected the tip link {tip!r} below the base link {base!r}")
+        link, joint = parents[link]
+        out.append(joint)
+    return out[::-1]
 
 
 def _finite(lim):
@@ -198,13 +314,5 @@ def _finite(lim):
 def _depth(link, parents):
     d = 0
     while link in parents:
-        link, d = parents[link], d + 1
+        link, d = parents[link][0], d + 1
     return d
-
-
-def _is_ancestor(link, of, parents):
-    while of is not None:
-        if of == link:
-            return True
-        of = parents.get(of)
-    return False

@@ -10,6 +10,7 @@ from relax.noise import NoiseModel
 from relax.residuals import predict_B
 from relax.units import deg_to_rad, mm_to_m
 from studies.pools import restricted_pool
+from studies.scenarios import EXPERIMENT_TRUTH
 from uncertainty import design
 from uncertainty.budget import point_jacobian
 from uncertainty.laplace import cramer_rao_bound
@@ -113,3 +114,24 @@ def test_undetermined_pool_names_the_coordinates(pool):
         design.plan(Ic, 2, crit)
     with pytest.raises(ValueError, match="`frame`"):
         design.make_criterion("target", pool.truth, (pool.A, pool.C), TIP, "W")
+
+
+@pytest.mark.parametrize("rotations", ["axes", "ball"])
+def test_restricted_pool_stays_in_its_stated_ranges(rotations):
+    from relax.se3 import log_se3
+    from studies.pools import _nominal
+    from studies.scenarios import in_view
+
+    pool = restricted_pool(40, 45.0, 0.15, rng=4, rotations=rotations)
+    nominal = _nominal(np.random.default_rng(4))  # the pool's first draw from the same seed
+    for T, T0 in zip((pool.A, pool.C), nominal):
+        assert np.all(np.abs(T[:, :3, 3] - T0[:3, 3]) <= 0.15 + 1e-12)
+        rel = np.broadcast_to(np.eye(4), T.shape).copy()
+        rel[:, :3, :3] = np.einsum("ji,njk->nik", T0[:3, :3], T[:, :3, :3])  # R0^T R
+        w = log_se3(rel)[:, :3]
+        limit = np.deg2rad(45.0) + 1e-9
+        if rotations == "axes":
+            assert np.all(np.abs(w) <= limit)
+        else:
+            assert np.all(np.linalg.norm(w, axis=1) <= limit)
+    assert np.all(in_view(predict_B(pool.A, pool.C, *EXPERIMENT_TRUTH)))
