@@ -11,10 +11,18 @@ from relax.diagnostics import check_magnitudes
 from relax.errors import InconsistentDataWarning
 from relax.metrics import b_errors, summarize_b_errors
 from relax.refiner import OBJECTIVES
-from relax.registry import initializers
-from relax.robust import ROBUST
 
-from ._common import add_data_argument, add_noise_arguments, load_data, noise_from_args, print_json
+from ._common import (
+    add_data_argument,
+    add_init_argument,
+    add_noise_arguments,
+    add_robust_argument,
+    init_line,
+    load_data,
+    noise_from_args,
+    print_json,
+)
+from ._export import add_export_arguments, export_targets, write_exports
 
 NAME = "calibrate"
 HELP = "calibrate X, Y, Z from a file of measurements"
@@ -23,11 +31,7 @@ ORDER = 10
 
 def add_arguments(p):
     add_data_argument(p)
-    p.add_argument(
-        "--init",
-        default="dq",
-        help=f"initializer: {', '.join(sorted(initializers()))} (default dq)",
-    )
+    add_init_argument(p)
     p.add_argument(
         "--no-refine",
         action="store_true",
@@ -39,13 +43,7 @@ def add_arguments(p):
     p.add_argument(
         "--hand-eye", default=None, help="hand-eye solver for the Z0 step of 'dq' (default tsai)"
     )
-    p.add_argument(
-        "--robust",
-        default=None,
-        metavar="LOSS",
-        choices=ROBUST,
-        help=f"robust estimation: {', '.join(ROBUST)} (default none)",
-    )
+    add_robust_argument(p)
     p.add_argument(
         "--accept-inconsistent",
         action="store_true",
@@ -61,6 +59,7 @@ def add_arguments(p):
         action="store_true",
         help="report the Cramér-Rao bound of this design at the estimate",
     )
+    add_export_arguments(p)
 
 
 def _matrix(T):
@@ -68,6 +67,7 @@ def _matrix(T):
 
 
 def run(args):
+    exports = export_targets(args)
     data = load_data(args.file)
     opts = {"hand_eye": args.hand_eye} if args.hand_eye else {}
     check_magnitudes(data)
@@ -107,6 +107,7 @@ def run(args):
         from uncertainty.laplace import bound_report
 
         crb = bound_report(data, est, noise_from_args(args))
+    write_exports(args, exports, est, data)
     if args.json:
         out = est.to_dict()
         out["residuals"] = summary
@@ -115,6 +116,7 @@ def run(args):
         print_json(out)
         return 0
     print(f"{data!r}  method={est.method}")
+    print(init_line(est.diagnostics["init_choice"]))
     for name, T in zip("XYZ", est.transforms):
         print(f"{name} =\n{_matrix(T)}")
     print(

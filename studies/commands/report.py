@@ -11,6 +11,7 @@ import numpy as np
 
 from relax.units import mm_to_m
 
+from ._common import init_line
 from .posterior import add_sampler_arguments, sample
 
 NAME = "report"
@@ -75,6 +76,8 @@ def run(args):
             "(pass --force or choose another folder)"
         )
     data, post = sample(args)
+    choice = post.estimate.diagnostics.get("init_choice")
+    started = f"; {init_line(choice)}" if choice else ""
     budget = accuracy_budget(
         post, data, target, args.frame, tracker_95_mm=args.tracker_mm, rng=args.seed
     )
@@ -84,10 +87,12 @@ def run(args):
         budget,
         out,
         title=f"Calibration report: {Path(args.file).name}",
-        source=f"input {args.file}",
+        source=f"input {args.file}{started}",
         rng=args.seed,
     )
     print(f"report written to {path}")
+    if choice:
+        print(init_line(choice))
     print(
         f"target 95% bounds: calibration {budget.calibration_95:.3f} mm, "
         f"tracker {budget.tracker_95:.3f} mm, "
