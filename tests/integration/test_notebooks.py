@@ -13,8 +13,8 @@ pytest.importorskip("ipykernel")
 NOTEBOOKS = sorted((Path(__file__).resolve().parents[2] / "studies" / "notebooks").glob("*.ipynb"))
 
 
-def test_the_three_notebooks_exist():
-    assert {p.stem for p in NOTEBOOKS} >= {"tour", "study", "uncertainty"}
+def test_the_notebooks_exist():
+    assert {p.stem for p in NOTEBOOKS} >= {"tour", "study", "uncertainty", "plan"}
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.stem)
