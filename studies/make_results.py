@@ -38,6 +38,7 @@ STUDIES = (
     "tightness",
     "coverage",
     "scramble",
+    "design",
 )
 HERE = Path(__file__).resolve().parent
 
