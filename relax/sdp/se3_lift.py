@@ -1,0 +1,303 @@
+r"""A polynomial surrogate of the ML objective over SE(3)^3 and its lift (145 entries).
+
+Surrogate
+---------
+With :math:`\sigma_r` (rad) and :math:`\sigma_t` (m) the refiner's per-axis noise scales of B,
+
+.. math::
+
+    f(X, Y, Z) = \sum_i \frac{\|R_{A_i} R_X R_{B_i} - R_Y R_{C_i} R_Z\|_F^2}{2\sigma_r^2}
+               + \frac{\|t(A_i X B_i) - t(Y C_i Z)\|^2}{\sigma_t^2}.
+
+Left-multiplying by :math:`(A_i X)^{-1}` shows these are B's residuals: the chordal distance
+:math:`\|R_B - \hat R_B\|_F^2 = 4(1 - \cos\theta) = 2\theta^2(1 - \theta^2/12 + \dots)` and the
+translation difference :math:`\|t_B - \hat t_B\|`, where the ML cost (:mod:`relax.refiner`,
+``"ml"`` with noise on B) has :math:`\theta^2/\sigma_r^2` and :math:`\|v\|^2/\sigma_t^2` of the
+tangent residual :math:`\xi = \log(\hat B^{-1} B)` (:math:`v = V(\omega)^{-1}\hat R^\top\Delta t`).
+So the two agree to second order in the residuals, and differ (i) by :math:`O(\theta^2)` relative
+in each term, (ii) where the ML cost carries noise on A and C (propagated covariances, not
+modelled here) or per-axis anisotropy (here the mean of the axes' variances).
+
+Lift (why this one)
+-------------------
+The residuals are linear in
+
+.. math::
+
+    z = [h;\ r_X;\ t_X;\ r_Y;\ t_Y;\ r_Z;\ t_Z;\ p],\quad
+    p_{abcd} = (R_Y)_{ab}\,(T_Z)_{cd},\quad T_Z = [R_Z\ t_Z] \ (3\times 4),
+
+(row-major vecs, translations in units of a length ``L`` so that all entries are O(1)), because
+A X B is linear in X and Y C Z is bilinear in (R_Y, T_Z): 1 + 12 + 12 + 12 + 108 = 145 entries,
+and :math:`f = z^\top Q z` with a 145 x 145 Q that depends on the data once (not on n). Rotation
+matrices, not quaternions, are lifted: :math:`R` has no sign, and h (with :math:`h^2 = 1`)
+homogenises, so :math:`z z^\top` is the same for :math:`\pm z` — sign-free like the
+quaternion-tensor lift. A quaternion lift of the translation terms needs degree 2 in each of
+three quaternions times a translation (more than 145 entries); the product of a rotation with a
+*pose* (108) is the least that makes the bilinear Y C Z linear.
+
+Constraint sets (``A_k``, with :math:`\langle A_k, zz^\top\rangle = b_k`, ``b_0 = 1``):
+
+``"default"`` (169)
+    :math:`h^2 = 1`; for each rotation row and column orthogonality and handedness (20 each after
+    the one dependent trace row is removed); the linking :math:`h\,p_{abcd} = (R_Y)_{ab}(T_Z)_{cd}`.
+``"redundant"`` (hand-derived, 3036 more)
+    commutation of the products (:math:`p_{abcd}(R_Y)_{a'b'} = p_{a'b'cd}(R_Y)_{ab}` and
+    :math:`p_{abcd}(T_Z)_{c'd'} = p_{abc'd'}(T_Z)_{cd}`), the orthogonality of R_Y and R_Z carried
+    into p (:math:`\sum_b p_{abcd}(R_Y)_{a'b} = \delta_{aa'} h (T_Z)_{cd}` and the like), and the
+    quadratic forms of p (:math:`\sum_b p_{abcd}p_{a'bc'd'} = \delta_{aa'}(T_Z)_{cd}(T_Z)_{c'd'}`,
+    columns of R_Y and R_Z likewise).
+``"learned"`` (AutoTight-style)
+    the default set plus the quadratic identities found numerically on samples of the feasible
+    set, variable group by variable group (:func:`learned_constraints`).
+
+References
+----------
+F. Dümbgen, C. Holmes, B. Agro, T. D. Barfoot, "Toward globally optimal state estimation using
+automatically tightened semidefinite relaxations", IEEE T-RO 40, 2024 (AutoTight).
+https://doi.org/10.1109/TRO.2024.3454570
+"""
+
+from __future__ import annotations
+
+from functools import cache
+
+import numpy as np
+import scipy.sparse as sp
+
+from ..so3 import hat
+
+__all__ = [
+    "DIM",
+    "lift_vector",
+    "cost_matrix",
+    "constraints",
+    "learned_constraints",
+    "tangent_jacobian",
+    "SETS",
+]
+
+DIM = 145
+SETS = ("default", "redundant", "learned")
+H, RX, TX, RY, TY, RZ, TZ, P = 0, 1, 10, 13, 22, 25, 34, 37
+
+
+def _p(a, b, c, d):
+    return P + ((3 * a + b) * 3 + c) * 4 + d
+
+
+def _tz(c, d):  # entry (c, d) of T_Z = [R_Z t_Z]
+    return RZ + 3 * c + d if d < 3 else TZ + c
+
+
+def lift_vector(X, Y, Z, L):
+    """``z`` (145,) of three poses (4, 4), translations divided by ``L`` (m)."""
+    TZm = np.c_[Z[:3, :3], Z[:3, 3] / L]
+    p = np.einsum("ab,cd->abcd", Y[:3, :3], TZm).ravel()
+    parts = [[1.0], X[:3, :3].ravel(), X[:3, 3] / L, Y[:3, :3].ravel(), Y[:3, 3] / L]
+    return np.concatenate(parts + [Z[:3, :3].ravel(), Z[:3, 3] / L, p])
+
+
+def residual_matrices(data, L, sigma_r, sigma_t):
+    """``M`` (n, 12, 145) with the weighted residuals ``M_i z`` (9 rotation, 3 translation)."""
+    RA, RB, RC = (T[:, :3, :3] for T in (data.A, data.B, data.C))
+    tA, tB, tC = (T[:, :3, 3] for T in (data.A, data.B, data.C))
+    n = data.n
+    M = np.zeros((n, 12, DIM))
+    wr, wt = 1.0 / (np.sqrt(2.0) * sigma_r), 1.0 / sigma_t
+    rot = M[:, :9].reshape(n, 3, 3, DIM)  # (a, d) entry of the rotation residual
+    rot[..., RX : RX + 9] = wr * np.einsum("naj,nkd->nadjk", RA, RB).reshape(n, 3, 3, 9)
+    pr = np.zeros((n, 3, 3, 3, 3, 3, 4))  # (a, d) <- p[a', b, c, d'] R_C[b, c]
+    for a in range(3):
+        for d in range(3):
+            pr[:, a, d, a, :, :, d] = -wr * RC
+    rot[..., P:] = pr.reshape(n, 3, 3, 108)
+    tr = M[:, 9:]
+    tr[..., RX : RX + 9] = wt * np.einsum("naj,nk->najk", RA, tB).reshape(n, 3, 9)
+    tr[..., TX : TX + 3] = wt * L * RA
+    tr[..., H] = wt * tA
+    tr[..., TY : TY + 3] = -wt * L * np.eye(3)
+    tr[..., RY : RY + 9] = -wt * np.einsum("ab,nk->nabk", np.eye(3), tC).reshape(n, 3, 9)
+    pt = np.zeros((n, 3, 3, 3, 3, 4))
+    for a in range(3):
+        pt[:, a, a, :, :, 3] = -wt * L * RC
+    tr[..., P:] = pt.reshape(n, 3, 108)
+    return M
+
+
+def cost_matrix(data, L, sigma_r, sigma_t):
+    """``Q`` (145, 145): ``f = z^T Q z`` (the surrogate above)."""
+    M = residual_matrices(data, L, sigma_r, sigma_t).reshape(-1, DIM)
+    Q = M.T @ M
+    return 0.5 * (Q + Q.T)
+
+
+def tangent_jacobian(X, Y, Z, L):
+    """``dz / dxi`` (145, 18) for right perturbations ``T exp(xi^)``, ``xi = (w, v)`` per pose."""
+    J = np.zeros((DIM, 18))
+    for k, (T, r, t) in enumerate(((X, RX, TX), (Y, RY, TY), (Z, RZ, TZ))):
+        R = T[:3, :3]
+        for e in range(3):
+            J[r : r + 9, 6 * k + e] = (R @ hat(np.eye(3)[e])).ravel()
+            J[t : t + 3, 6 * k + 3 + e] = R[:, e] / L
+    dRY = J[RY : RY + 9].reshape(3, 3, 18)
+    TZm = np.c_[Z[:3, :3], Z[:3, 3] / L]
+    dTZ = np.concatenate([J[RZ : RZ + 9].reshape(3, 3, 18), J[TZ : TZ + 3].reshape(3, 1, 18)], 1)
+    dp = np.einsum("abk,cd->abcdk", dRY, TZm) + np.einsum("ab,cdk->abcdk", Y[:3, :3], dTZ)
+    J[P:] = dp.reshape(108, 18)
+    return J
+
+
+class _Builder:
+    """Constraints as sparse symmetric matrices: terms ``c z_i z_j``; ``rhs`` 1 only for h^2."""
+
+    def __init__(self):
+        self.rows, self.cols, self.vals, self.k = [], [], [], 0
+
+    def add(self, terms):
+        for c, i, j in terms:
+            self.rows += [self.k, self.k]
+            self.cols += [i * DIM + j, j * DIM + i]
+            self.vals += [0.5 * c, 0.5 * c]
+        self.k += 1
+
+    def matrix(self):
+        """(k, 145 * 145) sparse, row k the row-major flattening of A_k."""
+        return sp.csr_matrix((self.vals, (self.rows, self.cols)), shape=(self.k, DIM * DIM))
+
+
+def _rotation_rows(b, off):
+    def at(i, j):
+        return off + 3 * i + j
+
+    for x in range(3):
+        for y in range(x, 3):
+            d = [(-1.0, H, H)] if x == y else []
+            b.add([(1.0, at(x, j), at(y, j)) for j in range(3)] + d)  # rows
+            if (x, y) != (2, 2):  # the traces of R R^T and R^T R agree: one is dependent
+                b.add([(1.0, at(j, x), at(j, y)) for j in range(3)] + d)  # columns
+    for i, j, k in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):
+        for c in range(3):  # column handedness c_i x c_j = h c_k
+            c1, c2 = (c + 1) % 3, (c + 2) % 3
+            b.add([(1.0, at(c1, i), at(c2, j)), (-1.0, at(c2, i), at(c1, j)), (-1.0, H, at(c, k))])
+
+
+def _default(b):
+    b.add([(1.0, H, H)])
+    for off in (RX, RY, RZ):
+        _rotation_rows(b, off)
+    for a in range(3):
+        for bb in range(3):
+            for c in range(3):
+                for d in range(4):
+                    b.add([(1.0, H, _p(a, bb, c, d)), (-1.0, RY + 3 * a + bb, _tz(c, d))])
+
+
+def _redundant(b):
+    ab = [(a, c) for a in range(3) for c in range(3)]
+    cd = [(c, d) for c in range(3) for d in range(4)]
+    for i, (a, bb) in enumerate(ab):  # commutation
+        for a2, b2 in ab[i + 1 :]:
+            for c, d in cd:
+                y1, y2 = RY + 3 * a + bb, RY + 3 * a2 + b2
+                b.add([(1.0, _p(a, bb, c, d), y2), (-1.0, _p(a2, b2, c, d), y1)])
+        for j, (c, d) in enumerate(cd):
+            for c2, d2 in cd[j + 1 :]:
+                b.add([(1.0, _p(a, bb, c, d), _tz(c2, d2)), (-1.0, _p(a, bb, c2, d2), _tz(c, d))])
+    for a in range(3):  # orthogonality of R_Y (rows, columns) carried into p, times h
+        for a2 in range(3):
+            for c, d in cd:
+                dlt = [(-1.0, H, _tz(c, d))] if a == a2 else []
+                b.add([(1.0, _p(a, j, c, d), RY + 3 * a2 + j) for j in range(3)] + dlt)
+                b.add([(1.0, _p(j, a, c, d), RY + 3 * j + a2) for j in range(3)] + dlt)
+    for a, bb in ab:  # orthogonality of R_Z carried into p, times h
+        for x in range(3):
+            for y in range(3):
+                dlt = [(-1.0, H, RY + 3 * a + bb)] if x == y else []
+                b.add([(1.0, _p(a, bb, j, x), RZ + 3 * j + y) for j in range(3)] + dlt)
+                b.add([(1.0, _p(a, bb, x, j), RZ + 3 * y + j) for j in range(3)] + dlt)
+    for a in range(3):  # quadratic forms of p: rows and columns of R_Y
+        for a2 in range(a, 3):
+            for j, (c, d) in enumerate(cd):
+                for c2, d2 in cd[j:]:
+                    dlt = [(-1.0, _tz(c, d), _tz(c2, d2))] if a == a2 else []
+                    b.add([(1.0, _p(a, k, c, d), _p(a2, k, c2, d2)) for k in range(3)] + dlt)
+                    b.add([(1.0, _p(k, a, c, d), _p(k, a2, c2, d2)) for k in range(3)] + dlt)
+    for i, (a, bb) in enumerate(ab):  # quadratic forms of p: columns and rows of R_Z
+        for a2, b2 in ab[i:]:
+            y = [(-1.0, RY + 3 * a + bb, RY + 3 * a2 + b2)]
+            for x in range(3):
+                for x2 in range(x, 3):
+                    dlt = y if x == x2 else []
+                    b.add([(1.0, _p(a, bb, k, x), _p(a2, b2, k, x2)) for k in range(3)] + dlt)
+                    b.add([(1.0, _p(a, bb, x, k), _p(a2, b2, x2, k)) for k in range(3)] + dlt)
+
+
+@cache
+def constraints(name="default"):
+    """Constraint set ``name`` as a sparse (k, 145 * 145) matrix; row 0 is ``h^2 = 1``."""
+    if name not in SETS:
+        raise ValueError(f"Expected a constraint set in {SETS}, got {name!r}")
+    b = _Builder()
+    _default(b)
+    if name == "redundant":
+        _redundant(b)
+    A = b.matrix()
+    if name == "learned":
+        A = sp.vstack([A, learned_constraints()]).tocsr()
+    return A
+
+
+def _random_poses(rng, k):
+    from ..so3 import exp_so3
+
+    out = []
+    for _ in range(k):
+        T = np.eye(4)
+        T[:3, :3] = exp_so3(rng.normal(size=3) * 2.0)
+        T[:3, 3] = rng.normal(size=3)
+        out.append(T)
+    return out
+
+
+@cache
+def learned_constraints(seed=0, tol=1e-9):
+    r"""AutoTight-style redundant constraints: the quadratic identities of feasible samples.
+
+    For each variable group ``G`` (``h``, R_Y, T_Z and the 12 entries ``p_{ab..}`` of one
+    ``(a, b)``: 34 entries, 595 monomials :math:`z_i z_j`), sample feasible ``z`` (random
+    poses), stack the monomial rows and take the null space (SVD): every vector there is a
+    quadratic identity on the feasible set restricted to ``G``. Returned as sparse (k, 145 * 145)
+    rows like
+    :func:`constraints`; the default rows they repeat are not removed (the certificate takes
+    minimum-norm multipliers and tolerates dependent rows).
+    """
+    rng = np.random.default_rng(seed)
+    rows = []
+    for a in range(3):
+        for b in range(3):
+            group = [_p(a, b, c, d) for c in range(3) for d in range(4)]
+            G = np.r_[H, RY : RY + 9, RZ : RZ + 9, TZ : TZ + 3, group]
+            rows += _null_rows(G, rng, tol)
+    return sp.vstack(rows).tocsr()
+
+
+def _null_rows(G, rng, tol):
+    """Quadratic identities on the entries ``G`` of feasible ``z``: sparse rows (1, 145 * 145)."""
+    rows = []
+    iu, ju = np.triu_indices(G.size)
+    samples = []
+    for _ in range(iu.size + 100):
+        X, Y, Z = _random_poses(rng, 3)
+        z = lift_vector(X, Y, Z, 1.0)[G]
+        samples.append(z[iu] * z[ju])
+    S = np.array(samples)
+    _, s, Vt = np.linalg.svd(S, full_matrices=True)
+    null = Vt[np.sum(s > tol * s[0]) :]
+    for v in null:
+        v = np.where(np.abs(v) > 1e-10, v, 0.0)
+        M = np.zeros((DIM, DIM))
+        M[G[iu], G[ju]] += 0.5 * v
+        M[G[ju], G[iu]] += 0.5 * v
+        rows.append(sp.csr_matrix(M.reshape(1, -1)))
+    return rows

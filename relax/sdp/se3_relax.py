@@ -1,0 +1,308 @@
+r"""Certifying a whole estimate: the SE(3) surrogate (:mod:`relax.sdp.se3_lift`) at its optimum.
+
+Status (measured, section 3.1 simulation): the polish and the lift are exact (tested), but the
+cheap dual check does not certify at the paper's noise with either constraint set (minimum-norm
+multipliers give an indefinite certificate matrix), and the full SDP through cvxpy/SCS took
+about 180 s at n = 10 with the redundant set (3218 constraints): this is a first, not yet tight,
+certificate of the whole estimate.
+
+:func:`certify_se3` takes a refined estimate and
+
+1. polishes it to the surrogate's local optimum (Gauss–Newton on SE(3)^3 with right
+   perturbations; the residuals are linear in the lift, so the Jacobian is exact);
+2. **cheap dual check** (Wise et al.): the stationarity :math:`S z^\star = 0` with
+   :math:`S = Q - \sum_k \theta_k A_k` is linear in the multipliers; its minimum-norm solution
+   and one symmetric eigendecomposition of the balanced :math:`D^{-1} S D^{-1}` decide;
+3. only when that fails, the **full SDP** (its Lagrangian dual
+   :math:`\max \nu` s.t. :math:`Q - \nu E_{00} - \sum_k \theta_k A_k \succeq 0`, through cvxpy/SCS),
+   whose multipliers give the bound and whose rounded primal is polished and compared.
+
+The bound is recomputed from the multipliers, never taken from a solver:
+:math:`f(z) = (Dz)^\top \tilde S (Dz) + \theta_0 \ge \theta_0 + \min(0, \lambda_{\min}(\tilde S))
+\,\|Dz\|^2`, with :math:`\|Dz\|^2 \le \sum_i d_i^2 z_{i,\max}^2` over poses whose translations lie
+within ``radius`` (m) of the origin (rotation entries are at most 1): a bound valid on that
+workspace, exact (:math:`\theta_0`) whenever :math:`\tilde S \succeq 0`.
+
+Reported: ``bound``, ``cost`` (surrogate at the polished optimum), ``relative_gap``, ``tight``
+(relative gap below ``tol``), ``distance_deg`` / ``distance_mm`` (largest rotation / translation
+difference of X, Y, Z between the certified optimum and the estimate), the times of the check
+and of the SDP.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import scipy.sparse as sp
+
+from ..se3 import exp_se3
+from ..so3 import project_so3
+from ..units import m_to_mm, rad_to_deg
+from . import se3_lift
+from .certificate import COST_FLOOR
+from .formulate import Formulation
+
+__all__ = ["certify_se3", "SE3Formulation", "polish", "dual_check", "surrogate_scales"]
+
+#: Relative gap accepted as tight for the SE(3) certificate (the issue's goal).
+SE3_TOL = 1e-6
+#: Relative eigenvalue tolerance below which the balanced certificate matrix counts as PSD.
+EIG_TOL = 1e-10
+
+
+def surrogate_scales(estimate=None, noise=None):
+    """(sigma_r rad, sigma_t m) of B: ``noise`` (NoiseModel or pair), else the refiner's record."""
+    from ..contracts import noise_model
+
+    if noise is None and estimate is not None:
+        model = noise_model(estimate)
+        if model is not None:
+            # Noise on A and C reaches B's frame with unit gain for rotations (isotropic noise
+            # is invariant under conjugation); for translations the lever arms are neglected.
+            parts = [p for p in (model.B, model.A, model.C) if p is not None]
+            noise = tuple(float(np.sqrt(sum(p[k] ** 2 for p in parts))) for k in (0, 1))
+    if noise is not None and hasattr(noise, "B"):
+        noise = noise.B
+    if noise is None or len(noise) != 2 or min(noise) <= 0:
+        raise ValueError(
+            "Expected `noise` (sigma_r rad, sigma_t m) > 0 or an estimate refined with the 'ml' "
+            f"objective (diagnostics['noise']), got {noise!r}"
+        )
+    return float(noise[0]), float(noise[1])
+
+
+def length_unit(X, Y, Z):
+    """The lift's length unit L (m): the RMS translation of the estimate, at least 1 mm."""
+    t = np.concatenate([T[:3, 3] for T in (X, Y, Z)])
+    return max(float(np.sqrt(np.mean(t * t))), 1e-3)
+
+
+def polish(Q, X, Y, Z, L, max_iter=50, tol=1e-13):
+    """Surrogate's local optimum from (X, Y, Z): Gauss–Newton, exact since ``f = z^T Q z``."""
+    for it in range(max_iter):  # noqa: B007 - the count is returned
+        z = se3_lift.lift_vector(X, Y, Z, L)
+        J = se3_lift.tangent_jacobian(X, Y, Z, L)
+        step = -np.linalg.solve(J.T @ Q @ J, J.T @ Q @ z)
+        X, Y, Z = X @ exp_se3(step[:6]), Y @ exp_se3(step[6:12]), Z @ exp_se3(step[12:])
+        if np.linalg.norm(step) < tol * (
+            1.0 + np.linalg.norm(np.concatenate([T[:3, 3] for T in (X, Y, Z)]) / L)
+        ):
+            break
+    return (X, Y, Z), it + 1
+
+
+def _stationarity_matrix(A, z):
+    """``J`` (145, k) with column k equal to ``A_k z``."""
+    coo = A.tocoo()
+    i, j = np.divmod(coo.col, se3_lift.DIM)
+    return sp.csr_matrix((coo.data * z[j], (i, coo.row)), shape=(se3_lift.DIM, A.shape[0]))
+
+
+def _zmax(L, radius):
+    """Largest |z_i| over poses with translations within ``radius`` (m)."""
+    r = radius / L
+    zmax = np.ones(se3_lift.DIM)
+    for off in (se3_lift.TX, se3_lift.TY, se3_lift.TZ):
+        zmax[off : off + 3] = r
+    zmax[se3_lift.P :] = np.tile(np.r_[1.0, 1.0, 1.0, r], 27)
+    return zmax
+
+
+def _bound(Q, A, theta, L, radius):
+    """Bound from multipliers ``theta``: ``theta_0 + min(0, lambda_min) * max ||D z||^2``."""
+    S = Q - (A.T @ theta).reshape(se3_lift.DIM, se3_lift.DIM)
+    S = 0.5 * (S + S.T)
+    d = np.sqrt(np.maximum(np.diag(Q), 1e-12 * np.diag(Q).max()))
+    ev = np.linalg.eigvalsh(S / np.outer(d, d))
+    lam = float(ev[0])
+    # Numerically PSD (the convention of Wise et al.): an eigenvalue within EIG_TOL of the
+    # largest is zero to the precision of the eigendecomposition itself.
+    if lam >= -EIG_TOL * float(np.abs(ev).max()):
+        return float(theta[0]), lam
+    tau = float(np.sum((d * _zmax(L, radius)) ** 2))
+    return float(theta[0] + lam * tau), lam
+
+
+def dual_check(Q, A, z, L, radius):
+    """Minimum-norm multipliers of stationarity at ``z`` and the bound they give."""
+    J = _stationarity_matrix(A, z)
+    G = (J @ J.T).toarray()
+    w, V = np.linalg.eigh(G)
+    inv = np.where(w > 1e-13 * w[-1], 1.0 / np.where(w > 0, w, 1.0), 0.0)
+    theta = J.T @ (V @ (inv * (V.T @ (Q @ z))))
+    bound, lam = _bound(Q, A, theta, L, radius)
+    return {"theta": theta, "bound": bound, "min_eigenvalue": lam}
+
+
+class SE3Formulation(Formulation):
+    """The SE(3) surrogate's relaxation as a DPP cvxpy problem (dual form; ``Q`` a Parameter).
+
+    ``V`` is the PSD slack ``Q - nu E_00 - sum theta_k A_k``; :meth:`moment_matrix` returns the
+    primal moment matrix (the dual variable of the PSD constraint).
+    """
+
+    relaxation = "se3"
+
+    def __init__(self, data, constraints="default", noise=None, estimate=None):
+        import cvxpy as cp
+
+        name = constraints if isinstance(constraints, str) else "default"
+        if name not in se3_lift.SETS:
+            raise ValueError(f"Expected `constraints` in {se3_lift.SETS}, got {constraints!r}")
+        self.A = se3_lift.constraints(name)
+        self.constraint_names = [name]
+        d = se3_lift.DIM
+        self.Qp = cp.Parameter((d, d), symmetric=True)
+        self.theta = cp.Variable(self.A.shape[0])
+        self.parameters = {"Q": self.Qp}
+        self.V = self.Qp - cp.reshape(self.A.T @ self.theta, (d, d), order="C")
+        self._psd = self.V >> 0
+        extra = (
+            []
+            if isinstance(constraints, str)
+            else [c for f in constraints if callable(f) for c in f(self)]
+        )
+        self._build(-self.theta[0], [self._psd] + extra)
+        self.noise = noise
+        self.update(data, estimate)
+
+    def update(self, data, estimate=None):
+        """Set ``Q`` from a data set (scales from ``noise`` or the estimate's refiner record)."""
+        self.data, self.n = data, data.n
+        self.scales = surrogate_scales(estimate, self.noise)
+        self.L = 1.0 if estimate is None else length_unit(*estimate.transforms)
+        self.Q = se3_lift.cost_matrix(data, self.L, *self.scales)
+        self.Qp.value = self.Q
+        return self
+
+    def solve(self, solver="SCS", **options):
+        out = super().solve(solver=solver, **options)
+        out["bound"] = -out["bound"]  # the problem minimises -nu
+        return out
+
+    def moment_matrix(self):
+        return np.asarray(self._psd.dual_value, float)
+
+    def round(self):
+        """(X, Y, Z) from the leading eigenvector of the moment matrix, polished."""
+        v = np.linalg.eigh(self.moment_matrix())[1][:, -1]
+        v = v / v[0]
+        poses = []
+        for r, t in (
+            (se3_lift.RX, se3_lift.TX),
+            (se3_lift.RY, se3_lift.TY),
+            (se3_lift.RZ, se3_lift.TZ),
+        ):
+            T = np.eye(4)
+            T[:3, :3] = project_so3(v[r : r + 9].reshape(3, 3))
+            T[:3, 3] = v[t : t + 3] * self.L
+            poses.append(T)
+        return polish(self.Q, *poses, self.L)[0]
+
+    def certify(self, estimate, tol=SE3_TOL, radius=10.0):
+        return certify_se3(
+            self.data,
+            estimate,
+            noise=self.scales,
+            tol=tol,
+            radius=radius,
+            constraints=self.constraint_names[0],
+        )
+
+
+def _distance(P1, P2):
+    deg = max(
+        rad_to_deg(np.arccos(np.clip((np.trace(a[:3, :3].T @ b[:3, :3]) - 1) / 2, -1, 1)))
+        for a, b in zip(P1, P2, strict=True)
+    )
+    mm = max(m_to_mm(np.linalg.norm(a[:3, 3] - b[:3, 3])) for a, b in zip(P1, P2, strict=True))
+    return float(deg), float(mm)
+
+
+def certify_se3(
+    data, estimate, noise=None, constraints="redundant", tol=SE3_TOL, radius=10.0, full=True
+):
+    """Certificate of a whole estimate (X, Y, Z) for the SE(3) surrogate (module docstring).
+
+    Parameters
+    ----------
+    data : CalibrationData
+    estimate : Estimate
+        Typically the ML refiner's (its ``diagnostics["noise"]`` gives the scales).
+    noise : NoiseModel or (float, float), optional
+        B's (rotation rad, translation m) per-axis scales; default the estimate's record.
+    constraints : {"default", "redundant", "learned"}
+    tol : float
+        Relative gap accepted as tight.
+    radius : float
+        Workspace radius (m) within which the bound holds when the certificate matrix is not PSD.
+    full : bool
+        Solve the full SDP when the cheap check fails.
+
+    Returns
+    -------
+    dict
+        ``bound``, ``cost``, ``relative_gap``, ``tight``, ``distance_deg``, ``distance_mm``,
+        ``method`` ("dual check" or "sdp"), ``check_time_s``, ``sdp_time_s``, ``min_eigenvalue``,
+        ``polish_iterations``, ``constraints``, ``scales`` and ``surrogate``.
+    """
+    t0 = time.perf_counter()
+    sr, st = surrogate_scales(estimate, noise)
+    X0, Y0, Z0 = (np.asarray(T, float) for T in estimate.transforms)
+    L = length_unit(X0, Y0, Z0)
+    Q = se3_lift.cost_matrix(data, L, sr, st)
+    A = se3_lift.constraints(constraints)
+    (X, Y, Z), iters = polish(Q, X0, Y0, Z0, L)
+    z = se3_lift.lift_vector(X, Y, Z, L)
+    cost = float(z @ Q @ z)
+    chk = dual_check(Q, A, z, L, radius)
+    t_check = time.perf_counter() - t0
+
+    def rel(b):
+        return float((cost - b) / max(cost, COST_FLOOR * data.n))
+
+    out = {
+        "cost": cost,
+        "bound": chk["bound"],
+        "method": "dual check",
+        "min_eigenvalue": chk["min_eigenvalue"],
+        "check_time_s": t_check,
+        "sdp_time_s": None,
+    }
+    if rel(chk["bound"]) > tol and full:
+        t1 = time.perf_counter()
+        form = SE3Formulation.__new__(SE3Formulation)
+        SE3Formulation.__init__(form, data, constraints, noise=(sr, st), estimate=estimate)
+        form.solve(solver="SCS", eps=1e-9, max_iters=20000)
+        theta = np.asarray(form.theta.value, float)
+        bound, lam = _bound(Q, A, theta, L, radius)
+        cand = form.round()
+        zc = se3_lift.lift_vector(*cand, L)
+        if float(zc @ Q @ zc) < cost:  # the SDP found a better basin: the estimate is not global
+            X, Y, Z = cand
+            cost = float(zc @ Q @ zc)
+            bound = max(bound, dual_check(Q, A, zc, L, radius)["bound"])
+        if bound > out["bound"]:
+            out.update(bound=bound, min_eigenvalue=lam, method="sdp")
+        out["sdp_time_s"] = time.perf_counter() - t1
+        out["cost"] = cost
+    deg, mm = _distance((X, Y, Z), (X0, Y0, Z0))
+    gap = rel(out["bound"])
+    # A bound above the cost means the multipliers are inaccurate (a PSD matrix cannot give it).
+    consistent = gap >= -tol
+    out.update(
+        relative_gap=gap,
+        consistent=bool(consistent),
+        tight=bool(consistent and gap <= tol),
+        distance_deg=deg,
+        distance_mm=mm,
+        polish_iterations=iters,
+        constraints=constraints,
+        scales={"rotation_rad": sr, "translation_m": st},
+        radius_m=radius,
+        time_s=time.perf_counter() - t0,
+        surrogate="sum_i ||R_A R_X R_B - R_Y R_C R_Z||_F^2 / (2 s_r^2) "
+        "+ ||t(A X B) - t(Y C Z)||^2 / s_t^2",
+    )
+    return out
