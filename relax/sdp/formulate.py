@@ -31,13 +31,12 @@ re-solve; joint through SCS 0.1-0.3 s, through Clarabel 2-3 s.
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 import scipy.sparse as sp
 
 from ..quaternion import matrix_from_quaternion
 from . import lift
+from ._formulation import Formulation
 from .certificate import DEFAULT_TOL, summarize
 
 __all__ = ["formulate", "Formulation", "RELAXATIONS", "conditional_redundant"]
@@ -87,49 +86,6 @@ def _split(constraints, names):
                 f"Expected `constraints` to hold names in {names} or callables, got {item!r}"
             )
     return named or ["default"], extra
-
-
-class Formulation:
-    """Common part: ``problem``, ``solve``, ``round``, ``certify``, ``update``.
-
-    Attributes
-    ----------
-    problem : cvxpy.Problem
-        DPP-compliant; its data are :attr:`parameters`.
-    V : cvxpy.Expression
-        The lifted (moment) matrix.
-    n : int
-        Measurements of the data set last set.
-    """
-
-    relaxation = ""
-
-    def _build(self, objective, constraints):
-        import cvxpy as cp
-
-        self.problem = cp.Problem(cp.Minimize(objective), constraints)
-        if not self.problem.is_dpp():  # pragma: no cover - a construction error
-            raise RuntimeError(f"{self.relaxation} formulation is not DPP")
-
-    def solve(self, solver="CLARABEL", **options):
-        """Solve the problem; returns a dict with ``bound``, ``status``, ``time_s``.
-
-        ``bound`` is the solver's optimal value (a lower bound of the relaxed cost only to the
-        solver's tolerance); :meth:`certify` recomputes a bound that does not rest on it.
-        """
-        t0 = time.perf_counter()
-        value = self.problem.solve(solver=solver, **options)
-        self.solution = {
-            "bound": float(value),
-            "status": self.problem.status,
-            "solver": solver,
-            "time_s": time.perf_counter() - t0,
-        }
-        return self.solution
-
-    def moment_matrix(self):
-        """The solved lifted matrix, ndarray (d, d)."""
-        return np.asarray(self.V.value, float)
 
 
 class JointFormulation(Formulation):

@@ -40,8 +40,8 @@ from ..se3 import exp_se3
 from ..so3 import project_so3
 from ..units import m_to_mm, rad_to_deg
 from . import se3_lift
+from ._formulation import Formulation
 from .certificate import COST_FLOOR
-from .formulate import Formulation
 
 __all__ = ["certify_se3", "SE3Formulation", "polish", "dual_check", "surrogate_scales"]
 
