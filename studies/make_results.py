@@ -36,6 +36,7 @@ STUDIES = (
     "real",
     "efficiency",
     "tightness",
+    "relaxations",
     "coverage",
     "scramble",
 )
@@ -142,6 +143,10 @@ def _tables(name, out):
             "table with standard errors, all n and noise levels: `efficiency.csv`):\n\n"
             + _md_table(t.sort_values(["scenario", "variant"]), "{:.3g}")
         )
+    if name == "relaxations":
+        from .catalog.relaxations import page_table
+
+        return page_table(out)
     # The other studies write their own summary table.
     for table in ("summary.csv", "efficiency.csv", "coverage.csv"):
         if (out / table).exists():

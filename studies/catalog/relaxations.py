@@ -1,0 +1,270 @@
+"""``relaxations``: a tightness laboratory over lifts x constraint sets, through the cvxpy forms.
+
+Data: the section 3.1 simulation (two Puma560, the printed X, Y, Z, 30 hand-eye measurements)
+with the paper's Table 2 noise times 1, 10, 30, for n = 10, 20, 30, 60, 120.
+
+Per trial (one data set) and per relaxation (:func:`relax.sdp.formulate`):
+
+- ``joint`` (quaternion-tensor lift, 64 x 64; its only set: the default one is already the
+  complete one, see :mod:`relax.sdp.formulate`);
+- ``conditional/default`` and ``conditional/redundant`` (Shor lift in ``[h; vec R_X; vec R_Y]``
+  given the true R_Z, 41 or 41 + 18 constraints);
+- ``se3/default``, ``se3/redundant``, ``se3/learned`` (the full-SE(3) surrogate's 145-entry lift,
+  :mod:`relax.sdp.se3_relax`), with the scales of B's noise.
+
+Two questions each:
+
+- **dual check** (cheap): the estimate at hand is the truth, polished to the nearest local
+  optimum of the problem; minimum-norm multipliers of stationarity and one eigenvalue check
+  (``Formulation.certify``). ``check_tight``: its relative gap at most :data:`TOL_CHECK`.
+- **full solve**: the cvxpy problem (SCS for ``joint``, Clarabel for ``conditional``).
+  ``cost_tight``: the rounded solution's cost minus the solver's bound, relative, at most
+  :data:`TOL_FULL` (the solvers' own accuracy); ``rank_tight``: the second eigenvalue of the
+  solved moment matrix at most :data:`RANK_TOL` times the first. The se3 SDP is not solved here:
+  through cvxpy/SCS it takes about 180 s at n = 10 (3218 constraints), beyond this grid's budget.
+
+Outputs: ``table.csv`` (one row per trial and relaxation), ``summary.csv`` and
+``relaxations.png``.
+
+Result (reduced full run, seed 0, :data:`FULL`; see studies/RESULTS.md): see the page; in short
+the joint and conditional lifts are cost- and rank-tight in every trial, the joint dual check
+certifies every trial, the conditional minimum-norm dual check certifies only part of them at
+small n (the SDP itself is tight there: the check's multipliers are not the SDP's), and no se3
+constraint set certifies any trial, noise-free included.
+"""
+
+from __future__ import annotations
+
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+from ..runner import Study, run_study
+from . import _plots
+
+NAME = "relaxations"
+HELP = "tightness laboratory: lifts x constraint sets (cvxpy forms) vs n and noise; dual check"
+
+FULL = {"sizes": (10, 20, 30, 60, 120), "noise": (1.0, 10.0, 30.0), "trials": 20}
+QUICK = {"sizes": (10, 30), "noise": (1.0, 30.0), "trials": 1}
+HAND_EYE = 30
+#: Relative gap of the cheap dual check accepted as tight (the issue's goal).
+TOL_CHECK = 1e-6
+#: Relative gap of a full solve accepted as cost-tight (first-order solvers reach about 1e-7).
+TOL_FULL = 1e-5
+#: Eigenvalue ratio lambda_2 / lambda_1 of the moment matrix accepted as rank one.
+RANK_TOL = 1e-6
+RELAXATIONS = (
+    ("joint", "default"),
+    ("conditional", "default"),
+    ("conditional", "redundant"),
+    ("se3", "default"),
+    ("se3", "redundant"),
+    ("se3", "learned"),
+)
+SCS = {"eps": 1e-9, "max_iters": 50000}
+CLARABEL = {"tol_gap_abs": 1e-10, "tol_gap_rel": 1e-10, "tol_feas": 1e-10}
+
+
+def _rank_ratio(M):
+    ev = np.linalg.eigvalsh(0.5 * (M + M.T))
+    return float(max(ev[-2], 0.0) / ev[-1])
+
+
+def _relative(cost, bound, n):
+    from relax.sdp.certificate import COST_FLOOR
+
+    return float((cost - bound) / max(cost, COST_FLOOR * n))
+
+
+def _full_joint(f, d):
+    from relax.sdp.lift import rotation_cost
+
+    sol = f.solve(solver="SCS", **SCS)
+    cost = rotation_cost(d.A, d.B, d.C, *f.round())
+    return sol, cost
+
+
+def _full_conditional(f, d):
+    from relax.sdp.conditional import cost_matrix_19, stack
+
+    sol = f.solve(solver="CLARABEL", **CLARABEL)
+    v = stack(*f.round())
+    return sol, d.n * float(v @ cost_matrix_19(f.Kmat, d.n) @ v)
+
+
+def _row(relaxation, constraints, f, d, estimate, noise):
+    row = {"method": f"{relaxation}/{constraints}", "relaxation": relaxation, "set": constraints}
+    t0 = time.perf_counter()
+    if relaxation == "se3":
+        from relax.sdp.se3_relax import certify_se3
+
+        c = certify_se3(d, estimate, noise=noise, constraints=constraints, full=False)
+        row.update(check_gap=c["relative_gap"], check_tight=c["tight"], check_time_s=c["time_s"])
+        row["cost_per_measurement"] = c["cost"] / d.n
+        return row
+    c = f.certify(estimate, tol=TOL_CHECK)
+    row.update(
+        check_gap=c["gap_relative"],
+        check_tight=bool(c["gap_relative"] <= TOL_CHECK),
+        check_time_s=time.perf_counter() - t0,
+    )
+    t1 = time.perf_counter()
+    sol, cost = (_full_joint if relaxation == "joint" else _full_conditional)(f, d)
+    gap = _relative(cost, sol["bound"], d.n)
+    ratio = _rank_ratio(f.moment_matrix())
+    row.update(
+        full_status=sol["status"],
+        full_gap=gap,
+        cost_tight=bool(abs(gap) <= TOL_FULL),
+        rank_ratio=ratio,
+        rank_tight=bool(ratio <= RANK_TOL),
+        full_time_s=time.perf_counter() - t1,
+    )
+    return row
+
+
+def trial(config, rng):
+    """One data set, every relaxation of :data:`RELAXATIONS` (rows per relaxation)."""
+    from relax.estimate import Estimate
+    from relax.sdp import formulate
+
+    from ..simulate import TABLE2, simulate
+
+    noise = TABLE2.scaled(float(config["noise"]))
+    sim = simulate(int(config["size"]), HAND_EYE, noise, rng)
+    d = sim.data
+    truth = Estimate(*sim.truth, method="truth")
+    rows = []
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # uncertified runs are rows of the table
+        for relaxation, constraints in RELAXATIONS:
+            f = None
+            if relaxation == "joint":
+                f = formulate(d, "joint")
+            elif relaxation == "conditional":
+                f = formulate(d, "conditional", constraints=constraints, Z=sim.truth[2])
+            rows.append(_row(relaxation, constraints, f, d, truth, noise.B))
+    return rows
+
+
+def study(quick=False, seed=0):
+    cfg = QUICK if quick else FULL
+    return Study(
+        NAME,
+        trial,
+        scenarios=("paper31",),
+        methods=("all",),
+        sizes=cfg["sizes"],
+        noise_levels=cfg["noise"],
+        trials=cfg["trials"],
+        seed=seed,
+    )
+
+
+def _fraction(g, col):
+    if col not in g or g[col].isna().all():
+        return float("nan")
+    return float(g[col].dropna().astype(bool).mean())
+
+
+def summarize(df):
+    """Fractions tight (check, cost, rank), median gaps and times per relaxation, n and noise."""
+    import pandas as pd
+
+    out = []
+    for (method, size, noise), g in df.groupby(["method", "size", "noise"], sort=True):
+        row = {"method": method, "size": size, "noise": noise, "trials": len(g)}
+        row["check_tight"] = _fraction(g, "check_tight")
+        row["cost_tight"] = _fraction(g, "cost_tight")
+        row["rank_tight"] = _fraction(g, "rank_tight")
+        row["median_check_gap"] = float(np.nanmedian(g["check_gap"].astype(float)))
+        gaps = g["full_gap"].astype(float) if "full_gap" in g else pd.Series([np.nan])
+        row["median_full_gap"] = float(np.nanmedian(gaps)) if gaps.notna().any() else np.nan
+        row["median_check_ms"] = 1e3 * float(g["check_time_s"].median())
+        full = g["full_time_s"].astype(float) if "full_time_s" in g else pd.Series([np.nan])
+        row["median_full_ms"] = 1e3 * float(full.median()) if full.notna().any() else np.nan
+        out.append(row)
+    return pd.DataFrame(out)
+
+
+def plot(summary, out, quick):
+    plt = _plots.pyplot()
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4.5))
+    for (method, noise), g in summary.groupby(["method", "noise"]):
+        ls = {1.0: "-", 10.0: "--", 30.0: ":"}.get(float(noise), "-.")
+        axes[0].plot(g["size"], g["check_tight"], marker="o", ls=ls, label=f"{method} {noise:g}x")
+        if g["cost_tight"].notna().any():
+            axes[1].plot(
+                g["size"], g["cost_tight"], marker="o", ls=ls, label=f"{method} {noise:g}x"
+            )
+    axes[0].set_title(f"dual check tight (rel. gap <= {TOL_CHECK:g})")
+    axes[1].set_title(f"full solve cost-tight (rel. gap <= {TOL_FULL:g})")
+    for ax in axes[:2]:
+        ax.set_ylim(-0.05, 1.05)
+        ax.set_ylabel("fraction of trials")
+    for method, g in summary.groupby("method"):
+        t = g.groupby("size")[["median_check_ms", "median_full_ms"]].median()
+        axes[2].plot(t.index, t["median_check_ms"], marker="o", label=f"{method} check")
+        if t["median_full_ms"].notna().any():
+            axes[2].plot(t.index, t["median_full_ms"], marker="s", ls="--", label=f"{method} full")
+    axes[2].set_yscale("log")
+    axes[2].set_ylabel("median time (ms)")
+    axes[2].set_title("time of the dual check and of the full solve")
+    for ax in axes:
+        ax.set_xlabel("n (joint measurements)")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=6)
+    fig.suptitle("Relaxation laboratory: lifts x constraint sets (section 3.1 simulation)")
+    fig.tight_layout(rect=(0, 0.04, 1, 1))
+    return str(
+        _plots.save(
+            fig, Path(out) / "relaxations.png", f"axbycz study {NAME}{' --quick' if quick else ''}"
+        )
+    )
+
+
+def run(out, quick=False, seed=0, jobs=1, scheduler=None, progress=True):
+    out = Path(out)
+    df = run_study(study(quick, seed), out, jobs=jobs, scheduler=scheduler, progress=progress)
+    summary = summarize(df)
+    summary.to_csv(out / "summary.csv", index=False)
+    fig = plot(summary, out, quick)
+    by = summary.groupby("method")
+    return {
+        "tasks": int(df[["size", "noise", "trial"]].drop_duplicates().shape[0]),
+        "figures": [fig],
+        "table": str(out / "summary.csv"),
+        "fraction check tight": {m: round(float(g["check_tight"].mean()), 3) for m, g in by},
+        "fraction cost tight": {
+            m: round(float(g["cost_tight"].mean()), 3)
+            for m, g in by
+            if g["cost_tight"].notna().any()
+        },
+    }
+
+
+def page_table(out):
+    """Markdown for the results page: fractions and medians per relaxation and noise (all n)."""
+    import pandas as pd
+
+    s = pd.read_csv(Path(out) / "summary.csv")
+    cols = ["check_tight", "cost_tight", "rank_tight", "median_check_ms", "median_full_ms"]
+    g = s.groupby(["method", "noise"])[cols].mean().reset_index()
+    gaps = s.groupby(["method", "noise"])[["median_check_gap", "median_full_gap"]].median()
+    g = g.merge(gaps.reset_index(), on=["method", "noise"])
+    at120 = s[s["size"] == s["size"].max()].groupby("method")["median_check_ms"].median()
+    lines = ["| " + " | ".join(g.columns) + " |", "|" + "---|" * len(g.columns)]
+    lines += [
+        "| " + " | ".join(f"{v:.3g}" if isinstance(v, float) else str(v) for v in r) + " |"
+        for r in g.itertuples(index=False)
+    ]
+    timing = ", ".join(f"`{m}` {v:.1f} ms" for m, v in at120.items())
+    return (
+        "Fraction tight (mean over n of each cell's fraction; nan: not run) and medians, per "
+        "relaxation and noise (the full grid per n: `summary.csv`):\n\n"
+        + "\n".join(lines)
+        + f"\n\nMedian time of the dual check at n = {int(s['size'].max())}: {timing}."
+    )
