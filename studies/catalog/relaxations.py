@@ -26,11 +26,25 @@ Two questions each:
 Outputs: ``table.csv`` (one row per trial and relaxation), ``summary.csv`` and
 ``relaxations.png``.
 
-Result (reduced full run, seed 0, :data:`FULL`; see studies/RESULTS.md): see the page; in short
-the joint and conditional lifts are cost- and rank-tight in every trial, the joint dual check
-certifies every trial, the conditional minimum-norm dual check certifies only part of them at
-small n (the SDP itself is tight there: the check's multipliers are not the SDP's), and no se3
-constraint set certifies any trial, noise-free included.
+Result (reduced full run: :data:`FULL`, 20 trials per cell instead of 50 to fit the shared
+machine, seed 0, 300 data sets; about 10 min on one core):
+
+- ``joint``: rank-one in 300/300, the dual check certifies 300/300 (median check 26 ms at
+  n = 120, SCS full solve 0.5-0.9 s); cost-tight (gap <= 1e-5) in 295/300: the 5 misses are all at
+  1x, rank one, with |gap| <= 1.6e-4 relative to the small optimal cost (the solver's accuracy on
+  a 8 n scale, not a relaxation gap; the direct path certifies every such data set, see
+  ``tightness``).
+- ``conditional``: rank-one in 600/600; cost-tight 281/300 (default) and 294/300 (redundant),
+  all misses at 1x for the same reason (Clarabel ends ``optimal_inaccurate`` at 1e-10
+  tolerances in 314 of 600 solves). The minimum-norm dual check certifies 289/300 (default;
+  misses only at n = 10) but 230/300 with the redundant set (misses at n <= 30): more
+  constraints make the multipliers less unique and the minimum-norm choice worse, while the SDP
+  itself stays tight.
+- ``se3`` (all three sets): the dual check certifies none of 900 (smallest relative gap 8e7,
+  redundant set); check time 47 / 57 / 196 ms at n = 120 (default / redundant / learned). The
+  surrogate's optimal cost is about 220 per measurement at every noise level, far above the
+  ~6 of a well-scaled chi-square: its scales (B's noise only) are wrong, see
+  :mod:`relax.sdp.se3_relax`. No se3 set reaches the issue's goal (tight in >= 95 % at 1x).
 """
 
 from __future__ import annotations
