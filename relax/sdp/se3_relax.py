@@ -1,10 +1,31 @@
 r"""Certifying a whole estimate: the SE(3) surrogate (:mod:`relax.sdp.se3_lift`) at its optimum.
 
-Status (measured, section 3.1 simulation): the polish and the lift are exact (tested), but the
-cheap dual check does not certify at the paper's noise with either constraint set (minimum-norm
-multipliers give an indefinite certificate matrix), and the full SDP through cvxpy/SCS took
-about 180 s at n = 10 with the redundant set (3218 constraints): this is a first, not yet tight,
-certificate of the whole estimate.
+Status (measured; NOT a working certificate yet: ``calibrate --certify se3`` is not wired).
+Section 3.1 simulation, truth polished to the surrogate's optimum, n = 30 unless said:
+
+- *The lift and cost are consistent*: ``Q`` is PSD (smallest balanced eigenvalue -1e-15),
+  ``z^T Q z`` equals the surrogate (tested), and the constraints' gradients at ``z`` span a
+  127-dimensional space = 145 - 18 (18 = dim SE(3)^3): stationarity is solvable exactly
+  (residual 1e-11 to 1e-13).
+- *Cause of failure with noise*: the multipliers are far from unique (169 default constraints,
+  42 free directions; 3049 redundant, 2922 free): the minimum-norm choice of :func:`dual_check`
+  is arbitrary and gives an indefinite matrix (balanced smallest eigenvalue -19 at 0.01x noise,
+  -4e4 at 1x; the redundant set makes it worse, -3e4 and -3e6). A search over the free
+  multipliers (max lambda_min, 42 scalars and a 145 x 145 LMI) through cvxpy/Clarabel did not
+  finish in 400 s at n = 10 on the shared machine; the full SDP (cvxpy/SCS, redundant set) took
+  about 180 s at n = 10. Whether the relaxation itself is tight is therefore unmeasured.
+- *Noise-free data*: ``theta`` is ~0 and the matrix is ``Q`` itself, PSD to -2e-8 against a
+  largest eigenvalue of 3 (rounding: the weights span 0 to 2.5e8 in lift units), which the
+  fixed ``EIG_TOL`` = 1e-10 rejects, and the workspace bound then gives a huge gap: a
+  conditioning / tolerance artefact, not a gap (a tolerance tied to the weights' range would
+  accept it; not changed without a test that can fail).
+- *Scales*: :func:`surrogate_scales` uses B's noise (or B, A, C rotations combined) but leaves
+  out A's and C's rotation noise times the lever arms in the translation residual, so the optimal
+  cost is about 220 per measurement at every noise level (study ``relaxations``) instead of ~6:
+  the surrogate over-weights translations, which also worsens the conditioning above.
+
+Next steps: per-measurement translation weights with the lever-arm terms; the multiplier search
+on the free directions with a direct (not cvxpy) solver; a weight-aware eigenvalue tolerance.
 
 :func:`certify_se3` takes a refined estimate and
 
