@@ -37,7 +37,7 @@ from .quaternion import matrix_from_quaternion
 from .se3 import inverse_transform, make_transform
 from .so3 import project_so3
 from .units import mm_to_m
-from .validation import ORTHO_REFUSE_TOL
+from .validation import ORTHO_REFUSE_TOL, rotation_defects
 
 __all__ = [
     "Stack",
@@ -426,17 +426,14 @@ def _as_rotations(T, name, source):
         i = int(np.argmax(~np.isfinite(T).all(axis=(1, 2))))
         raise ValueError(f"Expected finite numbers in `{name}` file {source!r}, matrix {i}")
     T[:, 3, :] = [0.0, 0.0, 0.0, 1.0]
-    R = T[:, :3, :3]
-    dev = np.abs(np.swapaxes(R, 1, 2) @ R - np.eye(3)).max(axis=(1, 2))
-    det = np.linalg.det(R)
-    bad = (dev > ORTHO_REFUSE_TOL) | (det <= 0)
+    dev, det, bad = rotation_defects(T)
     if bad.any():
         i = int(np.argmax(bad))
         raise ValueError(
             f"Expected rotations in `{name}` file {source!r}, but matrix {i} is not one: "
             f"max|R^T R - I| = {dev[i]:.3g} (tolerance {ORTHO_REFUSE_TOL:g}), det = {det[i]:.6g}"
         )
-    T[:, :3, :3] = project_so3(R)
+    T[:, :3, :3] = project_so3(T[:, :3, :3])
     return T, float(dev.max())
 
 

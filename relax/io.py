@@ -25,7 +25,16 @@ from .quaternion import matrix_from_quaternion, quaternion_from_matrix
 from .se3 import make_transform
 from .validation import precision_tolerance, reorthonormalise, significant_digits
 
-__all__ = ["load", "save", "load_csv", "save_csv", "load_npz", "save_npz", "load_nao"]
+__all__ = [
+    "load",
+    "save",
+    "load_csv",
+    "save_csv",
+    "load_npz",
+    "save_npz",
+    "load_nao",
+    "read_csv_table",
+]
 
 _Q_FIELDS = ("tx", "ty", "tz", "qw", "qx", "qy", "qz")
 _M_FIELDS = tuple(f"r{i}c{j}" for i in range(3) for j in range(4))
@@ -83,8 +92,8 @@ def _parse_group(value, row):
     )
 
 
-def load_csv(path) -> CalibrationData:
-    """Read the CSV format described in this module's docstring."""
+def read_csv_table(path):
+    """The header (stripped names) and the non-blank rows of a CSV file with a header row."""
     path = Path(path)
     with open(path, newline="") as fh:
         reader = csv.reader(fh)
@@ -93,6 +102,13 @@ def load_csv(path) -> CalibrationData:
         except StopIteration:
             raise ValueError(f"Expected a header row in {path.name!r}, got an empty file") from None
         rows = [r for r in reader if any(cell.strip() for cell in r)]
+    return header, rows
+
+
+def load_csv(path) -> CalibrationData:
+    """Read the CSV format described in this module's docstring."""
+    path = Path(path)
+    header, rows = read_csv_table(path)
     if not rows:
         raise ValueError(f"Expected at least one measurement row in {path.name!r}, got none")
     col = {h: k for k, h in enumerate(header)}

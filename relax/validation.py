@@ -92,10 +92,7 @@ def check_transforms(T, name, n=None, min_count=1):
             f"Expected the bottom row of `{name}[{i}]` to be (0, 0, 0, 1), got {tuple(bottom[i])}"
         )
     arr[:, 3, :] = [0.0, 0.0, 0.0, 1.0]
-    R = arr[:, :3, :3]
-    dev = np.abs(np.swapaxes(R, 1, 2) @ R - np.eye(3)).max(axis=(1, 2))
-    det = np.linalg.det(R)
-    bad = (dev > ORTHO_REFUSE_TOL) | (det <= 0)
+    dev, det, bad = rotation_defects(arr)
     if bad.any():
         i = int(np.argmax(bad))
         raise ValueError(
@@ -110,6 +107,21 @@ def orthonormality_deviation(T):
     """``max |R^T R - I|`` of each rotation block of ``T`` (n, 4, 4) or (n, 3, 3), shape (n,)."""
     R = np.asarray(T)[:, :3, :3]
     return np.abs(np.swapaxes(R, 1, 2) @ R - np.eye(3)).max(axis=(1, 2))
+
+
+def rotation_defects(T):
+    """Which rotation blocks of ``T`` (n, 4, 4) are no rotation, and by how much.
+
+    Returns
+    -------
+    dev, det : ndarray, shape (n,)
+        :func:`orthonormality_deviation` and the determinant of each block.
+    bad : ndarray of bool, shape (n,)
+        Off by more than :data:`ORTHO_REFUSE_TOL`, or not proper (det <= 0).
+    """
+    dev = orthonormality_deviation(T)
+    det = np.linalg.det(np.asarray(T)[:, :3, :3])
+    return dev, det, (dev > ORTHO_REFUSE_TOL) | (det <= 0)
 
 
 def reorthonormalise(T, name, warn_tol=ORTHO_WARN_TOL, what="", stacklevel=2):

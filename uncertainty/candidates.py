@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from relax.io import read_csv_table
 from relax.quaternion import matrix_from_quaternion, quaternion_from_matrix
 from relax.se3 import make_transform
 
@@ -48,13 +49,7 @@ class Candidates:
 def load_candidates(path) -> Candidates:
     """Read a candidates CSV (see the module docstring)."""
     path = Path(path)
-    with open(path, newline="") as fh:
-        reader = csv.reader(fh)
-        try:
-            header = [h.strip() for h in next(reader)]
-        except StopIteration:
-            raise ValueError(f"Expected a header row in {path.name!r}, got an empty file") from None
-        rows = [r for r in reader if any(cell.strip() for cell in r)]
+    header, rows = read_csv_table(path)
     col = {h: k for k, h in enumerate(header)}
     if all(f"{m}_{f}" in col for m in "AC" for f in _Q):
         fields = _Q
