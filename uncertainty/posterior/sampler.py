@@ -224,8 +224,10 @@ def sample_posterior(
             f"Expected `estimate` to be an Estimate or None, got {type(estimate).__name__}"
         )
     # The tangent origin must be this model's mode (the estimate may be of another model).
-    choice = estimate.diagnostics.get("init_choice")
+    choice, method = estimate.diagnostics.get("init_choice"), estimate.method
     estimate = refine(data, estimate, noise=noise)
+    if method.endswith("+ml"):  # an ML estimate moved to this model's mode is still "dq+ml"
+        estimate = estimate.with_(method=method)
     if choice is not None:  # which initializer started it stays readable
         estimate = estimate.with_(diagnostics={**estimate.diagnostics, "init_choice": choice})
     selection = _noise_selection(noise, estimate)
@@ -243,7 +245,9 @@ def sample_posterior(
             f"Expected `walkers` to be even and >= {4 * ndim} (4 x dimension), got {walkers}"
         )
     mean0, cov0 = laplace = model.laplace()
-    start = mean0 + rng.multivariate_normal(np.zeros(ndim), cov0, size=walkers)
+    start = _in_support(
+        model, mean0 + rng.multivariate_normal(np.zeros(ndim), cov0, size=walkers), mean0, cov0, rng
+    )
     if model.mode == "components" and moves == "laplace-de":
         mean0, cov0, start = _warm_up(model, walkers, mean0, cov0, start, rng)
     sampler_backend, done = (
@@ -332,6 +336,23 @@ def sample_posterior(
         noise=noise if isinstance(noise, NoiseModel) else None,
         noise_selection=selection,
     )
+
+
+def _in_support(model, start, mean, cov, rng, rounds=10):
+    """The walkers' start with every point of zero posterior density redrawn.
+
+    A Gaussian start can put a scale of A's or C's noise below zero, where the density is zero
+    (log -inf); a walker there makes emcee's acceptance ratio -inf - (-inf). Such points are
+    drawn again (``rounds`` times at most), then put at the mode. A start inside the support
+    draws nothing more.
+    """
+    for _ in range(rounds):
+        bad = ~np.isfinite(model.log_prob(start))
+        if not bad.any():
+            return start
+        start[bad] = mean + rng.multivariate_normal(np.zeros(len(mean)), cov, size=int(bad.sum()))
+    start[~np.isfinite(model.log_prob(start))] = mean
+    return start
 
 
 #: Steps of the warm-up chain that adapts the independence proposal with unknown robot noise.
