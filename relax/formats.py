@@ -37,7 +37,7 @@ from .quaternion import matrix_from_quaternion
 from .se3 import inverse_transform, make_transform
 from .so3 import project_so3
 from .units import mm_to_m
-from .validation import ORTHO_REFUSE_TOL, rotation_defects
+from .validation import ORTHO_REFUSE_TOL, bottom_row_defects, rotation_defects
 
 __all__ = [
     "Stack",
@@ -56,7 +56,6 @@ UNITS = {"m": 1.0, "mm": float(mm_to_m(1.0))}
 QUAT_ORDERS = ("xyzw", "wxyz")
 _SEPARATORS = re.compile(r"[,;\s]+")
 _COMMENT = re.compile(r"[#%]")
-_BOTTOM_TOL = 1e-9
 
 
 @dataclass(frozen=True)
@@ -225,7 +224,7 @@ def read_matrices(path, name="T", lines=None) -> np.ndarray:
             f"4x4 matrices), got {len(rows)}"
         )
     T = np.array(rows).reshape(-1, 4, 4)
-    bad = np.abs(T[:, 3, :] - [0.0, 0.0, 0.0, 1.0]).max(axis=1) > _BOTTOM_TOL
+    bad = bottom_row_defects(T)
     if bad.any():
         i = int(np.argmax(bad))
         raise ValueError(
@@ -406,7 +405,7 @@ def _numeric_stack(a, what):
 
 
 def _checked_bottom(T, what):
-    bad = np.abs(T[:, 3, :] - [0.0, 0.0, 0.0, 1.0]).max(axis=1) > _BOTTOM_TOL
+    bad = bottom_row_defects(T)
     if bad.any():
         i = int(np.argmax(bad))
         raise ValueError(

@@ -5,7 +5,7 @@ Every initializer has the signature ``(data, **options) -> Estimate`` and is des
 :class:`Requirements`. Packages publish theirs as entry points in their ``pyproject.toml``::
 
     [project.entry-points."axbycz.initializers"]
-    dq = "baselines.qin2022:INITIALIZER"
+    my-method = "my_package.my_method:INITIALIZER"
 
 each naming an :class:`Initializer` object defined next to the method. Entry points rather than
 registration on import, because they need no import to be found: ``calibrate(data, init="dq")``

@@ -85,7 +85,7 @@ def check_transforms(T, name, n=None, min_count=1):
             f"but `{name}[{i}]` contains {arr[i][~np.isfinite(arr[i])][0]}"
         )
     bottom = arr[:, 3, :]
-    bad = np.abs(bottom - [0.0, 0.0, 0.0, 1.0]).max(axis=1) > _BOTTOM_TOL
+    bad = bottom_row_defects(arr)
     if bad.any():
         i = int(np.argmax(bad))
         raise ValueError(
@@ -107,6 +107,11 @@ def orthonormality_deviation(T):
     """``max |R^T R - I|`` of each rotation block of ``T`` (n, 4, 4) or (n, 3, 3), shape (n,)."""
     R = np.asarray(T)[:, :3, :3]
     return np.abs(np.swapaxes(R, 1, 2) @ R - np.eye(3)).max(axis=(1, 2))
+
+
+def bottom_row_defects(T):
+    """Which of the 4x4 matrices ``T`` (n, 4, 4) have a bottom row other than (0, 0, 0, 1), (n,)."""
+    return np.abs(np.asarray(T)[:, 3, :] - [0.0, 0.0, 0.0, 1.0]).max(axis=1) > _BOTTOM_TOL
 
 
 def rotation_defects(T):

@@ -83,6 +83,17 @@ def add_noise_arguments(parser, help_template):
         )
 
 
+def rotation_translation(text, option):
+    """An option's ``ROT_DEG,TRANS_MM`` as ``(rad, m)``; ``option`` names it in the error."""
+    try:
+        rot, trans = (float(v) for v in text.split(","))
+    except ValueError:
+        raise ValueError(
+            f"Expected `{option}` as ROT_DEG,TRANS_MM (two numbers), got {text!r}"
+        ) from None
+    return deg_to_rad(rot), mm_to_m(trans)
+
+
 def noise_from_args(args):
     """The NoiseModel of --noise-A/B/C (degrees and millimetres on the command line), or None."""
     from relax.noise import NoiseModel
@@ -92,13 +103,7 @@ def noise_from_args(args):
         text = getattr(args, f"noise_{src}")
         if text is None:
             continue
-        try:
-            rot, trans = (float(v) for v in text.split(","))
-        except ValueError:
-            raise ValueError(
-                f"Expected `--noise-{src}` as ROT_DEG,TRANS_MM (two numbers), got {text!r}"
-            ) from None
-        pairs[src] = (deg_to_rad(rot), mm_to_m(trans))
+        pairs[src] = rotation_translation(text, f"--noise-{src}")
     if not pairs:
         return None
     if "B" not in pairs:

@@ -9,9 +9,9 @@ from pathlib import Path
 
 import numpy as np
 
-from relax.units import deg_to_rad, mm_to_m
+from relax.units import mm_to_m
 
-from ._common import init_line
+from ._common import init_line, rotation_translation
 from .posterior import add_sampler_arguments, sample
 
 NAME = "report"
@@ -69,15 +69,10 @@ def _robot_sd(text):
     """``--robot-sd`` ROT_DEG,TRANS_MM as (rad, m), or None."""
     if text is None:
         return None
-    try:
-        rot, trans = (float(x) for x in text.split(","))
-    except ValueError:
-        raise ValueError(
-            f"Expected `--robot-sd` as ROT_DEG,TRANS_MM (two numbers), got {text!r}"
-        ) from None
+    rot, trans = rotation_translation(text, "--robot-sd")
     if not (np.isfinite(rot) and np.isfinite(trans)) or rot < 0 or trans < 0:
         raise ValueError(f"Expected `--robot-sd` >= 0 and finite, got {text!r}")
-    return deg_to_rad(rot), mm_to_m(trans)
+    return rot, trans
 
 
 def run(args):
