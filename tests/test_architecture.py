@@ -9,6 +9,10 @@ the packages (how plug-in targets are written).
 A package's ``__init__`` importing its own submodules to re-export them is not a cycle: edges
 from a package to modules inside it are dropped (a submodule importing its package's
 ``__init__`` is then an ordinary edge, and a loop through two submodules is still found).
+What those dropped edges would hide is checked on its own (:func:`init_cycles`): a module of
+package P that imports P itself (``from . import lift``, ``import P``) while P's ``__init__``
+imports that module, directly or through other modules, closes a loop through the ``__init__``;
+the modules of a package import each other (``from .lift import ...``), not the package.
 """
 
 from __future__ import annotations
@@ -58,8 +62,11 @@ def _targets(tree, module, is_package, packages):
                 yield m.group(1)
 
 
-def import_graph(root, packages=LAYERS):
-    """``{module: set of modules it imports}`` over the ``packages`` under ``root``."""
+def import_graph(root, packages=LAYERS, reexports=False):
+    """``{module: set of modules it imports}`` over the ``packages`` under ``root``.
+
+    ``reexports``: keep the edges from a package's ``__init__`` to its own submodules.
+    """
     files = {}
     for pkg in packages:
         for path in sorted((Path(root) / pkg).rglob("*.py")):
@@ -82,7 +89,7 @@ def import_graph(root, packages=LAYERS):
             )
             if hit is None or hit == name:
                 continue
-            if is_package and hit.startswith(name + "."):
+            if is_package and hit.startswith(name + ".") and not reexports:
                 continue  # a package re-exporting its own submodules
             edges.add(hit)
         graph[name] = edges
@@ -131,6 +138,16 @@ def cycles(graph):
     return sorted(out)
 
 
+def init_cycles(root, packages=LAYERS):
+    """Cycles through a package's ``__init__``: the strongly connected components, with the
+    re-export edges kept, that hold a package and a module inside it (each sorted)."""
+    return [
+        comp
+        for comp in cycles(import_graph(root, packages, reexports=True))
+        if any(m.startswith(p + ".") for p in comp for m in comp)
+    ]
+
+
 @pytest.fixture(scope="module")
 def graph():
     return import_graph(ROOT)
@@ -147,6 +164,10 @@ def test_no_upward_import(graph):
 
 def test_no_import_cycle(graph):
     assert cycles(graph) == []
+
+
+def test_no_cycle_through_a_package_init():
+    assert init_cycles(ROOT) == []
 
 
 def _write(root, files):
@@ -197,3 +218,23 @@ def test_a_package_reexporting_its_submodules_is_no_cycle(tmp_path):
     g = import_graph(tmp_path, packages=("relax",))
     assert g["relax"] == set()
     assert cycles(g) == [["relax.a", "relax.b"]]
+
+
+def test_the_checker_reports_a_cycle_through_a_package_init(tmp_path):
+    """relax.sdp's former loop: its __init__ imports a module that imports the package back."""
+    _write(
+        tmp_path,
+        {
+            "relax/__init__.py": "",
+            "relax/sdp/__init__.py": "from .a import f\n",
+            "relax/sdp/a.py": "from .b import g\ndef f():\n    return g\n",
+            "relax/sdp/b.py": "from . import lift\ng = lift.h\n",  # imports the package
+            "relax/sdp/lift.py": "h = 1\n",
+            "relax/ok/__init__.py": "from .a import f\n",
+            "relax/ok/a.py": "from .lift import h as f\n",  # the module, not the package
+            "relax/ok/lift.py": "h = 1\n",
+        },
+    )
+    assert cycles(import_graph(tmp_path, packages=("relax",))) == []  # hidden by the drop
+    found = init_cycles(tmp_path, packages=("relax",))
+    assert found == [["relax.sdp", "relax.sdp.a", "relax.sdp.b"]]

@@ -24,7 +24,6 @@ import time
 import numpy as np
 
 from ..quaternion import quaternion_from_matrix
-from . import lift
 from .certificate import (
     COST_FLOOR,
     DEFAULT_TOL,
@@ -41,6 +40,7 @@ from .conditional import (
     stack,
 )
 from .joint import maximize_product
+from .lift import cost_matrix, rotation_cost
 from .solver import single_thread
 
 __all__ = ["certify_rotations", "PROBLEMS"]
@@ -80,10 +80,10 @@ def certify_rotations(
     t0 = time.perf_counter()
     n = data.n
     R = [np.asarray(T, float)[:3, :3] for T in estimate.transforms]
-    est_cost = lift.rotation_cost(data.A, data.B, data.C, *R)
+    est_cost = rotation_cost(data.A, data.B, data.C, *R)
     with single_thread():
         if problem == "joint":
-            W = lift.cost_matrix(data.A, data.B, data.C)
+            W = cost_matrix(data.A, data.B, data.C)
             factors = [quaternion_from_matrix(r) for r in R]
             if local:
                 factors, _ = maximize_product(W, factors)

@@ -44,7 +44,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import lift
+from .lift import complement_basis, complement_coordinates, complement_matrix, complement_times
 
 __all__ = [
     "joint_certificate",
@@ -96,11 +96,11 @@ def joint_certificate(W, u, n, mu0=None):
         ``mu`` and the certificate matrix's ``spectral_gap`` (its second
         eigenvalue below the top, relative scale).
     """
-    mu0 = np.zeros(lift.complement_basis()[0].max() + 1) if mu0 is None else np.asarray(mu0, float)
+    mu0 = np.zeros(complement_basis()[0].max() + 1) if mu0 is None else np.asarray(mu0, float)
     lam = float(u @ W @ u)
-    r = (W - lift.complement_matrix(mu0)) @ u - lam * u
-    mu = mu0 + _min_norm_correction(lift.complement_times(u), r)
-    ev = np.linalg.eigvalsh(W - lift.complement_matrix(mu))
+    r = (W - complement_matrix(mu0)) @ u - lam * u
+    mu = mu0 + _min_norm_correction(complement_times(u), r)
+    ev = np.linalg.eigvalsh(W - complement_matrix(mu))
     return {
         "cost": 8.0 * n * (1.0 - lam),
         "lower_bound": 8.0 * n * (1.0 - ev[-1]),
@@ -129,7 +129,7 @@ def improve_joint_certificate(W, u, n, mu0, margin=1e-7, max_iter=300):
     from scipy.optimize import minimize
 
     lam = float(u @ W @ u)
-    J = lift.complement_times(u)
+    J = complement_times(u)
     G = (J @ J.T).toarray()
     w, V = np.linalg.eigh(G)
     inv = np.where(w > 1e-12 * w[-1], 1.0 / np.where(w > 0, w, 1.0), 0.0)
@@ -139,12 +139,12 @@ def improve_joint_certificate(W, u, n, mu0, margin=1e-7, max_iter=300):
         return d - J.T @ (V @ (inv * (V.T @ (J @ d))))
 
     base = W - 10.0 * np.outer(u, u)
-    M0 = base - lift.complement_matrix(mu0)
+    M0 = base - complement_matrix(mu0)
 
     def phi(d):
-        ev, E = np.linalg.eigh(M0 - lift.complement_matrix(d))
+        ev, E = np.linalg.eigh(M0 - complement_matrix(d))
         pos = np.maximum(ev - lam + margin, 0.0)
-        grad = -lift.complement_coordinates((E * (2.0 * pos)) @ E.T)
+        grad = -complement_coordinates((E * (2.0 * pos)) @ E.T)
         return float(pos @ pos), project(grad)
 
     d0 = np.zeros_like(mu0)

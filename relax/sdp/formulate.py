@@ -35,9 +35,10 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..quaternion import matrix_from_quaternion
-from . import lift
 from ._formulation import Formulation
 from .certificate import DEFAULT_TOL, summarize
+from .lift import DIM as LIFT_DIM
+from .lift import N_MOMENTS, cost_matrix, moment_classes
 
 __all__ = ["formulate", "Formulation", "RELAXATIONS", "conditional_redundant"]
 
@@ -101,13 +102,13 @@ class JointFormulation(Formulation):
         import cvxpy as cp
 
         named, extra = _split(constraints, ("default", "redundant"))
-        mom = lift.moment_classes().ravel()
+        mom = moment_classes().ravel()
         P = sp.csr_matrix((np.ones(mom.size), (np.arange(mom.size), mom)), (mom.size, 1000))
-        self.m = cp.Variable(lift.N_MOMENTS)
-        self.q = cp.Parameter(lift.N_MOMENTS)
+        self.m = cp.Variable(N_MOMENTS)
+        self.q = cp.Parameter(N_MOMENTS)
         self.c0 = cp.Parameter(nonneg=True)
         self.parameters = {"q": self.q, "c0": self.c0}
-        self.V = cp.reshape(P @ self.m, (lift.DIM, lift.DIM), order="C")
+        self.V = cp.reshape(P @ self.m, (LIFT_DIM, LIFT_DIM), order="C")
         cons = [self.V >> 0, cp.trace(self.V) == 1]
         self.constraint_names = ["psd", "trace"] + named
         cons += [c for f in extra for c in f(self)]
@@ -117,8 +118,8 @@ class JointFormulation(Formulation):
     def update(self, data):
         """Set the parameters from a new data set (no re-compilation)."""
         self.data, self.n = data, data.n
-        self.W = lift.cost_matrix(data.A, data.B, data.C)
-        sums = np.bincount(lift.moment_classes().ravel(), weights=self.W.ravel(), minlength=1000)
+        self.W = cost_matrix(data.A, data.B, data.C)
+        sums = np.bincount(moment_classes().ravel(), weights=self.W.ravel(), minlength=1000)
         self.q.value = 8.0 * self.n * sums
         self.c0.value = 8.0 * self.n
         return self

@@ -32,7 +32,6 @@ from ..estimate import Estimate
 from ..refiner import refine
 from ..registry import Initializer, Requirements, initializers
 from ..translation import solve_translations
-from . import lift
 from .certificate import DEFAULT_TOL, conditional_certificate, joint_certificate, summarize
 from .conditional import (
     conditional_cost_matrix,
@@ -43,6 +42,7 @@ from .conditional import (
     stack,
 )
 from .joint import solve_joint
+from .lift import cost_matrix, product_vector, rotation_cost
 from .solver import SOLVED, single_thread
 
 __all__ = ["joint_sdp_initializer", "conditional_sdp", "MIN_MEASUREMENTS", "INITIALIZER"]
@@ -130,13 +130,13 @@ def joint_sdp_initializer(
     _check(data, "sdp")
     t0 = time.perf_counter()
     n = data.n
-    W = lift.cost_matrix(data.A, data.B, data.C)
+    W = cost_matrix(data.A, data.B, data.C)
     rec = solve_joint(W, n, method=method, tol=tol)
     (X, Y, Z), rdiag = _refine_joint(data, *rec["rotations"])
     R = [T[:3, :3] for T in (X, Y, Z)]
-    refined_cost = lift.rotation_cost(data.A, data.B, data.C, *R)
+    refined_cost = rotation_cost(data.A, data.B, data.C, *R)
     with single_thread():
-        cert = joint_certificate(W, lift.product_vector(*R), n, rec["mu"])
+        cert = joint_certificate(W, product_vector(*R), n, rec["mu"])
     bound = max(rec["lower_bound"], cert["lower_bound"])
     diag = {
         "problem": "joint",
@@ -175,9 +175,9 @@ def joint_sdp_initializer(
         else:
             (Xf, Yf, Zf), _ = _refine_joint(data, *(T[:3, :3] for T in fb.transforms))
             Rf = [T[:3, :3] for T in (Xf, Yf, Zf)]
-            fb_cost = lift.rotation_cost(data.A, data.B, data.C, *Rf)
+            fb_cost = rotation_cost(data.A, data.B, data.C, *Rf)
             with single_thread():
-                fb_cert = joint_certificate(W, lift.product_vector(*Rf), n, rec["mu"])
+                fb_cert = joint_certificate(W, product_vector(*Rf), n, rec["mu"])
             diag["fallback"].update(cost=fb_cost, used=bool(fb_cost < refined_cost))
             if fb_cost < refined_cost:
                 X, Y, Z = Xf, Yf, Zf
@@ -285,7 +285,7 @@ def conditional_sdp(data, z_step, tol=DEFAULT_TOL, fallback="dq"):
             cost_matrix_19(K, n), constraint_matrices(), stack(RX, RY), n
         )
     X, Y, Zt = solve_translations(data.A, data.B, data.C, RX, RY, RZ)
-    refined_cost = lift.rotation_cost(data.A, data.B, data.C, RX, RY, RZ)
+    refined_cost = rotation_cost(data.A, data.B, data.C, RX, RY, RZ)
     _finish(diag, tol, n, refined_cost, max(bound, cert["lower_bound"]))
     return Estimate(X, Y, Zt, method="sdp-xy", wall_time=time.perf_counter() - t0, diagnostics=diag)
 

@@ -89,8 +89,15 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..quaternion import matrix_from_quaternion
-from . import lift
 from .certificate import DEFAULT_TOL, improve_joint_certificate, joint_certificate, summarize
+from .lift import (
+    DIM,
+    N_MOMENTS,
+    complement_basis,
+    complement_coordinates,
+    complement_matrix,
+    moment_classes,
+)
 from .solver import SOLVED, single_thread, smat, solve_conic, solve_conic_scs, svec_indices
 
 __all__ = ["solve_joint", "round_product", "maximize_product", "METHODS"]
@@ -145,13 +152,11 @@ def maximize_product(W, factors, max_iter=200, tol=1e-15):
 @cache
 def _primal_data(order):
     """Solver data of the primal, independent of the measurements: ``A`` (1 + 2080, 1000), ``b``."""
-    mom = lift.moment_classes()
-    r, c, s = svec_indices(lift.DIM, order)
-    A_psd = sp.csc_matrix((-s, (np.arange(r.size), mom[r, c])), shape=(r.size, lift.N_MOMENTS))
-    diag = mom[np.arange(lift.DIM), np.arange(lift.DIM)]
-    A_tr = sp.csc_matrix(
-        (np.ones(lift.DIM), (np.zeros(lift.DIM, int), diag)), shape=(1, lift.N_MOMENTS)
-    )
+    mom = moment_classes()
+    r, c, s = svec_indices(DIM, order)
+    A_psd = sp.csc_matrix((-s, (np.arange(r.size), mom[r, c])), shape=(r.size, N_MOMENTS))
+    diag = mom[np.arange(DIM), np.arange(DIM)]
+    A_tr = sp.csc_matrix((np.ones(DIM), (np.zeros(DIM, int), diag)), shape=(1, N_MOMENTS))
     A = sp.vstack([A_tr, A_psd]).tocsc()
     b = np.r_[1.0, np.zeros(r.size)]
     return A, b
@@ -161,11 +166,11 @@ def _solve_sdp(W, solver):
     """Primal moments U (64, 64) and the complement part of the dual matrix (SCS or Clarabel)."""
     order = "scs" if solver == "scs" else "clarabel"
     A, b = _primal_data(order)
-    q = -np.bincount(lift.moment_classes().ravel(), weights=W.ravel(), minlength=lift.N_MOMENTS)
-    sol = (solve_conic_scs if solver == "scs" else solve_conic)(q, A, b, 1, lift.DIM)
-    U = sol.x[lift.moment_classes()]
-    S = smat(sol.z[1:], lift.DIM, order)  # = lambda I - W + N at the solver's dual point
-    return sol, U, lift.complement_coordinates(S)
+    q = -np.bincount(moment_classes().ravel(), weights=W.ravel(), minlength=N_MOMENTS)
+    sol = (solve_conic_scs if solver == "scs" else solve_conic)(q, A, b, 1, DIM)
+    U = sol.x[moment_classes()]
+    S = smat(sol.z[1:], DIM, order)  # = lambda I - W + N at the solver's dual point
+    return sol, U, complement_coordinates(S)
 
 
 def _candidate(W, v):
@@ -200,7 +205,7 @@ def _solve_joint(W, n, method, tol, escapes):
     best = {
         "cost": np.inf,
         "lower_bound": -np.inf,
-        "mu": np.zeros(lift.complement_basis()[0].max() + 1),
+        "mu": np.zeros(complement_basis()[0].max() + 1),
     }
 
     def consider(v, mu0=None, source=""):
@@ -240,7 +245,7 @@ def _solve_joint(W, n, method, tol, escapes):
             if summarize(best["cost"], best["lower_bound"], n, tol)["certified"]:
                 break
             # The certificate matrix's violating direction is a better start.
-            v = np.linalg.eigh(W - lift.complement_matrix(cert["mu"]))[1][:, -1]
+            v = np.linalg.eigh(W - complement_matrix(cert["mu"]))[1][:, -1]
             cert = consider(v, mu0=cert["mu"], source=f"escape {k + 1}")
 
     record["interior_point"] = False

@@ -73,9 +73,28 @@ import numpy as np
 from ..se3 import exp_se3
 from ..so3 import project_so3
 from ..units import m_to_mm, rad_to_deg
-from . import se3_lift, se3_multipliers
 from ._formulation import Formulation
 from .certificate import COST_FLOOR
+from .se3_lift import (
+    DIM,
+    RX,
+    RY,
+    RZ,
+    SETS,
+    TX,
+    TY,
+    TZ,
+    P,
+    gram,
+    lift_vector,
+    tangent_jacobian,
+    weighted_cost_matrix,
+    weighted_residual_matrices,
+)
+from .se3_lift import constraints as constraint_set
+from .se3_lift import cost_matrix as se3_cost_matrix
+from .se3_multipliers import Stationarity, positive_definite, smallest_eigenvalue
+from .se3_multipliers import search as search_multipliers
 
 __all__ = ["certify_se3", "SE3Formulation", "polish", "dual_check", "surrogate_scales"]
 
@@ -85,7 +104,7 @@ SE3_TOL = 1e-6
 #: cancel in ``z^T Q z`` (``|z|^T |Q| |z|``, about 4e9 at the paper's noise in the lift's units).
 #: The relative gap's denominator is at least ``ROUNDING * |z|^T |Q| |z| / tol``, so a gap of
 #: rounding size reads as at most ``tol`` when the cost itself is about zero (noise-free data).
-ROUNDING = se3_lift.DIM * float(np.finfo(float).eps)
+ROUNDING = DIM * float(np.finfo(float).eps)
 
 
 def surrogate_scales(estimate=None, noise=None):
@@ -169,8 +188,8 @@ def length_unit(X, Y, Z):
 def polish(Q, X, Y, Z, L, max_iter=50, tol=1e-13):
     """Surrogate's local optimum from (X, Y, Z): Gauss–Newton, exact since ``f = z^T Q z``."""
     for it in range(max_iter):  # noqa: B007 - the count is returned
-        z = se3_lift.lift_vector(X, Y, Z, L)
-        J = se3_lift.tangent_jacobian(X, Y, Z, L)
+        z = lift_vector(X, Y, Z, L)
+        J = tangent_jacobian(X, Y, Z, L)
         step = -np.linalg.solve(J.T @ Q @ J, J.T @ Q @ z)
         E = exp_se3(step.reshape(3, 6))  # one batched call for the three poses
         X, Y, Z = X @ E[0], Y @ E[1], Z @ E[2]
@@ -184,10 +203,10 @@ def polish(Q, X, Y, Z, L, max_iter=50, tol=1e-13):
 def _zmax(L, radius):
     """Largest |z_i| over poses with translations within ``radius`` (m)."""
     r = radius / L
-    zmax = np.ones(se3_lift.DIM)
-    for off in (se3_lift.TX, se3_lift.TY, se3_lift.TZ):
+    zmax = np.ones(DIM)
+    for off in (TX, TY, TZ):
         zmax[off : off + 3] = r
-    zmax[se3_lift.P :] = np.tile(np.r_[1.0, 1.0, 1.0, r], 27)
+    zmax[P:] = np.tile(np.r_[1.0, 1.0, 1.0, r], 27)
     return zmax
 
 
@@ -213,7 +232,7 @@ def _bound(st, theta, L, radius, c=None):
         ``c``, the smallest eigenvalue on the complement of the optimum (given, or computed).
     """
     if c is None:
-        c = se3_multipliers.smallest_eigenvalue(st.reduced(theta))
+        c = smallest_eigenvalue(st.reduced(theta))
     Dz = st.z * st.d
     nz = float(np.linalg.norm(Dz))
     v = (st.Qz - st.J @ theta) / st.d / nz  # S~ z^
@@ -259,17 +278,17 @@ def dual_check(Q, A, z, L, radius, search=True, max_evaluations=600, Qz=None):
         ``theta``, ``bound``, ``min_eigenvalue`` (``mu`` of :func:`_bound`), ``reduced_eigenvalue``
         (on the complement of ``z``: >= 0 is a certificate), ``evaluations``.
     """
-    st = se3_multipliers.Stationarity(Q, A, z, Qz)
+    st = Stationarity(Q, A, z, Qz)
     theta = st.minimum_norm()
     R = st.reduced(theta)
     evals = 1
-    if se3_multipliers.positive_definite(R):  # certified at once: one eigenvalue for the record
-        lam_r = se3_multipliers.smallest_eigenvalue(R)
+    if positive_definite(R):  # certified at once: one eigenvalue for the record
+        lam_r = smallest_eigenvalue(R)
     else:
         eig = np.linalg.eigh(R)  # the search starts from it
         lam_r = float(eig[0][0])
         if lam_r < 0 and search:
-            theta, lam_r, evals = se3_multipliers.search(
+            theta, lam_r, evals = search_multipliers(
                 st, theta, max_evaluations=max_evaluations, eig=eig
             )
     bound, lam, lam_r = _bound(st, theta, L, radius, lam_r)
@@ -295,11 +314,11 @@ class SE3Formulation(Formulation):
         import cvxpy as cp
 
         name = constraints if isinstance(constraints, str) else "default"
-        if name not in se3_lift.SETS:
-            raise ValueError(f"Expected `constraints` in {se3_lift.SETS}, got {constraints!r}")
-        self.A = se3_lift.constraints(name)
+        if name not in SETS:
+            raise ValueError(f"Expected `constraints` in {SETS}, got {constraints!r}")
+        self.A = constraint_set(name)
         self.constraint_names = [name]
-        d = se3_lift.DIM
+        d = DIM
         self.Qp = cp.Parameter((d, d), symmetric=True)
         self.theta = cp.Variable(self.A.shape[0])
         self.parameters = {"Q": self.Qp}
@@ -320,10 +339,10 @@ class SE3Formulation(Formulation):
         self.L = 1.0 if estimate is None else length_unit(*estimate.transforms)
         if estimate is None:  # no estimate to carry the lever arms: B's scales alone
             self.scales = surrogate_scales(None, self.noise)
-            self.Q = se3_lift.cost_matrix(data, self.L, *self.scales)
+            self.Q = se3_cost_matrix(data, self.L, *self.scales)
         else:
             self.scales = surrogate_weights(data, estimate, self.noise)
-            self.Q = se3_lift.weighted_cost_matrix(data, self.L, *self.scales)
+            self.Q = weighted_cost_matrix(data, self.L, *self.scales)
         self.Qp.value = self.Q
         return self
 
@@ -341,9 +360,9 @@ class SE3Formulation(Formulation):
         v = v / v[0]
         poses = []
         for r, t in (
-            (se3_lift.RX, se3_lift.TX),
-            (se3_lift.RY, se3_lift.TY),
-            (se3_lift.RZ, se3_lift.TZ),
+            (RX, TX),
+            (RY, TY),
+            (RZ, TZ),
         ):
             T = np.eye(4)
             T[:3, :3] = project_so3(v[r : r + 9].reshape(3, 3))
@@ -413,11 +432,11 @@ def certify_se3(
     X0, Y0, Z0 = (np.asarray(T, float) for T in estimate.transforms)
     weights = surrogate_weights(data, estimate, noise)
     L = length_unit(X0, Y0, Z0)
-    M = se3_lift.weighted_residual_matrices(data, L, *weights).reshape(-1, se3_lift.DIM)
-    Q = se3_lift.gram(M)
-    A = se3_lift.constraints(constraints)
+    M = weighted_residual_matrices(data, L, *weights).reshape(-1, DIM)
+    Q = gram(M)
+    A = constraint_set(constraints)
     (X, Y, Z), iters = polish(Q, X0, Y0, Z0, L)
-    z = se3_lift.lift_vector(X, Y, Z, L)
+    z = lift_vector(X, Y, Z, L)
     r = M @ z
     cost = float(r @ r)  # not z^T Q z: no cancellation when the cost is ~0
     chk = dual_check(Q, A, z, L, radius, max_evaluations=max_evaluations, Qz=M.T @ r)
@@ -479,10 +498,10 @@ def _full_sdp(data, estimate, noise, constraints, Q, A, L, radius, cost):
     form = SE3Formulation(data, constraints, noise=noise, estimate=estimate)
     form.solve(solver="SCS", eps=1e-9, max_iters=20000)
     theta = np.asarray(form.theta.value, float)
-    st = se3_multipliers.Stationarity(Q, A, se3_lift.lift_vector(*estimate.transforms, L))
+    st = Stationarity(Q, A, lift_vector(*estimate.transforms, L))
     bound, lam, _ = _bound(st, theta, L, radius)
     cand = form.round()
-    zc = se3_lift.lift_vector(*cand, L)
+    zc = lift_vector(*cand, L)
     poses = None
     if float(zc @ Q @ zc) < cost:  # the SDP found a better basin: the estimate is not global
         poses, cost = cand, float(zc @ Q @ zc)
