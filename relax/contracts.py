@@ -326,8 +326,9 @@ class SE3CertificateRecord(TypedDict):
     distance_mm: float
     #: ``"dual check"`` (multipliers of stationarity) or ``"sdp"`` (the full relaxation).
     method: str
-    #: The constraint set of the lift (``"redundant"`` by default).
+    #: The constraint set of the lift (``"redundant"`` by default) and its number of rows.
     constraints: str
+    constraint_rows: int
     #: Smallest eigenvalue of the balanced certificate matrix on the complement of the optimum
     #: (>= 0: a certificate), and the eigendecompositions the multiplier search used.
     reduced_eigenvalue: float

@@ -46,10 +46,10 @@ three quaternions times a translation (more than 145 entries); the product of a 
 
 Constraint sets (``A_k``, with :math:`\langle A_k, zz^\top\rangle = b_k`, ``b_0 = 1``):
 
-``"default"`` (169)
+``"default"`` (169 default rows)
     :math:`h^2 = 1`; for each rotation row and column orthogonality and handedness (20 each after
     the one dependent trace row is removed); the linking :math:`h\,p_{abcd} = (R_Y)_{ab}(T_Z)_{cd}`.
-``"redundant"`` (hand-derived, 3036 more)
+``"redundant"`` (hand-derived: 2880 more, 3049 redundant rows in all)
     commutation of the products (:math:`p_{abcd}(R_Y)_{a'b'} = p_{a'b'cd}(R_Y)_{ab}` and
     :math:`p_{abcd}(T_Z)_{c'd'} = p_{abc'd'}(T_Z)_{cd}`), the orthogonality of R_Y and R_Z carried
     into p (:math:`\sum_b p_{abcd}(R_Y)_{a'b} = \delta_{aa'} h (T_Z)_{cd}` and the like), and the
@@ -83,6 +83,7 @@ __all__ = [
     "weighted_residual_matrices",
     "weighted_cost_matrix",
     "constraints",
+    "constraint_rows",
     "learned_constraints",
     "tangent_jacobian",
     "SETS",
@@ -277,7 +278,11 @@ def _redundant(b):
 
 @cache
 def constraints(name="default"):
-    """Constraint set ``name`` as a sparse (k, 145 * 145) matrix; row 0 is ``h^2 = 1``."""
+    """Constraint set ``name`` as a sparse (k, 145 * 145) matrix; row 0 is ``h^2 = 1``.
+
+    ``k`` is :func:`constraint_rows`; the counts written in the docstrings and docs are checked
+    against it (``tests/unit/relax/test_sdp_se3.py``).
+    """
     if name not in SETS:
         raise ValueError(f"Expected a constraint set in {SETS}, got {name!r}")
     b = _Builder()
@@ -288,6 +293,11 @@ def constraints(name="default"):
     if name == "learned":
         A = sp.vstack([A, learned_constraints()]).tocsr()
     return A
+
+
+def constraint_rows(name="default"):
+    """The number of rows ``k`` of constraint set ``name`` (counted, never written by hand)."""
+    return int(constraints(name).shape[0])
 
 
 def _random_poses(rng, k):

@@ -88,7 +88,8 @@ class Stationarity:
         self.J = sp.csr_matrix((coo.data * z[j], (i, coo.row)), shape=(DIM, A.shape[0]))
         self._JT = self.J.T.tocsr()
         # range(J^T) from the 145 x 145 Gram matrix J J^T = U s^2 U^T: the projector onto it is
-        # J^T U s^-2 U^T J (a dense SVD of J, 145 x 3049, took 110 ms against 3 ms).
+        # J^T U s^-2 U^T J (a dense SVD of J, 145 x k for the 3049 redundant rows, took 110 ms
+        # against 3 ms).
         w, U = np.linalg.eigh((self.J @ self._JT).toarray())
         keep = w > RANK_TOL**2 * w[-1]
         self._s2 = w[keep]

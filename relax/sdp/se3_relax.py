@@ -426,6 +426,7 @@ def certify_se3(
         ``bound``, ``cost``, ``relative_gap``, ``tight``, ``distance_deg``, ``distance_mm``,
         ``method`` ("dual check" or "sdp"), ``check_time_s``, ``sdp_time_s``, ``min_eigenvalue``,
         ``reduced_eigenvalue``, ``evaluations``, ``polish_iterations``, ``constraints``,
+        ``constraint_rows``,
         ``radius_m``, ``time_s`` and ``surrogate``.
     """
     t0 = time.perf_counter()
@@ -478,6 +479,7 @@ def certify_se3(
         cost_scale=scale,
         rounding=ROUNDING * scale,
         constraints=constraints,
+        constraint_rows=int(A.shape[0]),
         radius_m=radius,
         time_s=time.perf_counter() - t0,
         surrogate=SURROGATE,

@@ -24,7 +24,8 @@ Two questions each:
   ``cost_tight``: the rounded solution's cost minus the solver's bound, relative, at most
   :data:`TOL_FULL` (the solvers' own accuracy); ``rank_tight``: the second eigenvalue of the
   solved moment matrix at most :data:`RANK_TOL` times the first. The se3 SDP is not solved here:
-  through cvxpy/SCS it takes about 180 s at n = 10 (3218 constraints), beyond this grid's budget.
+  through cvxpy/SCS it took about 180 s at n = 10 (measured with an earlier, larger redundant set;
+  the set has 3049 redundant rows now), beyond this grid's budget.
 
 Outputs: ``table.csv`` (one row per trial and relaxation), ``summary.csv`` and
 ``relaxations.png``.
@@ -135,6 +136,7 @@ def _row(relaxation, constraints, f, d, estimate, noise):
             cost_per_measurement=c["cost"] / d.n,
             reduced_eigenvalue=c["reduced_eigenvalue"],
             evaluations=c["evaluations"],
+            constraint_rows=c["constraint_rows"],
             distance_deg=c["distance_deg"],
             distance_mm=c["distance_mm"],
         )

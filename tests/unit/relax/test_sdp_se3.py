@@ -80,3 +80,35 @@ def test_bound_is_never_above_random_local_solutions():
         costs.append(z @ Q @ z)
     assert cert["bound"] <= min(costs) * (1 + 1e-9) + 1e-9
     assert cert["cost"] <= min(costs) * (1 + 1e-6) + 1e-9  # the polished truth is the best basin
+
+
+#: Where the sizes of the se3 constraint sets are written in words, and the phrases that name them.
+_COUNTED = (
+    "relax/sdp/se3_lift.py",
+    "relax/sdp/se3_relax.py",
+    "relax/sdp/se3_multipliers.py",
+    "studies/catalog/relaxations.py",
+    "tests/unit/relax/test_sdp_se3_certificate.py",
+    "docs/architecture.md",
+    "docs/uncertainty.md",
+    "README.md",
+)
+
+
+def test_the_written_constraint_counts_are_the_counted_ones():
+    """Every "N default rows", "N redundant rows" and "N more" agrees with the built sets."""
+    import re
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[3]
+    default, redundant = (se3_lift.constraint_rows(s) for s in ("default", "redundant"))
+    assert se3_lift.constraints("redundant").shape == (redundant, se3_lift.DIM**2)
+    expected = {"default rows": default, "redundant rows": redundant, "more": redundant - default}
+    seen = {k: 0 for k in expected}
+    for rel in _COUNTED:
+        text = " ".join((root / rel).read_text(encoding="utf-8").split())  # joined lines
+        for phrase, count in expected.items():
+            for m in re.finditer(r"(\d[\d,]*) " + re.escape(phrase) + r"\b", text):
+                assert int(m.group(1).replace(",", "")) == count, (rel, m.group(0), count)
+                seen[phrase] += 1
+    assert all(seen.values()), seen  # each phrase is written somewhere (the test can bite)
