@@ -306,20 +306,34 @@ class CertificateDiagnostics(TypedDict):
 
 
 class SE3CertificateRecord(TypedDict):
-    """``diagnostics["certificate"]["se3"]``: is the estimate in the SE(3) surrogate's global basin?
+    """``diagnostics["certificate"]["se3"]``: the SE(3) surrogate's certificate, and the estimate.
 
     The surrogate (:mod:`relax.sdp.se3_relax`) is weighted by the refiner's noise model at the
-    estimate; the estimate is polished to its local optimum, whose global optimality is then
-    certified by Lagrange multipliers (the bound is recomputed from them, never a solver's word).
+    estimate, normalised (``weight_scale``); the estimate is polished to the surrogate's local
+    optimum, whose global optimality is then certified by Lagrange multipliers (the bound is
+    recomputed from them, never a solver's word). ``tight`` is about the polished point;
+    ``estimate_in_basin`` about the estimate (:mod:`relax.sdp.se3_verdict`).
     """
 
     #: Certified lower bound on the surrogate over every X, Y, Z (translations within radius_m).
     bound: float
-    #: The surrogate at its polished local optimum.
+    #: The surrogate (normalised weights) at its polished local optimum.
     cost: float
-    #: ``(cost - bound) / max(cost, floor)``; ``tight``: at most 1e-6 (and not below -1e-6).
+    #: ``cost - bound`` and ``(cost - bound) / cost`` (no floor).
+    gap: float
     relative_gap: float
+    #: ``gap <= 1e-6 cost + rounding`` (and the bound not above the cost by more).
     tight: bool
+    #: Tight only thanks to the rounding allowance (a cost of rounding size: exact fits).
+    tight_by_rounding: bool
+    #: Why not tight, in words (None when tight).
+    reason: str | None
+    #: Whether every pose's rotation and translation difference between the estimate and the
+    #: certified optimum lies within the estimate's own 95 % Laplace region (False when not
+    #: tight), the largest block's Mahalanobis distance and the threshold (None when not tight).
+    estimate_in_basin: bool
+    basin_mahalanobis: float | None
+    basin_threshold: float | None
     #: Largest rotation (deg) and translation (mm) difference of X, Y, Z between the certified
     #: optimum and the estimate.
     distance_deg: float
@@ -333,13 +347,22 @@ class SE3CertificateRecord(TypedDict):
     #: (>= 0: a certificate), and the eigendecompositions the multiplier search used.
     reduced_eigenvalue: float
     evaluations: int
-    #: Rounding size of the bound's arithmetic (same units as the cost).
+    #: Rounding size of the bound's arithmetic (same units as the cost), and over the cost.
     rounding: float
+    rounding_relative: float
+    #: The common scale the weights were divided by: ``cost * weight_scale**2`` is the surrogate
+    #: in the noise model's units.
+    weight_scale: float
+    #: The noise components at the refiner's floor, in words (None when there are none).
+    degenerate_weights: str | None
+    polish_converged: bool
     check_time_s: float
     radius_m: float
     surrogate: str
     min_eigenvalue: NotRequired[float]
+    multiplier_bound: NotRequired[float]
     consistent: NotRequired[bool]
+    hidden_by_rounding: NotRequired[bool]
     cost_scale: NotRequired[float]
     polish_iterations: NotRequired[int]
     sdp_time_s: NotRequired[float | None]

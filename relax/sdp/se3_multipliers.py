@@ -17,7 +17,9 @@ soft-min :math:`-\beta^{-1}\log\sum_i e^{-\beta\lambda_i}` (gradient
 kept by projecting onto :math:`\mathrm{null}(J)`. It stops as soon as the smallest eigenvalue
 is positive (a certificate), so a certified point costs a handful of eigendecompositions. It
 is a first-order search: when it ends negative, no certificate was *found*, which is not a
-proof that none exists.
+proof that none exists. :func:`dual_check` runs the minimum-norm point and the search, and
+:func:`bound_from_multipliers` turns any multipliers into a bound valid on the workspace (see
+:mod:`relax.sdp.se3_relax`).
 
 References
 ----------
@@ -36,7 +38,8 @@ import scipy.sparse as sp
 from scipy.linalg import eigh, lapack
 from scipy.optimize import minimize
 
-from .se3_lift import DIM
+from .se3_lift import DIM, TX, TY, TZ
+from .se3_lift import P as P_OFFSET
 
 __all__ = [
     "Stationarity",
@@ -46,6 +49,8 @@ __all__ = [
     "smallest_eigenvalue",
     "BETAS",
     "RANK_TOL",
+    "dual_check",
+    "bound_from_multipliers",
 ]
 
 #: Singular values of J below this fraction of the largest count as zero (rank decision).
@@ -248,3 +253,103 @@ def search(st, theta0=None, betas=None, max_iter=400, max_evaluations=600, eig=N
     except _Done:
         pass
     return best[1], best[0], count[0]
+
+
+def _zmax(L, radius):
+    """Largest |z_i| over poses with translations within ``radius`` (m)."""
+    r = radius / L
+    zmax = np.ones(DIM)
+    for off in (TX, TY, TZ):
+        zmax[off : off + 3] = r
+    zmax[P_OFFSET:] = np.tile(np.r_[1.0, 1.0, 1.0, r], 27)
+    return zmax
+
+
+def bound_from_multipliers(st, theta, L, radius, c=None):
+    r"""Bound from multipliers ``theta``, valid for every feasible lift in the workspace.
+
+    For every feasible ``z'``, :math:`f(z') = x^\top \tilde S x + \theta_0` with
+    :math:`x = D z'`, :math:`\tilde S = D^{-1} S D^{-1}`. Split :math:`x = \alpha \hat z + w`
+    (:math:`\hat z = Dz/\|Dz\|`, :math:`w \perp \hat z`): with :math:`a = \hat z^\top \tilde
+    S \hat z`, :math:`b = \|P^\top \tilde S \hat z\|` (the stationarity residual) and
+    :math:`c = \lambda_{\min}(P^\top \tilde S P)`,
+    :math:`x^\top \tilde S x \ge a\alpha^2 - 2b|\alpha|\|w\| + c\|w\|^2 \ge \mu\|x\|^2`,
+    :math:`\mu` the smaller eigenvalue of :math:`[[a, -b], [-b, c]]`. So the bound is
+    :math:`\theta_0` when :math:`\mu \ge 0`, else :math:`\theta_0 + \mu \max\|Dz'\|^2`. ``a`` and
+    ``b`` come from :math:`S z = Qz - J\theta` (accurate ``Qz``), not from an eigenvalue of the
+    full matrix, whose rounding (1e-16 of its norm) times the workspace term is 1e-4 of the cost.
+
+    Returns
+    -------
+    bound : float
+    mu : float
+    reduced : float
+        ``c``, the smallest eigenvalue on the complement of the optimum (given, or computed).
+    """
+    if c is None:
+        c = smallest_eigenvalue(st.reduced(theta))
+    Dz = st.z * st.d
+    nz = float(np.linalg.norm(Dz))
+    v = (st.Qz - st.J @ theta) / st.d / nz  # S~ z^
+    zh = Dz / nz
+    a = float(zh @ v)
+    b = float(np.linalg.norm(v - a * zh))
+    mu = 0.5 * (a + c) - float(np.hypot(0.5 * (a - c), b))
+    if mu >= 0:
+        return float(theta[0]), mu, c
+    tau = float(np.sum((st.d * _zmax(L, radius)) ** 2))
+    bound = float(theta[0] + mu * tau)
+    delta = _shift(a, b, c, zh[0], float(np.linalg.norm(st.P[0] * st.d[0])))
+    if delta is not None:  # theta_0 - delta d_0^2 makes the 2 x 2 matrix PSD: a better bound
+        bound = max(bound, float(theta[0] - delta * st.d[0] ** 2))
+    return bound, mu, c
+
+
+def _shift(a, b, c, z0, p):
+    r"""Smallest :math:`y \ge 0` that makes the 2 x 2 test PSD after :math:`\theta_0 \to
+    \theta_0 - y d_0^2`, or None.
+
+    That adds :math:`y e_0 e_0^\top` to :math:`\tilde S`: ``a`` grows by :math:`y z_0^2`, ``b``
+    by at most :math:`y |z_0| p` (:math:`p = \|P^\top e_0\|`), ``c`` does not fall (Weyl), so
+    :math:`(a + y z_0^2) c \ge (b + y|z_0|p)^2` suffices: a quadratic in ``y``.
+    """
+    if c <= 0:
+        return None
+    qa, qb, qc = -((z0 * p) ** 2), z0 * z0 * c - 2.0 * b * abs(z0) * p, a * c - b * b
+    if qc >= 0:
+        return 0.0
+    disc = qb * qb - 4.0 * qa * qc
+    if qb <= 0 or disc < 0:
+        return None
+    return (-qb + np.sqrt(disc)) / (2.0 * qa) if qa < 0 else -qc / qb
+
+
+def dual_check(Q, A, z, L, radius, searched=True, max_evaluations=600, Qz=None):
+    """Multipliers of stationarity at ``z`` (minimum-norm, then searched) and their bound.
+
+    Returns
+    -------
+    dict
+        ``theta``, ``bound``, ``min_eigenvalue`` (``mu`` of :func:`bound_from_multipliers`),
+        ``reduced_eigenvalue`` (on the complement of ``z``: >= 0 is a certificate),
+        ``evaluations``.
+    """
+    st = Stationarity(Q, A, z, Qz)
+    theta = st.minimum_norm()
+    R = st.reduced(theta)
+    evals = 1
+    if positive_definite(R):  # certified at once: one eigenvalue for the record
+        lam_r = smallest_eigenvalue(R)
+    else:
+        eig = np.linalg.eigh(R)  # the search starts from it
+        lam_r = float(eig[0][0])
+        if lam_r < 0 and searched:
+            theta, lam_r, evals = search(st, theta, max_evaluations=max_evaluations, eig=eig)
+    bound, lam, lam_r = bound_from_multipliers(st, theta, L, radius, lam_r)
+    return {
+        "theta": theta,
+        "bound": bound,
+        "min_eigenvalue": lam,
+        "reduced_eigenvalue": lam_r,
+        "evaluations": evals,
+    }

@@ -4,9 +4,13 @@ r"""Certifying a whole estimate: the SE(3) surrogate (:mod:`relax.sdp.se3_lift`)
 
 1. weights the surrogate by the noise model at the estimate (:func:`surrogate_weights`: each
    measurement's residual covariance, B's noise plus A's and C's through the adjoints, so the
-   lever arms of the robots' rotation noise are in the translation weights);
-2. polishes the estimate to the surrogate's local optimum (Gauss–Newton on SE(3)^3 with right
-   perturbations; the residuals are linear in the lift, so the Jacobian is exact);
+   lever arms of the robots' rotation noise are in the translation weights), divided by one
+   common scale (:func:`normalised_weights`: scale-invariant, so noise-free data, whose
+   estimated noise is the refiner's floor 1e-12, certify with the defaults);
+2. polishes the estimate to the surrogate's local optimum (:func:`polish`: Levenberg–Marquardt
+   on SE(3)^3 with right perturbations, every step checked to lower the cost; the residuals are
+   linear in the lift, so the Jacobian is exact; the undamped Gauss–Newton of before raised
+   ``Singular matrix`` at n = 4);
 3. **dual check** (Wise et al.): the stationarity :math:`S z^\star = 0` with
    :math:`S = Q - \sum_k \theta_k A_k` is linear in the multipliers; its minimum-norm solution
    first, and when that matrix is not PSD on the complement of :math:`z^\star`, a search over
@@ -19,20 +23,26 @@ r"""Certifying a whole estimate: the SE(3) surrogate (:mod:`relax.sdp.se3_lift`)
 The bound is recomputed from the multipliers, never taken from a solver:
 :math:`f(z) = (Dz)^\top \tilde S (Dz) + \theta_0 \ge \theta_0 + \min(0, \mu)\,\|Dz\|^2`, with
 :math:`\mu` a lower bound of :math:`\lambda_{\min}(\tilde S)` from the reduced matrix and the
-stationarity residual (:func:`_bound`) and :math:`\|Dz\|^2 \le \sum_i d_i^2 z_{i,\max}^2` over
+stationarity residual (:func:`~relax.sdp.se3_multipliers.bound_from_multipliers`) and
+:math:`\|Dz\|^2 \le \sum_i d_i^2 z_{i,\max}^2` over
 poses whose translations lie within ``radius`` (m) of the origin (rotation entries are at most
 1): valid on that workspace, exact (:math:`\theta_0`) whenever :math:`\mu \ge 0`; no eigenvalue
 tolerance. When the rounding-size residual leaves :math:`\mu` just below zero, :math:`\theta_0`
-is lowered by the least amount that makes it PSD (measured: 1e-11 of the cost). Its arithmetic
-rounds at about ``rounding`` = :data:`ROUNDING` :math:`|z|^\top|Q||z|` (the terms that cancel
-in :math:`z^\top Q z`: metre-size translations against sub-millimetre noise), which floors the
-relative gap's denominator (``rounding / tol``) so that noise-free data, whose cost is ~1e-22,
-read as a zero gap instead of rounding over a zero cost.
+is lowered by the least amount that makes it PSD (measured: 1e-11 of the cost). The surrogate
+is a sum of squares, so 0 is a bound too (the better one for exact fits: n = 3, 4, noise-free).
+Its arithmetic rounds at about ``rounding`` = :data:`ROUNDING` :math:`|z|^\top|Q||z|` (the
+terms that cancel in :math:`z^\top Q z`: metre-size translations against sub-millimetre
+noise). The gap is reported relative to the cost, the rounding apart, and tight means
+:math:`f - \beta \le \mathrm{tol}\,f + \mathrm{rounding}` (:mod:`relax.sdp.se3_verdict`;
+before, the rounding floored the gap's denominator, 68x to 7e5x the cost at 0.1x-0.001x noise,
+so a gap of 5.5e-5 of the cost read as 8e-11). ``tight`` is about the polished point;
+``estimate_in_basin`` says whether the estimate lies within its own 95 % region of it.
 
 Measured (section 3.1 simulation, the truth as the estimate, weights from the simulation's
 noise model; shared 2-core machine at load 5-7):
 
-- The weights: the optimal cost is 4.5-6.3 per measurement at every noise level (was ~220 with
+- The weights (in the noise model's units, ``cost * weight_scale**2``): the optimal cost is
+  4.5-6.3 per measurement at every noise level (was ~220 with
   B's scales alone); at n = 120, 1x the surrogate at the truth is 764.7 against 766.7 for the
   ML cost with block-diagonal covariances and 725.6 with the full ones (tested).
 - Constraint sets: with the redundant set the searched multipliers certify (smallest reduced
@@ -58,9 +68,12 @@ noise model; shared 2-core machine at load 5-7):
 - Through the CLI (ML estimate, noise estimated by the refiner; n = 40 and 120 at the paper's
   noise): tight, the certified optimum 0.013-0.020 deg and 0.09-0.35 mm from the ML estimate.
 
-Reported: ``bound``, ``cost`` (surrogate at the polished optimum), ``relative_gap``, ``tight``
-(relative gap below ``tol``), ``distance_deg`` / ``distance_mm`` (largest rotation / translation
-difference of X, Y, Z between the certified optimum and the estimate), the smallest reduced
+Reported (:class:`relax.contracts.SE3CertificateRecord`): ``bound``, ``cost`` (surrogate at the
+polished optimum, normalised weights), ``gap``, ``relative_gap`` (over the cost), ``rounding``
+and ``rounding_relative``, ``tight``, ``tight_by_rounding``, ``reason`` (why not, in words),
+``estimate_in_basin`` with its Mahalanobis distance and threshold, ``distance_deg`` /
+``distance_mm`` (largest rotation / translation difference of X, Y, Z between the certified
+optimum and the estimate), ``degenerate_weights``, ``weight_scale``, the smallest reduced
 eigenvalue, the search's evaluations, the times of the check and of the SDP.
 """
 
@@ -74,7 +87,6 @@ from ..se3 import exp_se3
 from ..so3 import project_so3
 from ..units import m_to_mm, rad_to_deg
 from ._formulation import Formulation
-from .certificate import COST_FLOOR
 from .se3_lift import (
     DIM,
     RX,
@@ -84,7 +96,6 @@ from .se3_lift import (
     TX,
     TY,
     TZ,
-    P,
     gram,
     lift_vector,
     tangent_jacobian,
@@ -93,17 +104,15 @@ from .se3_lift import (
 )
 from .se3_lift import constraints as constraint_set
 from .se3_lift import cost_matrix as se3_cost_matrix
-from .se3_multipliers import Stationarity, positive_definite, smallest_eigenvalue
-from .se3_multipliers import search as search_multipliers
+from .se3_multipliers import Stationarity, bound_from_multipliers, dual_check
 
 __all__ = ["certify_se3", "SE3Formulation", "polish", "dual_check", "surrogate_scales"]
 
 #: Relative gap accepted as tight for the SE(3) certificate (the issue's goal).
 SE3_TOL = 1e-6
 #: Relative rounding of the bound: ``DIM`` times the unit roundoff, of the size of the terms that
-#: cancel in ``z^T Q z`` (``|z|^T |Q| |z|``, about 4e9 at the paper's noise in the lift's units).
-#: The relative gap's denominator is at least ``ROUNDING * |z|^T |Q| |z| / tol``, so a gap of
-#: rounding size reads as at most ``tol`` when the cost itself is about zero (noise-free data).
+#: cancel in ``z^T Q z`` (``|z|^T |Q| |z|``). Reported apart from the gap (``rounding``): a gap
+#: within it is tight (noise-free data, whose cost is itself rounding), never divided away.
 ROUNDING = DIM * float(np.finfo(float).eps)
 
 
@@ -179,126 +188,113 @@ def surrogate_weights(data, estimate, noise=None):
     return rotation_sd, np.linalg.solve(chol, np.transpose(R, (0, 2, 1)))
 
 
+def normalised_weights(data, estimate, noise=None):
+    r""":func:`surrogate_weights` divided by one common scale, so the surrogate is scale-invariant.
+
+    The scale ``c`` is the median over measurements of each one's largest weight
+    (:math:`\max(1/\sigma_{r,i}, \|W_i\|_2)`): the weights are then O(1) whatever the noise
+    level, and so are ``Q`` and its multipliers. Before, the weights grew as the estimated noise
+    went to zero (noise-free data: the refiner's floor of 1e-12), ``Q`` reached 1e27 and the
+    multiplier search, whose gradient in the multipliers shrinks as ``Q`` grows, stopped at
+    once: not certified. The relative gap, the eigenvalue tests and the optimum do not depend
+    on ``c``; the cost in the noise model's units (a chi-square) is ``c**2`` times the
+    normalised one.
+
+    Returns
+    -------
+    rotation_sd : ndarray, shape (n,)
+    translation_whitening : ndarray, shape (n, 3, 3)
+    weight_scale : float
+        ``c``.
+    """
+    sd, W = surrogate_weights(data, estimate, noise)
+    largest = np.maximum(1.0 / sd, np.linalg.norm(W, ord=2, axis=(1, 2)))
+    c = float(np.median(largest))
+    return sd * c, W / c, c
+
+
 def length_unit(X, Y, Z):
     """The lift's length unit L (m): the RMS translation of the estimate, at least 1 mm."""
     t = np.concatenate([T[:3, 3] for T in (X, Y, Z)])
     return max(float(np.sqrt(np.mean(t * t))), 1e-3)
 
 
-def polish(Q, X, Y, Z, L, max_iter=50, tol=1e-13):
-    """Surrogate's local optimum from (X, Y, Z): Gauss–Newton, exact since ``f = z^T Q z``."""
-    for it in range(max_iter):  # noqa: B007 - the count is returned
-        z = lift_vector(X, Y, Z, L)
+def polish(Q, X, Y, Z, L, max_iter=50, tol=1e-13, M=None):
+    """Surrogate's local optimum from (X, Y, Z): Levenberg–Marquardt on SE(3)^3.
+
+    The Gauss–Newton matrix ``J^T Q J`` is exact (``f = z^T Q z``) but singular or ill
+    conditioned when the data leave directions free (n = 4, a noise estimate at the refiner's
+    floor): the undamped step raised ``Singular matrix`` or diverged (cost 4e38). Each step is
+    damped, ``(J^T Q J + lam D) step = -J^T Q z`` with ``D`` its floored diagonal, and taken only
+    when it lowers the cost; ``lam`` grows tenfold on a refusal and shrinks tenfold on success
+    (from 1e-9: the Gauss–Newton step wherever that is well posed).
+
+    Parameters
+    ----------
+    Q : ndarray, shape (145, 145)
+    X, Y, Z : ndarray, shape (4, 4)
+    L : float
+        The lift's length unit (m).
+    max_iter : int
+        Accepted steps at most.
+    tol : float
+        Converged when a step's norm is below ``tol * (1 + |t| / L)``.
+    M : ndarray, shape (m, 145), optional
+        Weighted residual matrix with ``Q = M^T M``: the cost as ``|M z|^2`` (no cancellation
+        near a zero cost).
+
+    Returns
+    -------
+    poses : (ndarray, ndarray, ndarray)
+    iterations : int
+    converged : bool
+        The step criterion met, or no step that lowers the cost at any damping (a minimum to
+        rounding); False when ``max_iter`` steps were taken before either.
+    """
+
+    def cost_and_qz(z):
+        if M is None:
+            qz = Q @ z
+            return float(z @ qz), qz
+        r = M @ z
+        return float(r @ r), M.T @ r
+
+    z = lift_vector(X, Y, Z, L)
+    f, qz = cost_and_qz(z)
+    # z^T Q z rounds at about eps |z|^T |Q| |z| (terms that cancel): a step within that is no rise.
+    slack = (
+        0.0
+        if M is not None
+        else 16 * np.finfo(float).eps * float(np.abs(z) @ np.abs(Q) @ np.abs(z))
+    )
+    lam = 1e-9
+    for it in range(1, max_iter + 1):
         J = tangent_jacobian(X, Y, Z, L)
-        step = -np.linalg.solve(J.T @ Q @ J, J.T @ Q @ z)
-        E = exp_se3(step.reshape(3, 6))  # one batched call for the three poses
-        X, Y, Z = X @ E[0], Y @ E[1], Z @ E[2]
-        if np.linalg.norm(step) < tol * (
-            1.0 + np.linalg.norm(np.concatenate([T[:3, 3] for T in (X, Y, Z)]) / L)
-        ):
-            break
-    return (X, Y, Z), it + 1
-
-
-def _zmax(L, radius):
-    """Largest |z_i| over poses with translations within ``radius`` (m)."""
-    r = radius / L
-    zmax = np.ones(DIM)
-    for off in (TX, TY, TZ):
-        zmax[off : off + 3] = r
-    zmax[P:] = np.tile(np.r_[1.0, 1.0, 1.0, r], 27)
-    return zmax
-
-
-def _bound(st, theta, L, radius, c=None):
-    r"""Bound from multipliers ``theta``, valid for every feasible lift in the workspace.
-
-    For every feasible ``z'``, :math:`f(z') = x^\top \tilde S x + \theta_0` with
-    :math:`x = D z'`, :math:`\tilde S = D^{-1} S D^{-1}`. Split :math:`x = \alpha \hat z + w`
-    (:math:`\hat z = Dz/\|Dz\|`, :math:`w \perp \hat z`): with :math:`a = \hat z^\top \tilde
-    S \hat z`, :math:`b = \|P^\top \tilde S \hat z\|` (the stationarity residual) and
-    :math:`c = \lambda_{\min}(P^\top \tilde S P)`,
-    :math:`x^\top \tilde S x \ge a\alpha^2 - 2b|\alpha|\|w\| + c\|w\|^2 \ge \mu\|x\|^2`,
-    :math:`\mu` the smaller eigenvalue of :math:`[[a, -b], [-b, c]]`. So the bound is
-    :math:`\theta_0` when :math:`\mu \ge 0`, else :math:`\theta_0 + \mu \max\|Dz'\|^2`. ``a`` and
-    ``b`` come from :math:`S z = Qz - J\theta` (accurate ``Qz``), not from an eigenvalue of the
-    full matrix, whose rounding (1e-16 of its norm) times the workspace term is 1e-4 of the cost.
-
-    Returns
-    -------
-    bound : float
-    mu : float
-    reduced : float
-        ``c``, the smallest eigenvalue on the complement of the optimum (given, or computed).
-    """
-    if c is None:
-        c = smallest_eigenvalue(st.reduced(theta))
-    Dz = st.z * st.d
-    nz = float(np.linalg.norm(Dz))
-    v = (st.Qz - st.J @ theta) / st.d / nz  # S~ z^
-    zh = Dz / nz
-    a = float(zh @ v)
-    b = float(np.linalg.norm(v - a * zh))
-    mu = 0.5 * (a + c) - float(np.hypot(0.5 * (a - c), b))
-    if mu >= 0:
-        return float(theta[0]), mu, c
-    tau = float(np.sum((st.d * _zmax(L, radius)) ** 2))
-    bound = float(theta[0] + mu * tau)
-    delta = _shift(a, b, c, zh[0], float(np.linalg.norm(st.P[0] * st.d[0])))
-    if delta is not None:  # theta_0 - delta d_0^2 makes the 2 x 2 matrix PSD: a better bound
-        bound = max(bound, float(theta[0] - delta * st.d[0] ** 2))
-    return bound, mu, c
-
-
-def _shift(a, b, c, z0, p):
-    r"""Smallest :math:`y \ge 0` that makes the 2 x 2 test PSD after :math:`\theta_0 \to
-    \theta_0 - y d_0^2`, or None.
-
-    That adds :math:`y e_0 e_0^\top` to :math:`\tilde S`: ``a`` grows by :math:`y z_0^2`, ``b``
-    by at most :math:`y |z_0| p` (:math:`p = \|P^\top e_0\|`), ``c`` does not fall (Weyl), so
-    :math:`(a + y z_0^2) c \ge (b + y|z_0|p)^2` suffices: a quadratic in ``y``.
-    """
-    if c <= 0:
-        return None
-    qa, qb, qc = -((z0 * p) ** 2), z0 * z0 * c - 2.0 * b * abs(z0) * p, a * c - b * b
-    if qc >= 0:
-        return 0.0
-    disc = qb * qb - 4.0 * qa * qc
-    if qb <= 0 or disc < 0:
-        return None
-    return (-qb + np.sqrt(disc)) / (2.0 * qa) if qa < 0 else -qc / qb
-
-
-def dual_check(Q, A, z, L, radius, search=True, max_evaluations=600, Qz=None):
-    """Multipliers of stationarity at ``z`` (minimum-norm, then searched) and their bound.
-
-    Returns
-    -------
-    dict
-        ``theta``, ``bound``, ``min_eigenvalue`` (``mu`` of :func:`_bound`), ``reduced_eigenvalue``
-        (on the complement of ``z``: >= 0 is a certificate), ``evaluations``.
-    """
-    st = Stationarity(Q, A, z, Qz)
-    theta = st.minimum_norm()
-    R = st.reduced(theta)
-    evals = 1
-    if positive_definite(R):  # certified at once: one eigenvalue for the record
-        lam_r = smallest_eigenvalue(R)
-    else:
-        eig = np.linalg.eigh(R)  # the search starts from it
-        lam_r = float(eig[0][0])
-        if lam_r < 0 and search:
-            theta, lam_r, evals = search_multipliers(
-                st, theta, max_evaluations=max_evaluations, eig=eig
-            )
-    bound, lam, lam_r = _bound(st, theta, L, radius, lam_r)
-    return {
-        "theta": theta,
-        "bound": bound,
-        "min_eigenvalue": lam,
-        "reduced_eigenvalue": lam_r,
-        "evaluations": evals,
-    }
+        H = J.T @ Q @ J
+        H = 0.5 * (H + H.T)
+        g = J.T @ qz
+        d = np.maximum(np.diag(H), 1e-12 * max(float(np.max(np.diag(H))), 1e-300))
+        while True:
+            try:
+                step = -np.linalg.solve(H + lam * np.diag(d), g)
+            except np.linalg.LinAlgError:
+                step = None
+            if step is not None and np.all(np.isfinite(step)):
+                E = exp_se3(step.reshape(3, 6))  # one batched call for the three poses
+                poses = (X @ E[0], Y @ E[1], Z @ E[2])
+                z_new = lift_vector(*poses, L)
+                f_new, qz_new = cost_and_qz(z_new)
+                if f_new <= f + slack:
+                    break
+            lam *= 10.0
+            if lam > 1e16:  # no step lowers the cost: a minimum to rounding
+                return (X, Y, Z), it, True
+        (X, Y, Z), z, f, qz = poses, z_new, f_new, qz_new
+        lam = max(0.1 * lam, 1e-12)
+        t = np.concatenate([T[:3, 3] for T in (X, Y, Z)])
+        if np.linalg.norm(step) < tol * (1.0 + np.linalg.norm(t) / L):
+            return (X, Y, Z), it, True
+    return (X, Y, Z), max_iter, False
 
 
 class SE3Formulation(Formulation):
@@ -341,7 +337,7 @@ class SE3Formulation(Formulation):
             self.scales = surrogate_scales(None, self.noise)
             self.Q = se3_cost_matrix(data, self.L, *self.scales)
         else:
-            self.scales = surrogate_weights(data, estimate, self.noise)
+            *self.scales, self.weight_scale = normalised_weights(data, estimate, self.noise)
             self.Q = weighted_cost_matrix(data, self.L, *self.scales)
         self.Qp.value = self.Q
         return self
@@ -429,28 +425,26 @@ def certify_se3(
         ``constraint_rows``,
         ``radius_m``, ``time_s`` and ``surrogate``.
     """
+    from .se3_verdict import basin, degenerate_weights, gap_verdict, partly_floored, reason
+
     t0 = time.perf_counter()
     X0, Y0, Z0 = (np.asarray(T, float) for T in estimate.transforms)
-    weights = surrogate_weights(data, estimate, noise)
+    *weights, weight_scale = normalised_weights(data, estimate, noise)
     L = length_unit(X0, Y0, Z0)
     M = weighted_residual_matrices(data, L, *weights).reshape(-1, DIM)
     Q = gram(M)
     A = constraint_set(constraints)
-    (X, Y, Z), iters = polish(Q, X0, Y0, Z0, L)
+    (X, Y, Z), iters, converged = polish(Q, X0, Y0, Z0, L, max_iter=POLISH_STEPS, M=M)
     z = lift_vector(X, Y, Z, L)
     r = M @ z
     cost = float(r @ r)  # not z^T Q z: no cancellation when the cost is ~0
-    chk = dual_check(Q, A, z, L, radius, max_evaluations=max_evaluations, Qz=M.T @ r)
-    t_check = time.perf_counter() - t0
-
     # The size of the terms that cancel in z^T Q z: what rounding in the bound is relative to.
     scale = float(np.abs(z) @ np.abs(Q) @ np.abs(z))
-
-    rounding = ROUNDING
-
-    def rel(b):
-        return float((cost - b) / max(cost, COST_FLOOR * data.n, rounding * scale / tol))
-
+    rounding = ROUNDING * scale
+    # A cost within rounding of zero is certified by f >= 0 (below): the search is kept short.
+    budget = max_evaluations if cost > rounding else min(max_evaluations, EXACT_FIT_SEARCH)
+    chk = dual_check(Q, A, z, L, radius, max_evaluations=budget, Qz=M.T @ r)
+    t_check = time.perf_counter() - t0
     out = {
         "cost": cost,
         "bound": chk["bound"],
@@ -461,23 +455,32 @@ def certify_se3(
         "check_time_s": t_check,
         "sdp_time_s": None,
     }
-    if rel(chk["bound"]) > tol and full:
+    if full and not gap_verdict(cost, chk["bound"], rounding, tol)["tight"]:
         out.update(_full_sdp(data, estimate, noise, constraints, Q, A, L, radius, cost))
         X, Y, Z = out.pop("poses") or (X, Y, Z)
         cost = out["cost"]
+    # The surrogate is a sum of squares: 0 is a valid bound too, the better one when the data fit
+    # exactly (n = 3, 4 or noise-free) and the multipliers' bound is rounding below it.
+    out["multiplier_bound"] = out["bound"]
+    out["bound"] = max(out["bound"], 0.0)
+    out.update(gap_verdict(cost, out["bound"], rounding, tol), rounding=rounding)
     deg, mm = _distance((X, Y, Z), (X0, Y0, Z0))
-    gap = rel(out["bound"])
-    # A bound above the cost means the multipliers are inaccurate (a PSD matrix cannot give it).
-    consistent = gap >= -tol
+    model = _noise_model(estimate, noise)
+    out["degenerate_weights"] = degenerate_weights(model)
+    # Tight by rounding alone, with one part of the noise at the floor and the other measured:
+    # the measured part's cost is below the rounding of the other, so nothing certifies it.
+    out["hidden_by_rounding"] = bool(out["tight_by_rounding"] and partly_floored(model))
+    if out["hidden_by_rounding"]:
+        out["tight"] = out["tight_by_rounding"] = False
+    out.update(basin(data, estimate, (X, Y, Z), model) if out["tight"] else _NO_BASIN)
     out.update(
-        relative_gap=gap,
-        consistent=bool(consistent),
-        tight=bool(consistent and gap <= tol),
+        reason=reason(out, model, converged, POLISH_STEPS),
         distance_deg=deg,
         distance_mm=mm,
         polish_iterations=iters,
+        polish_converged=bool(converged),
         cost_scale=scale,
-        rounding=ROUNDING * scale,
+        weight_scale=weight_scale,
         constraints=constraints,
         constraint_rows=int(A.shape[0]),
         radius_m=radius,
@@ -485,6 +488,16 @@ def certify_se3(
         surrogate=SURROGATE,
     )
     return out
+
+
+#: Search evaluations when the cost is within rounding of zero (exact fits: n = 3, 4, noise-free);
+#: the default 600 took 107 s of process time at n = 4, 10x (shared machine, load 11), to
+#: certify nothing that f >= 0 does not.
+EXACT_FIT_SEARCH = 20
+#: Steps the polish may take from the estimate.
+POLISH_STEPS = 100
+#: The basin fields of an uncertified point: no certified optimum to compare the estimate with.
+_NO_BASIN = {"basin_mahalanobis": None, "basin_threshold": None, "estimate_in_basin": False}
 
 
 #: The surrogate in words (``certify_se3(...)["surrogate"]``); see the module docstring.
@@ -501,7 +514,7 @@ def _full_sdp(data, estimate, noise, constraints, Q, A, L, radius, cost):
     form.solve(solver="SCS", eps=1e-9, max_iters=20000)
     theta = np.asarray(form.theta.value, float)
     st = Stationarity(Q, A, lift_vector(*estimate.transforms, L))
-    bound, lam, _ = _bound(st, theta, L, radius)
+    bound, lam, _ = bound_from_multipliers(st, theta, L, radius)
     cand = form.round()
     zc = lift_vector(*cand, L)
     poses = None

@@ -133,7 +133,7 @@ def _row(relaxation, constraints, f, d, estimate, noise):
         )
         row.update(check_gap=c["relative_gap"], check_tight=c["tight"], check_time_s=c["time_s"])
         row.update(
-            cost_per_measurement=c["cost"] / d.n,
+            cost_per_measurement=c["cost"] * c["weight_scale"] ** 2 / d.n,  # chi-square units
             reduced_eigenvalue=c["reduced_eigenvalue"],
             evaluations=c["evaluations"],
             constraint_rows=c["constraint_rows"],

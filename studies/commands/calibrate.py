@@ -63,8 +63,10 @@ def add_arguments(p):
         "--certify",
         choices=("se3",),
         default=None,
-        help="se3: certify that the refined X, Y, Z sit in the global basin of the SE(3) "
-        "surrogate of the ML cost (diagnostics.certificate.se3); needs the ml objective",
+        help="se3: certify that the SE(3) surrogate of the ML cost, polished from the refined "
+        "X, Y, Z, is at its global optimum (tight), and say whether the estimate lies within "
+        "its own 95%% region of that optimum (estimate_in_basin); diagnostics.certificate.se3; "
+        "needs the ml objective",
     )
     add_export_arguments(p)
 
@@ -85,13 +87,35 @@ def _certify_error(args):
 
 
 def _certificate_line(c):
-    verdict = "tight" if c["tight"] else "NOT certified"
-    return (
-        f"SE(3) certificate ({c['constraints']} constraints, {c['method']}): {verdict}, "
-        f"relative gap {c['relative_gap']:.3g} (cost {c['cost']:.6g}, bound {c['bound']:.6g}); "
-        f"certified optimum {c['distance_deg']:.4f} deg, {c['distance_mm']:.4f} mm from the "
-        f"estimate; {1e3 * c['check_time_s']:.0f} ms"
+    head = f"SE(3) certificate ({c['constraints']} constraints, {c['method']}): "
+    values = f"(cost {c['cost']:.6g}, bound {c['bound']:.6g})"
+    gap = (
+        f"gap {c['gap']:.3g} within the bound's rounding {c['rounding']:.3g} {values}"
+        if c["tight_by_rounding"]
+        else f"relative gap {c['relative_gap']:.3g} of the cost, rounding "
+        f"{c['rounding_relative']:.3g} of the cost {values}"
     )
+    where = (
+        f"certified optimum {c['distance_deg']:.4f} deg, {c['distance_mm']:.4f} mm from the "
+        f"estimate"
+    )
+    if not c["tight"]:
+        verdict = f"NOT certified: {c['reason']}; {gap}"
+    else:
+        verdict = "tight (to rounding)" if c["tight_by_rounding"] else "tight"
+        basin = (
+            "the estimate is in its basin"
+            if c["estimate_in_basin"]
+            else "the estimate is NOT in its basin (the polished point is certified, not the "
+            "estimate)"
+        )
+        verdict = (
+            f"{verdict}, {gap}; {where}, {basin} (Mahalanobis {c['basin_mahalanobis']:.3g} "
+            f"against {c['basin_threshold']:.3g}, the estimate's 95 % region)"
+        )
+        if c["degenerate_weights"]:
+            verdict += f"; degenerate weights: {c['degenerate_weights']} (the refiner's floor)"
+    return f"{head}{verdict}; {1e3 * c['check_time_s']:.0f} ms"
 
 
 def run(args):

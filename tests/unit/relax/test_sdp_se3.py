@@ -53,7 +53,7 @@ def test_polish_reaches_the_least_squares_optimum():
     L = 0.5
     M = se3_lift.residual_matrices(data, L, SR, ST).reshape(-1, se3_lift.DIM)
     Q = M.T @ M
-    (Xp, Yp, Zp), _ = polish(Q, X, Y, Z, L)
+    (Xp, Yp, Zp), *_ = polish(Q, X, Y, Z, L)
 
     def res(xi):
         return M @ se3_lift.lift_vector(
@@ -75,7 +75,7 @@ def test_bound_is_never_above_random_local_solutions():
     costs = []
     for _ in range(20):
         starts = [T @ exp_se3(rng.normal(size=6) * 0.3) for T in truth]
-        (X, Y, Z), _ = polish(Q, *starts, L)
+        (X, Y, Z), *_ = polish(Q, *starts, L)
         z = se3_lift.lift_vector(X, Y, Z, L)
         costs.append(z @ Q @ z)
     assert cert["bound"] <= min(costs) * (1 + 1e-9) + 1e-9

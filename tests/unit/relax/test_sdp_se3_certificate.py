@@ -13,7 +13,7 @@ import pytest
 from relax.estimate import Estimate
 from relax.residuals import tangent_residuals
 from relax.sdp import se3_lift
-from relax.sdp.se3_relax import ROUNDING, certify_se3, length_unit, polish, surrogate_weights
+from relax.sdp.se3_relax import ROUNDING, certify_se3, length_unit, normalised_weights, polish
 from relax.se3 import exp_se3
 from relax.so3 import exp_so3
 from studies.simulate import TABLE2, noise_model, simulate
@@ -25,10 +25,11 @@ def _case(n, scale, seed):
 
 
 def _weighted(data, est, noise):
+    """The certificate's surrogate (normalised weights), and the weight scale to undo them."""
     L = length_unit(*est.transforms)
-    M = se3_lift.weighted_residual_matrices(data, L, *surrogate_weights(data, est, noise))
-    M = M.reshape(-1, se3_lift.DIM)
-    return M, M.T @ M, L
+    *weights, c = normalised_weights(data, est, noise)
+    M = se3_lift.weighted_residual_matrices(data, L, *weights).reshape(-1, se3_lift.DIM)
+    return M, M.T @ M, L, c
 
 
 def _local_costs(M, Q, L, rng, count, near=None):
@@ -48,7 +49,7 @@ def _local_costs(M, Q, L, rng, count, near=None):
                 T[:3, :3] = exp_so3(rng.normal(size=3) * 2.0)
                 T[:3, 3] = rng.uniform(-1, 1, size=3)
                 starts.append(T)
-        poses, _ = polish(Q, *starts, L, max_iter=200)
+        poses, *_ = polish(Q, *starts, L, max_iter=200)
         costs.append(float(np.sum((M @ se3_lift.lift_vector(*poses, L)) ** 2)))
     return costs
 
@@ -68,7 +69,7 @@ def test_paper_noise_certified_and_never_above_local_solutions(n, seed):
     c = certify_se3(data, est, noise=noise)
     assert c["tight"] and c["reduced_eigenvalue"] > 0 and c["relative_gap"] < 1e-6
     assert c["distance_deg"] < 0.5 and c["distance_mm"] < 5.0  # the truth's basin
-    M, Q, L = _weighted(data, est, noise)
+    M, Q, L, _ = _weighted(data, est, noise)
     rng = np.random.default_rng(seed + 10)
     costs = _local_costs(M, Q, L, rng, 24, near=est)
     # Valid up to the rounding of the bound's own arithmetic (reported; ~1e-7 relative here).
@@ -88,7 +89,7 @@ def test_n10_certified_and_never_above_local_solutions(scale, seed):
     c = certify_se3(data, est, noise=noise)
     assert c["tight"] and c["reduced_eigenvalue"] > 0 and c["evaluations"] > 10
     assert c["cost"] - c["bound"] <= 1e-6 * c["cost"]  # the gap itself, no floored denominator
-    M, Q, L = _weighted(data, est, noise)
+    M, Q, L, _ = _weighted(data, est, noise)
     rng = np.random.default_rng(seed + 20)
     costs = _local_costs(M, Q, L, rng, 12)
     assert c["bound"] <= min(costs) + c["rounding"]
@@ -110,8 +111,8 @@ def test_weights_carry_the_lever_arms_of_the_ml_cost():
     correlation dropped, as in the surrogate) 766.7, full ML 725.6; B's scales alone 5x more.
     """
     data, est, noise = _case(120, 1.0, 3)
-    M, _, L = _weighted(data, est, noise)
-    surrogate = float(np.sum((M @ se3_lift.lift_vector(*est.transforms, L)) ** 2))
+    M, _, L, c = _weighted(data, est, noise)
+    surrogate = c**2 * float(np.sum((M @ se3_lift.lift_vector(*est.transforms, L)) ** 2))
     X, Y, Z = est.transforms
     r = tangent_residuals(data.A, data.B, data.C, X, Y, Z, jacobian=False)
     r = r[0] if isinstance(r, tuple) else r
@@ -123,5 +124,6 @@ def test_weights_carry_the_lever_arms_of_the_ml_cost():
     assert abs(surrogate - block) < 0.01 * block  # chordal vs geodesic: second order
     assert abs(surrogate - ml) < 0.1 * ml  # the dropped correlation
     # Without A's and C's noise (B's scales alone) the translation terms are over-weighted.
-    b_only = certify_se3(data, est, noise=noise.B)["cost"]
+    b_only = certify_se3(data, est, noise=noise.B)
+    b_only = b_only["cost"] * b_only["weight_scale"] ** 2  # in the noise model's units
     assert b_only > 5 * ml
