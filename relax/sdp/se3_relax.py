@@ -261,14 +261,20 @@ def polish(Q, X, Y, Z, L, max_iter=50, tol=1e-13, M=None):
 
     z = lift_vector(X, Y, Z, L)
     f, qz = cost_and_qz(z)
-    # z^T Q z rounds at about eps |z|^T |Q| |z| (terms that cancel): a step within that is no rise.
-    slack = (
-        0.0
-        if M is not None
-        else 16 * np.finfo(float).eps * float(np.abs(z) @ np.abs(Q) @ np.abs(z))
-    )
+    # The cost rounds at about eps |z|^T |Q| |z| (z^T Q z: terms that cancel) or 2 eps |r| ||M||z||
+    # (|M z|^2, r = M z): a step within that is no rise, so the steps go on sharpening the
+    # stationarity (that the multipliers need) after the cost stops falling visibly.
+    eps = float(np.finfo(float).eps)
+    absQ, absM = (np.abs(Q), None) if M is None else (None, np.abs(M))
+
+    def slack_at(z, f):
+        if M is None:
+            return 16 * eps * float(np.abs(z) @ absQ @ np.abs(z))
+        return 16 * eps * np.sqrt(f) * float(np.linalg.norm(absM @ np.abs(z)))
+
     lam = 1e-9
     for it in range(1, max_iter + 1):
+        slack = slack_at(z, f)
         J = tangent_jacobian(X, Y, Z, L)
         H = J.T @ Q @ J
         H = 0.5 * (H + H.T)

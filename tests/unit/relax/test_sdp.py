@@ -216,23 +216,23 @@ def test_multistart_lm_never_beats_the_bound_and_its_best_is_the_certified_optim
 # --- the a-posteriori certificate -----------------------------------------------------------
 
 
-def test_aposteriori_certifies_the_global_and_rejects_a_local_minimum():
+@pytest.mark.parametrize("axis,turned", [((0.0, 0.0, 1.0), "XY"), ((1.0, 0.0, 0.0), "XYZ")])
+def test_aposteriori_certifies_the_global_and_rejects_a_local_minimum(axis, turned):
     sim = simulate(30, 0, TABLE2.scaled(10), rng=10)
     d = sim.data
     good = refine(d, Estimate(*sim.truth, method="truth"), objective="two-stage")
     c = certify_rotations(d, good)
     assert c["certified"] and c["lower_bound"] <= c["estimate_cost"] + 1e-9
-    # LM started far away (X, Y turned by 180 degrees) stops in another local minimum;
-    # a certificate there would be a wrong proof, so it must fail.
-    flip = exp_se3(np.r_[np.pi * np.array([0.0, 0.0, 1.0]), np.zeros(3)])
-    X, Y, Z = sim.truth
-    bad = refine(d, Estimate(X @ flip, Y @ flip, Z, method="flip"), objective="two-stage")
+    # LM started far away (the poses in `turned` rotated by 180 degrees about `axis`) stops in
+    # another local minimum, deterministically for this data set (measured: cost 129 and 107
+    # against 0.72 at the global one); a certificate there would be a wrong proof.
+    flip = exp_se3(np.r_[np.pi * np.array(axis), np.zeros(3)])
+    start = [T @ flip if name in turned else T for name, T in zip("XYZ", sim.truth, strict=True)]
+    bad = refine(d, Estimate(*start, method="flip"), objective="two-stage")
     bad_cost = lift.rotation_cost(d.A, d.B, d.C, *(T[:3, :3] for T in bad.transforms))
-    if bad_cost > c["local_cost"] * (1 + 1e-6):
-        cb = certify_rotations(d, bad)
-        assert not cb["certified"] and cb["lower_bound"] <= c["local_cost"] + 1e-9
-    else:  # pragma: no cover - the far start happened to reach the global optimum
-        pytest.skip("far start reached the global optimum")
+    assert bad_cost > 100 * c["local_cost"]  # a local minimum, not the global one
+    cb = certify_rotations(d, bad)
+    assert not cb["certified"] and cb["lower_bound"] <= c["local_cost"] + 1e-9
 
 
 def test_aposteriori_conditional_and_bad_problem(noisy):

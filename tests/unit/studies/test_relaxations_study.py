@@ -50,3 +50,21 @@ def test_se3_rows_have_a_dual_check_and_no_full_solve(quick_run):
     se3 = t[t["relaxation"] == "se3"]
     assert set(se3["set"]) == {"default", "redundant", "learned"}
     assert se3["check_time_s"].notna().all() and se3["full_gap"].isna().all()
+    assert (se3["constraint_rows"] > 0).all()
+
+
+def test_se3_redundant_is_tight_on_the_quick_grid_and_the_other_sets_are_not(quick_run):
+    """What the study's page reports (750/750 tight for se3/redundant at every n and noise,
+    0/750 for se3/default and se3/learned) holds on each cell of the quick grid."""
+    out, _ = quick_run
+    t = pd.read_csv(out / "table.csv")
+    cells = len(relaxations.QUICK["sizes"]) * len(relaxations.QUICK["noise"])
+    cert = t[t["method"] == "se3/redundant"]
+    assert len(cert) == cells * relaxations.QUICK["trials"]
+    assert cert["check_tight"].astype(bool).all()
+    assert (cert["check_gap"] <= relaxations.TOL_CHECK).all() and (
+        cert["reduced_eigenvalue"] > 0
+    ).all()
+    others = t[t["method"].isin(["se3/default", "se3/learned"])]
+    assert len(others) == 2 * cells and not others["check_tight"].astype(bool).any()
+    assert (others["reduced_eigenvalue"] < 0).all()
