@@ -191,14 +191,14 @@ def surrogate_weights(data, estimate, noise=None):
 def normalised_weights(data, estimate, noise=None):
     r""":func:`surrogate_weights` divided by one common scale, so the surrogate is scale-invariant.
 
-    The scale ``c`` is the median over measurements of each one's largest weight
-    (:math:`\max(1/\sigma_{r,i}, \|W_i\|_2)`): the weights are then O(1) whatever the noise
-    level, and so are ``Q`` and its multipliers. Before, the weights grew as the estimated noise
-    went to zero (noise-free data: the refiner's floor of 1e-12), ``Q`` reached 1e27 and the
-    multiplier search, whose gradient in the multipliers shrinks as ``Q`` grows, stopped at
-    once: not certified. The relative gap, the eigenvalue tests and the optimum do not depend
-    on ``c``; the cost in the noise model's units (a chi-square) is ``c**2`` times the
-    normalised one.
+    The scale ``c`` makes the median over measurements of each one's largest weight
+    (:math:`\max(1/\sigma_{r,i}, \|W_i\|_2)`) equal to :data:`WEIGHT_REFERENCE`: the weights
+    are then the same size whatever the noise level, and so are ``Q`` and its multipliers.
+    Before, the weights grew as the estimated noise went to zero (noise-free data: the
+    refiner's floor of 1e-12), ``Q`` reached 1e27 and the multiplier search, whose gradient in
+    the multipliers shrinks as ``Q`` grows, stopped at once: not certified. The relative gap,
+    the eigenvalue tests and the optimum do not depend on ``c``; the cost in the noise model's
+    units (a chi-square) is ``c**2`` times the normalised one.
 
     Returns
     -------
@@ -209,8 +209,17 @@ def normalised_weights(data, estimate, noise=None):
     """
     sd, W = surrogate_weights(data, estimate, noise)
     largest = np.maximum(1.0 / sd, np.linalg.norm(W, ord=2, axis=(1, 2)))
-    c = float(np.median(largest))
+    c = float(np.median(largest)) / WEIGHT_REFERENCE
     return sd * c, W / c, c
+
+
+#: The median measurement's largest weight after :func:`normalised_weights`. Any fixed value
+#: makes the surrogate scale-invariant; the multiplier search (L-BFGS in the multipliers' own
+#: units) is not indifferent to which. Measured search evaluations on 10 sets each (the truth as
+#: the estimate, paper's Table 2 noise): at n = 120, 10x, references 1 / 3 / 10 / 30 / 100 /
+#: 1000 took 4-23 / 3-9 / 3-5 / 3-10 / 5-11 / 8-17; at n = 30, 10x, 1 took 7-600 (one set not
+#: certified), 10 took 3-5.
+WEIGHT_REFERENCE = 10.0
 
 
 def length_unit(X, Y, Z):

@@ -8,6 +8,7 @@ from scipy.stats import chi2
 
 from relax.contracts import SE3CertificateRecord, conformance_errors
 from relax.io import save
+from relax.sdp.se3_relax import WEIGHT_REFERENCE
 from studies.cli import main
 from studies.simulate import TABLE2, simulate
 
@@ -72,7 +73,9 @@ def test_noise_free_data_certify_with_the_default_noise_estimate(tmp_path, capsy
     rc, cert = _certify(_saved(tmp_path, "exact", sim.data), capsys)
     assert rc == 0 and conformance_errors(cert, SE3CertificateRecord) == []
     assert cert["tight"] and cert["reason"] is None and cert["estimate_in_basin"]
-    assert cert["cost_scale"] < 1e6 and cert["weight_scale"] == pytest.approx(1e12)
+    # the refiner's floor 1e-12 for both scales: weights 1e12, normalised to WEIGHT_REFERENCE
+    assert cert["cost_scale"] < 1e6
+    assert cert["weight_scale"] == pytest.approx(1e12 / WEIGHT_REFERENCE, rel=1e-9)
     assert 0.0 <= cert["cost"] <= cert["rounding"] and cert["gap"] <= cert["rounding"]
     assert cert["distance_deg"] < 1e-6 and cert["distance_mm"] < 1e-6
 
