@@ -36,8 +36,10 @@ Result (full run, seed 0, one job on the 2 shared cores: 50 trials per cell for 
 
 - ``se3/redundant`` (the certificate): tight (relative gap <= 1e-6) in 750/750, 50/50 in every
   cell, n = 10 included (the former search, smooth stages only, certified 0/60 there and 0/20
-  at n = 20, 30x). Certified gaps -7e-12 to 1.3e-7. Median search evaluations 5-6 at 1x for
-  n >= 20, 91-157 at n = 10. Median wall time of the check (load 3-8): 43 ms at n = 120, 1x
+  at n = 20, 30x). Certified gaps -7e-12 to 1.3e-7 (this run's gap had the former floored
+  denominator; ``check_gap`` is now the gap over the cost, the rounding apart). Median search
+  evaluations 5-6 at 1x for n >= 20, 91-157 at n = 10. Median wall time of the check (load
+  3-8): 43 ms at n = 120, 1x
   (70 at 10x, 81 at 30x), 0.44-0.88 s at n = 10. The certified optimum's distance from the
   truth (the estimate here) at n = 120, 1x: median 0.048 deg and 0.21 mm. The optimal cost is
   1.8-7.4 per measurement.
