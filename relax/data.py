@@ -11,6 +11,12 @@ stays constant while the other two vary:
 Each group array ``*_group`` numbers the still poses (several may be recorded,
 as in the NAO data); the held-still transform is measured in every row, so it
 may jitter slightly from row to row.
+
+Where the held-still rows are *paired* (each row's A, B, C recorded together on one
+closed chain, :attr:`CalibrationData.held_still_paired`, the default), they satisfy
+:math:`A_i X B_i = Y C_i Z` like the joint rows: :meth:`CalibrationData.measurements`
+stacks every such row, and the ML refiner, the Fisher information (CRB, Laplace), the
+posterior's likelihood and the identifiability check use them all.
 """
 
 from __future__ import annotations
@@ -57,6 +63,13 @@ class CalibrationData:
         (B constant), both robots moving (Ma et al. 2018, Prob2).
     fb_group : array_like of int, shape (m_b,), optional
         Still pose per row; default: one group.
+    held_still_paired : bool
+        Whether the held-still rows are paired triples as recorded (row i's A, B and C
+        measured together, so each satisfies :math:`A_i X B_i = Y C_i Z`): the default, and
+        what a CSV row or ``axbycz convert`` gives. Then they are measurements beside the
+        joint rows (:meth:`measurements`); set False where only each stream's distribution
+        within a group is meaningful (streams recorded separately, rows not matched), as the
+        correspondence-free initializers assume.
 
     Notes
     -----
@@ -82,6 +95,7 @@ class CalibrationData:
     B_fb: np.ndarray | None = None
     C_fb: np.ndarray | None = None
     fb_group: np.ndarray | None = None
+    held_still_paired: bool = True
 
     def __post_init__(self):
         A = check_transforms(self.A, "A")
@@ -92,6 +106,11 @@ class CalibrationData:
             object.__setattr__(self, key, _frozen(val))
         for kind, (sfx, _) in HELD_STILL.items():
             self._check_group(sfx, "a hand-eye group" if kind == "A" else f"a {kind}-fixed group")
+        if not isinstance(self.held_still_paired, (bool, np.bool_)):
+            raise ValueError(
+                f"Expected `held_still_paired` to be a bool, got {self.held_still_paired!r}"
+            )
+        object.__setattr__(self, "held_still_paired", bool(self.held_still_paired))
 
     def _check_group(self, sfx, what):
         keys = (f"A_{sfx}", f"B_{sfx}", f"C_{sfx}")
@@ -168,6 +187,56 @@ class CalibrationData:
         )
         return [(int(k), A[g == k], B[g == k], C[g == k]) for k in np.unique(g)]
 
+    def measurements(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        r"""Every row that measures :math:`A X B = Y C Z`: the joint rows, then the paired
+        held-still rows.
+
+        Held-still rows enter when :attr:`held_still_paired`, kinds in the order of
+        :data:`HELD_STILL` (A, C, B), each in its stored order; a held-still row that is a copy
+        of a joint row (the NAO data's joint rows are its held-still rows) is counted once.
+
+        Returns
+        -------
+        A, B, C : ndarray, shape (N, 4, 4)
+            ``N = n`` without paired held-still rows (then the joint arrays themselves).
+        """
+        extra = self._extra_rows()
+        if extra is None:
+            return self.A, self.B, self.C
+        return tuple(np.concatenate([getattr(self, m), extra[m]]) for m in "ABC")
+
+    @property
+    def n_measurements(self) -> int:
+        """Number of rows :meth:`measurements` returns (joint and paired held-still)."""
+        extra = self._extra_rows()
+        return self.n + (0 if extra is None else extra["A"].shape[0])
+
+    def as_measurements(self) -> CalibrationData:
+        """A data set whose joint rows are :meth:`measurements` and that has no held-still group
+        (itself where there are no paired held-still rows): what the refiner and the information
+        are computed from."""
+        if self._extra_rows() is None:
+            return self
+        A, B, C = self.measurements()
+        return CalibrationData(A, B, C, name=self.name, metadata=dict(self.metadata))
+
+    def _extra_rows(self):
+        """The paired held-still rows that are not copies of joint rows, ``{"A": (k, 4, 4), ...}``,
+        or None where there are none."""
+        if not self.held_still_paired:
+            return None
+        parts = [
+            [getattr(self, f"{m}_{sfx}") for m in "ABC"]
+            for kind, (sfx, _) in HELD_STILL.items()
+            if self.has_held_still(kind)
+        ]
+        if not parts:
+            return None
+        rows = {m: np.concatenate([p[j] for p in parts]) for j, m in enumerate("ABC")}
+        if _row_in(rows, {m: getattr(self, m) for m in "ABC"}).any():
+            return None
+        return rows
+
     def subset(self, index) -> CalibrationData:
         """The same data set with joint measurements ``index`` only (held-still groups kept)."""
         index = np.asarray(index)
@@ -196,6 +265,19 @@ def _suffix(kind):
             f"Expected `kind` to be one of 'A', 'B', 'C' (the measurement held still), got {kind!r}"
         )
     return HELD_STILL[kind][0]
+
+
+def _row_in(rows, pool):
+    """Whether each row (A_i, B_i, C_i) of ``rows`` is bit for bit a row of ``pool``, (m,) bool.
+
+    ``rows``, ``pool``: ``{"A": (m, 4, 4), "B": ..., "C": ...}``; one hashable key per row.
+    """
+
+    def keys(d):
+        flat = np.ascontiguousarray(np.concatenate([d[m].reshape(len(d[m]), 16) for m in "ABC"], 1))
+        return flat.view(np.dtype((np.void, flat.dtype.itemsize * 48))).ravel()
+
+    return np.isin(keys(rows), keys(pool))
 
 
 def _frozen(a):

@@ -74,6 +74,7 @@ def recorded_noise(data, estimate) -> NoiseModel:
     Parameters
     ----------
     data : CalibrationData
+        Its residuals over every measurement row (:meth:`~relax.data.CalibrationData.measurements`).
     estimate : Estimate
 
     Returns
@@ -83,5 +84,5 @@ def recorded_noise(data, estimate) -> NoiseModel:
     recorded = noise_model(estimate) if hasattr(estimate, "diagnostics") else None
     if recorded is not None:
         return recorded
-    r = tangent_residuals(data.A, data.B, data.C, *estimate.transforms, jacobian=False)[0]
+    r = tangent_residuals(*data.measurements(), *estimate.transforms, jacobian=False)[0]
     return NoiseModel(B=estimate_noise_scales(r))

@@ -210,7 +210,16 @@ def _rows(A, B, C, label, layout):
 
 
 def save_csv(data: CalibrationData, path, layout="quaternion"):
-    """Write the CSV format (``layout`` 'quaternion' or 'matrix') at full precision."""
+    """Write the CSV format (``layout`` 'quaternion' or 'matrix') at full precision.
+
+    A CSV row is one triple, so its held-still rows read back as paired: a data set whose
+    held-still rows are not (``held_still_paired=False``) is refused (write ``.npz``).
+    """
+    if not data.held_still_paired and any(data.has_held_still(k) for k in HELD_STILL):
+        raise ValueError(
+            "Expected a data set with paired held-still rows for CSV (one row is one triple), "
+            "got `held_still_paired=False`: save it as .npz, which records it"
+        )
     fields = _Q_FIELDS if layout == "quaternion" else _M_FIELDS
     header = ["group"] + [f"{m}_{f}" for m in "ABC" for f in fields]
     rows = _rows(data.A, data.B, data.C, "joint", layout)
@@ -259,12 +268,19 @@ def load_npz(path) -> CalibrationData:
                 stacklevel=3,
             )
     keys += [f"{sfx}_group" for sfx, _ in HELD_STILL.values()]
+    paired = arrays.get("held_still_paired", np.array(True))
+    if paired.shape != () or paired.dtype != bool:
+        raise ValueError(
+            f"Expected `held_still_paired` in {path.name!r} to be one bool, "
+            f"got {paired.dtype} {paired.shape}"
+        )
     return CalibrationData(
         arrays["A"],
         arrays["B"],
         arrays["C"],
         **{k: arrays[k] for k in keys if k in arrays},
         name=path.stem,
+        held_still_paired=bool(paired),
     )
 
 
@@ -275,6 +291,8 @@ def save_npz(data: CalibrationData, path):
             arrays.update(
                 {k: getattr(data, k) for k in (f"A_{sfx}", f"B_{sfx}", f"C_{sfx}", f"{sfx}_group")}
             )
+    if not data.held_still_paired:  # the default (paired) is not written
+        arrays["held_still_paired"] = np.array(False)
     np.savez(path, **arrays)
 
 

@@ -83,6 +83,7 @@ def fixed_b_crb():
     from uncertainty.laplace import cramer_rao_bound
 
     sim = fixed_design(30, seed=0)
-    crb = cramer_rao_bound(sim.data.A, sim.data.C, sim.truth, noise_model(B_ONLY.scaled(1.0)))
+    A, _, C = sim.data.measurements()  # the 30 joint and 30 hand-eye rows, as the ML refiner
+    crb = cramer_rao_bound(A, C, sim.truth, noise_model(B_ONLY.scaled(1.0)))
     crb.setflags(write=False)  # shared by the tests of a session
     return crb

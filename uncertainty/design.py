@@ -422,7 +422,7 @@ def random_figures(
 
 def information_of(data, prior, noise) -> np.ndarray:
     """Fisher information (18, 18) of measured data at the prior: a sequential design's I0."""
-    return fisher_information(data.A, data.B, data.C, *prior, noise)
+    return fisher_information(*data.measurements(), *prior, noise)
 
 
 def learning_curve(contributions, sizes, criterion, I0=None, subsets=50, rng=0) -> list:

@@ -52,18 +52,24 @@ def laplace_covariance(data, estimate, noise: NoiseModel | None = None) -> np.nd
     """Laplace approximation (18, 18) of the posterior covariance around ``estimate``.
 
     ``noise`` defaults to the scales recorded by the ML refiner in
-    ``estimate.diagnostics['noise']``, else to scales estimated from the residuals.
+    ``estimate.diagnostics['noise']``, else to scales estimated from the residuals. Every
+    measurement row enters (:meth:`~relax.data.CalibrationData.measurements`: the joint rows and
+    the paired held-still rows), as in the ML refiner.
     """
     X, Y, Z = estimate.transforms
     if noise is None:
         noise = recorded_noise(data, estimate)
     return _invert(
-        fisher_information(data.A, data.B, data.C, X, Y, Z, noise), "Laplace approximation"
+        fisher_information(*data.measurements(), X, Y, Z, noise), "Laplace approximation"
     )
 
 
 def cramer_rao_bound(A, C, truth, noise: NoiseModel) -> np.ndarray:
-    """Cramér–Rao bound (18, 18) for a design (A, C stacks), the true (X, Y, Z) and noise model."""
+    """Cramér–Rao bound (18, 18) for a design (A, C stacks), the true (X, Y, Z) and noise model.
+
+    For a data set's design pass every measurement row, as the ML refiner uses them:
+    ``A, _, C = data.measurements()`` (the joint rows and the paired held-still rows).
+    """
     X, Y, Z = (np.asarray(T, dtype=float) for T in truth)
     A = np.asarray(A, dtype=float)
     C = np.asarray(C, dtype=float)
@@ -88,8 +94,8 @@ def bound_report(data, estimate, noise: NoiseModel | None = None) -> dict:
     """The Cramér–Rao bound of a data set's design at an estimate, JSON-ready.
 
     The truth being unknown, the bound is evaluated at ``estimate`` with the
-    measured A and C (the difference is of the order of the noise); ``noise``
-    defaults to :func:`recorded_noise`.
+    measured A and C of every measurement row (the difference is of the order of the noise);
+    ``noise`` defaults to :func:`recorded_noise`.
 
     Returns
     -------
@@ -100,7 +106,8 @@ def bound_report(data, estimate, noise: NoiseModel | None = None) -> dict:
         ``translation_sq_m2``) and their square roots in degrees and millimetres.
     """
     noise = recorded_noise(data, estimate) if noise is None else noise
-    crb = cramer_rao_bound(data.A, data.C, estimate.transforms, noise)
+    A, _, C = data.measurements()
+    crb = cramer_rao_bound(A, C, estimate.transforms, noise)
     summary = {}
     for name, part in summarize_covariance(crb).items():
         summary[name] = {

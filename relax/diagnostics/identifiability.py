@@ -245,27 +245,31 @@ def analyze_motions(data, tol_deg=AXIS_TOL_DEG, weak_deg=WEAK_AXIS_DEG) -> Ident
         ``"C_he[g]"`` per still group.
     """
     rep = IdentifiabilityReport()
-    if data.n < 3:
+    # Every paired row measures A X B = Y C Z (relax.data): the count and the joint spreads are the
+    # refiner's, over all of them; the held-still groups' own spreads follow below.
+    rows = data.as_measurements()
+    n, what = rows.n, "joint measurement" if rows is data else "measurement"
+    if n < 3:
         rep.findings.append(
             Finding(
                 "error",
                 "count",
-                f"only {data.n} joint measurement(s): at least 3 are needed to determine X, Y, Z "
+                f"only {n} {what}(s): at least 3 are needed to determine X, Y, Z "
                 f"(each gives 6 equations for 18 unknowns)",
             )
         )
-    elif data.n == 3:
+    elif n == 3:
         rep.findings.append(
             Finding(
                 "warning",
                 "count",
-                "only 3 joint measurements: their 18 equations for the 18 unknowns of X, Y, Z "
+                f"only 3 {what}s: their 18 equations for the 18 unknowns of X, Y, Z "
                 "leave no redundancy (unless Z comes from the hand-eye group), so the residuals "
                 "cannot reveal a bad measurement and other exact solutions may exist",
             )
         )
     for key in ("A", "C"):
-        sp = motion_spread(getattr(data, key))
+        sp = motion_spread(getattr(rows, key))
         rep.spreads[key] = sp
         rep.findings += _spread_findings(key, sp, tol_deg, weak_deg)
     if data.has_hand_eye:
@@ -366,7 +370,7 @@ def linearised(data, estimate, noise=None, rtol=RANK_RTOL) -> IdentifiabilityRep
         finding per rank deficiency (error) or ill-conditioning (warning).
     """
     Ts = estimate.transforms if hasattr(estimate, "transforms") else tuple(estimate)
-    r, J, _ = tangent_residuals(data.A, data.B, data.C, *Ts)
+    r, J, _ = tangent_residuals(*data.measurements(), *Ts)
     sr, st = _noise_scales(estimate if hasattr(estimate, "diagnostics") else None, noise, r)
     w = np.r_[np.full(3, 1.0 / sr), np.full(3, 1.0 / st)]
     W = (J * w[None, :, None]).reshape(-1, 18)
@@ -433,7 +437,7 @@ def predicted_precision(data, estimate, noise=None, ratio=ANISOTROPY_WARN):
     """
     model = noise if noise is not None else recorded_noise(data, estimate)
     Ts = estimate.transforms
-    info = fisher_information(data.A, data.B, data.C, *Ts, model)
+    info = fisher_information(*data.measurements(), *Ts, model)
     w = np.linalg.eigvalsh(info)
     if w[0] <= 1e-12 * w[-1]:
         return None, []
@@ -497,7 +501,7 @@ def check_motions(
         With every error finding in its message.
     """
     rep = analyze_motions(data)
-    if estimate is not None and data.n >= 3:
+    if estimate is not None and data.n_measurements >= 3:
         lin = linearised(data, estimate, noise)
         rep.singular_values, rep.condition, rep.null_space = (
             lin.singular_values,

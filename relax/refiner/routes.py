@@ -87,7 +87,9 @@ def refine(
     Parameters
     ----------
     data : CalibrationData
-        Only the joint measurements (A, B, C) enter; the hand-eye group is for initializers.
+        For ``"ml"``: every row of :meth:`~relax.data.CalibrationData.measurements` (the joint
+        rows and the paired held-still rows) is a measurement. ``"frobenius"`` and
+        ``"two-stage"``, as published, use the joint rows only.
     estimate : Estimate
         The starting point (from any initializer).
     objective : {"ml", "frobenius", "two-stage"}
@@ -103,10 +105,12 @@ def refine(
         For ``"frobenius"``: metres per unit of rotation-matrix entry.
     max_nfev : int
         Cap on residual evaluations (per pass for ``solver="scipy"``).
-    weights : array_like, shape (n,), optional
+    weights : array_like, shape (n,) or (N,), optional
         Non-negative weight of each joint measurement's squared residual (for
-        robust reweighting; 0 drops a measurement). With estimated scales they
-        are frequency weights in :func:`relax.refiner.estimate_noise_scales`.
+        robust reweighting; 0 drops a measurement), the paired held-still rows
+        weighing 1; or one weight per row of ``measurements()`` (N rows, ``"ml"``).
+        With estimated scales they are frequency weights in
+        :func:`relax.refiner.estimate_noise_scales`.
     solver : {"manifold", "scipy"}
         The hand-rolled manifold LM (default) or MINPACK's (reference).
 
@@ -137,7 +141,10 @@ def refine(
         raise ValueError(f"Expected `max_nfev` to be a positive integer, got {max_nfev}")
     t0 = time.perf_counter()
     T0 = np.stack(estimate.transforms)
-    sw = _measurement_weights(weights, data.n)
+    n_joint = data.n
+    if objective == "ml":  # every paired row measures A X B = Y C Z (see relax.data)
+        data = data.as_measurements()
+    sw = _measurement_weights(weights, n_joint, data.n)
     used = _used(sw, data.n)
     if noise == "ABC" and used < _ABC_MIN_MEASUREMENTS:
         raise ValueError(
@@ -184,8 +191,10 @@ def _checked(data, objective, noise, solver):
         raise ValueError(
             f"Expected `noise` to be a NoiseModel, one of {NOISE_ESTIMATES} or None, got {noise!r}"
         )
-    if data.n < 3:
-        raise ValueError(f"Expected at least 3 joint measurements to refine X, Y, Z, got {data.n}")
+    n = data.n_measurements if objective == "ml" else data.n
+    if n < 3:
+        what = "joint measurements" if n == data.n else "measurements (joint and held-still rows)"
+        raise ValueError(f"Expected at least 3 {what} to refine X, Y, Z, got {n}")
     return noise
 
 
@@ -215,14 +224,21 @@ def _far_start(options, T0, direct):
     return Route(route.Ts, route.diagnostics, route.problem)
 
 
-def _measurement_weights(weights, n):
-    """Square-root weights (n,) of the measurements, or None."""
+def _measurement_weights(weights, n_joint, n):
+    """Square-root weights (n,) of the ``n`` measurements, or None.
+
+    ``weights`` may also give the ``n_joint`` joint rows only (those ``measurements()`` puts
+    first): the held-still rows then weigh 1.
+    """
     if weights is None:
         return None
     w = np.asarray(weights, dtype=float)
+    if w.shape == (n_joint,) and n > n_joint:
+        w = np.concatenate([w, np.ones(n - n_joint)])
     if w.shape != (n,) or not np.all(np.isfinite(w)) or np.any(w < 0):
+        expected = f"{n}" if n == n_joint else f"{n_joint} (joint rows) or {n} (all rows)"
         raise ValueError(
-            f"Expected `weights` to be {n} finite non-negative numbers, got shape {w.shape}"
+            f"Expected `weights` to be {expected} finite non-negative numbers, got shape {w.shape}"
         )
     if np.count_nonzero(w) < 3:
         raise ValueError(f"Expected at least 3 positive `weights`, got {np.count_nonzero(w)}")

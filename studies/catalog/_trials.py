@@ -160,7 +160,8 @@ def _estimate(method, d, rng):
 
 
 def _crb_row(d, hand_eye=False):
-    """The bound for the joint measurements (what the refiner uses), or with the hand-eye group."""
+    """The bound for the joint measurements only (what ``two-stage`` and ``frobenius`` use), or with
+    the hand-eye group (what the ``"ml"`` refiner uses, ``CalibrationData.measurements``)."""
     from uncertainty.laplace import cramer_rao_bound, summarize_covariance
 
     if d.truth is None or d.noise is None:

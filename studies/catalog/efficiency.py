@@ -101,15 +101,20 @@ def _draw(config, rng):
         return _held_noisy(sim.data, nz, rng), sim.truth, crb, noise_model(nz)
     d = draw(name, n, level, rng)
     # The bound at the measured A, C: they differ from the true ones by the noise (second order).
-    return d.data, d.truth, cramer_rao_bound(d.data.A, d.data.C, d.truth, d.noise), d.noise
+    return d.data, d.truth, _bound(d.data, d.truth, d.noise), d.noise
+
+
+def _bound(data, truth, noise):
+    """The bound of every measurement row (the joint and the paired held-still rows), as the ML
+    refiner uses them (``relax.data.CalibrationData.measurements``)."""
+    A, _, C = data.measurements()
+    return cramer_rao_bound(A, C, truth, noise)
 
 
 @functools.lru_cache(maxsize=64)
 def _fixed_bound(n, seed, name, level):
     sim = fixed_design(n, seed=seed)
-    return cramer_rao_bound(
-        sim.data.A, sim.data.C, sim.truth, noise_model(_FIXED[name].scaled(level))
-    )
+    return _bound(sim.data, sim.truth, noise_model(_FIXED[name].scaled(level)))
 
 
 @functools.lru_cache(maxsize=8)
@@ -123,9 +128,7 @@ def _held_design(n, seed):
 @functools.lru_cache(maxsize=16)
 def _held_bound(n, seed, level):
     sim = _held_design(n, seed)
-    return cramer_rao_bound(
-        sim.data.A, sim.data.C, sim.truth, noise_model(_HELD["held-b"].scaled(level))
-    )
+    return _bound(sim.data, sim.truth, noise_model(_HELD["held-b"].scaled(level)))
 
 
 def _held_noisy(d, noise, rng):

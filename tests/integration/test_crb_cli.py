@@ -28,7 +28,8 @@ def test_json_carries_the_bound_for_the_given_noise(data_file, capsys):
     assert np.allclose(out["crb"]["noise"]["B"], noise_model(B_ONLY).B)
     assert out["diagnostics"]["noise"]["estimated"] is False
     # evaluated at the estimate: within a few per cent of the bound at the truth
-    truth = cramer_rao_bound(sim.data.A, sim.data.C, sim.truth, noise_model(B_ONLY))
+    A, _, C = sim.data.measurements()  # the joint rows and the hand-eye group's, as the refiner
+    truth = cramer_rao_bound(A, C, sim.truth, noise_model(B_ONLY))
     assert np.allclose(crb, truth, rtol=0.05, atol=0.05 * np.abs(np.diag(truth)).min())
     s = summarize_covariance(crb)
     for k in "XYZ":

@@ -160,9 +160,12 @@ class PosteriorModel:
             raise ValueError(
                 f"Expected `noise` to be a NoiseModel, 'B', 'ABC' or None, got {noise!r}"
             )
+        # Every paired row measures A X B = Y C Z (relax.data), as in the ML refiner.
+        data = data.as_measurements()
         if data.n < 4:
             raise ValueError(
-                f"Expected at least 4 joint measurements for a posterior over X, Y, Z, got {data.n}"
+                f"Expected at least 4 measurements (joint and paired held-still rows) for a "
+                f"posterior over X, Y, Z, got {data.n}"
             )
         self.data, self.estimate, self.noise = data, estimate, noise
         X, Y, Z = (np.asarray(T, dtype=float) for T in estimate.transforms)

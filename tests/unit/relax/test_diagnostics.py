@@ -1,5 +1,6 @@
 """Identifiability and degeneracy diagnostics, and the consistency check of calibrate()."""
 
+import dataclasses
 import re
 import warnings
 
@@ -31,8 +32,12 @@ def about_axis(k, n, rng, spread=0.0):
     return exp_se3(np.concatenate([w, np.zeros((n, 3))], axis=1))[:, :3, :3]
 
 
-def build(A, C, rng, noise=None, m=20):
-    """Data for given A, C and a well-spread hand-eye group, noise-free unless ``noise`` (Noise)."""
+def build(A, C, rng, noise=None, m=20, paired=False):
+    """Data for given A, C and a well-spread hand-eye group, noise-free unless ``noise`` (Noise).
+
+    The group's rows are measurements only when ``paired``; by default they serve the initializers
+    alone, so that the joint motions decide what is determined.
+    """
     A_he = np.repeat(exp_se3(rng.normal(size=(1, 6))), m, axis=0)
     C_he = exp_se3(rng.normal(size=(m, 6)))
     B, B_he = predict_B(A, C, X, Y, Z), predict_B(A_he, C_he, X, Y, Z)
@@ -41,7 +46,7 @@ def build(A, C, rng, noise=None, m=20):
             perturb(T, lv, noise.distribution, rng)
             for T, lv in ((A, noise.A), (B, noise.B), (C, noise.C))
         )
-    return CalibrationData(A, B, C, A_he, B_he, C_he)
+    return CalibrationData(A, B, C, A_he, B_he, C_he, held_still_paired=paired)
 
 
 def random_poses(n, rng):
@@ -207,8 +212,25 @@ def test_hand_eye_group_on_one_axis_is_an_error_only_for_its_solvers():
 
 def test_too_few_measurements():
     sim = simulate(2, 10, rng=0)
-    with pytest.raises(DegenerateMotionError, match="at least 3"):
-        check_motions(sim.data)
+    unpaired = dataclasses.replace(sim.data, held_still_paired=False)
+    with pytest.raises(DegenerateMotionError, match="only 2 joint measurement.*at least 3"):
+        check_motions(unpaired)
+    # the hand-eye group's 10 rows, paired, are measurements too
+    assert not [f for f in analyze_motions(sim.data).errors() if f.what == "count"]
+
+
+def test_paired_held_still_rows_determine_what_the_joint_motions_leave_open():
+    """The operation robot rotating about one axis leaves Z's translation along it undetermined
+    by the joint rows; the hand-eye group's rows (C moving freely), paired, determine it."""
+    rng = np.random.default_rng(1)
+    n = 30
+    C = make_transform(about_axis(AXIS, n, rng), rng.normal(size=(n, 3)))
+    data = build(random_poses(n, rng), C, rng, paired=True)
+    assert analyze_motions(data).errors() == []
+    est = calibrate(data)
+    assert max(np.abs(a - b).max() for a, b in zip(est.transforms, (X, Y, Z))) < 1e-9
+    with pytest.raises(DegenerateMotionError, match="Z's translation"):
+        calibrate(dataclasses.replace(data, held_still_paired=False))
 
 
 def test_consistency_flags_shuffled_rows(paper_sim):

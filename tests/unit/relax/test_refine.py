@@ -1,5 +1,7 @@
 """The shared refiner: residual, Jacobian and whitening math, the solvers, stop rules, scales."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -425,7 +427,8 @@ def test_far_start_keeps_the_likelier_of_the_direct_and_chordal_routes(nao_halve
 def test_abc_needs_four_measurements_and_keeps_b_variances_positive():
     sim = fixed_design(6, seed=2)
     rng = np.random.default_rng(2)
-    data = noisy_data(sim, ABC, rng)
+    # the six joint rows alone (the hand-eye group's 30 rows not as measurements)
+    data = dataclasses.replace(noisy_data(sim, ABC, rng), held_still_paired=False)
     start = perturbed_start(sim.truth, rng)
     with pytest.raises(ValueError, match="at least 4 joint measurements"):
         refine(data, start, noise="ABC", weights=np.r_[np.ones(3), np.zeros(3)])
