@@ -129,6 +129,9 @@ class RefineDiagnostics(TypedDict):
     far_start: NotRequired[FarStartRecord]
     #: ``"frobenius"``: metres per unit of rotation-matrix entry.
     length_scale: NotRequired[float]
+    #: The rows fitted: ``{"joint": n, "held_still": k}`` (the paired held-still rows of
+    #: ``CalibrationData.measurements``; 0 for ``"frobenius"`` and ``"two-stage"``).
+    rows: NotRequired[dict]
 
 
 class ConsistencyRecord(TypedDict):

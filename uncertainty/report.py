@@ -137,7 +137,7 @@ def posterior_predictive(posterior: Posterior, data, draws=300, rng=None):
         ns = posterior.noise_samples[idx]
         theta = np.concatenate([theta, np.log(ns[:, :1]), ns[:, 1:]], axis=1)
     r = model.residuals(theta)
-    n = data.n
+    n = model.n  # every row of the likelihood (the joint and the paired held-still rows)
     obs = np.stack(
         [
             np.sqrt(np.mean(r[..., :3] ** 2, axis=(1, 2))),
@@ -170,7 +170,7 @@ def _residual_plots(posterior, data):
 
     r = posterior.model(data).residuals_at_mode
     fig, axes = plt.subplots(2, 2, figsize=(11, 6))
-    idx = np.arange(data.n)
+    idx = np.arange(len(r))  # the joint rows, then the paired held-still rows
     axes[0, 0].plot(idx, np.linalg.norm(r[:, :3], axis=1) * DEG_PER_RAD, ".", ms=4)
     axes[0, 0].set_ylabel("rotation residual [deg]")
     axes[0, 1].plot(idx, np.linalg.norm(r[:, 3:], axis=1) * MM_PER_M, ".", ms=4, color="tab:orange")

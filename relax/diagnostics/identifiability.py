@@ -24,7 +24,10 @@ information into standard deviations along each block's principal directions.
 
 Findings about a held-still group carry its kind (``Finding.group``); they
 concern only the initializers that solve from that group's motions
-(``Requirements.motion_groups`` in :mod:`relax.registry`).
+(``Requirements.motion_groups`` in :mod:`relax.registry`). The count, the spreads of A
+and C and the linearised problem are over every measurement row
+(:meth:`relax.data.CalibrationData.measurements`: the joint rows and the paired held-still
+rows), as the ML refiner uses them.
 """
 
 from __future__ import annotations
@@ -241,8 +244,8 @@ def analyze_motions(data, tol_deg=AXIS_TOL_DEG, weak_deg=WEAK_AXIS_DEG) -> Ident
     Returns
     -------
     IdentifiabilityReport
-        ``spreads`` has keys ``"A"``, ``"C"`` and, with a hand-eye group,
-        ``"C_he[g]"`` per still group.
+        ``spreads`` has keys ``"A"``, ``"C"`` (over every measurement row) and, with a
+        hand-eye group, ``"C_he[g]"`` per still group.
     """
     rep = IdentifiabilityReport()
     # Every paired row measures A X B = Y C Z (relax.data): the count and the joint spreads are the

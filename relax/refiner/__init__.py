@@ -4,7 +4,9 @@ Objectives
 ----------
 ``"ml"`` (default)
     Maximum likelihood under :class:`relax.noise.NoiseModel` (see
-    ``docs/noise-model.md``): each residual
+    ``docs/noise-model.md``) over every row of
+    :meth:`relax.data.CalibrationData.measurements` (the joint rows and the paired
+    held-still rows): each residual
     :math:`r_i = \log(B_i^{-1}\hat B_i)^\vee` is whitened by its own
     covariance :math:`\Sigma_i`. Noise scales are given (a ``NoiseModel``) or
     estimated jointly with X, Y, Z (``noise="B"``, ``"ABC"`` or ``"auto"``, the

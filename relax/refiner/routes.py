@@ -118,7 +118,8 @@ def refine(
     -------
     Estimate
         ``method`` is ``"<initial>+<objective>"``; diagnostics hold the
-        evaluations, initial and final cost, the stop reason and, for ``"ml"``,
+        evaluations, initial and final cost, the stop reason, the rows fitted
+        (``rows``: ``{"joint": n, "held_still": k}``) and, for ``"ml"``,
         the noise scales used (``diagnostics["noise"]``, estimated or given)
         and, from a far start (see :mod:`relax.refiner`), ``far_start``: the
         start's median residual rotation, the two routes' scores and which end
@@ -167,6 +168,7 @@ def refine(
         )
     diag.update(route.problem.diagnostics())
     diag["objective"] = objective
+    diag["rows"] = {"joint": n_joint, "held_still": data.n - n_joint}
     Ts = route.problem.complete(route.Ts)
     return Estimate(
         *Ts,

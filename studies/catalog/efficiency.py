@@ -8,8 +8,11 @@ For every unknown (X, Y, Z) and part (rotation, translation) the study reports
 
 with :math:`e_k` the geodesic rotation angle [rad] or translation error [m]
 of trial *k* and :math:`S_k` the matching 3x3 block of the bound
-(:func:`uncertainty.laplace.cramer_rao_bound`) of that trial's design. A
-ratio of 1 is the best any unbiased estimator can do.
+(:func:`uncertainty.laplace.cramer_rao_bound`) of that trial's design: of every
+measurement row the ML refiner uses (the joint rows and the paired held-still rows,
+``CalibrationData.measurements``; the 30 hand-eye rows of ``fixed-b`` and ``fixed-abc``
+included). A ratio of 1 is the best any unbiased estimator can do; ``+two-stage`` and
+``+frobenius``, which use the joint rows only, are measured against the same bound.
 
 Scenarios: ``fixed-b`` and ``fixed-abc`` keep one design (the paper's two
 Puma560 and printed X, Y, Z; the same A, C in every trial, so that the bound

@@ -155,9 +155,9 @@ def test_motions_of_exactly_180_deg(init):
 def test_n_at_the_minimum_and_below(init):
     """At each method's minimum: the exact answer, or a warning (never a quiet wrong answer).
 
-    Below the minimum, an error. With three joint measurements and no Z from a hand-eye group, the
-    18 equations for 18 unknowns can have other exact solutions (seen here: sdp finds one, with
-    zero residual, and says it is not certified).
+    Below the minimum, an error. With three joint measurements alone, the 18 equations for 18
+    unknowns can have other exact solutions (seen here: sdp finds one, with zero residual, and says
+    it is not certified); here the hand-eye group's rows are measurements too.
     """
     rng = np.random.default_rng(2)
     truth = tuple(random_transforms(rng, 3, length=1.0))
@@ -168,10 +168,13 @@ def test_n_at_the_minimum_and_below(init):
         est = calibrate(data, init=init)  # est.initial is the initializer's own answer
     assert (max_error(est.initial, truth) < TOL and max_error(est, truth) < 1e-9) or caught, init
     if k == 3:
-        assert any(
+        flagged = any(
             issubclass(w.category, DegeneracyWarning) and "no redundancy" in str(w.message)
             for w in caught
         )
+        # the hand-eye group's 8 paired rows are measurements too: the refiner fits 11 rows, with
+        # redundancy, to the exact answer
+        assert data.n_measurements == 11 and not flagged and max_error(est, truth) < 1e-9
     if k > 1:
         small = data.subset(np.arange(k - 1))
         with pytest.raises(ValueError):
@@ -199,13 +202,10 @@ def test_duplicated_measurements_change_nothing():
     rng = np.random.default_rng(4)
     truth = tuple(random_transforms(rng, 3, length=1.0))
     data = case(truth, 30, rng, noise=(np.radians(0.2), 5e-4))
+    # the hand-eye group's rows are measurements too (paired): each of them twice as well
     twice = CalibrationData(
-        np.concatenate([data.A] * 2),
-        np.concatenate([data.B] * 2),
-        np.concatenate([data.C] * 2),
-        data.A_he,
-        data.B_he,
-        data.C_he,
+        *(np.concatenate([getattr(data, m)] * 2) for m in "ABC"),
+        *(np.concatenate([getattr(data, f"{m}_he")] * 2) for m in "ABC"),
     )
     noise = NoiseModel(B=(np.radians(0.2), 5e-4))
     for init in INITS:

@@ -100,6 +100,7 @@ def test_noise_free_recovery_from_two_groups_and_two_moving_rows():
     start = perturbed_start(truth, np.random.default_rng(4))
     est = refine(data, start, noise="B")
     assert _max_error(est, truth) < 1e-9
+    assert est.diagnostics["rows"] == {"joint": 2, "held_still": 2 * M}
     # the joint rows alone are refused by the refiner and the identifiability check
     alone = dataclasses.replace(data, held_still_paired=False)
     with pytest.raises(ValueError, match="at least 3 joint measurements"):
