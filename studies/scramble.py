@@ -97,7 +97,8 @@ def scramble(
     Returns
     -------
     CalibrationData
-        ``metadata["scrambled"]`` records the fraction and parts.
+        ``metadata["scrambled"]`` records the fraction and parts; where a held-still group was
+        scrambled, ``held_still_paired`` is False.
     """
     rng = np.random.default_rng(rng)
     streams = {**DEFAULT_STREAMS, **(streams or {})}
@@ -117,6 +118,8 @@ def scramble(
         key = f"{stream}_{sfx}"
         T = getattr(data, key)
         changes[key] = T[scramble_index(len(T), fraction, rng, getattr(data, f"{sfx}_group"))]
+        if fraction > 0:  # its rows no longer pair: not measurements of A X B = Y C Z
+            changes["held_still_paired"] = False
     meta = {**data.metadata, "scrambled": {"fraction": float(fraction), "parts": list(parts)}}
     return replace(data, **changes, metadata=meta)
 

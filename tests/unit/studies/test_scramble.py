@@ -68,6 +68,9 @@ def test_scramble_permutes_one_stream_per_part():
     only = scramble(d, 1.0, rng=2, parts=("C",), streams={"C": "A"})
     assert not np.array_equal(only.A_fc, d.A_fc)
     np.testing.assert_array_equal(only.B, d.B)
+    # a scrambled group no longer pairs its rows; scrambling the joint rows alone leaves it paired
+    assert d.held_still_paired and not s.held_still_paired and not only.held_still_paired
+    assert scramble(d, 0.5, rng=2, parts=("joint",)).held_still_paired
     with pytest.raises(ValueError, match="`parts` among"):
         scramble(d, 0.5, parts=("D",))
 
