@@ -192,8 +192,12 @@ class CalibrationData:
         held-still rows.
 
         Held-still rows enter when :attr:`held_still_paired`, kinds in the order of
-        :data:`HELD_STILL` (A, C, B), each in its stored order; a held-still row that is a copy
-        of a joint row (the NAO data's joint rows are its held-still rows) is counted once.
+        :data:`HELD_STILL` (A, C, B), each in its stored order. Where any held-still row is a
+        copy of a joint row (bit for bit), the joint rows are taken to be the held-still rows
+        recorded again (the NAO data's 298 joint rows are its held-still rows) and the joint
+        rows alone are returned: nothing is counted twice, and a :meth:`subset` or
+        :meth:`split` of such a data set, which keeps the groups whole, does not bring the
+        held-out rows back.
 
         Returns
         -------
@@ -221,8 +225,8 @@ class CalibrationData:
         return CalibrationData(A, B, C, name=self.name, metadata=dict(self.metadata))
 
     def _extra_rows(self):
-        """The paired held-still rows that are not copies of joint rows, ``{"A": (k, 4, 4), ...}``,
-        or None where there are none."""
+        """The paired held-still rows, ``{"A": (k, 4, 4), "B": ..., "C": ...}``, or None where
+        there are none or they repeat joint rows (:meth:`measurements`)."""
         if not self.held_still_paired:
             return None
         parts = [

@@ -1,5 +1,6 @@
 """``axbycz calibrate FILE --certify se3``: the whole-estimate certificate in the output."""
 
+import dataclasses
 import json
 
 import numpy as np
@@ -15,7 +16,9 @@ from studies.simulate import TABLE2, simulate
 def data_file(tmp_path_factory):
     sim = simulate(40, 30, TABLE2, np.random.default_rng(5))
     path = tmp_path_factory.mktemp("certify") / "sim.npz"
-    save(sim.data, path)
+    # The SE(3) certificate's surrogate is over the joint rows: so is the ML fit compared with it
+    # (the hand-eye rows for the initializer only, recorded in the file).
+    save(dataclasses.replace(sim.data, held_still_paired=False), path)
     return path, sim
 
 

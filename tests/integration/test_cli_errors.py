@@ -180,7 +180,8 @@ def test_degenerate_file_gives_the_diagnostic(tmp_path):
     A = exp_se3(rng.normal(size=(n, 6)))
     C = make_transform(np.broadcast_to(np.eye(3), (n, 3, 3)), rng.normal(size=(n, 3)))
     A_he = np.repeat(A[:1], 8, axis=0)
-    C_he = exp_se3(rng.normal(size=(8, 6)))
+    # not rotating in the hand-eye group either (its rows are measurements too)
+    C_he = make_transform(np.broadcast_to(np.eye(3), (8, 3, 3)), rng.normal(size=(8, 3)))
     data = CalibrationData(
         A, predict_B(A, C, *PAPER_TRUTH), C, A_he, predict_B(A_he, C_he, *PAPER_TRUTH), C_he
     )
