@@ -149,7 +149,8 @@ def refine(
     used = _used(sw, data.n)
     if noise == "ABC" and used < _ABC_MIN_MEASUREMENTS:
         raise ValueError(
-            f"Expected at least {_ABC_MIN_MEASUREMENTS} joint measurements to estimate "
+            f"Expected at least {_ABC_MIN_MEASUREMENTS} "
+            f"{'joint measurements' if data.n == n_joint else 'measurements'} to estimate "
             f"A's and C's noise with `noise='ABC'` (6 n - 18 residual degrees of "
             f"freedom for 4 variances), got {used}"
         )
