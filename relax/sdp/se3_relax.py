@@ -45,7 +45,7 @@ noise model; shared 2-core machine at load 5-7):
   n = 10 (Q itself, with its null space, is PSD: the former search ended at -4e-10) 2/2
   certified, smallest reduced eigenvalue +7e-8 and +1.7e-7 after 138 and 292 evaluations.
   Study ``relaxations`` for the fractions.
-- Time of the whole call at n = 120 (``python -m studies.bench_certify``: CPU time, one BLAS
+- Time of the whole call at n = 120 (``python -m studies.bench.certify``: CPU time, one BLAS
   thread, 10 data sets per row, load 2-3): median 32.7, 33.2, 44.6 and 56.1 ms in four runs
   minutes apart at the paper's noise (minima 23-41 ms; the host's interference moves the
   medians), 41-67 ms at 10x, with 5-8 (1x) and 6-13 (10x) search evaluations; the code before

@@ -1,4 +1,4 @@
-"""``axbycz bench``: single-core timings of the initializers and the refiner (see studies.bench)."""
+"""``axbycz bench``: single-core timings of the initializers and the refiner (studies.bench)."""
 
 from __future__ import annotations
 
@@ -19,9 +19,9 @@ def add_arguments(p):
 
 
 def run(args):
-    # A fresh interpreter: studies.bench sets one BLAS thread before its numpy import (here numpy
-    # is loaded already).
-    cmd = [sys.executable, "-m", "studies.bench", "--sizes", args.sizes]
+    # A fresh interpreter: studies.bench.methods sets one BLAS thread before its numpy import (here
+    # numpy is loaded already).
+    cmd = [sys.executable, "-m", "studies.bench.methods", "--sizes", args.sizes]
     if args.methods:
         cmd += ["--methods", args.methods]
     if args.quick:

@@ -67,7 +67,16 @@ def test_methods_lists_references(capsys):
 
 def test_bench_quick_runs():
     r = subprocess.run(
-        [sys.executable, "-m", "studies.bench", "--sizes", "30", "--methods", "dq", "--quick"],
+        [
+            sys.executable,
+            "-m",
+            "studies.bench.methods",
+            "--sizes",
+            "30",
+            "--methods",
+            "dq",
+            "--quick",
+        ],
         capture_output=True,
         text=True,
         timeout=120,

@@ -55,13 +55,13 @@ def test_authors_matlab_on_nao_has_no_finite_prob3():
 
 
 def _sim_fixture():
-    from studies.peer_prob3 import load_fixture
+    from studies.peers.prob3 import load_fixture
 
     return load_fixture()
 
 
 def test_fixture_records_every_simulated_case():
-    from studies.peer_prob3 import CASES
+    from studies.peers.prob3 import CASES
 
     fix = _sim_fixture()
     assert set(fix["cases"]) == set(CASES)
@@ -73,7 +73,7 @@ def test_fixture_records_every_simulated_case():
 def test_noise_free_groups_agree_with_the_matlab_to_1e_6():
     """Where the MATLAB's Prob3 is finite and the data noise-free: the same X, Y, Z to 1e-6
     (measured: 2e-9, the MATLAB's own error against the truth; ours 4e-15)."""
-    from studies.peer_prob3 import compare
+    from studies.peers.prob3 import compare
 
     result = compare(names=[f"free_{s}" for s in range(4)])
     for per in result.values():
@@ -95,7 +95,7 @@ def test_noisy_groups_where_the_matlab_is_finite_ours_is_the_least_squares_point
     the MATLAB iterates xi = (M'M)^-1 M'b with M linearised about the measured covariance, not
     the residual's Jacobian, and stops at a step or mean residual below 1e-5, so it ends away
     from the equations' least-squares point; ours is at it: a smaller cost at ours."""
-    from studies.peer_prob3 import CASES, case_data
+    from studies.peers.prob3 import CASES, case_data
 
     fix = _sim_fixture()["cases"]
     finite = [n for n in CASES if CASES[n][0] > 0 and fix[n]["prob3"]["finite"]]

@@ -19,8 +19,8 @@ from relax.quaternion import quaternion_conjugate, quaternion_from_matrix, quate
 from relax.registry import get_initializer
 from relax.residuals import predict_B
 from relax.se3 import exp_se3
+from studies.peers.sui_paper import PAPER_FIGURES, READING_ERROR, TRUTH, accuracy, simulate_sui
 from studies.simulate import TABLE2, Noise, simulate
-from studies.sui_paper import PAPER_FIGURES, READING_ERROR, TRUTH, accuracy, simulate_sui
 
 
 def _max_error(est, truth):

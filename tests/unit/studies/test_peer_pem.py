@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from studies import peer_pem
-from studies.peer_pem import DESIGNS, FAILURE_DEG, RUNS, load_fixture, statistics
+from studies.peers import pem as peer_pem
+from studies.peers.pem import DESIGNS, FAILURE_DEG, RUNS, load_fixture, statistics
 
 FIX = load_fixture()
 

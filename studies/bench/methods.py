@@ -1,6 +1,6 @@
 """Benchmark: every registered initializer and the refiner's objectives at n = 30, 120, 1000.
 
-Run as ``python -m studies.bench`` or ``axbycz bench``. BLAS is limited to one thread (the
+Run as ``python -m studies.bench.methods`` or ``axbycz bench``. BLAS is limited to one thread (the
 environment variables are set before numpy is imported), and the clock is the process's CPU time
 (:func:`time.process_time`), so the figures are single-core times that other load on the machine
 inflates less than wall time. Each cell is the median and, in brackets, the minimum over repeated
@@ -58,7 +58,7 @@ def run(sizes=SIZES, methods=None, refiners=REFINERS, seed=0, quick=False):
     from relax.refiner import refine
     from relax.registry import get_initializer, initializers
 
-    from .simulate import simulate
+    from ..simulate import simulate
 
     kw = dict(min_total=0.05, min_reps=2) if quick else {}
     rows = []
@@ -105,7 +105,9 @@ def format_rows(rows):
 
 
 def main(argv=None):
-    p = argparse.ArgumentParser(prog="python -m studies.bench", description=__doc__.splitlines()[0])
+    p = argparse.ArgumentParser(
+        prog="python -m studies.bench.methods", description=__doc__.splitlines()[0]
+    )
     p.add_argument(
         "--sizes", default=",".join(map(str, SIZES)), help="comma-separated n (default 30,120,1000)"
     )

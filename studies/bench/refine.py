@@ -1,4 +1,4 @@
-"""The refiner timing table of ``docs/noise-model.md``: ``python -m studies.refine_timing``.
+"""The refiner timing table of ``docs/noise-model.md``: ``python -m studies.bench.refine``.
 
 CPU time with one BLAS thread, minimum of 9 runs (4 at n = 1000), both solvers, noise estimated
 or given, on the efficiency study's fixed Puma designs (B-only data: 0.2 deg, 0.5 mm; A, B, C data:
@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from functools import partial
 
-from .bench import cpu_time  # first: it sets one BLAS thread before numpy is loaded
+from .methods import cpu_time  # first: it sets one BLAS thread before numpy is loaded
 
 import numpy as np  # noqa: E402  (isort: skip)
 
@@ -28,7 +28,7 @@ def _start_near(truth, rng):
 def main(sizes=(30, 120, 1000)):
     from relax.refiner import refine
 
-    from .simulate import ABC, B_ONLY, fixed_design, noise_model, noisy_data
+    from ..simulate import ABC, B_ONLY, fixed_design, noise_model, noisy_data
 
     print("| n | data | noise | manifold | evaluations | scipy (MINPACK) | evaluations |")
     print("| --- | --- | --- | --- | --- | --- | --- |")

@@ -8,7 +8,7 @@ sampled beside B's, 22 dimensions; before issue 17, B's scales alone, integrated
 stopping rule (chain longer than 50 autocorrelation times, tau stable), then
 prints walkers, steps, tau, acceptance, ESS, wall and CPU time, ESS per second.
 
-Run as ``python -m studies.bench_posterior [--moves laplace-de,de,stretch] [--repeat 3] [--json]``;
+Run as ``python -m studies.bench.posterior [--moves laplace-de,de,stretch] [--repeat 3] [--json]``;
 numbers are measured on the machine at hand (shared machines give noisy wall times, so the
 CPU time of the process is printed too).
 """

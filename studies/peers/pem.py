@@ -13,11 +13,11 @@ same draws; both are scored by their mean squared error over the Cramér–Rao b
 
 Usage::
 
-    python -m studies.peer_pem report DESIGN         # the statistics, C++ (fixture) and ours
-    python -m studies.peer_pem spread DESIGN         # ours on 10 designs (the ratios' spread)
-    python -m studies.peer_pem input DESIGN FILE     # the draws in the driver's text format
-    python -m studies.peer_pem input DESIGN FILE --free  # its 20 noise-free designs
-    python -m studies.peer_pem record FOLDER [--force]   # the fixture from the driver's outputs
+    python -m studies.peers.pem report DESIGN         # the statistics, C++ (fixture) and ours
+    python -m studies.peers.pem spread DESIGN         # ours on 10 designs (the ratios' spread)
+    python -m studies.peers.pem input DESIGN FILE     # the draws in the driver's text format
+    python -m studies.peers.pem input DESIGN FILE --free  # its 20 noise-free designs
+    python -m studies.peers.pem record FOLDER [--force]   # the fixture from the driver's outputs
 
 DESIGN is one of :data:`DESIGNS`. ``record`` needs the driver's outputs in FOLDER, named
 ``DESIGN_draws_R.out`` and ``DESIGN_free_R.out`` (``drv FILE R 0``, R = 1 and 3); ``report``
@@ -39,7 +39,7 @@ from relax.units import rad_to_deg
 from uncertainty.efficiency import PARTS, bound_parts, squared_errors
 from uncertainty.laplace import cramer_rao_bound
 
-from .simulate import B_ONLY, noise_model, noisy_data, random_design
+from ..simulate import B_ONLY, noise_model, noisy_data, random_design
 
 __all__ = [
     "N",
@@ -67,7 +67,7 @@ DESIGNS = {"libc3p": 1.0, "t0.3": 0.3}
 #: the largest error of a converged draw here (0.11 deg) and 18 times Z's bound (0.055 deg RMS).
 FAILURE_DEG = 1.0
 FIXTURE = (
-    Path(__file__).resolve().parents[1] / "tests" / "fixtures" / "peers" / "pem_libc3p_noisy.npz"
+    Path(__file__).resolve().parents[2] / "tests" / "fixtures" / "peers" / "pem_libc3p_noisy.npz"
 )
 #: The runs compared: 1 (identity start only) and 3 (the authors' default).
 RUNS = (1, 3)
@@ -265,8 +265,8 @@ def record(outputs, path=FIXTURE, commit="", force=False):
         + (f" (commit {commit})" if commit else "")
         + ", g++ -O3, Debian libarmadillo-dev",
         "command": "drv FILE RUNS 0 (arma_rng::set_seed(0 + k) per data set k); FILE from "
-        "`python -m studies.peer_pem input DESIGN [--free] FILE`",
-        "data": f"studies.peer_pem.draws(DESIGN): random_design({N}, {DESIGN_SEED}, translation), "
+        "`python -m studies.peers.pem input DESIGN [--free] FILE`",
+        "data": f"studies.peers.pem.draws(DESIGN): random_design({N}, {DESIGN_SEED}, translation), "
         f"B_ONLY, {DRAWS} draws seeded [{DESIGN_SEED}, k]; free: random_design({N}, s, "
         f"translation) for s in {FREE_SEEDS[0]}..{FREE_SEEDS[-1]}, noise-free; designs "
         f"(translation m) {DESIGNS}",
@@ -300,7 +300,7 @@ def section() -> list[str]:
         f"Source: {meta['source']}. Command: `{meta['command']}`. Data: `{meta['data']}`. "
         f"Ratios: mean squared error over the Cramér–Rao bound (± its standard error) over the "
         f"draws that did not fail; a failure: a rotation error above {FAILURE_DEG:g} deg. "
-        "Regenerate with `python -m studies.peer_pem report DESIGN`.",
+        "Regenerate with `python -m studies.peers.pem report DESIGN`.",
         "",
     ]
     for name, scale in DESIGNS.items():
@@ -320,7 +320,7 @@ def section() -> list[str]:
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(prog="python -m studies.peer_pem", description=__doc__)
+    ap = argparse.ArgumentParser(prog="python -m studies.peers.pem", description=__doc__)
     sub = ap.add_subparsers(dest="cmd", required=True)
     for cmd in ("report", "spread"):
         sub.add_parser(cmd).add_argument("design", choices=sorted(DESIGNS))

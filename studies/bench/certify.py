@@ -9,7 +9,7 @@ is the process's CPU time with one BLAS thread, so other load on a shared machin
 less than wall time. Printed per (n, noise): median, minimum and maximum CPU ms over the data
 sets, their search evaluations and how many were certified.
 
-Run as ``python -m studies.bench_certify [--sizes 30,60,120] [--noise 1,10] [--sets 10]``.
+Run as ``python -m studies.bench.certify [--sizes 30,60,120] [--noise 1,10] [--sets 10]``.
 """
 
 from __future__ import annotations
@@ -29,7 +29,7 @@ import numpy as np  # noqa: E402
 def _cases(n, scale, sets):
     from relax.estimate import Estimate
 
-    from .simulate import TABLE2, noise_model, simulate
+    from ..simulate import TABLE2, noise_model, simulate
 
     noise = TABLE2.scaled(scale)
     for k in range(sets):
@@ -63,7 +63,7 @@ def _floats(text):
 
 
 def main(argv=None):
-    parser = argparse.ArgumentParser(prog="python -m studies.bench_certify")
+    parser = argparse.ArgumentParser(prog="python -m studies.bench.certify")
     parser.add_argument("--sizes", default="30,60,120", help="comma-separated n")
     parser.add_argument("--noise", default="1,10", help="Table 2 noise multiples")
     parser.add_argument("--sets", type=int, default=10, help="data sets per cell")

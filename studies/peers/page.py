@@ -5,7 +5,7 @@ and Ma's MATLAB under octave, outside this tree; how is said on the page); this 
 ours on the same data sets and writes the comparison. Refreshing the fixtures needs the fetched
 peers; writing the page does not.
 
-Usage: ``python -m studies.peers [--out studies/PEERS.md] [--force]``
+Usage: ``python -m studies.peers.page [--out studies/PEERS.md] [--force]``
 """
 
 from __future__ import annotations
@@ -27,10 +27,10 @@ from relax.quaternion import quaternion_from_matrix
 from relax.residuals import frobenius_residuals
 from relax.so3 import rotation_angle
 from relax.units import rad_to_deg
-from studies import peer_pem, peer_prob3, sui_paper
+from studies.peers import pem, prob3, sui_paper
 from studies.simulate import TABLE2, Noise, simulate
 
-FIXTURES = Path(__file__).resolve().parents[1] / "tests" / "fixtures" / "peers"
+FIXTURES = Path(__file__).resolve().parents[2] / "tests" / "fixtures" / "peers"
 
 
 def _rotation_errors_deg(T, truth):
@@ -155,11 +155,12 @@ def _sui_section():
         "## Sui & Ding 2023 (Julia, GC_DualRobot: not runnable here)",
         "",
         "Julia is not installed on these machines, so `sui` is compared with the paper's own "
-        f"plotted figures: {sui_paper.SOURCE}. The design is rebuilt in `studies/sui_paper.py` "
+        f"plotted figures: {sui_paper.SOURCE}. The design is rebuilt in "
+        "`studies/peers/sui_paper.py` "
         "(two UR10 arms, joints uniform in [-pi, pi], their X, Y, Z, fixed-magnitude noise on A, "
         "B and C, mean error over the runs without those above 0.2 rad or 0.2 m). Their values "
         "are read off the PNGs at the red markers' centres (to about 0.05 at 0.5, 0.2 at 1.8). "
-        "Command: `studies.sui_paper.accuracy(lambda d: sui_initializer(d, rng=0), n, level, "
+        "Command: `studies.peers.sui_paper.accuracy(lambda d: sui_initializer(d, rng=0), n, level, "
         "runs)` and the same with `kronecker_initializer`, seeds `[0, k]`, k < runs.",
         "",
         "| noise | n | runs | paper X, Y, Z rotation 1e-3 rad | sui | kron | paper X, Y, Z "
@@ -191,7 +192,7 @@ def render():
         [
             "# The authors' implementations against ours",
             "",
-            "Written by `python -m studies.peers` from the fixtures in `tests/fixtures/peers` "
+            "Written by `python -m studies.peers.page` from the fixtures in `tests/fixtures/peers` "
             "(the authors' outputs) and fresh runs of ours on the same data. Times: the "
             "authors' when recorded, ours when the page was written, on a 2-core machine "
             "shared with other jobs (compare orders of magnitude only).",
@@ -215,7 +216,7 @@ def render():
             "",
             "## PEM on noisy draws: efficiency against the C++",
             "",
-            *peer_pem.section(),
+            *pem.section(),
             "## Prob1 / Prob3 (Ma et al., MATLAB under octave)",
             "",
             f"Source: {mfix['source']}. Command: `{mfix['command']}`.",
@@ -224,9 +225,9 @@ def render():
             "| --- | --- | --- | --- | --- |",
             *mrow,
             "",
-            "On simulated held-still groups (`python -m studies.peer_prob3`):",
+            "On simulated held-still groups (`python -m studies.peers.prob3`):",
             "",
-            *peer_prob3.section(),
+            *prob3.section(),
             "",
             *_sui_section(),
         ]
@@ -234,8 +235,8 @@ def render():
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(prog="python -m studies.peers", description=__doc__)
-    ap.add_argument("--out", default=str(Path(__file__).with_name("PEERS.md")))
+    ap = argparse.ArgumentParser(prog="python -m studies.peers.page", description=__doc__)
+    ap.add_argument("--out", default=str(Path(__file__).resolve().parents[1] / "PEERS.md"))
     ap.add_argument("--force", action="store_true", help="overwrite an existing page")
     args = ap.parse_args(argv)
     out = Path(args.out)

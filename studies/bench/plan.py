@@ -1,4 +1,4 @@
-"""Benchmark of ``axbycz plan`` on 600 candidates, N = 20: ``python -m studies.bench_plan``.
+"""Benchmark of ``axbycz plan`` on 600 candidates, N = 20: ``python -m studies.bench.plan``.
 
 The command as a user runs it (``python -m studies.cli plan POOL.csv --prior PRIOR.json --n 20
 --noise-B 0.1,0.25 --target 0,0,150 --json``, target criterion, 100 random subsets for the
@@ -22,13 +22,13 @@ from pathlib import Path
 
 from relax.jsonio import dump
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def _files(folder, n, rotation_deg):
     from uncertainty.candidates import save_candidates
 
-    from .pools import restricted_pool
+    from ..pools import restricted_pool
 
     pool = restricted_pool(n, rotation_deg, 0.15, rng=0)
     save_candidates(folder / "pool.csv", pool.A, pool.C)
@@ -53,7 +53,7 @@ def run_once(pool, prior, N=20):
 
 def main(argv=None):
     p = argparse.ArgumentParser(
-        prog="python -m studies.bench_plan", description=__doc__.split("\n")[0]
+        prog="python -m studies.bench.plan", description=__doc__.split("\n")[0]
     )
     p.add_argument("--runs", type=int, default=3)
     p.add_argument("--n", type=int, default=600, help="candidates (default 600)")

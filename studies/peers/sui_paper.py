@@ -26,7 +26,7 @@ from relax.se3 import make_transform
 from relax.so3 import exp_so3
 from relax.units import deg_to_rad, mm_to_m
 
-from .robots import DHRobot
+from ..robots import DHRobot
 
 __all__ = [
     "ur10",

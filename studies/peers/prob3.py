@@ -18,9 +18,9 @@ So the finite MATLAB results are stopped iterates of an iteration that does not 
 
 Usage::
 
-    python -m studies.peer_prob3 input FOLDER        # FOLDER/CASE.mat and FOLDER/run.m
+    python -m studies.peers.prob3 input FOLDER        # FOLDER/CASE.mat and FOLDER/run.m
     octave -q --no-gui FOLDER/run.m > FOLDER/out.txt  # outside the tree, the peer on the path
-    python -m studies.peer_prob3 record FOLDER/out.txt [--force]
+    python -m studies.peers.prob3 record FOLDER/out.txt [--force]
 """
 
 from __future__ import annotations
@@ -35,8 +35,8 @@ import numpy as np
 
 from relax.jsonio import dumps
 
-from .scramble import simulate_held_still
-from .simulate import TABLE2, Noise
+from ..scramble import simulate_held_still
+from ..simulate import TABLE2, Noise
 
 __all__ = [
     "CASES",
@@ -59,7 +59,7 @@ CASES = {
     **{f"bx{f:g}_{s}": (f, s) for f in (1e-3, 1e-2, 1e-1, 1.0) for s in range(2)},
 }
 FIXTURE = (
-    Path(__file__).resolve().parents[1] / "tests" / "fixtures" / "peers" / "prob3_octave_sim.json"
+    Path(__file__).resolve().parents[2] / "tests" / "fixtures" / "peers" / "prob3_octave_sim.json"
 )
 _PEER = "ruansp+axbycz_calibration"
 
@@ -156,8 +156,8 @@ def record(output, path=FIXTURE, force=False):
     fix = {
         "source": f"ruansp/axbycz_calibration (commit {commit}) solvers/axbyczProb1.m, "
         "axbyczProb3.m under GNU Octave 7.3",
-        "command": "python -m studies.peer_prob3 input FOLDER; octave -q --no-gui FOLDER/run.m",
-        "data": f"studies.peer_prob3.case_data(CASE): simulate_held_still(m={ROWS}, groups=1, "
+        "command": "python -m studies.peers.prob3 input FOLDER; octave -q --no-gui FOLDER/run.m",
+        "data": f"studies.peers.prob3.case_data(CASE): simulate_held_still(m={ROWS}, groups=1, "
         "kinds=('A', 'C'), noise=Noise(B=TABLE2.B).scaled(factor), rng=seed)",
         "cases": {n: {"factor": CASES[n][0], "seed": CASES[n][1], **cases[n]} for n in CASES},
     }
@@ -229,7 +229,7 @@ def section(result=None) -> list[str]:
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(prog="python -m studies.peer_prob3", description=__doc__)
+    ap = argparse.ArgumentParser(prog="python -m studies.peers.prob3", description=__doc__)
     sub = ap.add_subparsers(dest="cmd", required=True)
     sub.add_parser("input").add_argument("folder")
     p = sub.add_parser("record")
