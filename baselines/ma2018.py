@@ -1,39 +1,8 @@
-r"""Correspondence-free calibration from held-still groups.
+r"""Ma et al.'s correspondence-free Prob1, Prob2 and Prob3, from held-still groups.
 
-Ma et al.'s closed forms Prob1 and Prob2, and Ruan's iterative refinement.
-
-Each held-still group turns :math:`A X B = Y C Z` into an equation of the form
-:math:`P_i U = W Q_i` between two *streams* of measurements whose pairing need
-not be known, since it is solved through the streams' SE(3) means
-:math:`M` and covariances :math:`\Sigma` (:mod:`relax.se3_mean`):
-
-.. math::
-
-    M_P U = W M_Q, \qquad
-    \Sigma_Q = \mathrm{Ad}_{U^{-1}} \Sigma_P \mathrm{Ad}_{U^{-1}}^\top .
-
-======================  ===============================  =========  =======================
-group                   equation                         unknown U  W
-======================  ===============================  =========  =======================
-A fixed (``"A"``)       :math:`C_i Z = W B_i`            Z          :math:`Y^{-1} A X`
-C fixed (``"C"``)       :math:`A_i X = W B_i^{-1}`       X          :math:`Y C Z`
-B fixed (``"B"``)       :math:`A_i^{-1} Y = W C_i^{-1}`  Y          :math:`X B Z^{-1}`
-======================  ===============================  =========  =======================
-
-With the right-perturbation covariance in the ``(omega, v)`` order and
-:math:`U = (R, t)`, the rotation block gives
-:math:`\Sigma_Q^{\omega\omega} = R^\top \Sigma_P^{\omega\omega} R`, so with the
-eigen-decompositions :math:`\Sigma_P^{\omega\omega} = V_P \Lambda V_P^\top`,
-:math:`\Sigma_Q^{\omega\omega} = V_Q \Lambda V_Q^\top`,
-
-.. math::
-
-    R = V_P\, Q\, V_Q^\top, \qquad Q \in \{\mathrm{diag}(\pm1, \pm1, \pm1)\},
-
-eight sign candidates of which the four with :math:`\det R = +1` are kept; the
-off-diagonal block gives the translation,
-:math:`\Sigma_P^{\omega\omega}\, t^\wedge = R\,\Sigma_Q^{\omega v} R^\top - \Sigma_P^{\omega v}`
-(solved for :math:`t` in least squares).
+All three rest on the equation :math:`P_i U = W Q_i` of each held-still group, solved through the
+streams' SE(3) means and covariances (:mod:`baselines.held_still`, which derives the four
+candidates of U); Prob3 follows Prob1 with Ruan's refinement (:mod:`baselines.ruan`).
 
 **Prob1** takes Z from the A-fixed group, X from the C-fixed group and Y from
 either group's mean equation
@@ -45,13 +14,7 @@ over the groups) is returned. Noise-free, the recovery is exact up to the
 conditioning of the eigenvectors (distinct eigenvalues of each rotation
 covariance are needed, and a full-rank one).
 
-**Ruan's iterative refinement** (``refine_iterative=True``) linearises
-:math:`X \leftarrow X\exp(\xi_X^\wedge)`, :math:`Y \leftarrow Y\exp(\xi_Y^\wedge)`,
-:math:`Z \leftarrow Z\exp(\xi_Z^\wedge)` over all groups' mean equations (the 12
-entries of the top of :math:`L - R`) and covariance equations (the 36 entries of
-:math:`\mathrm{Ad}_{U^{-1}}\Sigma_P\mathrm{Ad}_{U^{-1}}^\top - \Sigma_Q`), and
-takes Gauss–Newton steps :math:`\xi = \arg\min \|J\xi + r\|` until the step is
-below ``tol``.
+Prob1 and Prob2 take ``refine_iterative=True`` to follow with Ruan's refinement.
 
 Differences from the source code (ruansp/axbycz_calibration), all documented
 options: several still poses per kind are used together (their covariance
@@ -82,17 +45,18 @@ Information, LNCS 8085, 2013. https://doi.org/10.1007/978-3-642-40020-9_77
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
 
 import numpy as np
 
-from relax.errors import DegenerateMotionError
 from relax.estimate import Estimate
 from relax.registry import Initializer, Requirements
-from relax.residuals import frobenius_residuals
-from relax.se3 import adjoint, exp_se3, inverse_transform, make_transform
-from relax.se3_mean import inverse_covariance, se3_mean_covariance
-from relax.so3 import hat, rotation_angle
+from relax.se3 import inverse_transform
+from relax.se3_mean import se3_mean_covariance
+
+from .held_still import SIGN_MATRICES, batch_candidates, group_statistics, mean_equation_cost
+
+# _covariance_residual: re-exported where the kernel's tests have always imported it.
+from .ruan import _covariance_residual, ruan_refinement  # noqa: F401
 
 __all__ = [
     "prob1_initializer",
@@ -107,171 +71,8 @@ __all__ = [
     "prob3_initializer",
 ]
 
-#: The eight diagonal sign matrices diag(±1, ±1, ±1) of the eigenvector ambiguity.
-SIGN_MATRICES = np.array(
-    [np.diag([a, b, c]) for a in (1, -1) for b in (1, -1) for c in (1, -1)], dtype=float
-)
 
 _REFERENCE = "Ma et al., Autonomous Robots 42, 2018, https://doi.org/10.1007/s10514-018-9744-8"
-#: Smallest accepted ratio of the smallest to the largest eigenvalue of a rotation covariance.
-_RANK_TOL = 1e-10
-
-
-@dataclass(frozen=True)
-class GroupStats:
-    """Means and covariances of one still pose: held-still mean ``H`` and the streams P, Q.
-
-    The group's equation is ``P_i U = W Q_i`` (module docstring); ``mean_eq``
-    holds the mean equation as ``(A, B, C)`` with ``A X B = Y C Z``.
-    """
-
-    kind: str
-    group: int
-    n: int
-    H: np.ndarray
-    MP: np.ndarray
-    SP: np.ndarray
-    MQ: np.ndarray
-    SQ: np.ndarray
-    mean_eq: tuple
-
-
-def _noise_cov(pair):
-    return np.zeros((6, 6)) if pair is None else np.diag(np.repeat(np.square(pair), 3))
-
-
-def group_statistics(data, kind, groups=None, noise=None):
-    r"""Means and covariances of the streams of each still pose of one kind.
-
-    Parameters
-    ----------
-    data : CalibrationData
-    kind : {"A", "B", "C"}
-        Which measurement is held still.
-    groups : sequence of int, optional
-        Still-pose ids to use; default all.
-    noise : NoiseModel, optional
-        Known measurement noise, subtracted from the measured covariances (the
-        source's ``opt`` switch): with :math:`T_i = \bar T_i \exp(n_i)` the
-        covariance of a stream grows by that of :math:`n_i` to first order.
-
-    Returns
-    -------
-    list of GroupStats
-    """
-    out = []
-    for g, A, B, C in data.held_still(kind):
-        if groups is not None and g not in groups:
-            continue
-        stats = {m: se3_mean_covariance(T, validate=False) for m, T in zip("ABC", (A, B, C))}
-        if noise is not None:
-            for m in "ABC":
-                M, S = stats[m]
-                stats[m] = (M, S - _noise_cov(getattr(noise, m)))
-        (MA, SA), (MB, SB), (MC, SC) = stats["A"], stats["B"], stats["C"]
-        if kind == "A":  # C_i Z = (Y^-1 A X) B_i
-            gs = GroupStats(kind, g, len(A), MA, MC, SC, MB, SB, (MA, MB, MC))
-        elif kind == "C":  # A_i X = (Y C Z) B_i^-1
-            gs = GroupStats(
-                kind,
-                g,
-                len(A),
-                MC,
-                MA,
-                SA,
-                inverse_transform(MB),
-                inverse_covariance(MB, SB),
-                (MA, MB, MC),
-            )
-        else:  # A_i^-1 Y = (X B Z^-1) C_i^-1
-            gs = GroupStats(
-                kind,
-                g,
-                len(A),
-                MB,
-                inverse_transform(MA),
-                inverse_covariance(MA, SA),
-                inverse_transform(MC),
-                inverse_covariance(MC, SC),
-                (MA, MB, MC),
-            )
-        out.append(gs)
-    if groups is not None and len(out) != len(set(groups)):
-        have = [g for g, *_ in data.held_still(kind)]
-        raise ValueError(
-            f"Expected `groups` of the {kind}-fixed group among {have}, got {list(groups)}"
-        )
-    return out
-
-
-def _check_spread(S, what):
-    lam = np.linalg.eigvalsh(S[:3, :3])
-    if not lam[-1] > 0 or lam[0] < _RANK_TOL * lam[-1]:
-        raise DegenerateMotionError(
-            f"Expected the rotations of the {what} to spread about three axes "
-            f"(a full-rank rotation covariance), got eigenvalues {lam.tolist()}; "
-            f"the correspondence-free solution needs them"
-        )
-    return lam
-
-
-def batch_candidates(stats, what="group"):
-    r"""The four proper candidates U of :math:`P_i U = W Q_i` from the pooled covariances.
-
-    Parameters
-    ----------
-    stats : list of GroupStats
-        One or more still poses of the same kind; their covariance equations
-        are summed, weighted by group size (each holds with the same U).
-    what : str
-        Used in error messages.
-
-    Returns
-    -------
-    U : ndarray, shape (4, 4, 4)
-        Candidates with :math:`\det R = +1` (four of the eight sign matrices).
-    info : dict
-        Eigenvalues of the pooled rotation covariances and the signs kept.
-    """
-    w = np.array([s.n for s in stats], dtype=float)
-    SP = np.einsum("g,gij->ij", w, np.stack([s.SP for s in stats])) / w.sum()
-    SQ = np.einsum("g,gij->ij", w, np.stack([s.SQ for s in stats])) / w.sum()
-    lamP = _check_spread(SP, what)
-    lamQ = np.linalg.eigvalsh(SQ[:3, :3])
-    VP = np.linalg.eigh(SP[:3, :3])[1]
-    VQ = np.linalg.eigh(SQ[:3, :3])[1]
-    R = VP @ SIGN_MATRICES @ VQ.T  # (8, 3, 3)
-    keep = np.linalg.det(R) > 0
-    R = R[keep]
-    # Sigma_P^ww t^ = R Sigma_Q^wv R^T - Sigma_P^wv, least squares in t (9 equations, 3 unknowns).
-    K = R @ SQ[:3, 3:] @ np.swapaxes(R, 1, 2) - SP[:3, 3:]
-    G = (SP[:3, :3] @ hat(np.eye(3))).reshape(3, 9).T  # column k: vec(Sigma_P^ww e_k^)
-    t = np.linalg.lstsq(G, K.reshape(len(R), 9).T, rcond=None)[0].T
-    info = {
-        "eigenvalues_P": lamP.tolist(),
-        "eigenvalues_Q": lamQ.tolist(),
-        "signs": [np.diag(S).tolist() for S in SIGN_MATRICES[keep]],
-    }
-    return make_transform(R, t), info
-
-
-def _mean_equation_cost(stats, X, Y, Z, translation_weight):
-    """Sum over groups of angle + weight * distance between ``A X B`` and ``Y C Z``.
-
-    Broadcast over candidates.
-    """
-    cost = 0.0
-    for s in stats:
-        A, B, C = s.mean_eq
-        L = A @ X @ B
-        R = Y @ C @ Z
-        D = inverse_transform(R) @ L
-        cost = (
-            cost
-            + rotation_angle(D[..., :3, :3])
-            + translation_weight * np.linalg.norm(L[..., :3, 3] - R[..., :3, 3], axis=-1)
-        )
-    return cost
 
 
 def _estimate(data, method, X, Y, Z, diag, t0, refine_iterative, refine_options, stats_all):
@@ -357,7 +158,7 @@ def prob1_initializer(
             ]
         ).reshape(Ys.shape[:2] + (1, 4, 4))
         Ys = np.concatenate([Ys, means], axis=2)
-    cost = _mean_equation_cost(sa + sc, X_[:, :, None], Ys, Z_[:, :, None], translation_weight)
+    cost = mean_equation_cost(sa + sc, X_[:, :, None], Ys, Z_[:, :, None], translation_weight)
     i, j, k = np.unravel_index(np.argmin(cost), cost.shape)
     diag = {
         "reference": _REFERENCE,
@@ -413,7 +214,7 @@ def prob2_initializer(
     Zc, zinfo = batch_candidates(sa, "C stream of the A-fixed group")
     Xc, xinfo = batch_candidates(sc, "A stream of the C-fixed group")
     Yc, yinfo = batch_candidates(sb, "inverted A stream of the B-fixed group")
-    cost = _mean_equation_cost(
+    cost = mean_equation_cost(
         sa + sc + sb, Xc[:, None, None], Yc[None, :, None], Zc[None, None, :], translation_weight
     )
     i, j, k = np.unravel_index(np.argmin(cost), cost.shape)
@@ -431,9 +232,6 @@ def prob2_initializer(
     return _estimate(
         data, "prob2", Xc[i], Yc[j], Zc[k], diag, t0, refine_iterative, refine_options, sa + sc + sb
     )
-
-
-# --- Ruan's iterative refinement --------------------------------------------------------
 
 
 #: Correspondence-free: the joint measurements are not used, only the held-still groups.
@@ -500,105 +298,3 @@ PROB2 = Initializer(
     "Q. Ma et al., Autonomous Robots 42, 2018. https://doi.org/10.1007/s10514-018-9744-8",
     Requirements(min_measurements=0, held_still=("A", "C", "B")),
 )
-
-
-def _ad_generators():
-    """ad(e_k) for the six tangent basis vectors, (omega, v) order: ad_xi = [[w^, 0], [v^, w^]]."""
-    E = np.zeros((6, 6, 6))
-    H = hat(np.eye(3))
-    E[:3, :3, :3] = H
-    E[:3, 3:, 3:] = H
-    E[3:, 3:, :3] = H
-    return E
-
-
-_AD = _ad_generators()
-_UNKNOWN = {"A": 2, "C": 0, "B": 1}  # which of (X, Y, Z) a group's covariance equation determines
-
-
-def _covariance_residual(s, U):
-    r"""Residual of the covariance equation, (36,), and its Jacobian, (36, 6).
-
-    The residual holds the entries of
-    :math:`\mathrm{Ad}_{U^{-1}}\Sigma_P\mathrm{Ad}_{U^{-1}}^\top - \Sigma_Q`.
-
-    With :math:`U \leftarrow U\exp(\xi^\wedge)`, :math:`\mathrm{Ad}_{U^{-1}} \leftarrow
-    (I - \mathrm{ad}_\xi)\mathrm{Ad}_{U^{-1}}`, so the derivative along
-    :math:`e_k` is :math:`-(\mathrm{ad}_{e_k} S + S\,\mathrm{ad}_{e_k}^\top)`.
-    """
-    Ad = adjoint(inverse_transform(U))
-    S = Ad @ s.SP @ Ad.T
-    dS = -(_AD @ S + S @ np.swapaxes(_AD, 1, 2))  # (6, 6, 6)
-    return (S - s.SQ).ravel(), dS.reshape(6, 36).T
-
-
-def _stacked(stats, Ts, covariance_weight):
-    X, Y, Z = Ts
-    rs, Js = [], []
-    for s in stats:
-        A, B, C = s.mean_eq
-        r, J = frobenius_residuals(A[None], B[None], C[None], X, Y, Z)
-        rs.append(r[0])
-        Js.append(J[0])
-        rc, Jc = _covariance_residual(s, Ts[_UNKNOWN[s.kind]])
-        J18 = np.zeros((36, 18))
-        u = _UNKNOWN[s.kind]
-        J18[:, 6 * u : 6 * u + 6] = Jc
-        rs.append(covariance_weight * rc)
-        Js.append(covariance_weight * J18)
-    return np.concatenate(rs), np.concatenate(Js)
-
-
-def ruan_refinement(stats, X, Y, Z, max_iter=100, tol=1e-10, covariance_weight=1.0):
-    r"""Ruan's iterative refinement of (X, Y, Z) over the mean and covariance equations.
-
-    Parameters
-    ----------
-    stats : list of GroupStats
-        From :func:`group_statistics`, any mix of kinds (the source uses A- and
-        C-fixed groups; B-fixed groups add their equations the same way).
-    X, Y, Z : ndarray, shape (4, 4)
-        Starting estimate (for example Prob1's).
-    max_iter : int
-    tol : float
-        Stop when the Gauss–Newton step's norm falls below ``tol``.
-    covariance_weight : float
-        Factor on the covariance equations' residuals (1: as in the source).
-
-    Returns
-    -------
-    (X, Y, Z) : tuple of ndarray (4, 4)
-    info : dict
-        ``iterations``, ``cost`` (half the squared residual norm, per
-        iteration), ``step_norm``, ``converged``, ``rank`` of the stacked Jacobian.
-    """
-    Ts = [np.asarray(T, dtype=float) for T in (X, Y, Z)]
-    r, J = _stacked(stats, Ts, covariance_weight)
-    costs, steps = [0.5 * float(r @ r)], []
-    converged = False
-    rank = None
-    for _ in range(max_iter):
-        xi, _, rank, _ = np.linalg.lstsq(J, -r, rcond=None)
-        step = 1.0
-        while True:  # halve a step that would increase the cost (Gauss–Newton overshoot)
-            trial = [T @ exp_se3(step * xi[6 * k : 6 * k + 6]) for k, T in enumerate(Ts)]
-            r2, J2 = _stacked(stats, trial, covariance_weight)
-            if 0.5 * r2 @ r2 <= costs[-1] or step < 1e-6:
-                break
-            step *= 0.5
-        if 0.5 * r2 @ r2 > costs[-1]:
-            break  # no decrease along the Gauss–Newton direction: at a minimum to rounding error
-        Ts, r, J = trial, r2, J2
-        costs.append(0.5 * float(r @ r))
-        steps.append(float(step * np.linalg.norm(xi)))
-        if steps[-1] < tol:
-            converged = True
-            break
-    info = {
-        "iterations": len(steps),
-        "cost": costs,
-        "step_norm": steps,
-        "converged": converged,
-        "rank": int(rank) if rank is not None else None,
-    }
-    return tuple(Ts), info
