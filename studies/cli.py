@@ -44,7 +44,8 @@ def build_parser():
     sub.required = True
     for mod in _commands():
         # argparse %-formats help strings: a literal "95%" must not be read as a format.
-        p = sub.add_parser(mod.NAME, help=mod.HELP.replace("%", "%%"), description=mod.HELP)
+        description = getattr(mod, "DESCRIPTION", mod.HELP)  # a longer text where a command has one
+        p = sub.add_parser(mod.NAME, help=mod.HELP.replace("%", "%%"), description=description)
         mod.add_arguments(p)
         p.set_defaults(_run=mod.run)
     return parser

@@ -1,4 +1,13 @@
-"""``axbycz plan CANDIDATES --prior PRIOR.json --n N``: which poses to measure next."""
+"""``axbycz plan CANDIDATES --prior PRIOR.json --n N``: which poses to measure next.
+
+The prior X, Y, Z and the noise are needed: ``--prior PRIOR.json`` and ``--noise-B``, or
+``--after DATA`` (calibrated, its noise estimated), or ``--prior builtin``: the simulated cell
+whose X, Y, Z ``axbycz candidates`` uses to keep the marker in view (built-in robots and the
+restricted pools), with its simulated noise unless ``--noise-B`` is given.
+
+The JSON: ``selected`` holds 0-based indices of CANDIDATES' data rows (the header not counted),
+in measuring order; ``target_mm`` the target as given (mm, in ``frame``).
+"""
 
 from __future__ import annotations
 
@@ -14,12 +23,28 @@ from .report import _target
 
 NAME = "plan"
 HELP = "plan the poses to measure: N of the candidate configurations that minimise the error"
+DESCRIPTION = (
+    "Plan the poses to measure: N of the candidate configurations that minimise the error. "
+    "Needs a prior X, Y, Z and the noise: --prior PRIOR.json with --noise-B, or --after DATA "
+    "(calibrated, its noise estimated), or --prior builtin (the simulated cell of `axbycz "
+    "candidates`, with its noise unless --noise-B is given). JSON: `selected` holds 0-based "
+    "indices of the CANDIDATES rows (header not counted), in measuring order; `target_mm` is "
+    "the target in mm in `frame`."
+)
+#: ``--prior builtin``: the X, Y, Z that ``axbycz candidates`` draws its pools against.
+BUILTIN_PRIOR = "builtin"
+DEFAULT_TARGET_MM = (0.0, 0.0, 150.0)
 ORDER = 35
 
 
 def add_arguments(p):
     p.add_argument("candidates", metavar="CANDIDATES", help="candidates CSV (A_* and C_*, no B)")
-    p.add_argument("--prior", default=None, help="X, Y, Z as JSON (what `calibrate --json` prints)")
+    p.add_argument(
+        "--prior",
+        default=None,
+        help="X, Y, Z as JSON (what `calibrate --json` prints), or `builtin`: the simulated cell "
+        "of `axbycz candidates` (needed unless --after)",
+    )
     p.add_argument("--n", type=int, required=True, help="how many poses to choose")
     p.add_argument("--criterion", default="target", choices=("target", "d", "a"))
     p.add_argument(
@@ -27,7 +52,9 @@ def add_arguments(p):
     )
     p.add_argument("--frame", default="T", help="frame of the target: T, F2, B2, E (default T)")
     p.add_argument("--use", default=None, help="use configurations (candidates CSV); default all")
-    add_noise_arguments(p, "{what} noise, per-axis standard deviations")
+    add_noise_arguments(
+        p, "{what} noise, per-axis standard deviations (B needed unless --after or --prior builtin)"
+    )
     p.add_argument("--after", default=None, help="data already measured: plan the next N")
     p.add_argument("--out", default=None, help="write the chosen rows of CANDIDATES here")
     p.add_argument("--force", action="store_true", help="overwrite --out")
@@ -51,7 +78,14 @@ def _inputs(args):
         )
     noise = noise_from_args(args)
     data = load_data(args.after) if args.after else None
-    if args.prior:
+    if args.prior == BUILTIN_PRIOR:
+        from studies.scenarios import EXPERIMENT_TRUTH, POLARIS_NOISE
+        from studies.simulate import noise_model
+
+        prior = EXPERIMENT_TRUTH
+        if noise is None:
+            noise = noise_model(POLARIS_NOISE)
+    elif args.prior:
         prior = load_prior(args.prior)
     elif data is not None:
         from relax.calibrate import calibrate
@@ -63,11 +97,17 @@ def _inputs(args):
 
             noise = recorded_noise(data, est)
     else:
-        raise ValueError("Expected `--prior PRIOR.json` (or `--after DATA` to calibrate one)")
+        raise ValueError(
+            "Expected `--prior PRIOR.json` (or `--after DATA` to calibrate one, or `--prior "
+            "builtin` for the simulated cell of `axbycz candidates`)"
+        )
     if noise is None:
-        raise ValueError("Expected `--noise-B ROT_DEG,TRANS_MM` (or `--after DATA` to estimate it)")
+        raise ValueError(
+            "Expected `--noise-B ROT_DEG,TRANS_MM` with `--prior PRIOR.json` (or `--after DATA` "
+            "to estimate it)"
+        )
     use = load_candidates(args.use) if args.use else pool
-    target = _target(args.target) if args.target else np.array([0.0, 0.0, mm_to_m(150.0)])
+    target = _target(args.target) if args.target else mm_to_m(np.array(DEFAULT_TARGET_MM))
     return out, pool, prior, noise, data, use, target
 
 
@@ -106,7 +146,10 @@ def run(args):
         "selected": [int(i) for i in d.selected],
         "predicted": predicted,
         "random": {**rnd, "subsets": args.random},
-        "target_m": list(target),
+        # in the unit it came in (--target is mm); selected: 0-based rows of CANDIDATES
+        "target_mm": (
+            [float(v) for v in args.target.split(",")] if args.target else list(DEFAULT_TARGET_MM)
+        ),
         "frame": args.frame,
         "n_candidates": len(pool),
         "noise": noise.to_dict(),

@@ -89,3 +89,57 @@ def test_bad_prior_and_undetermined_pool(files, capsys, tmp_path):
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert "determine X, Y, Z" in err and "undetermined direction" in err
+
+
+def test_plan_json_target_in_mm_as_given(files, capsys):
+    """``target_mm`` is the target in the unit it came in; no metres key beside it."""
+    for extra, want in (([], [0.0, 0.0, 150.0]), (["--target", "10,-20,150.1"], [10, -20, 150.1])):
+        capsys.readouterr()
+        argv = _plan(files, "--n", "4", "--noise-B", "0.1,0.25", "--random", "3", "--json")
+        assert main([*argv, *extra]) == 0
+        res = json.loads(capsys.readouterr().out)
+        assert res["target_mm"] == want and "target_m" not in res
+        assert all(0 <= i < 80 for i in res["selected"])  # 0-based rows of the 80 candidates
+
+
+def test_plan_builtin_prior_on_builtin_robots(tmp_path, capsys):
+    """``--prior builtin``: the simulated cell's X, Y, Z and noise, the same plan as spelt out."""
+    from studies.scenarios import POLARIS_NOISE
+    from studies.simulate import noise_model
+
+    pool = tmp_path / "pool.csv"
+    assert main(["candidates", "--robots", "puma560,panda", "--n", "60", "--out", str(pool)]) == 0
+    capsys.readouterr()
+    common = ["plan", str(pool), "--n", "6", "--random", "3", "--json"]
+    assert main([*common, "--prior", "builtin"]) == 0
+    builtin = json.loads(capsys.readouterr().out)
+    noise = noise_model(POLARIS_NOISE)
+    assert builtin["noise"] == json.loads(json.dumps(noise.to_dict()))
+    (tmp_path / "prior.json").write_text(
+        json.dumps({k: T.tolist() for k, T in zip("XYZ", EXPERIMENT_TRUTH)})
+    )
+    flags = []
+    for k in "BAC":
+        rot, trans = getattr(noise, k)
+        flags += [f"--noise-{k}", f"{float(np.rad2deg(rot))!r},{float(1e3 * trans)!r}"]
+    assert main([*common, "--prior", str(tmp_path / "prior.json"), *flags]) == 0
+    spelt = json.loads(capsys.readouterr().out)
+    assert builtin["selected"] == spelt["selected"]
+    np.testing.assert_allclose(
+        builtin["predicted"]["target_rms_mm"], spelt["predicted"]["target_rms_mm"], rtol=1e-9
+    )
+    # --noise-B with the built-in prior replaces its noise
+    assert main([*common, "--prior", "builtin", "--noise-B", "0.1,0.25"]) == 0
+    assert json.loads(capsys.readouterr().out)["noise"]["B"][1] == pytest.approx(0.25e-3)
+
+
+def test_plan_says_what_it_needs(files, capsys):
+    from studies.cli import build_parser
+
+    sub = next(a for a in build_parser()._actions if a.dest == "command").choices["plan"]
+    text = sub.format_help()
+    assert "--prior builtin" in " ".join(text.split()) and "0-based" in text
+    capsys.readouterr()
+    assert main(["plan", str(files / "pool.csv"), "--n", "3"]) == 2
+    err = capsys.readouterr().err
+    assert "--prior builtin" in err and "\n" not in err.strip()
