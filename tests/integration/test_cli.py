@@ -1,15 +1,18 @@
 """The command line: calibrate, simulate, demo, methods, bench, and one-line errors on bad input."""
 
 import json
+import re
 import subprocess
 import sys
 
 import numpy as np
 import pytest
 
-from relax.io import save
+from relax.calibrate import calibrate
+from relax.io import load, save
+from relax.metrics import b_errors, summarize_b_errors
 from studies.cli import main
-from studies.simulate import Noise, simulate
+from studies.simulate import B_ONLY, Noise, simulate
 
 
 @pytest.fixture
@@ -30,11 +33,42 @@ def test_calibrate_json_recovers_truth(sim_csv, capsys):
     assert json.loads(capsys.readouterr().out)["method"] == "dq"
 
 
-def test_calibrate_human_readable(sim_csv, capsys):
-    path, _ = sim_csv
+def _printed(out):
+    """The X, Y, Z matrices (4x4 each) and the B residual figures of ``calibrate``'s text."""
+    lines = out.splitlines()
+    mats = {}
+    for k in "XYZ":
+        i = lines.index(f"{k} =")
+        rows = lines[i + 1 : i + 5]
+        mats[k] = np.array([[float(v) for v in ln.strip(" []").split()] for ln in rows])
+    m = re.search(
+        r"B residuals: median (\S+) deg, (\S+) mm; RMS (\S+) deg, (\S+) mm \(n = (\d+)\)", out
+    )
+    return mats, [float(v) for v in m.groups()]
+
+
+def test_calibrate_human_readable(sim_csv, tmp_path, capsys):
+    # Noise-free: the printed matrices are the truth to the 6 printed decimals (rounding: 5e-7).
+    path, sim = sim_csv
     assert main(["calibrate", str(path)]) == 0
-    out = capsys.readouterr().out
-    assert "X =" in out and "Y =" in out and "Z =" in out and "B residuals: median" in out
+    mats, figures = _printed(capsys.readouterr().out)
+    for k, T in zip("XYZ", sim.truth):
+        np.testing.assert_allclose(mats[k], T, atol=5e-7 + 1e-9)
+    assert figures == [0.0, 0.0, 0.0, 0.0, 40]
+    # Noisy: the printed text is the library's estimate and its B errors (relax.metrics), to the
+    # printed precision (6 decimals for the matrices, 4 for the figures: half a unit of each).
+    noisy = simulate(n=40, m=20, noise=B_ONLY, rng=3)
+    path = save(noisy.data, tmp_path / "noisy.csv")
+    assert main(["calibrate", str(path)]) == 0
+    mats, figures = _printed(capsys.readouterr().out)
+    data = load(path)
+    est = calibrate(data)
+    for k, T in zip("XYZ", est.transforms):
+        np.testing.assert_allclose(mats[k], T, atol=5e-7 + 1e-9)
+    want = summarize_b_errors(b_errors(data.A, data.B, data.C, *est.transforms))
+    keys = [f"{s}_{q}" for s in ("median", "rms") for q in ("rotation_deg", "translation_mm")]
+    np.testing.assert_allclose(figures[:4], [want[k] for k in keys], atol=5e-5 + 1e-9)
+    assert figures[4] == want["n"] == 40 and figures[0] > 0.05  # B noise 0.2 deg per axis
 
 
 def test_simulate_writes_and_refuses_to_overwrite(tmp_path, capsys):

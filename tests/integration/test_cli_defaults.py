@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from relax.io import load_nao, save
+from relax.residuals import tangent_residuals
 from relax.se3 import inverse_transform, log_se3
 from relax.units import m_to_mm, rad_to_deg
 from studies.cli import main
@@ -27,6 +28,34 @@ def ten_8digit(tmp_path_factory):
     d = sim.data
     path = tmp_path_factory.mktemp("t") / "ten.csv"
     return write_matrix_csv(d.A, d.B, d.C, path, lambda v: f"{v:.7e}"), sim
+
+
+def _linearised_median_residuals(sim, draws=20_000):
+    """Median B residuals (deg, mm) of a least-squares fit linearised at the truth.
+
+    The residual of B-only noise xi (whitened by its per-axis sigma) is ``(I - H) xi``, H the
+    projection on the whitened Jacobian's 18 columns (:func:`relax.residuals.tangent_residuals`
+    at the noise-free B). Returns this draw's medians (its noise is ``log(B_true^-1 B)``) and
+    the 0.05 % and 99.95 % quantiles (2, 2) of the medians over ``draws`` fresh noise draws.
+    """
+    d = sim.data
+    _, J, _ = tangent_residuals(d.A, sim.B_true, d.C, *sim.truth)
+    sigma = np.repeat(sim.noise.B, 3)
+    Q, _ = np.linalg.qr((J / sigma[:, None]).reshape(-1, 18))
+
+    def medians(xi):  # (..., 6 n) whitened noise -> (..., 2) median angle [deg], distance [mm]
+        r = (xi - (xi @ Q) @ Q.T).reshape(*xi.shape[:-1], d.n, 6) * sigma
+        return np.stack(
+            [
+                rad_to_deg(np.median(np.linalg.norm(r[..., :3], axis=-1), axis=-1)),
+                m_to_mm(np.median(np.linalg.norm(r[..., 3:], axis=-1), axis=-1)),
+            ],
+            axis=-1,
+        )
+
+    this = medians((log_se3(inverse_transform(sim.B_true) @ d.B) / sigma).reshape(-1))
+    fresh = medians(np.random.default_rng(0).standard_normal((draws, 6 * d.n)))
+    return this, np.quantile(fresh, [0.0005, 0.9995], axis=0).T
 
 
 def _ortho_warnings(err):
@@ -87,9 +116,17 @@ def test_ten_measurements_at_eight_digits_check_calibrate_posterior(ten_8digit, 
     assert (
         rep["ok"] and rep["init"] == "sdp" and rep["calibration"]["method"].startswith("consensus")
     )
-    # Residuals at the simulated noise (0.2 deg, 0.5 mm per axis: medians ~0.3 deg, ~0.8 mm).
-    assert 0.05 < rep["calibration"]["median_rotation_deg"] < 1.0
-    assert 0.1 < rep["calibration"]["median_translation_mm"] < 3.0
+    # The median B residuals against the linearised least squares at the truth (independent of
+    # the library's fit): this draw's noise projected off the 18 fitted directions gives
+    # 0.2849 deg / 0.5881 mm, the fit 0.2848 / 0.5889 (0.05 %, 0.13 %); 2 % allows the
+    # second-order terms, the Huber weights and the estimated noise ratio. Over noise draws the
+    # medians lie in 0.149-0.463 deg, 0.238-0.935 mm (99.9 %; 0.290 deg, 0.550 mm typical).
+    (ang, dist), spread = _linearised_median_residuals(sim)
+    got = rep["calibration"]
+    np.testing.assert_allclose(got["median_rotation_deg"], ang, rtol=0.02)
+    np.testing.assert_allclose(got["median_translation_mm"], dist, rtol=0.02)
+    assert spread[0, 0] < got["median_rotation_deg"] < spread[0, 1]
+    assert spread[1, 0] < got["median_translation_mm"] < spread[1, 1]
     errs = [cap.err]
     assert main(["calibrate", str(path), "--json"]) == 0
     cap = capsys.readouterr()

@@ -47,7 +47,16 @@ from relax.metrics import b_errors, summarize_b_errors
 SEEDS = (0, 1, 2)
 INITS = ("dq", "kron", "wu")
 TARGET_DEG, TARGET_MM = 0.66, 1.10
-MEASURED_DEG = {0: 0.622, 1: 0.710, 2: 0.664}
+MEASURED_DEG = {0: 0.622, 1: 0.710, 2: 0.664}  # 0.6225, 0.7096, 0.6642 to 4 digits
+# The estimates are deterministic (the data and the split's seed fix them; BLAS and platform
+# move the held-out median by < 1e-6 deg), so each split's measured median is a ceiling. The
+# 0.005 deg above it is a tenth of the spread between splits (0.62-0.71 deg): a refiner that
+# moves the held-out median by that much has changed its estimate, and this test says so.
+CEILING_MARGIN_DEG = 0.005
+WHY_BELOW = {  # the in-sample tests at the end of this file
+    1: "the target is below what the held-out half allows (0.679 deg fitted to itself)",
+    2: "the ML objective's own optimum on the held-out half misses it (0.677 deg)",
+}
 
 
 def held_out(est, held):
@@ -72,12 +81,14 @@ def results(nao, nao_halves):
 
 def _rotation_case(seed, init):
     if MEASURED_DEG[seed] > TARGET_DEG:
+        # Strict: the day a refiner meets the target on these splits, the xfail must go.
         return pytest.param(
             seed,
             init,
             marks=pytest.mark.xfail(
+                strict=True,
                 reason=f"measured held-out median {MEASURED_DEG[seed]:.3f} deg > {TARGET_DEG} deg "
-                f"on split {seed}"
+                f"on split {seed}: {WHY_BELOW[seed]}",
             ),
         )
     return pytest.param(seed, init)
@@ -86,6 +97,14 @@ def _rotation_case(seed, init):
 @pytest.mark.parametrize("seed,init", [_rotation_case(s, i) for s in SEEDS for i in INITS])
 def test_held_out_rotation_target(results, seed, init):
     assert results[seed, init][1]["median_rotation_deg"] <= TARGET_DEG
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+@pytest.mark.parametrize("init", INITS)
+def test_held_out_rotation_within_the_measured_ceiling(results, seed, init):
+    # What each split reaches, the xfailed ones included: no worse than measured.
+    got = results[seed, init][1]["median_rotation_deg"]
+    assert got <= MEASURED_DEG[seed] + CEILING_MARGIN_DEG
 
 
 @pytest.mark.parametrize("seed", SEEDS)

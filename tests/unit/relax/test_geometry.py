@@ -207,6 +207,31 @@ def test_dual_quaternions_round_trip_and_product(rng):
     np.testing.assert_allclose(matrix_from_dual_quaternion(inv), inverse_transform(T), atol=1e-12)
 
 
-def test_make_transform_broadcasts():
-    T = make_transform(np.eye(3), np.zeros((5, 3)))
-    assert T.shape == (5, 4, 4) and np.all(T[:, 3] == [0, 0, 0, 1])
+def test_make_transform_against_scipy_and_broadcasts(rng):
+    # scipy's rotations are the oracle: T applied to points is R p + t, exactly (one product and
+    # one sum per entry: 1e-14 is a few ulps of the unit-sized values).
+    R = Rotation.random(7, random_state=1)
+    t = rng.standard_normal((7, 3))
+    p = rng.standard_normal((7, 3))
+    T = make_transform(R.as_matrix(), t)
+    assert T.shape == (7, 4, 4) and np.all(T[:, 3] == [0, 0, 0, 1])
+    got = np.einsum("nij,nj->ni", T, np.concatenate([p, np.ones((7, 1))], axis=1))
+    np.testing.assert_allclose(got[:, :3], R.apply(p) + t, atol=1e-14)
+    np.testing.assert_array_equal(got[:, 3], 1.0)
+    # one rotation against many translations, many rotations against one translation
+    one = make_transform(R[0].as_matrix(), t)
+    assert one.shape == (7, 4, 4)
+    np.testing.assert_array_equal(one[:, :3, :3], np.broadcast_to(R[0].as_matrix(), (7, 3, 3)))
+    np.testing.assert_array_equal(one[:, :3, 3], t)
+    many = make_transform(R.as_matrix(), t[0])
+    np.testing.assert_array_equal(many[:, :3, :3], R.as_matrix())
+    np.testing.assert_array_equal(many[:, :3, 3], np.broadcast_to(t[0], (7, 3)))
+    # a (2, 1) stack of rotations against (3,) translations per row: shape (2, 3)
+    grid = make_transform(R.as_matrix()[:2, None], t[:3])
+    assert grid.shape == (2, 3, 4, 4)
+    np.testing.assert_array_equal(grid[1, 2, :3, :3], R[1].as_matrix())
+    np.testing.assert_array_equal(grid[1, 2, :3, 3], t[2])
+    # the inverse composes to the identity, against scipy's inverse rotation
+    inv = inverse_transform(T)
+    np.testing.assert_allclose(inv[:, :3, :3], R.inv().as_matrix(), atol=1e-15)
+    np.testing.assert_allclose(inv[:, :3, 3], -R.inv().apply(t), atol=1e-14)

@@ -40,7 +40,26 @@ def test_design_study_quick(tmp_path):
         assert same["planned_rms_mm"] == grid["planned_rms_mm"]
     for s in summary.values():
         assert s["bound_below_design"] and s["ratio_planned_random_n20"] < 1
-        assert 0 < s["realised_over_predicted_planned"] < 2
+    for deg in (20.0, 45.0):  # the planned 20's realised RMS against its Cramér–Rao spread
+        lo, hi = _realised_ratio_interval(200, deg, draws=5)
+        assert lo < summary[f"{deg:g}deg"]["realised_over_predicted_planned"] < hi, (lo, hi)
+
+
+def _realised_ratio_interval(n_pool, deg, draws, level=0.999):
+    """Where realised / predicted RMS of the planned N = 20 lies for an efficient estimator.
+
+    The tip's mean squared error of one draw is ``sum_k mu_k z_k^2``, mu the eigenvalues of
+    ``F I^-1 F^T`` (the target criterion at the design's information I, mean ``sum mu``), so the
+    ratio over ``draws`` draws is ``sqrt(mean_d sum_k mu_k z_dk^2 / sum mu)``: its central
+    ``level`` interval by Monte Carlo (10^5 replicates). At the quick size (200 candidates, 5
+    draws) three directions dominate (effective degrees of freedom 3.7 at +-20 deg): 0.53-1.57.
+    """
+    con, crit, _ = study._setup(restricted_pool(n_pool, deg, 0.15, rng=0))
+    d, _ = study._planned(con, crit, 20)
+    mu = np.clip(np.linalg.eigvalsh(crit.F @ np.linalg.inv(d.info) @ crit.F.T), 0, None)
+    z2 = np.random.default_rng(0).standard_normal((100_000, draws, len(mu))) ** 2
+    ratio = np.sqrt((z2 @ mu).mean(axis=1) / mu.sum())
+    return np.quantile(ratio, [(1 - level) / 2, (1 + level) / 2])
 
 
 @pytest.mark.parametrize("deg", sorted(GOALS))

@@ -98,4 +98,15 @@ def test_held_still_scenario_runs_the_group_methods_on_shared_noisy_rows():
     assert [r["variant"] for r in rows] == [f"fu{v}" for v in eff.VARIANTS]
     assert not any(r["failed"] for r in rows)
     ml = rows[1]
-    assert all(ml[f"{p}_sq"] < 20 * ml[f"{p}_bound"] for p in PARTS)  # one draw: chi-square
+    # One draw: for an efficient estimator each part's squared error is sum_k lam_k z_k^2, lam
+    # the eigenvalues of the bound's 3x3 block. Its 1 - 0.001/6 quantile (0.1 % over the six
+    # parts, by Monte Carlo of that weighted chi-square), times 1.1 for the noise estimated
+    # rather than known (1.02-1.08x the bound at n = 40, docs/noise-model.md), is the ceiling.
+    # Measured on this draw: 0.44-2.96x the bound (Z's rotation the largest); ceilings 7.5-10.2x.
+    crb = eff._held_bound(80, 0, 1.0)
+    z2 = np.random.default_rng(0).standard_normal((200_000, 3)) ** 2
+    for k, p in enumerate(PARTS):
+        lam = np.linalg.eigvalsh(crb[3 * k : 3 * k + 3, 3 * k : 3 * k + 3])
+        assert np.isclose(lam.sum(), ml[f"{p}_bound"])
+        ceiling = 1.1 * np.quantile(z2 @ lam, 1 - 0.001 / 6)
+        assert ml[f"{p}_sq"] < ceiling, (p, ml[f"{p}_sq"] / lam.sum(), ceiling / lam.sum())

@@ -9,6 +9,7 @@ import numpy as np
 import pandas as pd
 import pytest
 from scipy.spatial.transform import Rotation
+from scipy.stats import chi2
 
 from relax import calibrate, pose_errors
 from relax.se3 import inverse_transform
@@ -160,8 +161,16 @@ def test_method_trial_rows_crb_and_recorded_failures():
     assert row["ok"] and row["success"] and row["time_s"] > 0
     crb = method_trial({**base, "method": "crb"}, np.random.default_rng(0))[0]
     assert all(crb[f"{k}_rot_deg"] > 0 for k in "XYZ")
-    # the ML estimate is near the bound on one draw: within a factor of 5 (not a statistical test)
-    assert row["Z_rot_deg"] < 5 * crb["Z_rot_deg"] + 1e-6 or row["X_rot_deg"] < 5 * crb["X_rot_deg"]
+    # One draw of the ML estimate against the bound, every part. Each error e (3-vector) is
+    # ~ N(0, S) for an efficient estimator, |e|^2 a weighted chi-square of mean tr S = crb^2;
+    # above 1.54 its upper tail is at most chi-square(1)'s whatever the weights (Szekely and
+    # Bakirov 2003), so P(|e| > 3.29 crb) <= 0.1 % per part. The squared errors of the ML with
+    # estimated noise are up to 1.08x the bound at n = 40 (docs/noise-model.md): 1.1x allowed.
+    # Measured on this draw: 0.79-1.81x the bound (Y's translation the largest).
+    factor = np.sqrt(1.1 * chi2.ppf(0.999, 1))
+    for k in "XYZ":
+        for part in ("rot_deg", "trans_mm"):
+            assert row[f"{k}_{part}"] < factor * crb[f"{k}_{part}"], (k, part)
     bad = method_trial(
         {**base, "scenario": "wu2016", "noise": "small", "method": "nope"}, np.random.default_rng(0)
     )[0]
@@ -267,10 +276,15 @@ def test_other_studies_quick(tmp_path, name):
     for f in summary["figures"]:
         assert (tmp_path / name / f.split("/")[-1]).exists()
     df = pd.read_csv(tmp_path / name / "table.csv")
-    assert len(df) and df["ok"].any()
+    # Every row: a method that raises on these scenarios is a bug, not a result to average away.
+    assert len(df) and df["ok"].all(), df.loc[~df["ok"], ["method", "error"]].to_string()
     if name == "basin":
+        # From every initializer and from the truth moved by 5 deg / 5 cm, the refiner reaches the
+        # optimum on each quick draw (n = 40, Table 2 noise: the converged errors are ~100x below
+        # the success threshold, so a miss is a start outside the basin, not noise).
         r = summary["success rate"]
-        assert r["truth@5+ml"] == 1.0 and r["dq+ml"] == 1.0
+        starts = [m for m in r if not m.startswith("truth@")] + ["truth@5+ml"]
+        assert len(starts) >= 5 and all(r[m] == 1.0 for m in starts), r
 
 
 def test_wu2016_noise_model_is_the_covariance_of_wus_noise():
