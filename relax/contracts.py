@@ -146,6 +146,8 @@ class ConsistencyRecord(TypedDict):
     consistent: bool
     #: The verdict in words (why not, when not).
     message: str
+    #: The message without its advice to run ``axbycz check``.
+    reason: NotRequired[str]
     #: Plausible default: the limits on the median residuals.
     limit_rotation_deg: NotRequired[float]
     limit_translation_mm: NotRequired[float]

@@ -124,7 +124,8 @@ def export_dict(transforms, frames=None, quaternion_order="wxyz", metadata=None)
     quaternion_order : {"wxyz", "xyzw"}
         Order of the quaternions written (``"xyzw"`` for ROS).
     metadata : dict, optional
-        Further top-level entries (method, source).
+        Further top-level entries (method, source, ``verdict`` and ``verdict_reasons`` of
+        :func:`relax.quality.judge`; URDF writes the verdict as a comment).
 
     Returns
     -------
@@ -226,8 +227,10 @@ def _urdf(content, name):
         '<?xml version="1.0"?>',
         "<!-- axbycz calibration (A X B = Y C Z): X, Y, Z as fixed joints, parent to child, metres"
         " and radians (rpy: roll, pitch, yaw about the parent's fixed x, y, z axes). -->",
-        f'<robot name="{name}">',
     ]
+    if "verdict" in content:
+        lines.append(f"<!-- {_verdict_comment(content)} -->")
+    lines += [f'<robot name="{name}">']
     lines += [f'  <link name="{f}"/>' for f in frames]
     for key, t in content["transforms"].items():
         T = np.array(t["matrix"])
@@ -244,6 +247,16 @@ def _urdf(content, name):
     return "\n".join(lines) + "\n"
 
 
+def _verdict_comment(content):
+    """The verdict as URDF comment text ("--" may not appear inside an XML comment)."""
+    v = content["verdict"]
+    text = f"verdict: {v}"
+    if v in ("inconsistent", "undetermined"):
+        text = f"VERDICT: {v.upper()}: this estimate does not explain the measurements"
+    reasons = "; ".join(content.get("verdict_reasons", []))
+    return (text + (f" ({reasons})" if reasons else "")).replace("--", "- -")
+
+
 def export_text(transforms, fmt, frames=None, quaternion_order="wxyz", metadata=None) -> str:
     """The text of an export file in format ``fmt`` (``"json"``, ``"yaml"``, ``"urdf"``).
 
@@ -254,7 +267,8 @@ def export_text(transforms, fmt, frames=None, quaternion_order="wxyz", metadata=
     if fmt == "json":
         return dumps(content, indent=2) + "\n"
     if fmt == "yaml":
-        return "# axbycz calibration: A X B = Y C Z\n" + _yaml(content) + "\n"
+        mark = f"# {_verdict_comment(content)}\n" if "verdict" in content else ""
+        return "# axbycz calibration: A X B = Y C Z\n" + mark + _yaml(content) + "\n"
     if fmt == "urdf":
         return _urdf(content, "axbycz_calibration")
     raise ValueError(f"Expected `fmt` to be one of json, yaml, urdf, got {fmt!r}")

@@ -1,11 +1,32 @@
-"""The data-quality report: the checks of :mod:`relax.diagnostics` on a data set, and a fit.
+"""One verdict on a data set and its fit, and the data-quality report that ``axbycz check`` prints.
 
-:func:`check_data` is what ``axbycz check`` prints. It lives beside :mod:`relax.diagnostics` rather
-than in it because it runs :func:`relax.calibrate`, which itself uses the diagnostics.
+:func:`judge` is the one place a verdict is decided, for every command:
+
+======================  =========  =====================================================
+verdict                 exit code  when
+======================  =========  =====================================================
+``ok``                  0          the fit explains the data within plausible noise
+``warning``             0          it does, with something worth reading (weak directions,
+                                   suspected outliers, units, another convention, ...)
+``inconsistent``        3          no X, Y, Z explains the data as given
+                                   (:func:`relax.diagnostics.check_consistency`)
+``undetermined``        4          the motions cannot determine X, Y, Z (too few, degenerate)
+======================  =========  =====================================================
+
+Bad input (a malformed file, an unknown option) exits 2 before any verdict. ``inconsistent``
+and ``undetermined`` rest only on what :func:`relax.calibrate` itself computes (its
+consistency record, its :class:`relax.errors.DegenerateMotionError`), so ``check`` and
+``calibrate`` of one file with the same options agree on them by construction; ``check``'s
+extra findings (conventions, outliers) can only turn ``ok`` into ``warning``.
+
+:func:`check_data` lives beside :mod:`relax.diagnostics` rather than in it because it runs
+:func:`relax.calibrate`, which itself uses the diagnostics. It fits once, as ``calibrate`` does,
+and reuses that fit for every figure it prints.
 """
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass, field
 from functools import partial
 
@@ -17,19 +38,132 @@ from .diagnostics import (
     Finding,
     IdentifiabilityReport,
     analyze_motions,
-    attempt,
     check_conventions,
     check_magnitudes,
     check_units,
     median_residuals,
 )
+from .errors import (
+    ConvergenceWarning,
+    DegeneracyWarning,
+    DegenerateMotionError,
+    InconsistentDataWarning,
+)
 from .registry import AUTO, auto_plan, get_initializer
+from .robust import INLIER_CHI2, robust_scales, whitened_norms
+from .sdp.rounding import lift_estimate
 from .units import m_to_mm, rad_to_deg
 
-__all__ = ["DataReport", "check_data"]
+__all__ = [
+    "VERDICTS",
+    "EXIT_CODES",
+    "BAD_INPUT",
+    "Verdict",
+    "judge",
+    "estimate_findings",
+    "DataReport",
+    "check_data",
+    "CHECK_STEPS",
+]
 
+#: The verdicts, best first.
+VERDICTS = ("ok", "warning", "inconsistent", "undetermined")
+#: Exit status of every command per verdict (README "Exit codes").
+EXIT_CODES = {"ok": 0, "warning": 0, "inconsistent": 3, "undetermined": 4}
+#: Exit status of bad input (a malformed file, an unknown option), before any verdict.
+BAD_INPUT = 2
 #: Outlier indices listed in the note (the rest are counted).
 _LISTED = 20
+#: The robust method ``check`` tries when the fit as given is inconsistent (``--robust`` alone).
+_ROBUST_HINT = "consensus+huber"
+
+
+@dataclass(frozen=True)
+class Verdict:
+    """What :func:`judge` decided.
+
+    Attributes
+    ----------
+    verdict : str
+        One of :data:`VERDICTS`.
+    reasons : tuple of str
+        The sentences behind it (empty for ``ok``).
+    """
+
+    verdict: str
+    reasons: tuple = ()
+
+    @property
+    def exit_code(self) -> int:
+        return EXIT_CODES[self.verdict]
+
+    @property
+    def refused(self) -> bool:
+        """Whether a command refuses to return an estimate without ``--accept-inconsistent``."""
+        return self.verdict in ("inconsistent", "undetermined")
+
+    def line(self) -> str:
+        """One line for a user: ``verdict: warning (reason; reason)``."""
+        return f"verdict: {self.verdict}" + (
+            f" ({'; '.join(self.reasons)})" if self.reasons else ""
+        )
+
+    def to_dict(self) -> dict:
+        return {"verdict": self.verdict, "reasons": list(self.reasons)}
+
+
+def judge(findings=(), estimate=None, error=None) -> Verdict:
+    """The verdict on a fit and its findings; the same rule in every command.
+
+    Parameters
+    ----------
+    findings : sequence of Finding
+        Any level other than ``"note"`` makes an otherwise good fit a ``warning``.
+    estimate : Estimate, optional
+        A :func:`relax.calibrate` result: ``diagnostics["consistency"]["consistent"]`` False is
+        ``inconsistent``.
+    error : BaseException or str, optional
+        Why no estimate exists: a :class:`relax.errors.DegenerateMotionError` (or its message)
+        is ``undetermined``.
+
+    Returns
+    -------
+    Verdict
+    """
+    if error is not None or estimate is None:
+        why = str(error) if error is not None else "no estimate"
+        return Verdict("undetermined", (why.splitlines()[0] if why else "no estimate",))
+    cons = estimate.diagnostics.get("consistency") or {}
+    if not cons.get("consistent", True):
+        why = cons.get("reason", cons.get("message", "residuals beyond plausible noise"))
+        return Verdict("inconsistent", (why,))
+    worth = tuple(dict.fromkeys(f.message for f in findings if f.level != "note"))
+    return Verdict("warning", worth) if worth else Verdict("ok")
+
+
+def estimate_findings(data, estimate) -> list:
+    """What :func:`relax.calibrate` found at ``estimate``, as findings, plus the units check.
+
+    The consistency record (``"error"`` when inconsistent), the identifiability findings at the
+    estimate, a refiner that stopped before converging, and :func:`check_units` (millimetres
+    suspected) -- all cheap, so every command judges with them.
+    """
+    d = estimate.diagnostics
+    out = []
+    cons = d.get("consistency") or {}
+    if cons and not cons.get("consistent", True):
+        out.append(Finding("error", "consistency", cons.get("reason", cons["message"])))
+    for f in (d.get("identifiability") or {}).get("findings", []):
+        out.append(Finding(f["level"], f["what"], f["message"]))
+    if d.get("converged") is False:
+        out.append(
+            Finding(
+                "warning",
+                "convergence",
+                "the refiner stopped before converging: the estimate may not be the optimum",
+            )
+        )
+    return out + check_units(data)
 
 
 @dataclass
@@ -45,17 +179,20 @@ class DataReport:
     units : list of str
         The units findings' messages, or a sentence that the translations are plausible.
     calibration : dict
-        ``error``, or ``method``, median residuals (deg, mm), ``consistency``, ``scales``,
-        ``predicted_sd`` and ``expected_noise``.
+        ``error``, or ``method``, median residuals (deg, mm; the figures the verdict judges and
+        ``calibrate`` prints), ``consistency``, ``scales``, ``predicted_sd`` and
+        ``expected_noise``.
     outliers : list of dict or None
         Per suspected outlier its ``index`` and residual (deg, mm); None when calibration failed.
     conventions : list of dict
         :func:`relax.diagnostics.check_conventions`'s rows.
     findings : list of Finding
-        Level ``"error"``: a problem; any other level: a note.
     init_choice : dict or None
         The calibration's :class:`relax.contracts.InitChoiceRecord` (None when it failed);
         ``init`` is the initializer it used (with ``"auto"``, the one chosen).
+    verdict : Verdict
+    repair : object or None
+        What a repair step proposed (the ``repair`` argument of :func:`check_data`), or None.
     """
 
     init: str
@@ -67,6 +204,8 @@ class DataReport:
     conventions: list = field(default_factory=list)
     findings: list = field(default_factory=list)
     init_choice: dict | None = None
+    verdict: Verdict = field(default_factory=lambda: Verdict("undetermined", ("not checked",)))
+    repair: object = None
 
     @property
     def problems(self):
@@ -78,10 +217,16 @@ class DataReport:
 
     @property
     def ok(self):
-        return not self.problems
+        return self.verdict.verdict in ("ok", "warning")
 
     def to_dict(self):
         out = {
+            "verdict": self.verdict.verdict,
+            "reasons": list(self.verdict.reasons),
+            "findings": [
+                {"level": f.level, "what": f.what, "message": f.message} for f in self.findings
+            ],
+            "repair": self.repair,
             "init": self.init,
             "init_choice": self.init_choice,
             "counts": self.counts,
@@ -91,9 +236,7 @@ class DataReport:
         }
         if self.outliers is not None:
             out["outliers"] = self.outliers
-        out.update(
-            conventions=self.conventions, problems=self.problems, notes=self.notes, ok=self.ok
-        )
+        out["conventions"] = self.conventions
         return out
 
 
@@ -106,16 +249,33 @@ def _counts(data):
     }
 
 
-def _calibration(data, est, noise):
-    """The calibration's numbers, its outliers (as dicts) and the findings about them."""
-    med_r, med_t, r = median_residuals(data, est)
+def _outlier_flags(est, r, n):
+    """The fit's outliers: a robust fit's own flags, else residuals beyond the chi-square cut.
+
+    Without a robust fit the cut is applied at B scales from the median residual norms (50 %
+    breakdown), as the robust stages of :mod:`relax.robust` do.
+    """
+    if est.diagnostics.get("inliers") is not None:
+        return ~inlier_flags(est, n)
+    return whitened_norms(r, robust_scales(r)) ** 2 > INLIER_CHI2
+
+
+def _calibration(data, est, noise, robust):
+    """The calibration's numbers, its outliers (as dicts) and the findings about them.
+
+    Without a robust fit, outliers are looked for only in a fit that explains the data: the
+    residuals of one that does not say nothing about single measurements.
+    """
+    _, _, r = median_residuals(data, est)
     cons = est.diagnostics["consistency"]
-    inl = inlier_flags(est, data.n)
-    out_idx = np.flatnonzero(~inl)
+    flags = _outlier_flags(est, r, data.n)
+    if robust is None and not cons["consistent"]:
+        flags[:] = False
+    out_idx = np.flatnonzero(flags)
     cal = {
         "method": est.method,
-        "median_rotation_deg": med_r,
-        "median_translation_mm": med_t,
+        "median_rotation_deg": cons["median_rotation_deg"],
+        "median_translation_mm": cons["median_translation_mm"],
         "consistency": cons,
         "scales": est.diagnostics.get("robust", {}).get("scales"),
         "predicted_sd": est.diagnostics.get("identifiability", {}).get("predicted_sd"),
@@ -130,25 +290,44 @@ def _calibration(data, est, noise):
         for i in out_idx
     ]
     found = []
-    if cons and not cons.get("consistent", True):
-        found.append(Finding("error", "consistency", cons["message"]))
     if out_idx.size:
         listed = ", ".join(map(str, out_idx[:_LISTED])) + (" ..." if out_idx.size > _LISTED else "")
+        advice = "" if robust else "; `--robust` leaves such measurements out of the fit"
         found.append(
             Finding(
-                "note",
+                "warning" if robust is None else "note",
                 "outliers",
                 f"{out_idx.size} of {data.n} measurements suspected as outliers (rows of the "
-                f"joint group, from 0): {listed}",
+                f"joint group, from 0): {listed}{advice}",
             )
         )
     return cal, outliers, found
 
 
-def _convention_finding(better, base, calibrated):
-    as_given = f" against {base[0]:.3g} deg, {base[1]:.3g} mm as given" if calibrated else ""
+def _robust_hint(data, init, noise):
+    """When the fit as given is inconsistent: whether ``--robust`` makes it fit (a finding)."""
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            est = calibrate(data, init=init, noise=noise, robust=_ROBUST_HINT)
+    except (ValueError, np.linalg.LinAlgError):
+        return None
+    if not est.diagnostics["consistency"]["consistent"]:
+        return None
+    kept = int(inlier_flags(est, data.n).sum())
     return Finding(
         "error",
+        "outliers",
+        f"with `--robust` the data fit: {data.n - kept} of {data.n} measurements left out as "
+        f"outliers, median residuals {est.diagnostics['consistency']['median_rotation_deg']:.3g} "
+        f"deg, {est.diagnostics['consistency']['median_translation_mm']:.3g} mm",
+    )
+
+
+def _convention_finding(better, base, calibrated, consistent):
+    as_given = f" against {base[0]:.3g} deg, {base[1]:.3g} mm as given" if calibrated else ""
+    return Finding(
+        "error" if not consistent else "warning",
         "convention",
         f"the data fit much better with {better['convention']}: median residuals "
         f"{better['median_rotation_deg']:.3g} deg, {better['median_translation_mm']:.3g} mm"
@@ -156,19 +335,49 @@ def _convention_finding(better, base, calibrated):
     )
 
 
-def check_data(data, init, noise=None, robust="consensus+huber") -> DataReport:
-    """Counts, motion spreads, a robust calibration's residuals and outliers, units and conventions.
+#: Warnings whose content the estimate's diagnostics carry (:func:`estimate_findings`).
+_SAID_ONCE = (ConvergenceWarning, DegeneracyWarning, InconsistentDataWarning)
+
+
+def _warning_findings(caught, seen):
+    """Warnings the calibration issued, once each; the refiner's own are in its diagnostics."""
+    out = []
+    for category, message in caught:
+        # A sub-fit's convergence and degeneracy warnings repeat what the estimate's diagnostics
+        # (estimate_findings) say once, and name Python arguments no command has.
+        if issubclass(category, _SAID_ONCE) or message in seen:
+            continue
+        seen.add(message)
+        out.append(Finding("warning", "calibration", message))
+    return out
+
+
+#: The steps of :func:`check_data`, for a progress bar's total.
+CHECK_STEPS = 3
+
+
+def check_data(data, init, noise=None, robust=None, progress=None, repair=None) -> DataReport:
+    """Counts, motion spreads, the fit ``calibrate`` makes, its residuals and outliers, units,
+    conventions, and the verdict.
 
     Parameters
     ----------
     data : CalibrationData
     init : str
         A registered initializer, or ``"auto"`` (see :func:`relax.calibrate`): the motion
-        findings that matter and the convention fits then follow the initializer it chose.
+        findings that matter follow the initializer it chose.
     noise : NoiseModel, optional
         The expected noise; default: plausible noise (:data:`relax.diagnostics.PLAUSIBLE_NOISE`).
     robust : str or None
-        Robust estimation for the calibration (see :func:`relax.calibrate`).
+        Robust estimation for the calibration (see :func:`relax.calibrate`); the default, as
+        for ``calibrate``, is none. When the fit as given is inconsistent, ``check`` also tries
+        ``--robust`` and says whether it fits.
+    progress : callable, optional
+        Called with a short description after each of :data:`CHECK_STEPS` steps (a progress
+        bar's ``update``).
+    repair : callable, optional
+        ``repair(data, report) -> object``: a repair step's proposal for the data, kept in
+        ``report.repair`` (JSON-serialisable); None: no repair is attempted.
 
     Returns
     -------
@@ -177,11 +386,20 @@ def check_data(data, init, noise=None, robust="consensus+huber") -> DataReport:
     Raises
     ------
     ValueError
-        Translations no robot can produce (:func:`relax.diagnostics.check_magnitudes`), or an
-        unknown ``init``.
+        Translations no robot can produce (:func:`relax.diagnostics.check_magnitudes`), an
+        unknown ``init``, or data the initializer cannot take (as ``calibrate`` raises).
     """
+    step = progress or (lambda what: None)
     check_magnitudes(data)
-    est, err, caught = attempt(partial(calibrate, init=init, noise=noise, robust=robust), data)
+    est = err = None
+    with warnings.catch_warnings(record=True) as rec:
+        warnings.simplefilter("always")
+        try:
+            est = calibrate(data, init=init, noise=noise, robust=robust)
+        except DegenerateMotionError as exc:  # undetermined; any other ValueError is bad input
+            err = exc
+    caught = [(w.category, str(w.message)) for w in rec]
+    step("calibration")
     if est is not None:
         choice = est.diagnostics["init_choice"]
         init = choice["used"]
@@ -191,9 +409,7 @@ def check_data(data, init, noise=None, robust="consensus+huber") -> DataReport:
         choice = None
     groups = get_initializer(init).requirements.motion_groups
     motions = analyze_motions(data)
-    findings = motions.relevant(groups)
     units = check_units(data)
-    findings += units
     rep = DataReport(
         init,
         _counts(data),
@@ -202,19 +418,34 @@ def check_data(data, init, noise=None, robust="consensus+huber") -> DataReport:
         init_choice=choice,
     )
     base = (np.inf, np.inf)
+    consistent = est is not None and est.diagnostics["consistency"]["consistent"]
     if est is None:
-        rep.calibration = {"error": err}
+        findings = motions.relevant(groups) + units
+        rep.calibration = {"error": str(err).splitlines()[0]}
         findings.append(Finding("error", "calibration", f"calibration failed: {err}"))
     else:
-        rep.calibration, rep.outliers, found = _calibration(data, est, noise)
+        findings = estimate_findings(data, est)
+        findings += [
+            f for f in motions.relevant(groups) if f.message not in {g.message for g in findings}
+        ]
+        rep.calibration, rep.outliers, found = _calibration(data, est, noise, robust)
         findings += found
-        seen = {f.message for f in findings}
-        findings += [Finding("warning", "calibration", m) for m in caught if m not in seen]
-        base = (rep.calibration["median_rotation_deg"], rep.calibration["median_translation_mm"])
-    rep.conventions, better = check_conventions(
-        data, partial(calibrate, init=init, noise=noise), base
-    )
+        if not consistent and robust is None:
+            hint = _robust_hint(data, init, noise)
+            if hint is not None:
+                findings.append(hint)
+        findings += _warning_findings(caught, {f.message for f in findings})
+        cons = est.diagnostics["consistency"]
+        base = (cons["median_rotation_deg"], cons["median_translation_mm"])
+    step("robust fit")
+    solve = partial(calibrate, init=init, noise=noise)
+    fit = lift_estimate if data.n >= 5 else solve
+    rep.conventions, better = check_conventions(data, solve, base, fit=fit)
     if better is not None:
-        findings.append(_convention_finding(better, base, est is not None))
+        findings.append(_convention_finding(better, base, est is not None, consistent))
+    step("conventions")
     rep.findings = findings
+    rep.verdict = judge(findings, est, err)
+    if repair is not None:
+        rep.repair = repair(data, rep)
     return rep

@@ -144,6 +144,9 @@ class Initializer:
     requirements: Requirements = field(default_factory=Requirements)
     #: Preference of ``init="auto"`` (lowest first, see :func:`auto_plan`); None: only when named.
     auto_rank: int | None = None
+    #: A cheaper stand-in whose estimates are the hypotheses of the consensus stage's subsets
+    #: (:func:`relax.robust.consensus`; its requirements set the subset size); None: this one.
+    consensus: Initializer | None = None
 
     def __call__(self, data, **options):
         return self.function(data, **options)

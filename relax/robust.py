@@ -273,7 +273,9 @@ def consensus(
     init : str
         A correspondence-based registered initializer, run on each subset
         (the held-still groups, if any, are kept whole; an initializer that
-        declares ``given_Z`` gets its Z0 computed once).
+        declares ``given_Z`` gets its Z0 computed once), or its declared
+        stand-in (:attr:`relax.registry.Initializer.consensus`, for ``"sdp"``
+        the closed form :func:`relax.sdp.rounding.lift_estimate`) when it has one.
     init_options : dict, optional
     subset_size : int, optional
         Measurements per subset; default one more than the initializer's
@@ -303,6 +305,9 @@ def consensus(
     t0 = time.perf_counter()
     rng = np.random.default_rng(rng)
     fn = get_initializer(init)
+    # Hypotheses from the initializer's declared stand-in where it has one (the SDP's rounding
+    # without its certificate): a subset's fit is scored, never returned.
+    hyp = fn.consensus or fn
     opts = dict(init_options or {})
     if fn.requirements.given_Z and "Z" not in opts:
         opts["Z"] = fn(
@@ -310,7 +315,9 @@ def consensus(
         ).Z  # Z0 comes from the held-still groups alone: the same in every subset
     n = data.n
     if subset_size is None:
-        s = _default_subset_size(fn.requirements.min_measurements, n)
+        s = _default_subset_size(
+            max(fn.requirements.min_measurements, hyp.requirements.min_measurements), n
+        )
     else:
         s = int(subset_size)
         if not 1 <= s < n:
@@ -325,7 +332,7 @@ def consensus(
         trials += 1
         idx = rng.choice(n, size=s, replace=False)
         try:
-            est = fn(data.subset(np.sort(idx)), **opts)
+            est = hyp(data.subset(np.sort(idx)), **opts)
         except (ValueError, np.linalg.LinAlgError):  # a degenerate subset: draw another
             failures += 1
             continue
@@ -362,6 +369,7 @@ def consensus(
         "failed_subsets": failures,
         "subset_size": s,
         "init": init,
+        "hypotheses": hyp.name,
         "best_median_score": best_score,
         "inliers": inliers,
         "wall_time_s": t_consensus,

@@ -84,16 +84,26 @@ def _bare_options_spelled_out(parser, argv):
 
 
 def main(argv=None) -> int:
-    """Run the command line; returns the exit status (0 success, 1 failure found, 2 bad input)."""
+    """Run the command line; returns the exit status.
+
+    0 ok or warning, 2 bad input, 3 inconsistent data, 4 undetermined (``relax.quality.EXIT_CODES``;
+    ``repair`` exits 1 when no hypothesis makes the data fit).
+    """
     parser = build_parser()
     args = parser.parse_args(_bare_options_spelled_out(parser, argv))
     warnings.formatwarning = _one_line_warning
+    from relax.errors import DegenerateMotionError
+    from relax.quality import BAD_INPUT, EXIT_CODES
+
     try:
         return int(args._run(args) or 0)
     except (ValueError, OSError, KeyError) as exc:
         msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         print(f"axbycz: error: {msg}", file=sys.stderr)
-        return 2
+        # Motions that cannot determine X, Y, Z are the "undetermined" verdict, not bad input.
+        if isinstance(exc, DegenerateMotionError):
+            return EXIT_CODES["undetermined"]
+        return BAD_INPUT
     except KeyboardInterrupt:
         print("axbycz: interrupted", file=sys.stderr)
         return 130

@@ -43,6 +43,7 @@ from .conditional import (
     stack,
 )
 from .joint import solve_joint
+from .rounding import LIFT
 from .solver import SOLVED, single_thread
 
 __all__ = ["joint_sdp_initializer", "conditional_sdp", "MIN_MEASUREMENTS", "INITIALIZER"]
@@ -299,4 +300,6 @@ INITIALIZER = Initializer(
     Requirements(min_measurements=MIN_MEASUREMENTS),
     # init="auto" without a hand-eye group: joint measurements alone, and a certificate.
     auto_rank=10,
+    # A consensus subset needs a hypothesis, not a certificate: the rounding alone, milliseconds.
+    consensus=LIFT,
 )

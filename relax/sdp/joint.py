@@ -132,7 +132,7 @@ def maximize_product(W, factors, max_iter=200, tol=1e-15):
     for sweep in range(1, max_iter + 1):  # noqa: B007
         for k in range(3):
             others = [f[j] for j in range(3) if j != k]
-            w = np.kron(*others)
+            w = np.outer(*others).ravel()  # = np.kron of two vectors, without its overhead
             Q = np.einsum("ijpq,p,q->ij", views[k], w, w)
             lam, V = np.linalg.eigh(Q)
             f[k] = V[:, -1]

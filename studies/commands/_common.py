@@ -122,6 +122,64 @@ def load_data(name):
     return load(name)
 
 
+def add_accept_argument(parser):
+    """``--accept-inconsistent``: go on (every output marked) when the verdict is inconsistent."""
+    parser.add_argument(
+        "--accept-inconsistent",
+        action="store_true",
+        help="go on even when no X, Y, Z fits the data within plausible noise (verdict "
+        "inconsistent); every output is then marked INCONSISTENT",
+    )
+
+
+def figures_line(cons):
+    """The residual figures of a consistency record (what the verdict judges), one wording.
+
+    Every command prints these, so that one estimate shows one median and one RMS per quantity.
+    """
+    of = " (median of the inliers)" if cons.get("inlier_fraction", 1.0) < 1.0 else ""
+    return (
+        f"median {cons['median_rotation_deg']:.4f} deg, {cons['median_translation_mm']:.4f} mm"
+        f"{of}; RMS {cons['rms_rotation_deg']:.4f} deg, {cons['rms_translation_mm']:.4f} mm"
+    )
+
+
+#: The mark every output of an accepted inconsistent fit carries.
+INCONSISTENT_MARK = "INCONSISTENT DATA: this estimate does not explain the measurements"
+
+
+def refuse_or_mark(verdict, accept, estimate=None):
+    """Refuse an inconsistent fit (False: the caller exits with ``verdict.exit_code``), or, with
+    ``accept``, warn prominently on stderr and go on (True); any other verdict goes on.
+
+    ``estimate``'s consistency record adds the residual figures (:func:`figures_line`).
+    """
+    import sys
+
+    if verdict.verdict != "inconsistent":
+        return True
+    cons = None if estimate is None else estimate.diagnostics.get("consistency")
+    figures = (
+        f"; RMS residuals {cons['rms_rotation_deg']:.4f} deg, {cons['rms_translation_mm']:.4f} mm"
+        if cons
+        else ""
+    )
+    if not accept:
+        print(
+            f"axbycz: error: inconsistent data: {verdict.reasons[0]}{figures}; "
+            f"pass --accept-inconsistent to go on anyway",
+            file=sys.stderr,
+        )
+        return False
+    bar = "!" * 78
+    print(
+        f"{bar}\nWARNING: {INCONSISTENT_MARK}: {verdict.reasons[0]}{figures}\n"
+        f"  Every output of this run is marked; do not use it.\n{bar}",
+        file=sys.stderr,
+    )
+    return True
+
+
 def check_writable(path, force=False):
     """Refuse to overwrite a user's file unless ``--force``."""
     path = Path(path)
@@ -135,3 +193,35 @@ def check_writable(path, force=False):
 
 def print_json(obj):
     print(dumps(obj, indent=2))
+
+
+class progress_bar:
+    """A tqdm bar on stderr, shown only once the work has taken 2 s and only on a terminal.
+
+    ``with progress_bar(total, "check") as bar: ... bar.step("what")``.
+    """
+
+    #: Seconds before the bar appears (quick runs print nothing).
+    DELAY_S = 2.0
+
+    def __init__(self, total, desc):
+        self.total, self.desc = total, desc
+
+    def __enter__(self):
+        import sys
+
+        from tqdm import tqdm
+
+        # disable=None: off when stderr is not a terminal (pipes, logs, tests).
+        self._bar = tqdm(
+            total=self.total, desc=self.desc, file=sys.stderr, delay=self.DELAY_S, disable=None
+        )
+        return self
+
+    def step(self, what=""):
+        self._bar.set_postfix_str(what, refresh=False)
+        self._bar.update(1)
+
+    def __exit__(self, *exc):
+        self._bar.close()
+        return False

@@ -50,9 +50,17 @@ def export_targets(args):
     return paths
 
 
-def write_exports(args, paths, est, data):
-    """Write each export file; a line per file on stderr (stdout may be JSON)."""
+def write_exports(args, paths, est, data, verdict=None):
+    """Write each export file; a line per file on stderr (stdout may be JSON).
+
+    ``verdict`` (:class:`relax.quality.Verdict`) goes in as the ``verdict`` field (a comment in
+    URDF), with its reasons when it is not ``ok``.
+    """
     metadata = {"method": est.method, "source": data.name or str(args.file), "n": data.n}
+    if verdict is not None:
+        metadata["verdict"] = verdict.verdict
+        if verdict.reasons:
+            metadata["verdict_reasons"] = list(verdict.reasons)
     for path in paths:
         write_export(est, path, args.frames, args.quat_order, metadata, overwrite=args.force)
         print(f"wrote {path}", file=sys.stderr)

@@ -6,21 +6,24 @@ import sys
 import warnings
 
 from relax.calibrate import calibrate
-from relax.contracts import ConsistencyRecord
 from relax.diagnostics import check_magnitudes
 from relax.errors import InconsistentDataWarning
 from relax.metrics import b_errors, summarize_b_errors
+from relax.quality import estimate_findings, judge
 from relax.refiner import OBJECTIVES
 
 from ._common import (
+    add_accept_argument,
     add_data_argument,
     add_init_argument,
     add_noise_arguments,
     add_robust_argument,
+    figures_line,
     init_line,
     load_data,
     noise_from_args,
     print_json,
+    refuse_or_mark,
 )
 from ._export import add_export_arguments, export_targets, write_exports
 
@@ -44,12 +47,7 @@ def add_arguments(p):
         "--hand-eye", default=None, help="hand-eye solver for the Z0 step of 'dq' (default tsai)"
     )
     add_robust_argument(p)
-    p.add_argument(
-        "--accept-inconsistent",
-        action="store_true",
-        help="print the estimate (with a warning) even when no X, Y, Z fits the data within "
-        "plausible noise",
-    )
+    add_accept_argument(p)
     p.add_argument("--json", action="store_true", help="print one JSON object")
     add_noise_arguments(
         p, "{what} noise, per-axis standard deviations (default: estimated from the data)"
@@ -116,24 +114,9 @@ def run(args):
             noise=noise_from_args(args),
         )
     summary = summarize_b_errors(b_errors(data.A, data.B, data.C, *est.transforms))
-    cons: ConsistencyRecord = est.diagnostics["consistency"]
-    if not cons["consistent"]:
-        figures = (
-            f"RMS residuals {cons['rms_rotation_deg']:.4g} deg, {cons['rms_translation_mm']:.4g} mm"
-        )
-        if not args.accept_inconsistent:
-            print(
-                f"axbycz: error: inconsistent data: {cons['message']}; {figures}; "
-                f"pass --accept-inconsistent to print the estimate anyway",
-                file=sys.stderr,
-            )
-            return 1
-        bar = "!" * 78
-        print(
-            f"{bar}\nWARNING: INCONSISTENT DATA: {cons['message']}\n  {figures}\n"
-            f"  The estimate below does NOT explain these measurements; do not use it.\n{bar}",
-            file=sys.stderr,
-        )
+    verdict = judge(estimate_findings(data, est), est)
+    if not refuse_or_mark(verdict, args.accept_inconsistent, est):
+        return verdict.exit_code
     crb = None
     if args.crb:
         from uncertainty.laplace import bound_report
@@ -143,9 +126,10 @@ def run(args):
         from relax.sdp.se3_relax import certify_se3
 
         est.diagnostics.setdefault("certificate", {})["se3"] = certify_se3(data, est)
-    write_exports(args, exports, est, data)
+    write_exports(args, exports, est, data, verdict)
     if args.json:
         out = est.to_dict()
+        out.update(verdict.to_dict())
         out["residuals"] = summary
         if crb is not None:
             out["crb"] = crb
@@ -153,14 +137,10 @@ def run(args):
         return 0
     print(f"{data!r}  method={est.method}")
     print(init_line(est.diagnostics["init_choice"]))
+    print(verdict.line())
     for name, T in zip("XYZ", est.transforms):
         print(f"{name} =\n{_matrix(T)}")
-    print(
-        f"B residuals: median {summary['median_rotation_deg']:.4f} deg, "
-        f"{summary['median_translation_mm']:.4f} mm; "
-        f"RMS {summary['rms_rotation_deg']:.4f} deg, {summary['rms_translation_mm']:.4f} mm "
-        f"(n = {summary['n']})"
-    )
+    print(f"B residuals: {figures_line(est.diagnostics['consistency'])} (n = {summary['n']})")
     total = est.wall_time + (est.initial.wall_time if est.initial is not None else 0.0)
     print(f"time {1e3 * total:.2f} ms")
     if args.certify == "se3":

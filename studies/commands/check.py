@@ -1,34 +1,38 @@
 """``axbycz check FILE``: a data-quality report before trusting a calibration.
 
 Counts; motion spreads of both robots (and of the hand-eye group) with what
-they leave undetermined; residuals of a robust calibration against the
-expected noise; the measurements suspected as outliers; a units check
-(translations that look like millimetres); and a convention check that
+they leave undetermined; the fit that ``calibrate`` makes with the same options,
+its residuals against the expected noise; the measurements suspected as outliers
+(and, when the data do not fit, whether ``--robust`` makes them fit); a units
+check (translations that look like millimetres); and a convention check that
 inverts A, B and C in every combination and says when another convention
-fits much better. The checks are :func:`relax.quality.check_data`'s; this
-command formats its report. Exits 1 when it finds a problem, 0 otherwise.
+fits much better. The checks and the verdict are :func:`relax.quality.check_data`'s;
+this command formats its report and exits with the verdict's code
+(:data:`relax.quality.EXIT_CODES`: 0 ok or warning, 3 inconsistent, 4 undetermined).
 """
 
 from __future__ import annotations
 
-from relax.quality import check_data
+from relax.quality import CHECK_STEPS, check_data
 from relax.units import m_to_mm, rad_to_deg
 
 from ._common import (
-    ROBUST_DEFAULT,
     add_data_argument,
     add_init_argument,
     add_noise_arguments,
     add_robust_argument,
+    figures_line,
     init_line,
     load_data,
     noise_from_args,
     print_json,
+    progress_bar,
 )
 
 NAME = "check"
 HELP = (
-    "data-quality report: counts, motion spreads, residuals, outliers, units and frame conventions"
+    "data-quality report and verdict: counts, motion spreads, residuals, outliers, units and "
+    "frame conventions"
 )
 ORDER = 15
 
@@ -39,20 +43,21 @@ def add_arguments(p):
     add_noise_arguments(
         p, "expected {what} noise, per-axis standard deviations (as for `calibrate`)"
     )
-    add_robust_argument(p, default=ROBUST_DEFAULT)
+    add_robust_argument(p)
     p.add_argument("--json", action="store_true", help="print one JSON object")
 
 
 def run(args):
     data = load_data(args.file)
     noise = noise_from_args(args)
-    report = check_data(data, args.init, noise, args.robust)
+    with progress_bar(CHECK_STEPS, "check") as bar:
+        report = check_data(data, args.init, noise, args.robust, progress=bar.step)
     out = {"file": str(args.file), **report.to_dict()}
     if args.json:
         print_json(out)
     else:
         _print(out)
-    return 0 if report.ok else 1
+    return report.verdict.exit_code
 
 
 def _print(rep):
@@ -72,12 +77,7 @@ def _print(rep):
     cal = rep["calibration"]
     if "error" not in cal:
         cons = cal["consistency"]
-        print(
-            f"  residuals after {cal['method']}: median {cal['median_rotation_deg']:.4g} deg, "
-            f"{cal['median_translation_mm']:.4g} mm; "
-            f"RMS {cons.get('rms_rotation_deg', float('nan')):.4g} deg, "
-            f"{cons.get('rms_translation_mm', float('nan')):.4g} mm"
-        )
+        print(f"  B residuals after {cal['method']}: {figures_line(cons)}")
         if cal["scales"]:
             s = cal["scales"]
             print(
@@ -93,13 +93,12 @@ def _print(rep):
         if "limit_whitened" in cons:
             print(
                 "  against the expected noise: median whitened residual "
-                f"{cons['median_whitened']:.3g} "
-                f"(limit {cons['limit_whitened']:.3g})"
+                f"{cons['median_whitened']:.3g} (limit {cons['limit_whitened']:.3g})"
             )
         elif "limit_rotation_deg" in cons:
             print(
-                f"  plausible limits (no --noise-B given): {cons['limit_rotation_deg']:.3g} deg, "
-                f"{cons['limit_translation_mm']:.3g} mm median"
+                f"  plausible limits (no --noise-B given): median residual norms below "
+                f"{cons['limit_rotation_deg']:.3g} deg and {cons['limit_translation_mm']:.3g} mm"
             )
     for row in rep["conventions"]:
         if "error" in row:
@@ -109,9 +108,10 @@ def _print(rep):
                 f"  convention {row['convention']:22s} "
                 f"median residuals {row['median_rotation_deg']:.4g} deg, "
                 f"{row['median_translation_mm']:.4g} mm"
+                + (" (refined)" if row.get("refined") else " (closed form)")
             )
-    for msg in rep["notes"]:
-        print(f"  note: {msg}")
-    for msg in rep["problems"]:
-        print(f"  PROBLEM: {msg}")
-    print("  OK: no problem found" if rep["ok"] else f"  {len(rep['problems'])} problem(s) found")
+    for f in rep["findings"]:
+        label = {"error": "PROBLEM", "warning": "warning", "note": "note"}[f["level"]]
+        print(f"  {label}: {f['message']}")
+    reasons = f" ({len(rep['reasons'])} reason(s) above)" if rep["reasons"] else ""
+    print(f"  verdict: {rep['verdict']}{reasons}")

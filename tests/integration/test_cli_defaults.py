@@ -84,9 +84,11 @@ def test_ten_measurements_at_eight_digits_check_calibrate_posterior(ten_8digit, 
     assert main(["check", str(path), "--json"]) == 0
     cap = capsys.readouterr()
     rep = json.loads(cap.out)
+    # The fit `calibrate` makes (no robust stage unless asked), and its verdict.
     assert (
-        rep["ok"] and rep["init"] == "sdp" and rep["calibration"]["method"].startswith("consensus")
+        rep["verdict"] == "ok" and rep["init"] == "sdp" and rep["calibration"]["method"] == "sdp+ml"
     )
+    assert rep["repair"] is None and isinstance(rep["findings"], list)
     # Residuals at the simulated noise (0.2 deg, 0.5 mm per axis: medians ~0.3 deg, ~0.8 mm).
     assert 0.05 < rep["calibration"]["median_rotation_deg"] < 1.0
     assert 0.1 < rep["calibration"]["median_translation_mm"] < 3.0
@@ -114,11 +116,11 @@ def test_ten_measurements_at_eight_digits_check_calibrate_posterior(ten_8digit, 
 def test_below_the_minimum_the_cli_names_the_minimum_and_the_method(joint_only, tmp_path, capsys):
     _, sim = joint_only
     few = save(sim.data.subset(np.arange(2)), tmp_path / "two.csv")
-    assert main(["calibrate", str(few)]) == 2
+    assert main(["calibrate", str(few)]) == 4  # the "undetermined" verdict's code
     err = capsys.readouterr().err
     assert err.startswith("axbycz: error:") and "'sdp' needs at least 3 joint measurements" in err
     nine = save(sim.data.subset(np.arange(9)), tmp_path / "nine.csv")
-    assert main(["calibrate", str(nine), "--init", "kron"]) == 2
+    assert main(["calibrate", str(nine), "--init", "kron"]) == 4
     assert "at least 10 joint measurements for init 'kron', got 9" in capsys.readouterr().err
     ten = save(sim.data.subset(np.arange(10)), tmp_path / "ten.csv")
     assert main(["check", str(ten), "--init", "kron"]) == 0  # consensus adapts its subsets

@@ -214,26 +214,27 @@ def test_inconsistent_file_exits_non_zero_unless_accepted(tmp_path):
     p = tmp_path / "inverted_b.csv"
     save(inv, p)
     rc, out, err = run_main("calibrate", str(p))
-    assert rc == 1 and out == ""
+    assert rc == 3 and out == ""  # the "inconsistent" verdict's code (README "Exit codes")
     assert_clean_error(rc, err, "inconsistent data")
     assert "RMS residuals" in err and "deg" in err and "mm" in err
     rc, out, err = run_main(
         "calibrate", str(p), "--no-refine"
     )  # the initializer's answer is judged too
-    assert rc == 1 and out == "" and "inconsistent data" in err
+    assert rc == 3 and out == "" and "inconsistent data" in err
     rc, out, err = run_main("calibrate", str(p), "--accept-inconsistent")
     assert rc == 0 and "X =" in out and "WARNING: INCONSISTENT DATA" in err
-    # and `check` names the convention that fits
+    assert "verdict: inconsistent" in out
+    # and `check` names the convention that fits, with the same verdict and exit code
     rc, out, _ = run_main("check", str(p))
-    assert rc == 1 and "fit much better with inverted B" in out
+    assert rc == 3 and "fit much better with inverted B" in out and "verdict: inconsistent" in out
 
 
 def test_check_reports_millimetres_and_passes_good_data(tmp_path, good_csv):
     rc, out, _ = run_main("check", str(good_csv))
-    assert rc == 0 and "OK: no problem found" in out
+    assert rc == 0 and "verdict: ok" in out
     # the same file against an expected noise twenty times below the simulated one (Table 2)
     rc, out, _ = run_main("check", str(good_csv), "--noise-B", "0.01,0.01")
-    assert rc == 1 and "times what the given noise explains" in out
+    assert rc == 3 and "times what the given noise explains" in out
     rc, _, err = run_main("check", str(good_csv), "--noise-B", "0.5")
     assert_clean_error(rc, err, "ROT_DEG,TRANS_MM")
     d = simulate(20, 10, rng=2).data
@@ -247,7 +248,7 @@ def test_check_reports_millimetres_and_passes_good_data(tmp_path, good_csv):
     p = tmp_path / "mm.csv"
     save(CalibrationData(mm(d.A), mm(d.B), mm(d.C), mm(d.A_he), mm(d.B_he), mm(d.C_he)), p)
     rc, out, _ = run_main("check", str(p))
-    assert rc == 1 and "translations of A look like millimetres" in out
+    assert rc == 3 and "translations of A look like millimetres" in out
 
 
 def _mutate(text, data):
@@ -284,10 +285,10 @@ def _fuzz(tmp_path_factory, good_csv, data):
     p = tmp_path_factory.mktemp("fuzz") / "f.csv"
     p.write_text(text)
     rc, _, err = run_main("calibrate", str(p))
-    if rc == 2:
+    if rc in (2, 4):  # bad input, or motions that cannot determine X, Y, Z
         assert_clean_error(rc, err)
     else:
-        assert rc in (0, 1)
+        assert rc in (0, 3)  # a verdict: ok or warning, inconsistent (README "Exit codes")
         assert "Traceback" not in err
 
 

@@ -1,0 +1,99 @@
+r"""A closed-form X, Y, Z for joint measurements: the lift's top eigenvector, rounded.
+
+:func:`lift_estimate` is the first step of the ``"sdp"`` initializer without its certificate
+and without any refinement: the cost matrix :math:`W` of the quaternion-tensor lift
+(:mod:`relax.sdp.lift`, 64 x 64 whatever n is), its leading eigenvector rounded to a product
+:math:`q_X \otimes q_Y \otimes q_Z` and improved by alternating 4 x 4 eigenproblems
+(:func:`relax.sdp.joint.maximize_product`, monotone, at most :data:`MAX_SWEEPS` sweeps), then
+the translations by linear least squares (:func:`relax.translation.solve_translations`). On
+noise-free data with n >= 5 the leading eigenvector is the true product vector (the cost is zero
+there and nowhere lower), so the answer is exact; with noise it is a starting point, not an
+optimum.
+
+It is what a hypothesis needs to be where many are made: the consensus stage's subsets
+(:mod:`relax.robust`) and the frame-convention fits of
+:func:`relax.diagnostics.check_conventions`, a few milliseconds each where the certified SDP
+costs tenths of a second on data it does not fit.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from ..data import CalibrationData
+from ..errors import DegenerateMotionError
+from ..estimate import Estimate
+from ..quaternion import matrix_from_quaternion
+from ..registry import Initializer, Requirements
+from ..translation import solve_translations
+from . import lift
+from .joint import maximize_product, round_product
+from .solver import single_thread
+
+__all__ = ["lift_estimate", "MIN_MEASUREMENTS", "LIFT"]
+
+#: Sweeps of the alternating maximisation: a hypothesis of data that fit converges in under ten
+#: (measured: 7 at n = 40, Table 2 noise); data that do not fit run to any cap, and a better
+#: optimum of a bad fit decides nothing.
+MAX_SWEEPS = 20
+#: Fewest joint measurements at which the leading eigenvector is the product vector on
+#: noise-free data (measured: 3 and 4 leave it ambiguous, 5 recovers X, Y, Z to 2e-7).
+MIN_MEASUREMENTS = 5
+
+
+def lift_estimate(data, **_ignored) -> Estimate:
+    """X, Y, Z from the rounded leading eigenvector of the lift's cost matrix, then translations.
+
+    Parameters
+    ----------
+    data : CalibrationData
+        Its joint measurements (n >= 3); held-still groups are not used.
+    **_ignored
+        Options of the initializer this stands in for (the signature of an initializer).
+
+    Returns
+    -------
+    Estimate
+        ``method="lift"``; diagnostics ``sweeps`` (alternating maximisation) and ``cost``
+        (the rotation cost of the rounded point).
+
+    Raises
+    ------
+    DegenerateMotionError
+        Fewer than 3 joint measurements, or translations the motions leave undetermined.
+    """
+    if not isinstance(data, CalibrationData):
+        raise ValueError(f"Expected `data` to be a CalibrationData, got {type(data).__name__}")
+    if data.n < MIN_MEASUREMENTS:
+        raise DegenerateMotionError(
+            f"Expected at least {MIN_MEASUREMENTS} joint measurements for the lift's closed "
+            f"form, got {data.n}"
+        )
+    t0 = time.perf_counter()
+    W = lift.cost_matrix(data.A, data.B, data.C)
+    with single_thread():
+        v = np.linalg.eigh(W)[1][:, -1]
+        factors, sweeps = maximize_product(W, round_product(v), max_iter=MAX_SWEEPS)
+    RX, RY, RZ = (matrix_from_quaternion(q) for q in factors)
+    X, Y, Z = solve_translations(data.A, data.B, data.C, RX, RY, RZ)
+    u = np.kron(np.kron(*factors[:2]), factors[2])
+    return Estimate(
+        X,
+        Y,
+        Z,
+        method="lift",
+        wall_time=time.perf_counter() - t0,
+        diagnostics={"sweeps": int(sweeps), "cost": float(8.0 * data.n * (1.0 - u @ W @ u))},
+    )
+
+
+#: Not registered: the consensus stand-in of ``"sdp"`` (:attr:`Initializer.consensus`).
+LIFT = Initializer(
+    "lift",
+    lift_estimate,
+    "the lift's leading eigenvector rounded to rotations, then translations (no certificate)",
+    "the first step of the quaternion-tensor SDP (relax.sdp.joint)",
+    Requirements(min_measurements=MIN_MEASUREMENTS),
+)
