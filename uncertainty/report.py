@@ -328,8 +328,26 @@ _CSS = (
 )
 
 
+def _verdict_html(verdict):
+    """The banner a report opens with: the verdict and its reasons."""
+    v = verdict["verdict"]
+    reasons = "; ".join(verdict.get("reasons", []))
+    text = f"Verdict: {v}" + (f" ({reasons})" if reasons else "")
+    if v == "inconsistent":
+        text = f"INCONSISTENT DATA: this estimate does not explain the measurements. {text}"
+    cls = "warn" if v != "ok" else "small"
+    return f"<p class='{cls}' id='verdict'><b>{html.escape(text)}</b></p>"
+
+
 def write_report(
-    posterior: Posterior, data, budget: Budget, out, title="Calibration report", source="", rng=None
+    posterior: Posterior,
+    data,
+    budget: Budget,
+    out,
+    title="Calibration report",
+    source="",
+    rng=None,
+    verdict=None,
 ) -> Path:
     """Write ``out/report.html`` (self-contained) and return its path.
 
@@ -346,6 +364,9 @@ def write_report(
         Heading and a note of the input file.
     rng : numpy.random.Generator or int or None
         For the posterior-predictive replicates.
+    verdict : dict, optional
+        :meth:`relax.quality.Verdict.to_dict` of the fit: the report opens with it (a banner
+        that says not to use the estimate when it is ``inconsistent``).
     """
     if not isinstance(posterior, Posterior):
         raise ValueError(f"Expected `posterior` to be a Posterior, got {type(posterior).__name__}")
@@ -357,7 +378,8 @@ def write_report(
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     f = _units(posterior.names[:18])
-    parts = [
+    parts = [_verdict_html(verdict)] if verdict is not None else []
+    parts += [
         f"<h1>{html.escape(title)}</h1>",
         f"<p class='small'>{html.escape(source)} &middot; n = {data.n} joint measurements "
         f"&middot; generated {datetime.now(UTC):%Y-%m-%d %H:%M} UTC by axbycz</p>",

@@ -9,7 +9,7 @@ import numpy as np
 from relax.units import MM_PER_M, m_to_mm
 
 from ._common import check_writable, load_data, noise_from_args
-from .posterior import add_sampler_arguments, sample
+from .posterior import add_sampler_arguments, judged_estimate, sample
 from .report import _target
 
 NAME = "plot"
@@ -86,7 +86,6 @@ def _describe(frames, i):
 
 
 def run(args):
-    from relax import calibrate
     from uncertainty.budget import accuracy_budget
     from uncertainty.cell import cell_figure, cell_frames, ellipsoid_axes, target_cloud
 
@@ -95,23 +94,31 @@ def run(args):
     if target is None:
         data = load_data(args.file)
         i = _configuration(args, data.n)
-        est = calibrate(data, init=args.init, noise=noise_from_args(args))
+        est, verdict, go_on = judged_estimate(args, data, noise_from_args(args))
+        if not go_on:
+            return verdict.exit_code
     else:
-        data, post = sample(args)
+        data, post, verdict = sample(args)
+        if post is None:
+            return verdict.exit_code
         i = _configuration(args, data.n)
         est = post.estimate
         budget = accuracy_budget(post, data, target, frame, rng=args.seed)
         cloud = target_cloud(post, data, budget, configuration=i)
+    mark = "INCONSISTENT DATA, DO NOT USE: " if verdict.verdict == "inconsistent" else ""
     fig = cell_figure(
         *est.transforms,
         data,
         configuration=i,
         target=cloud,
-        title=f"Calibrated cell: {Path(args.file).name} (estimate {est.method})",
+        title=mark
+        + f"Calibrated cell: {Path(args.file).name} (estimate {est.method}; "
+        + f"verdict {verdict.verdict})",
     )
     fig.savefig(path, dpi=args.dpi)
     shown = cloud.configuration if cloud is not None else (i or 0)
     print(f"cell picture written to {path}")
+    print(verdict.line())
     print(_describe(cell_frames(*est.transforms, data.A[shown], data.C[shown]), shown))
     if cloud is not None:
         radii, _ = ellipsoid_axes(cloud.cov * MM_PER_M**2)

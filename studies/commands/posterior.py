@@ -2,9 +2,13 @@
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 
 from ._common import (
+    INCONSISTENT_MARK,
+    add_accept_argument,
     add_data_argument,
     add_init_argument,
     add_noise_arguments,
@@ -13,6 +17,7 @@ from ._common import (
     load_data,
     noise_from_args,
     print_json,
+    refuse_or_mark,
 )
 
 NAME = "posterior"
@@ -60,6 +65,7 @@ def add_sampler_arguments(p):
         "--hdf5", default=None, metavar="PATH", help="save the chain to an HDF5 file (needs h5py)"
     )
     p.add_argument("--resume", action="store_true", help="continue the chain saved in --hdf5")
+    add_accept_argument(p)
 
 
 def add_arguments(p):
@@ -69,20 +75,45 @@ def add_arguments(p):
         "--samples",
         default=None,
         metavar="OUT.npz",
-        help="write the posterior draws: arrays X, Y, Z of shape (S, 4, 4), delta (S, 18)",
+        help="write the posterior draws: arrays X, Y, Z of shape (S, 4, 4), delta (S, 18), "
+        "and the verdict",
     )
     p.add_argument("--force", action="store_true", help="overwrite an existing --samples file")
 
 
+def judged_estimate(args, data, noise):
+    """``calibrate``'s fit of ``data`` and its verdict (:func:`relax.quality.judge`), refused or
+    marked as ``calibrate`` does it: ``(estimate, verdict, go_on)``."""
+    from relax import calibrate
+    from relax.errors import InconsistentDataWarning
+    from relax.quality import estimate_findings, judge
+
+    with warnings.catch_warnings():
+        # Inconsistency is said once, by refuse_or_mark, not also as a stray warning line.
+        warnings.simplefilter("ignore", InconsistentDataWarning)
+        est = calibrate(data, init=args.init, noise=noise)
+    verdict = judge(estimate_findings(data, est), est)
+    return est, verdict, refuse_or_mark(verdict, args.accept_inconsistent, est)
+
+
 def sample(args):
-    """The data set and its posterior from the parsed arguments."""
+    """The data set, its posterior and the verdict on its fit from the parsed arguments.
+
+    The posterior is None when the verdict refuses the data (the caller exits with
+    ``verdict.exit_code``).
+    """
     from uncertainty.posterior import sample_posterior
 
     data = load_data(args.file)
     given = noise_from_args(args)
+    noise = args.noise_estimate if given is None else given
+    est, verdict, go_on = judged_estimate(args, data, noise)
+    if not go_on:
+        return data, None, verdict
     post = sample_posterior(
         data,
-        noise=args.noise_estimate if given is None else given,
+        estimate=est,
+        noise=noise,
         sample_noise=args.sample_noise,
         walkers=args.walkers,
         max_steps=args.max_steps,
@@ -92,7 +123,7 @@ def sample(args):
         resume=args.resume,
         init=args.init,
     )
-    return data, post
+    return data, post, verdict
 
 
 def noise_line(post):
@@ -115,10 +146,13 @@ def run(args):
         if not str(args.samples).endswith(".npz"):
             raise ValueError(f"Expected `--samples` to name a .npz file, got {args.samples!r}")
         path = check_writable(args.samples, args.force)
-    data, post = sample(args)
+    data, post, verdict = sample(args)
+    if post is None:
+        return verdict.exit_code
     if args.samples is not None:
         X, Y, Z = post.transforms
         extra = {} if post.noise_samples is None else {"sigma_B": post.noise_samples[:, :2]}
+        extra["verdict"] = np.array(verdict.verdict)
         if post.mode == "components":
             extra["sigma_AC_rotation"] = post.noise_samples[:, 2:]
         np.savez_compressed(
@@ -131,12 +165,15 @@ def run(args):
             **extra,
         )
     if args.json:
-        out = post.summary()
+        out = {**post.summary(), **verdict.to_dict()}
         if args.samples is not None:
             out["samples_file"] = str(path)
         print_json(out)
         return 0
+    if verdict.verdict == "inconsistent":
+        print(f"{INCONSISTENT_MARK} (accepted with --accept-inconsistent)")
     print(f"{data!r}  estimate={post.estimate.method}  noise={post.mode}")
+    print(verdict.line())
     if "init_choice" in post.estimate.diagnostics:
         print(init_line(post.estimate.diagnostics["init_choice"]))
     print(noise_line(post))

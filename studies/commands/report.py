@@ -108,7 +108,9 @@ def run(args):
             "(pass --force or choose another folder)"
         )
     robot_sd = _robot_sd(args.robot_sd)
-    data, post = sample(args)
+    data, post, verdict = sample(args)
+    if post is None:
+        return verdict.exit_code
     choice = post.estimate.diagnostics.get("init_choice")
     started = f"; {init_line(choice)}" if choice else ""
     budget = accuracy_budget(
@@ -130,11 +132,13 @@ def run(args):
         title=f"Calibration report: {Path(args.file).name}",
         source=f"input {args.file}{started}",
         rng=args.seed,
+        verdict=verdict.to_dict(),
     )
     if args.json:
-        print_json({"report": str(path), "budget": budget.to_dict()})
+        print_json({"report": str(path), **verdict.to_dict(), "budget": budget.to_dict()})
         return 0
     print(f"report written to {path}")
+    print(verdict.line())
     if choice:
         print(init_line(choice))
     print(
