@@ -28,6 +28,7 @@ import numpy as np
 from scipy.stats import binom, norm
 
 from relax.estimate import Estimate
+from relax.information import recorded_noise
 from relax.noise import NoiseModel
 from relax.refiner import refine
 from relax.se3 import inverse_transform, log_se3
@@ -35,7 +36,14 @@ from relax.se3 import inverse_transform, log_se3
 from .laplace import PARAMETER_NAMES, laplace_covariance
 from .posterior import PosteriorModel, sample_posterior
 
-__all__ = ["CoverageResult", "truth_offsets", "coverage_trial", "coverage_check", "binomial_bounds"]
+__all__ = [
+    "CoverageResult",
+    "truth_offsets",
+    "coverage_trial",
+    "coverage_check",
+    "binomial_bounds",
+    "laplace_moments",
+]
 
 
 def truth_offsets(estimate, truth):
@@ -100,18 +108,42 @@ def coverage_trial(draw, seed, noise=None, method="laplace", level=0.95, **sampl
 
 
 def _laplace(data, est, noise):
-    """Laplace mean (18,) and covariance (18, 18) under the posterior's own noise model.
+    """Laplace mean (18,) and covariance (18, 18) (:func:`laplace_moments`)."""
+    mean, cov, _ = laplace_moments(data, est, noise)
+    return mean, cov
+
+
+def laplace_moments(data, est, noise=None):
+    """Laplace mean (18,), covariance (18, 18) and noise model under the posterior's own model.
 
     With A's and C's noise unknown (the refiner chose ``"ABC"``), the posterior model's, its
-    scales integrated out (:mod:`uncertainty.posterior.integrated`); otherwise the inverse
-    Fisher information at the given or the refiner's scales, centred at the estimate.
+    scales integrated out (:mod:`uncertainty.posterior.integrated`), and the noise model at the
+    mode's variance components; otherwise the inverse Fisher information at the given or the
+    refiner's scales, centred at the estimate.
+
+    Parameters
+    ----------
+    data : CalibrationData
+    est : Estimate
+        The refined (maximum-likelihood) estimate.
+    noise : NoiseModel or str or None
+        A given model; anything else (``"auto"``, ``"B"``, ``"ABC"``, None) means the scales
+        the refiner recorded.
+
+    Returns
+    -------
+    mean : ndarray, shape (18,)
+    cov : ndarray, shape (18, 18)
+    noise : NoiseModel
     """
     record = est.diagnostics.get("noise") or {}
     if not isinstance(noise, NoiseModel) and record.get("estimated_components") == "ABC":
-        mean, cov = PosteriorModel(data, est, "ABC").laplace()
-        return mean[:18], cov[:18, :18]
-    cov = laplace_covariance(data, est, noise if isinstance(noise, NoiseModel) else None)
-    return np.zeros(18), cov
+        model = PosteriorModel(data, est, "ABC")
+        mean, cov = model.laplace()
+        return mean[:18], cov[:18, :18], model.plug_in_noise()
+    given = noise if isinstance(noise, NoiseModel) else None
+    model_noise = given if given is not None else recorded_noise(data, est)
+    return np.zeros(18), laplace_covariance(data, est, model_noise), model_noise
 
 
 @dataclass(frozen=True)
