@@ -430,18 +430,11 @@ def gum_budget(
         nus.append(nu_m)
     total = modelled + mis
     u_c = np.sqrt(np.diag(total))
-    nu_eff = (
-        u_c**4 / sum(v**2 / n for v, n in zip(var_terms, nus) if np.isfinite(n))
-        if any(np.isfinite(n) for n in nus)
-        else np.full(3, np.inf)
-    )
-    nu_eff = np.where(np.isfinite(nu_eff), nu_eff, np.inf)
+    ws = sum((v**2 / n for v, n in zip(var_terms, nus) if np.isfinite(n)), np.zeros(3))
+    # G.4.1; no finite-dof term (every input Type B, or their variance 0): infinite
+    nu_eff = np.divide(u_c**4, ws, out=np.full(3, np.inf), where=ws > 0)
     if coverage == "ws":
-        k = np.where(
-            np.isfinite(nu_eff),
-            student_t.ppf(0.5 + level / 2, np.minimum(nu_eff, 1e9)),
-            student_t.ppf(0.5 + level / 2, 1e9),
-        )
+        k = student_t.ppf(0.5 + level / 2, np.minimum(nu_eff, 1e9))
         rule = "Welch-Satterthwaite, t quantile"
     else:
         k = np.full(3, float(coverage))
@@ -573,12 +566,13 @@ def _monte_carlo(
     yy = np.concatenate(pooled)
     lo, hi = np.quantile(yy, [a, 1 - a], axis=0)
     s = np.std(results, axis=0, ddof=1) / np.sqrt(len(results)) if len(results) > 1 else None
+    converged = converged or (s is not None and bool(np.all(2 * s <= delta)))
     diff = np.maximum(np.abs(y0 - U - lo), np.abs(y0 + U - hi))
     return {
         "procedure": "adaptive (JCGM 101 7.9)" if trials == "adaptive" else "stated trials",
         "trials": int(len(yy)),
         "batches": len(results),
-        "numerically_converged": bool(converged) if trials == "adaptive" else None,
+        "numerically_converged": bool(converged) if s is not None else None,
         "numerical_sd_mm": None if s is None else s.tolist(),
         "tolerance_mm": delta,
         "tolerance_rule": f"half a unit in the {digits}nd significant digit of the smallest u_c "
