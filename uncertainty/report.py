@@ -329,7 +329,14 @@ _CSS = (
 
 
 def write_report(
-    posterior: Posterior, data, budget: Budget, out, title="Calibration report", source="", rng=None
+    posterior: Posterior,
+    data,
+    budget: Budget,
+    out,
+    title="Calibration report",
+    source="",
+    rng=None,
+    checks=None,
 ) -> Path:
     """Write ``out/report.html`` (self-contained) and return its path.
 
@@ -346,6 +353,10 @@ def write_report(
         Heading and a note of the input file.
     rng : numpy.random.Generator or int or None
         For the posterior-predictive replicates.
+    checks : tuple, optional
+        ``(Validation or None, reason, GumBudget)`` from
+        :func:`uncertainty.report_validation.report_checks`: the report then leads with the
+        validation on held-out data and has the GUM budget after the accuracy budget.
     """
     if not isinstance(posterior, Posterior):
         raise ValueError(f"Expected `posterior` to be a Posterior, got {type(posterior).__name__}")
@@ -364,6 +375,10 @@ def write_report(
     ]
     for w in posterior.warnings:
         parts.append(f"<p class='warn'>Warning: {html.escape(w)}</p>")
+    if checks is not None:  # predicted against achieved leads (uncertainty.report_validation)
+        from .report_validation import validation_section
+
+        parts += validation_section(checks[0], checks[1], rng=0 if rng is None else rng)
     parts.append("<h2>Estimates (maximum likelihood, the posterior's mode)</h2><div class='mats'>")
     for name, T in zip("XYZ", posterior.estimate.transforms):
         parts.append(f"<div><b>{name}</b>{_matrix_html(T)}</div>")
@@ -451,6 +466,10 @@ def write_report(
         f"{html.escape(budget.tracker_source)}; robot {html.escape(budget.robot_source)}.</p>"
     )
     parts.append(f"<img alt='budget' src='{_budget_plot(posterior, data, budget)}'>")
+    if checks is not None:
+        from .report_validation import gum_section
+
+        parts += gum_section(checks[2])
     parts += _more_data_section(posterior, data, budget)
     fig, note = cell_section(posterior, data, budget)
     parts.append(f"<h2>The cell</h2><p>{html.escape(note)}</p>")

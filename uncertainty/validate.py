@@ -48,9 +48,24 @@ from relax.units import DEG_PER_RAD, MM_PER_M
 
 from .coverage import laplace_moments
 
-__all__ = ["Chain", "AXB_YCZ", "Validation", "split_indices", "validate", "clopper_pearson"]
+__all__ = [
+    "Chain",
+    "AXB_YCZ",
+    "RESIDUALS_NOTE",
+    "Validation",
+    "split_indices",
+    "validate",
+    "clopper_pearson",
+]
 
 PARTS = ("rotation", "translation")
+
+#: Said wherever a validation is shown: why held-out data and not residuals.
+RESIDUALS_NOTE = (
+    "Residuals are not accuracy: the fit residual is uncorrelated with the error at a target "
+    "(Fitzpatrick, SPIE 2009; Shamir & Joskowicz, MedIA 2011); only held-out data test a "
+    "stated bound."
+)
 
 
 # -- the chain: what validation needs of A X B = Y C Z -------------------------------------------

@@ -59,6 +59,11 @@ def add_arguments(p):
         "--json", action="store_true", help="print the budget and the report's path as JSON"
     )
     p.add_argument("--force", action="store_true", help="overwrite an existing report")
+    p.add_argument(
+        "--no-validate",
+        action="store_true",
+        help="leave out the validation on held-out folds and the GUM budget (faster)",
+    )
 
 
 def _target(text):
@@ -122,6 +127,9 @@ def run(args):
         tracker_source="given (--tracker-mm)",
         tracker_in_loop=args.tracker_in_loop,
     )
+    from uncertainty.report_validation import report_checks
+
+    checks = None if args.no_validate else report_checks(post, data, budget, rng=args.seed)
     path = write_report(
         post,
         data,
@@ -130,13 +138,21 @@ def run(args):
         title=f"Calibration report: {Path(args.file).name}",
         source=f"input {args.file}{started}",
         rng=args.seed,
+        checks=checks,
     )
     if args.json:
-        print_json({"report": str(path), "budget": budget.to_dict()})
+        extra = {}
+        if checks is not None:
+            val, why, gum = checks
+            extra = {"validation": why if val is None else val.summary(args.seed)}
+            extra["gum"] = gum.to_dict()
+        print_json({"report": str(path), "budget": budget.to_dict(), **extra})
         return 0
     print(f"report written to {path}")
     if choice:
         print(init_line(choice))
+    if checks is not None:
+        print(f"validation: {checks[1] or checks[0].verdict()}")
     print(
         f"target 95% bounds: calibration {budget.calibration_95:.3f} mm, "
         f"tracker {budget.tracker_95:.3f} mm ({budget.tracker_source}), "

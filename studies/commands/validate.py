@@ -21,13 +21,6 @@ HELP = (
 )
 ORDER = 32
 
-#: Said with every validation: why held-out data and not residuals.
-RESIDUALS_NOTE = (
-    "Residuals are not accuracy: the fit residual is uncorrelated with the error at a target "
-    "(Fitzpatrick, SPIE 2009; Shamir & Joskowicz, MedIA 2011); only held-out data test a "
-    "stated bound."
-)
-
 
 def add_arguments(p):
     add_data_argument(p)
@@ -71,7 +64,7 @@ def _row(label, a, p, cov, ci, c):
 
 
 def run(args):
-    from uncertainty.validate import PARTS, validate
+    from uncertainty.validate import PARTS, RESIDUALS_NOTE, validate
 
     if args.splits is None or args.splits < 1:
         raise ValueError(f"Expected `--splits` >= 1, got {args.splits!r}")
