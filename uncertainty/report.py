@@ -9,9 +9,7 @@ diagnostics, assumptions.
 
 from __future__ import annotations
 
-import base64
 import html
-import io
 from datetime import UTC, datetime
 from pathlib import Path
 
@@ -19,6 +17,8 @@ import numpy as np
 
 from relax.units import DEG_PER_RAD, MM_PER_M, m_to_mm, rad_to_deg
 
+from ._html import png as _png
+from ._html import table as _table
 from .budget import FRAMES, Budget
 from .cell import cell_section
 from .posterior import Posterior
@@ -42,15 +42,6 @@ MODEL_ASSUMPTIONS = (
     "Intervals are equal-tailed 95 % credible intervals of the tangent coordinates around the "
     "estimate (X = X_hat exp(delta)), in degrees and millimetres.",
 )
-
-
-def _png(fig):
-    from matplotlib import pyplot as plt
-
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=90)
-    plt.close(fig)
-    return "data:image/png;base64," + base64.b64encode(buf.getvalue()).decode("ascii")
 
 
 def _units(names):
@@ -302,14 +293,6 @@ def _more_data_section(posterior, data, budget):
         _table(["N", "planned 95 % [mm]", "random 95 % [mm]", "planned RMS [mm]"], rows),
         f"<img alt='what more data would buy' src='{_png(fig)}'>",
     ]
-
-
-def _table(header, rows):
-    h = "".join(f"<th>{html.escape(str(c))}</th>" for c in header)
-    body = "".join(
-        "<tr>" + "".join(f"<td>{html.escape(str(c))}</td>" for c in row) + "</tr>" for row in rows
-    )
-    return f"<table><thead><tr>{h}</tr></thead><tbody>{body}</tbody></table>"
 
 
 def _matrix_html(T):

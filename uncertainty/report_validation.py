@@ -13,6 +13,8 @@ import html
 
 import numpy as np
 
+from ._html import png as _png
+from ._html import table as _table
 from .validate import PARTS, RESIDUALS_NOTE, validate
 
 __all__ = ["MIN_PER_FOLD", "report_checks", "validation_section", "gum_section"]
@@ -73,16 +75,8 @@ def report_checks(posterior, data, budget, rng=0, folds=10):
     return val, why, gum
 
 
-def _table(header, rows):
-    from .report import _table as table
-
-    return table(header, rows)
-
-
 def _plot(val):
     from matplotlib import pyplot as plt
-
-    from .report import _png
 
     levels, got = val.reliability()
     hist = val.pit_histogram()
