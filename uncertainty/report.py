@@ -9,9 +9,7 @@ diagnostics, assumptions.
 
 from __future__ import annotations
 
-import base64
 import html
-import io
 from datetime import UTC, datetime
 from pathlib import Path
 
@@ -19,6 +17,8 @@ import numpy as np
 
 from relax.units import DEG_PER_RAD, MM_PER_M, m_to_mm, rad_to_deg
 
+from ._html import png as _png
+from ._html import table as _table
 from .budget import FRAMES, Budget
 from .cell import cell_section
 from .posterior import Posterior
@@ -42,15 +42,6 @@ MODEL_ASSUMPTIONS = (
     "Intervals are equal-tailed 95 % credible intervals of the tangent coordinates around the "
     "estimate (X = X_hat exp(delta)), in degrees and millimetres.",
 )
-
-
-def _png(fig):
-    from matplotlib import pyplot as plt
-
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=90)
-    plt.close(fig)
-    return "data:image/png;base64," + base64.b64encode(buf.getvalue()).decode("ascii")
 
 
 def _units(names):
@@ -304,14 +295,6 @@ def _more_data_section(posterior, data, budget):
     ]
 
 
-def _table(header, rows):
-    h = "".join(f"<th>{html.escape(str(c))}</th>" for c in header)
-    body = "".join(
-        "<tr>" + "".join(f"<td>{html.escape(str(c))}</td>" for c in row) + "</tr>" for row in rows
-    )
-    return f"<table><thead><tr>{h}</tr></thead><tbody>{body}</tbody></table>"
-
-
 def _matrix_html(T):
     rows = [[f"{v:.6f}" for v in T[i, :3]] + [f"{MM_PER_M * T[i, 3]:.3f} mm"] for i in range(3)]
     return _table(["r1", "r2", "r3", "t"], rows)
@@ -348,6 +331,7 @@ def write_report(
     source="",
     rng=None,
     verdict=None,
+    checks=None,
 ) -> Path:
     """Write ``out/report.html`` (self-contained) and return its path.
 
@@ -367,6 +351,10 @@ def write_report(
     verdict : dict, optional
         :meth:`relax.quality.Verdict.to_dict` of the fit: the report opens with it (a banner
         that says not to use the estimate when it is ``inconsistent``).
+    checks : tuple, optional
+        ``(Validation or None, reason, GumBudget)`` from
+        :func:`uncertainty.report_validation.report_checks`: the report then leads with the
+        validation on held-out data and has the GUM budget after the accuracy budget.
     """
     if not isinstance(posterior, Posterior):
         raise ValueError(f"Expected `posterior` to be a Posterior, got {type(posterior).__name__}")
@@ -386,6 +374,10 @@ def write_report(
     ]
     for w in posterior.warnings:
         parts.append(f"<p class='warn'>Warning: {html.escape(w)}</p>")
+    if checks is not None:  # predicted against achieved leads (uncertainty.report_validation)
+        from .report_validation import validation_section
+
+        parts += validation_section(checks[0], checks[1], rng=0 if rng is None else rng)
     parts.append("<h2>Estimates (maximum likelihood, the posterior's mode)</h2><div class='mats'>")
     for name, T in zip("XYZ", posterior.estimate.transforms):
         parts.append(f"<div><b>{name}</b>{_matrix_html(T)}</div>")
@@ -473,6 +465,10 @@ def write_report(
         f"{html.escape(budget.tracker_source)}; robot {html.escape(budget.robot_source)}.</p>"
     )
     parts.append(f"<img alt='budget' src='{_budget_plot(posterior, data, budget)}'>")
+    if checks is not None:
+        from .report_validation import gum_section
+
+        parts += gum_section(checks[2])
     parts += _more_data_section(posterior, data, budget)
     fig, note = cell_section(posterior, data, budget)
     parts.append(f"<h2>The cell</h2><p>{html.escape(note)}</p>")
