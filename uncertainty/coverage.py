@@ -35,7 +35,14 @@ from relax.se3 import inverse_transform, log_se3
 from .laplace import PARAMETER_NAMES, laplace_covariance
 from .posterior import PosteriorModel, sample_posterior
 
-__all__ = ["CoverageResult", "truth_offsets", "coverage_trial", "coverage_check", "binomial_bounds"]
+__all__ = [
+    "CoverageResult",
+    "truth_offsets",
+    "coverage_trial",
+    "coverage_check",
+    "binomial_bounds",
+    "posterior_coverage",
+]
 
 
 def truth_offsets(estimate, truth):
@@ -89,14 +96,33 @@ def coverage_trial(draw, seed, noise=None, method="laplace", level=0.95, **sampl
         d2 = float(e @ np.linalg.solve(cov, e))
     elif method == "emcee":
         post = sample_posterior(data, est, noise, rng=seed, **sampler)
-        lo, hi = np.quantile(post.samples, [(1 - level) / 2, (1 + level) / 2], axis=0)
-        d = truth_offsets(post.estimate, truth)
-        inside = (d >= lo) & (d <= hi)
-        e = d - post.mean
-        d2 = float(e @ np.linalg.solve(post.cov, e))
+        inside, d2 = posterior_coverage(post, truth, level)
     else:
         raise ValueError(f"Expected `method` 'laplace' or 'emcee', got {method!r}")
     return inside, d2
+
+
+def posterior_coverage(post, truth, level=0.95):
+    """Whether the truth lies in each of a sampled posterior's intervals: (inside (18,), d2).
+
+    Parameters
+    ----------
+    post : uncertainty.posterior.Posterior
+    truth : tuple of ndarray
+        The true ``(X, Y, Z)``, each (4, 4).
+    level : float
+        Of the equal-tailed intervals.
+
+    Returns
+    -------
+    inside : ndarray of bool, shape (18,)
+    d2 : float
+        The squared Mahalanobis distance of the truth from the sample mean (sample covariance).
+    """
+    lo, hi = np.quantile(post.samples, [(1 - level) / 2, (1 + level) / 2], axis=0)
+    d = truth_offsets(post.estimate, truth)
+    e = d - post.mean
+    return (d >= lo) & (d <= hi), float(e @ np.linalg.solve(post.cov, e))
 
 
 def _laplace(data, est, noise):
