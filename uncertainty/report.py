@@ -128,7 +128,7 @@ def posterior_predictive(posterior: Posterior, data, draws=300, rng=None):
         ns = posterior.noise_samples[idx]
         theta = np.concatenate([theta, np.log(ns[:, :1]), ns[:, 1:]], axis=1)
     r = model.residuals(theta)
-    n = data.n
+    n = r.shape[1]  # every measurement the model holds (joint and paired held-still rows)
     obs = np.stack(
         [
             np.sqrt(np.mean(r[..., :3] ** 2, axis=(1, 2))),
@@ -161,13 +161,18 @@ def _residual_plots(posterior, data):
 
     r = posterior.model(data).residuals_at_mode
     fig, axes = plt.subplots(2, 2, figsize=(11, 6))
-    idx = np.arange(data.n)
+    # The model's rows are every measurement: the joint rows, then paired held-still rows.
+    idx = np.arange(len(r))
     axes[0, 0].plot(idx, np.linalg.norm(r[:, :3], axis=1) * DEG_PER_RAD, ".", ms=4)
     axes[0, 0].set_ylabel("rotation residual [deg]")
     axes[0, 1].plot(idx, np.linalg.norm(r[:, 3:], axis=1) * MM_PER_M, ".", ms=4, color="tab:orange")
     axes[0, 1].set_ylabel("translation residual [mm]")
     for ax in axes[0]:
-        ax.set_xlabel("measurement")
+        ax.set_xlabel(
+            "measurement (joint rows, then held-still rows)" if len(r) > data.n else "measurement"
+        )
+        if len(r) > data.n:
+            ax.axvline(data.n - 0.5, color="0.6", lw=0.8, ls="--")
     panels = (
         (axes[1, 0], slice(0, 3), "deg", DEG_PER_RAD),
         (axes[1, 1], slice(3, 6), "mm", MM_PER_M),
