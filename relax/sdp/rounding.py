@@ -28,8 +28,8 @@ from ..estimate import Estimate
 from ..quaternion import matrix_from_quaternion
 from ..registry import Initializer, Requirements
 from ..translation import solve_translations
-from . import lift
 from .joint import maximize_product, round_product
+from .lift import cost_matrix
 from .solver import single_thread
 
 __all__ = ["lift_estimate", "MIN_MEASUREMENTS", "LIFT"]
@@ -72,7 +72,7 @@ def lift_estimate(data, **_ignored) -> Estimate:
             f"form, got {data.n}"
         )
     t0 = time.perf_counter()
-    W = lift.cost_matrix(data.A, data.B, data.C)
+    W = cost_matrix(data.A, data.B, data.C)
     with single_thread():
         v = np.linalg.eigh(W)[1][:, -1]
         factors, sweeps = maximize_product(W, round_product(v), max_iter=MAX_SWEEPS)
