@@ -6,7 +6,8 @@ on the three axes:
 - axes triads (x red, y green, z blue; pytransform3d's ``plot_transform``) of the two robot
   bases {B1} (the origin) and {B2} = Y, the navigation flange {F1} = A_i, the tracker
   {E} = A_i X, the operation flange {F2} = Y C_i and the tool / marker {T} = Y C_i Z at one
-  measured configuration i;
+  measured configuration i, each named ``{NAME}`` beside its origin (apart from the other
+  names where frames are close on the picture);
 - the two sides of the loop at that configuration, A X B and Y C Z, as thin lines through the
   frames' origins;
 - the origins of {F1}, {E}, {F2} and {T} over every measured configuration, as points;
@@ -213,7 +214,9 @@ def _draw_cell(ax, frames_mm, configs_mm, triad_mm, target_mm):
 
     pts = [T[:3, 3] for T in frames_mm.values()]
     for name, T in frames_mm.items():
-        plot_transform(ax, A2B=T, s=triad_mm, name=f"{{{name}}}", gid=f"frame:{name}", lw=2)
+        # unnamed: pytransform3d's label sits half a triad out along x+y+z, joined by a black
+        # line, so near frames' labels collide; _label_frames places them once the layout is set
+        plot_transform(ax, A2B=T, s=triad_mm, gid=f"frame:{name}", lw=2)
         pts += [T[:3, 3] + triad_mm * T[:3, k] for k in range(3)]
     f = frames_mm
     for chain, names, style in (
@@ -239,6 +242,55 @@ def _draw_cell(ax, frames_mm, configs_mm, triad_mm, target_mm):
     _equal_box(ax, np.array(pts))
     for axis, name in zip("xyz", "xyz"):
         getattr(ax, f"set_{axis}label")(f"{name} in {{B1}} [mm]")
+
+
+def _display(ax, xyz):
+    """Display coordinates (pixels), (k, 2), of points (k, 3) in a 3-D axes' data."""
+    from mpl_toolkits.mplot3d import proj3d
+
+    x, y, _ = proj3d.proj_transform(*np.asarray(xyz, dtype=float).T, ax.get_proj())
+    return ax.transData.transform(np.column_stack([x, y]))
+
+
+def _label_frames(ax, frames_mm, triad_mm, fontsize=9, offset_pt=13):
+    """Name each triad ``{NAME}`` beside its origin, where it collides least with the others.
+
+    Frames close together in the picture ({F1} and {E} for a small hand-eye offset, {F2} and
+    {T}) would have their labels on top of each other at any fixed offset. Each label takes,
+    among eight directions around its origin (``offset_pt`` points out), the one farthest from
+    every frame's origin, the triads' tips and the labels already placed, all in display
+    coordinates; the most crowded frames choose first.
+    """
+    names = list(frames_mm)
+    origins = _display(ax, [frames_mm[k][:3, 3] for k in names])
+    tips = _display(
+        ax, [T[:3, 3] + triad_mm * T[:3, k] for T in frames_mm.values() for k in range(3)]
+    )
+    obstacles = np.concatenate([origins, tips, 0.5 * (tips + np.repeat(origins, 3, axis=0))])
+    r_px = offset_pt * ax.figure.dpi / 72
+    angles = np.deg2rad(np.arange(0, 360, 45) + 22.5)
+    directions = np.column_stack([np.cos(angles), np.sin(angles)])
+    gaps = np.linalg.norm(origins[:, None] - origins[None], axis=-1)
+    np.fill_diagonal(gaps, np.inf)
+    placed = []
+    for j in np.argsort(gaps.min(axis=1)):
+        spots = origins[j] + r_px * directions  # (8, 2)
+        others = np.concatenate([obstacles, np.array(placed).reshape(-1, 2)])
+        # a placed label counts double: two labels overlapping hide both names
+        weight = np.r_[np.ones(len(obstacles)), np.full(len(placed), 0.5)]
+        clearance = (np.linalg.norm(spots[:, None] - others[None], axis=-1) * weight).min(axis=1)
+        k = int(np.argmax(clearance))
+        placed.append(spots[k])
+        ax.annotate(
+            f"{{{names[j]}}}",
+            xy=ax.transData.inverted().transform(origins[j]),
+            xytext=tuple(offset_pt * directions[k]),
+            textcoords="offset points",
+            ha="center",
+            va="center",
+            fontsize=fontsize,
+            gid=f"label:{names[j]}",
+        )
 
 
 def _draw_closeup(ax, cloud: TargetCloud, level, max_points):
@@ -303,7 +355,7 @@ def _legend(fig, ax, triad_mm, with_target):
                 label="target through posterior draws",
             ),
         ]
-    fig.legend(
+    return fig.legend(
         handles=handles,
         loc="lower left",
         bbox_to_anchor=(0.01, 0.05),
@@ -311,6 +363,31 @@ def _legend(fig, ax, triad_mm, with_target):
         ncol=3 if with_target else 2,
         frameon=False,
     )
+
+
+def _caption(fig, text, fontsize=7):
+    """The caption at the foot of the figure, wrapped to the figure's width as rendered.
+
+    ``Figure.text`` does not wrap outside pyplot's layout engine, and a width in characters
+    fitted to one figure size runs off a narrower one: the lines are shortened until the
+    rendered text fits, with a margin: hinted glyphs are wider at some resolutions than at the
+    figure's own (by 3 % at 110 dpi against 100).
+    """
+    renderer = fig.canvas.get_renderer()
+    caption = fig.text(0.01, 0.005, text, ha="left", va="bottom", fontsize=fontsize)
+    width = len(text)
+    while caption.get_window_extent(renderer).x1 > 0.93 * fig.bbox.width and width > 40:
+        width = int(width * 0.9)
+        caption.set_text(textwrap.fill(text, width))
+    return caption
+
+
+def _stack_foot(fig, caption, legend, gap=0.012):
+    """Legend above the caption, the axes above the legend; returns the axes' bottom (fraction)."""
+    renderer = fig.canvas.get_renderer()
+    top = caption.get_window_extent(renderer).y1 / fig.bbox.height
+    legend.set_bbox_to_anchor((0.01, top + gap), transform=fig.transFigure)
+    return legend.get_window_extent(renderer).y1 / fig.bbox.height + gap
 
 
 def cell_figure(
@@ -349,6 +426,7 @@ def cell_figure(
     matplotlib.figure.Figure
         Axes ``fig.axes[0]`` (the cell) and, with a target, ``fig.axes[1]`` (the close-up).
     """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
     if not isinstance(data, CalibrationData):
@@ -376,6 +454,7 @@ def cell_figure(
     # triads a tenth of the cell's size: visible, yet short of the neighbouring frames
     triad = max(0.1 * float(np.max(np.ptp(origins, axis=0))), 1.0)
     fig = Figure(figsize=(13.5, 6.8) if target is not None else (8.5, 7.5))
+    FigureCanvasAgg(fig)  # a renderer to measure the caption and the legend with
     ax = fig.add_subplot(1, 2 if target is not None else 1, 1, projection="3d")
     point = None if target is None else target.point * MM_PER_M
     _draw_cell(ax, frames, configs, triad, point)
@@ -383,15 +462,15 @@ def cell_figure(
     if target is not None:
         closeup = fig.add_subplot(1, 2, 2, projection="3d")
         _draw_closeup(closeup, target, level, max_points)
-    _legend(fig, ax, triad, target is not None)
+    legend = _legend(fig, ax, triad, target is not None)
     names = "; ".join(f"{{{k}}} {v}" for k, v in CELL_FRAMES.items())
     if target is not None:
         where = ", ".join(f"{v:.1f}" for v in target.target * MM_PER_M)
         names += f". Target ({where}) mm in {{{target.frame}}}"
-    # Figure.text does not wrap outside pyplot's layout engine: wrap by hand
-    fig.text(0.01, 0.005, textwrap.fill(names, 180), ha="left", va="bottom", fontsize=7)
+    bottom = _stack_foot(fig, _caption(fig, names), legend)
     fig.suptitle(title or "Calibrated cell", fontsize=11, y=0.98)
-    fig.subplots_adjust(left=0.0, right=1.0, bottom=0.2, top=0.86, wspace=0.05)
+    fig.subplots_adjust(left=0.0, right=1.0, bottom=max(bottom, 0.2), top=0.86, wspace=0.05)
+    _label_frames(ax, frames, triad)  # in display coordinates: after the layout is final
     return fig
 
 

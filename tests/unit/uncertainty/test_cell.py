@@ -185,3 +185,78 @@ def test_bad_input(exact, noisy):
         target_cloud(post, ndata, {"target": 0})
     with pytest.raises(ValueError, match="`posterior` to be a Posterior"):
         target_cloud(None, ndata, budget)
+
+
+# -- what a reader sees: labels apart, every line explained, nothing cut (rendered with Agg) ----
+
+FRAME_LABELS = {f"{{{k}}}" for k in CELL_FRAMES}
+
+
+def _figures(exact):
+    """``{kind: (figure, configuration drawn)}``, with and without a target."""
+    data, (X, Y, Z) = exact
+    # configuration 7: {F1} and {E} nearly coincide on the picture, as {F2} and {T} do
+    cloud = _gaussian_cloud(np.diag([4.0, 1.0, 0.25]))
+    return {
+        "plain": (cell_figure(X, Y, Z, data, configuration=7), 7),
+        "target": (cell_figure(X, Y, Z, data, target=cloud), cloud.configuration),
+    }
+
+
+@pytest.mark.parametrize("dpi", [100, 110])
+def test_frame_labels_are_apart_and_beside_their_frames(exact, dpi):
+    from mpl_toolkits.mplot3d import proj3d
+
+    from uncertainty.cell import cell_frames
+
+    data, (X, Y, Z) = exact
+    for kind, (fig, i) in _figures(exact).items():
+        fig.set_dpi(dpi)
+        ax = fig.axes[0]
+        renderer = fig.canvas.get_renderer()
+        boxes = {
+            t.get_text(): t.get_window_extent(renderer)
+            for t in ax.texts
+            if t.get_text() in FRAME_LABELS
+        }
+        assert set(boxes) == FRAME_LABELS, kind
+        names = sorted(boxes)
+        for a in range(len(names)):
+            for b in range(a + 1, len(names)):
+                assert not boxes[names[a]].overlaps(boxes[names[b]]), (kind, names[a], names[b])
+        # each near its own frame's origin as projected: within the label's size and two heights
+        for name, T in cell_frames(X, Y, Z, data.A[i], data.C[i]).items():
+            x, y, _ = proj3d.proj_transform(*(T[:3, 3] * MM), ax.get_proj())
+            origin = ax.transData.transform((x, y))
+            box = boxes[f"{{{name}}}"]
+            centre = np.array([(box.x0 + box.x1) / 2, (box.y0 + box.y1) / 2])
+            assert np.linalg.norm(centre - origin) < 2.5 * box.height + box.width / 2, name
+
+
+def test_every_line_drawn_is_in_the_legend(exact):
+    from matplotlib.colors import to_rgba
+
+    def style(line):
+        if line.get_linestyle() in ("None", "", " "):
+            return ("marker", line.get_marker(), to_rgba(line.get_color()))
+        return ("line", line.get_linestyle(), to_rgba(line.get_color()))
+
+    for fig, _ in _figures(exact).values():
+        shown = {style(h) for h in fig.legends[0].legend_handles}
+        for line in fig.axes[0].get_lines():
+            if line.get_visible() and len(line.get_xdata()):
+                assert style(line) in shown, (line.get_gid(), style(line))
+
+
+@pytest.mark.parametrize("dpi", [100, 110, 200])
+def test_caption_and_legend_fit_below_the_axes(exact, dpi):
+    for kind, (fig, _) in _figures(exact).items():
+        fig.set_dpi(dpi)
+        renderer = fig.canvas.get_renderer()
+        (caption,) = [t for t in fig.texts if t.get_text().startswith("{B1}")]
+        cap = caption.get_window_extent(renderer)
+        leg = fig.legends[0].get_window_extent(renderer)
+        assert 0 <= cap.x0 and cap.x1 <= fig.bbox.width and cap.y0 >= 0, (kind, cap)
+        assert "tool / marker, Y C_i Z" in " ".join(caption.get_text().split()), kind
+        assert leg.x1 <= fig.bbox.width and leg.y0 >= cap.y1, (kind, leg, cap)
+        assert fig.axes[0].get_position().y0 * fig.bbox.height >= leg.y1, kind
