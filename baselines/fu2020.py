@@ -175,8 +175,14 @@ def fu_initializer(data) -> Estimate:
     Estimate
         ``method="fu"``; diagnostics ``singular_values`` (see
         :func:`solve_yz_dual_quaternion`).
+
+    Raises
+    ------
+    ValueError
+        The data have no C-fixed group.
     """
     t0 = time.perf_counter()
+    INITIALIZER.check(data)  # without a C-fixed group numpy would fail on an empty concatenate
     X = x_from_fixed_c(data)
     Y, Z, info = solve_yz_dual_quaternion(data.A, data.B, data.C, X)
     return Estimate(X, Y, Z, method="fu", wall_time=time.perf_counter() - t0, diagnostics=info)

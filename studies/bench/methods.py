@@ -67,7 +67,17 @@ def run(sizes=SIZES, methods=None, refiners=REFINERS, seed=0, quick=False):
         data = simulate(n=n, m=30, rng=seed).data
         for name in names:
             # The initializer alone, as registered: calibrate() adds its data checks (timed below).
-            init = get_initializer(name).function
+            entry = get_initializer(name)
+            init = entry.function
+            # What the data lack is said as declared (fu needs a C-fixed group, which the
+            # simulation has not), not as whatever the function trips over first.
+            unmet = entry.requirements.unmet(data, name)
+            if unmet:
+                print(
+                    f"  skipped {name} at n = {n}: {unmet} (the paper's simulation: {data.n} "
+                    "joint measurements and a hand-eye group)"
+                )
+                continue
             try:
                 t = cpu_time(partial(init, data), **kw)
             except ValueError as exc:  # e.g. a method that needs data this set lacks

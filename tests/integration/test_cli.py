@@ -84,6 +84,22 @@ def test_bench_quick_runs():
     assert r.returncode == 0 and "initializer  dq" in r.stdout and "refiner      ml" in r.stdout
 
 
+def test_bench_says_in_one_line_why_a_method_cannot_run():
+    """fu needs a C-fixed group, which the benchmark's simulation has not."""
+    r = subprocess.run(
+        [sys.executable, "-m", "studies.bench.methods", "--sizes", "30", "--methods", "fu"]
+        + ["--quick"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert r.returncode == 0, r.stderr
+    (line,) = [ln for ln in r.stdout.splitlines() if "skipped" in ln]
+    assert line.strip().startswith("skipped fu at n = 30:") and "C-fixed group" in line
+    assert "concatenate" not in r.stdout + r.stderr
+    assert "initializer  fu" not in r.stdout
+
+
 def _csv_rows(path):
     return path.read_text().splitlines()
 

@@ -46,3 +46,12 @@ def test_registered_with_reference_and_its_held_still_group():
     sim = simulate(n=20, m=0, noise=Noise(), rng=0)
     with pytest.raises(ValueError, match="fu"):
         relax.calibrate(sim.data, init="fu")
+
+
+def test_called_directly_without_a_c_fixed_group_says_so():
+    """Not numpy's "need at least one array to concatenate" from the empty group."""
+    from baselines.fu2020 import fu_initializer
+
+    sim = simulate(n=20, m=5, noise=Noise(), rng=0)
+    with pytest.raises(ValueError, match="'fu' needs a C-fixed group"):
+        fu_initializer(sim.data)
