@@ -39,9 +39,7 @@ off-diagonal block gives the translation,
 
 References
 ----------
-Q. Ma, Z. Goh, S. Ruan, G. S. Chirikjian, "Probabilistic approaches to the
-AXB=YCZ calibration problem in multi-robot systems", Autonomous Robots 42,
-2018, 1497–1520. https://doi.org/10.1007/s10514-018-9744-8
+Ma et al. 2018, as in :mod:`baselines.ma2018`; the correspondence-free idea for AX = XB:
 
 M. K. Ackerman, G. S. Chirikjian, "A probabilistic solution to the AX=XB
 problem: sensor calibration without correspondence", Geometric Science of

@@ -37,9 +37,8 @@ Q. Ma, Z. Goh, S. Ruan, G. S. Chirikjian, "Probabilistic approaches to the
 AXB=YCZ calibration problem in multi-robot systems", Autonomous Robots 42,
 2018, 1497–1520. https://doi.org/10.1007/s10514-018-9744-8
 
-M. K. Ackerman, G. S. Chirikjian, "A probabilistic solution to the AX=XB
-problem: sensor calibration without correspondence", Geometric Science of
-Information, LNCS 8085, 2013. https://doi.org/10.1007/978-3-642-40020-9_77
+The correspondence-free idea for AX = XB they build on (Ackerman and Chirikjian 2013) is cited
+in :mod:`baselines.held_still`.
 """
 
 from __future__ import annotations

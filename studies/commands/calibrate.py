@@ -118,8 +118,11 @@ def run(args):
     summary = summarize_b_errors(b_errors(data.A, data.B, data.C, *est.transforms))
     cons: ConsistencyRecord = est.diagnostics["consistency"]
     if not cons["consistent"]:
+        # the RMS of the "B residuals" line below (b_errors), not the consistency record's
+        # tangent-space norms: one estimate, one figure (21.75 against 21.79 mm, say)
         figures = (
-            f"RMS residuals {cons['rms_rotation_deg']:.4g} deg, {cons['rms_translation_mm']:.4g} mm"
+            f"RMS residuals {summary['rms_rotation_deg']:.4g} deg, "
+            f"{summary['rms_translation_mm']:.4g} mm"
         )
         if not args.accept_inconsistent:
             print(

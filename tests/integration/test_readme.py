@@ -35,7 +35,7 @@ def test_own_data_commands_need_no_init():
 
 
 def test_own_data_commands_run_as_written(nao, tmp_path, monkeypatch, capsys):
-    """convert and calibrate, as the README prints them, on stacked 4x4 text files of every 5th NAO row."""
+    """convert and calibrate as the README prints them, on 4x4 text files of every 5th NAO row."""
     monkeypatch.chdir(tmp_path)
     commands = {c[1]: c[1:] for c in _own_data_commands()}
     convert = commands["convert"]
