@@ -9,9 +9,7 @@ diagnostics, assumptions.
 
 from __future__ import annotations
 
-import base64
 import html
-import io
 from datetime import UTC, datetime
 from pathlib import Path
 
@@ -19,6 +17,8 @@ import numpy as np
 
 from relax.units import DEG_PER_RAD, MM_PER_M, m_to_mm, rad_to_deg
 
+from ._html import png as _png
+from ._html import table as _table
 from .budget import FRAMES, Budget
 from .cell import cell_section
 from .posterior import Posterior
@@ -42,15 +42,6 @@ MODEL_ASSUMPTIONS = (
     "Intervals are equal-tailed 95 % credible intervals of the tangent coordinates around the "
     "estimate (X = X_hat exp(delta)), in degrees and millimetres.",
 )
-
-
-def _png(fig):
-    from matplotlib import pyplot as plt
-
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=90)
-    plt.close(fig)
-    return "data:image/png;base64," + base64.b64encode(buf.getvalue()).decode("ascii")
 
 
 def _units(names):
@@ -137,7 +128,7 @@ def posterior_predictive(posterior: Posterior, data, draws=300, rng=None):
         ns = posterior.noise_samples[idx]
         theta = np.concatenate([theta, np.log(ns[:, :1]), ns[:, 1:]], axis=1)
     r = model.residuals(theta)
-    n = data.n
+    n = r.shape[1]  # every measurement the model holds (joint and paired held-still rows)
     obs = np.stack(
         [
             np.sqrt(np.mean(r[..., :3] ** 2, axis=(1, 2))),
@@ -170,13 +161,18 @@ def _residual_plots(posterior, data):
 
     r = posterior.model(data).residuals_at_mode
     fig, axes = plt.subplots(2, 2, figsize=(11, 6))
-    idx = np.arange(data.n)
+    # The model's rows are every measurement: the joint rows, then paired held-still rows.
+    idx = np.arange(len(r))
     axes[0, 0].plot(idx, np.linalg.norm(r[:, :3], axis=1) * DEG_PER_RAD, ".", ms=4)
     axes[0, 0].set_ylabel("rotation residual [deg]")
     axes[0, 1].plot(idx, np.linalg.norm(r[:, 3:], axis=1) * MM_PER_M, ".", ms=4, color="tab:orange")
     axes[0, 1].set_ylabel("translation residual [mm]")
     for ax in axes[0]:
-        ax.set_xlabel("measurement")
+        ax.set_xlabel(
+            "measurement (joint rows, then held-still rows)" if len(r) > data.n else "measurement"
+        )
+        if len(r) > data.n:
+            ax.axvline(data.n - 0.5, color="0.6", lw=0.8, ls="--")
     panels = (
         (axes[1, 0], slice(0, 3), "deg", DEG_PER_RAD),
         (axes[1, 1], slice(3, 6), "mm", MM_PER_M),
@@ -304,14 +300,6 @@ def _more_data_section(posterior, data, budget):
     ]
 
 
-def _table(header, rows):
-    h = "".join(f"<th>{html.escape(str(c))}</th>" for c in header)
-    body = "".join(
-        "<tr>" + "".join(f"<td>{html.escape(str(c))}</td>" for c in row) + "</tr>" for row in rows
-    )
-    return f"<table><thead><tr>{h}</tr></thead><tbody>{body}</tbody></table>"
-
-
 def _matrix_html(T):
     rows = [[f"{v:.6f}" for v in T[i, :3]] + [f"{MM_PER_M * T[i, 3]:.3f} mm"] for i in range(3)]
     return _table(["r1", "r2", "r3", "t"], rows)
@@ -328,8 +316,27 @@ _CSS = (
 )
 
 
+def _verdict_html(verdict):
+    """The banner a report opens with: the verdict and its reasons."""
+    v = verdict["verdict"]
+    reasons = "; ".join(verdict.get("reasons", []))
+    text = f"Verdict: {v}" + (f" ({reasons})" if reasons else "")
+    if v == "inconsistent":
+        text = f"INCONSISTENT DATA: this estimate does not explain the measurements. {text}"
+    cls = "warn" if v != "ok" else "small"
+    return f"<p class='{cls}' id='verdict'><b>{html.escape(text)}</b></p>"
+
+
 def write_report(
-    posterior: Posterior, data, budget: Budget, out, title="Calibration report", source="", rng=None
+    posterior: Posterior,
+    data,
+    budget: Budget,
+    out,
+    title="Calibration report",
+    source="",
+    rng=None,
+    verdict=None,
+    checks=None,
 ) -> Path:
     """Write ``out/report.html`` (self-contained) and return its path.
 
@@ -346,6 +353,13 @@ def write_report(
         Heading and a note of the input file.
     rng : numpy.random.Generator or int or None
         For the posterior-predictive replicates.
+    verdict : dict, optional
+        :meth:`relax.quality.Verdict.to_dict` of the fit: the report opens with it (a banner
+        that says not to use the estimate when it is ``inconsistent``).
+    checks : tuple, optional
+        ``(Validation or None, reason, GumBudget)`` from
+        :func:`uncertainty.report_validation.report_checks`: the report then leads with the
+        validation on held-out data and has the GUM budget after the accuracy budget.
     """
     if not isinstance(posterior, Posterior):
         raise ValueError(f"Expected `posterior` to be a Posterior, got {type(posterior).__name__}")
@@ -357,13 +371,18 @@ def write_report(
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     f = _units(posterior.names[:18])
-    parts = [
+    parts = [_verdict_html(verdict)] if verdict is not None else []
+    parts += [
         f"<h1>{html.escape(title)}</h1>",
         f"<p class='small'>{html.escape(source)} &middot; n = {data.n} joint measurements "
         f"&middot; generated {datetime.now(UTC):%Y-%m-%d %H:%M} UTC by axbycz</p>",
     ]
     for w in posterior.warnings:
         parts.append(f"<p class='warn'>Warning: {html.escape(w)}</p>")
+    if checks is not None:  # predicted against achieved leads (uncertainty.report_validation)
+        from .report_validation import validation_section
+
+        parts += validation_section(checks[0], checks[1], rng=0 if rng is None else rng)
     parts.append("<h2>Estimates (maximum likelihood, the posterior's mode)</h2><div class='mats'>")
     for name, T in zip("XYZ", posterior.estimate.transforms):
         parts.append(f"<div><b>{name}</b>{_matrix_html(T)}</div>")
@@ -451,6 +470,10 @@ def write_report(
         f"{html.escape(budget.tracker_source)}; robot {html.escape(budget.robot_source)}.</p>"
     )
     parts.append(f"<img alt='budget' src='{_budget_plot(posterior, data, budget)}'>")
+    if checks is not None:
+        from .report_validation import gum_section
+
+        parts += gum_section(checks[2])
     parts += _more_data_section(posterior, data, budget)
     fig, note = cell_section(posterior, data, budget)
     parts.append(f"<h2>The cell</h2><p>{html.escape(note)}</p>")
