@@ -231,7 +231,10 @@ def test_study_list_shows_every_catalog_module(monkeypatch, tmp_path, capsys):
     assert (tmp_path / "r" / "fake-dask" / "scheduler.txt").read_text() == "tcp://h:1 3 2"
 
 
+@pytest.mark.slow
 def test_paper_fig2_quick_writes_table_and_figure(tmp_path):
+    # Every initializer through the installed command (a subprocess): what
+    # test_paper_fig2_quick_on_dq checks in-process on dq, in the default run.
     # How long the study takes is the timing study's and the bench's to say, not a test's.
     res = subprocess.run(
         AXBYCZ + ["study", "paper-fig2", "--quick", "--jobs", "2", "--out", str(tmp_path)],
@@ -240,6 +243,27 @@ def test_paper_fig2_quick_writes_table_and_figure(tmp_path):
         timeout=180,
     )
     assert res.returncode == 0, res.stderr[-2000:]
+    _check_paper_fig2(
+        tmp_path,
+        lambda argv: subprocess.run(AXBYCZ + argv, capture_output=True, timeout=120).returncode,
+    )
+
+
+def test_paper_fig2_quick_on_dq(tmp_path, monkeypatch):
+    """The quick study through ``cli.main``, serial (the slow test runs two workers, as
+    test_runner does), its initializers cut to ``dq``: trials and plots are alike for each, and
+    the plots are four fifths of the time (a 2x3 box plot per initializer)."""
+    from studies.catalog import _trials
+
+    keep = {k: v for k, v in _trials.initializers().items() if k == "dq"}
+    monkeypatch.setattr(_trials, "initializers", lambda: keep)
+    assert cli.main(["study", "paper-fig2", "--quick", "--out", str(tmp_path)]) == 0
+    df = _check_paper_fig2(tmp_path, cli.main)
+    assert set(df["method"]) == {"dq", "dq+ml"} and df["ok"].all() and len(df) == 2 * 3 * 2
+
+
+def _check_paper_fig2(tmp_path, main):
+    """The quick paper-fig2 table and figures under ``tmp_path``; a second run resumes."""
     out = tmp_path / "paper-fig2"
     df = pd.read_csv(out / "table.csv")
     assert {"dq", "dq+ml"} <= set(df["method"]) and set(df["size"]) == {10, 40, 120}
@@ -250,14 +274,9 @@ def test_paper_fig2_quick_writes_table_and_figure(tmp_path):
     big = df[df["size"] == 120].groupby("method")["x_mm"].median()
     assert big["dq+ml"] < big["dq"]
     # a second run resumes: nothing to compute, same table
-    res2 = subprocess.run(
-        AXBYCZ + ["study", "paper-fig2", "--quick", "--out", str(tmp_path)],
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
-    assert res2.returncode == 0
+    assert main(["study", "paper-fig2", "--quick", "--out", str(tmp_path)]) == 0
     pd.testing.assert_frame_equal(pd.read_csv(out / "table.csv"), df)
+    return df
 
 
 # paper-fig4-5 runs in the default suite through the study notebook; noise is the slowest
