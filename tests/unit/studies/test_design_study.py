@@ -38,8 +38,12 @@ def test_design_study_quick(tmp_path):
             if (r["rotation_deg"], r["rotations"], r["view_filter"]) == (deg, "angle", "in view")
         )
         assert same["planned_rms_mm"] == grid["planned_rms_mm"]
-    for s in summary.values():
-        assert s["bound_below_design"] and s["ratio_planned_random_n20"] < 1
+    for deg, goal in GOALS.items():
+        # The issue's targets hold on the quick pool too (200 candidates; measured ratio 0.554
+        # and 0.577, random N 51.5 and 51.8): the 600-candidate check is slow-only.
+        s = summary[f"{deg:g}deg"]
+        assert s["bound_below_design"] and s["ratio_planned_random_n20"] <= goal
+        assert s["random_n_for_planned_20"] >= 40 and 0 <= s["rounding_gap_n20"] < 0.05
     for deg in (20.0, 45.0):  # the planned 20's realised RMS against its Cramér–Rao spread
         lo, hi = _realised_ratio_interval(200, deg, draws=5)
         assert lo < summary[f"{deg:g}deg"]["realised_over_predicted_planned"] < hi, (lo, hi)
@@ -62,9 +66,11 @@ def _realised_ratio_interval(n_pool, deg, draws, level=0.999):
     return np.quantile(ratio, [(1 - level) / 2, (1 + level) / 2])
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("deg", sorted(GOALS))
 def test_planning_reaches_the_issue_targets_on_600_candidates(deg):
-    """The predicted figures of the study at full size (the slow test adds the noisy draws)."""
+    """The predicted figures of the study at full size (the full study adds the noisy draws;
+    test_design_study_quick checks the same targets on 200 candidates in the default run)."""
     con, crit, _ = study._setup(restricted_pool(600, deg, 0.15, rng=0))
     d, figures = study._planned(con, crit, 20)
     random = design.random_figures(con, 20, crit, subsets=100, rng=0)["target_rms_mm"]

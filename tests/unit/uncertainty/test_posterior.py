@@ -240,21 +240,24 @@ def test_hdf5_backend_resumes(tmp_path):
     pytest.importorskip("h5py")
     sim, est = _refined(20, TABLE2, 10)
     path = tmp_path / "chain.h5"
+    # B's scales only (noise="B"): the backend is the same for every mode, and "auto" would pick
+    # "ABC" on Table 2 noise, whose warm-up chains were 90 % of this test's time.
+    b = {"noise": "B"}
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
         first = sample_posterior(
-            sim.data, est, backend=path, max_steps=100, tau_multiple=1e6, rng=0
+            sim.data, est, backend=path, max_steps=100, **b, tau_multiple=1e6, rng=0
         )
         assert first.steps == 100
         with pytest.raises(ValueError, match="overwrite"):
-            sample_posterior(sim.data, est, backend=path, max_steps=150, rng=0)
+            sample_posterior(sim.data, est, backend=path, max_steps=150, rng=0, **b)
         more = sample_posterior(
-            sim.data, est, backend=path, resume=True, max_steps=150, tau_multiple=1e6, rng=1
+            sim.data, est, backend=path, resume=True, max_steps=150, tau_multiple=1e6, rng=1, **b
         )
     assert more.steps == 150
     other, est2 = _refined(20, TABLE2, 11)
     with pytest.raises(ValueError, match="belong"):
-        sample_posterior(other.data, est2, backend=path, resume=True, max_steps=200)
+        sample_posterior(other.data, est2, backend=path, resume=True, max_steps=200, **b)
 
 
 def test_to_arviz(paper120):
