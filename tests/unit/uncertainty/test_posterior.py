@@ -332,6 +332,20 @@ def test_auto_keeps_b_only_data_b_only():
     assert post.summary()["noise_selection"]["requested"] == "auto"
 
 
+def test_abc_chosen_on_b_only_data_accepts_after_the_burn_in():
+    """The fast version of the next test: the same data, 200 steps after the DE burn-in and the
+    warm-up (their cost is fixed). Without the burn-in the chain accepted 0.09 from the Laplace
+    start (docs/uncertainty.md); with it, measured 0.41 and largest tau 5.9 at 200 steps."""
+    sim, est = _refined(120, B_ONLY, 32, model_noise="auto")
+    assert est.diagnostics["noise"]["estimated_components"] == "ABC"
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # 200 steps: the cap is the point
+        post = sample_posterior(sim.data, est, rng=32, max_steps=200)
+    assert post.mode == "components" and post.steps == 200
+    assert 0.2 <= post.acceptance <= 0.6 and np.all(np.isfinite(post.tau))
+
+
+@pytest.mark.slow
 def test_abc_chosen_on_b_only_data_converges():
     """B-only data where the score test picks "ABC" (n = 120, seed 32: statistic 6.8): C's scale
     reaches zero and the Laplace start sits far from its posterior. The DE burn-in before the
