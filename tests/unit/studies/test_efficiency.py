@@ -69,6 +69,8 @@ def test_methods_run_gives_the_rows_of_a_full_run_and_keeps_the_others(tmp_path,
     keep = {k: v for k, v in initializers().items() if k in ("dq", "kron")}
     monkeypatch.setattr(eff, "initializers", lambda: keep)
     monkeypatch.setattr(eff, "_scenario_grid", lambda quick: [(("fixed-b",), (30,), (1.0,), 3)])
+    # The table is what this test is about; the figure is test_quick_study_end_to_end's.
+    monkeypatch.setattr(eff, "_plot", lambda summary, path, command: str(path))
     eff.run(tmp_path / "all", progress=False)
     full = pd.read_csv(tmp_path / "all" / "efficiency.csv")
     part = tmp_path / "part"
