@@ -51,7 +51,7 @@ from .errors import (
 )
 from .registry import AUTO, auto_plan, get_initializer
 from .robust import INLIER_CHI2, robust_scales, whitened_norms
-from .sdp.rounding import lift_estimate
+from .sdp.rounding import lift_hypothesis
 from .units import m_to_mm, rad_to_deg
 
 __all__ = [
@@ -400,14 +400,16 @@ def check_data(data, init, noise=None, robust=None, progress=None, repair=None) 
             err = exc
     caught = [(w.category, str(w.message)) for w in rec]
     step("calibration")
+    choice = None
     if est is not None:
         choice = est.diagnostics["init_choice"]
         init = choice["used"]
     elif init == AUTO:
-        choice, init = None, auto_plan(data)[0][0].name  # what auto would try first
-    else:
-        choice = None
-    groups = get_initializer(init).requirements.motion_groups
+        try:
+            init = auto_plan(data)[0][0].name  # what auto would try first
+        except DegenerateMotionError:  # no initializer takes so few measurements
+            pass
+    groups = () if init == AUTO else get_initializer(init).requirements.motion_groups
     motions = analyze_motions(data)
     units = check_units(data)
     rep = DataReport(
@@ -430,20 +432,21 @@ def check_data(data, init, noise=None, robust=None, progress=None, repair=None) 
         ]
         rep.calibration, rep.outliers, found = _calibration(data, est, noise, robust)
         findings += found
-        if not consistent and robust is None:
-            hint = _robust_hint(data, init, noise)
-            if hint is not None:
-                findings.append(hint)
         findings += _warning_findings(caught, {f.message for f in findings})
         cons = est.diagnostics["consistency"]
         base = (cons["median_rotation_deg"], cons["median_translation_mm"])
-    step("robust fit")
     solve = partial(calibrate, init=init, noise=noise)
-    fit = lift_estimate if data.n >= 5 else solve
+    fit = lift_hypothesis if data.n >= 5 else solve
     rep.conventions, better = check_conventions(data, solve, base, fit=fit)
     if better is not None:
         findings.append(_convention_finding(better, base, est is not None, consistent))
     step("conventions")
+    # Outliers are the other common cause; a convention that explains the data rules them out.
+    if est is not None and not consistent and robust is None and better is None:
+        hint = _robust_hint(data, init, noise)
+        if hint is not None:
+            findings.append(hint)
+    step("robust fit")
     rep.findings = findings
     rep.verdict = judge(findings, est, err)
     if repair is not None:

@@ -32,24 +32,34 @@ from . import lift
 from .joint import maximize_product, round_product
 from .solver import single_thread
 
-__all__ = ["lift_estimate", "MIN_MEASUREMENTS", "LIFT"]
+__all__ = ["lift_estimate", "lift_hypothesis", "MIN_MEASUREMENTS", "MAX_SWEEPS", "LIFT"]
 
-#: Sweeps of the alternating maximisation: a hypothesis of data that fit converges in under ten
-#: (measured: 7 at n = 40, Table 2 noise); data that do not fit run to any cap, and a better
-#: optimum of a bad fit decides nothing.
-MAX_SWEEPS = 20
-#: Fewest joint measurements at which the leading eigenvector is the product vector on
-#: noise-free data (measured: 3 and 4 leave it ambiguous, 5 recovers X, Y, Z to 2e-7).
+#: Sweeps of the alternating maximisation (its own default). Measured on noise-free simulated
+#: sets (30-40 seeds each): a cap of 20 left 4 of 30 at n = 10 in a local optimum, 200 none
+#: (median 18 sweeps at n = 10, 8 at n = 40).
+MAX_SWEEPS = 200
+#: The cap where many hypotheses are made (:data:`LIFT`, the convention table): a hypothesis is
+#: scored, never returned, and a tighter optimum of a subset or of a wrong convention decides
+#: nothing. Measured (Table 2 noise, n = 10): ``calibrate(robust="consensus+huber")`` took 0.2 s
+#: CPU with 20 sweeps and 1.5 s with 200, the better-converged subsets scoring worse (145
+#: trials against 20).
+HYPOTHESIS_SWEEPS = 20
+#: Fewest joint measurements at which the leading eigenvector can be the product vector on
+#: noise-free data (3 and 4 leave it ambiguous). Near it the rounding is a heuristic: local optima
+#: on noise-free data in 7 of 30 seeds at n = 5, 6 of 40 at n = 6, 2 of 40 at n = 7 and 8, none
+#: of 30 at n = 10 and 40 -- harmless for consensus hypotheses, which are scored, not trusted.
 MIN_MEASUREMENTS = 5
 
 
-def lift_estimate(data, **_ignored) -> Estimate:
+def lift_estimate(data, max_sweeps=MAX_SWEEPS, **_ignored) -> Estimate:
     """X, Y, Z from the rounded leading eigenvector of the lift's cost matrix, then translations.
 
     Parameters
     ----------
     data : CalibrationData
-        Its joint measurements (n >= 3); held-still groups are not used.
+        Its joint measurements (n >= 5); held-still groups are not used.
+    max_sweeps : int
+        Cap on the alternating maximisation's sweeps.
     **_ignored
         Options of the initializer this stands in for (the signature of an initializer).
 
@@ -75,7 +85,7 @@ def lift_estimate(data, **_ignored) -> Estimate:
     W = lift.cost_matrix(data.A, data.B, data.C)
     with single_thread():
         v = np.linalg.eigh(W)[1][:, -1]
-        factors, sweeps = maximize_product(W, round_product(v), max_iter=MAX_SWEEPS)
+        factors, sweeps = maximize_product(W, round_product(v), max_iter=max_sweeps)
     RX, RY, RZ = (matrix_from_quaternion(q) for q in factors)
     X, Y, Z = solve_translations(data.A, data.B, data.C, RX, RY, RZ)
     u = np.kron(np.kron(*factors[:2]), factors[2])
@@ -90,9 +100,14 @@ def lift_estimate(data, **_ignored) -> Estimate:
 
 
 #: Not registered: the consensus stand-in of ``"sdp"`` (:attr:`Initializer.consensus`).
+def lift_hypothesis(data, **_ignored) -> Estimate:
+    """:func:`lift_estimate` with :data:`HYPOTHESIS_SWEEPS`: one of many hypotheses."""
+    return lift_estimate(data, max_sweeps=HYPOTHESIS_SWEEPS)
+
+
 LIFT = Initializer(
     "lift",
-    lift_estimate,
+    lift_hypothesis,
     "the lift's leading eigenvector rounded to rotations, then translations (no certificate)",
     "the first step of the quaternion-tensor SDP (relax.sdp.joint)",
     Requirements(min_measurements=MIN_MEASUREMENTS),

@@ -1,5 +1,6 @@
 """Identifiability and degeneracy diagnostics, and the consistency check of calibrate()."""
 
+import functools
 import re
 import warnings
 
@@ -259,3 +260,179 @@ def test_no_warning_on_well_spread_data():
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         calibrate(sim.data)
+
+
+# --- one verdict (relax.quality), the closed form behind check's speed ----------------------------
+
+
+@functools.cache
+def _planted(kind, seed=3):
+    """Data sets as users have them: clean, noisier, in millimetres, robots exchanged, 30 %
+    outliers, held-still groups with two joint rows."""
+    from relax.se3 import inverse_transform
+
+    if kind == "held-still-only":
+        return simulate(2, 30, rng=seed).data
+    noise = TABLE2.scaled(6.0) if kind == "noisy" else TABLE2
+    d = simulate(40, 0, noise=noise, rng=seed).data
+    if kind == "wrong-unit":
+
+        def mm(T):
+            T = T.copy()
+            T[:, :3, 3] *= 1e3
+            return T
+
+        return CalibrationData(mm(d.A), mm(d.B), mm(d.C))
+    if kind == "exchanged":  # robot 1 read as robot 2 and the tracker pose inverted with it
+        return CalibrationData(d.C, inverse_transform(d.B), d.A)
+    if kind == "inverted-B":
+        return CalibrationData(d.A, inverse_transform(d.B), d.C)
+    if kind == "outliers":
+        B = d.B.copy()
+        rows = np.random.default_rng(seed).choice(d.n, 12, replace=False)
+        B[rows] = B[np.roll(rows, 1)]  # 12 of 40 tracker poses paired with the wrong robot poses
+        return CalibrationData(d.A, B, d.C)
+    return d
+
+
+@functools.cache
+def _checked(kind):
+    """``check_data`` of a planted set, once a session (several tests read one report)."""
+    from relax.quality import check_data
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return check_data(_planted(kind), "auto")
+
+
+def _calibrate_verdict(data, **options):
+    """What `calibrate` decides, by the same function: its verdict, or undetermined."""
+    from relax.quality import estimate_findings, judge
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        try:
+            est = calibrate(data, **options)
+        except DegenerateMotionError as exc:
+            return judge(error=exc)
+    return judge(estimate_findings(data, est), est)
+
+
+@pytest.mark.parametrize(
+    "kind, expected",
+    [
+        ("clean", "ok"),
+        ("noisy", None),
+        ("wrong-unit", "inconsistent"),
+        ("exchanged", None),
+        ("inverted-B", "inconsistent"),
+        ("outliers", "inconsistent"),
+        ("held-still-only", "undetermined"),
+    ],
+)
+def test_check_and_calibrate_give_one_verdict(kind, expected):
+    """`check` never says ok where `calibrate` refuses: both judge calibrate's own fit."""
+    from relax.quality import EXIT_CODES
+
+    rep, cal = _checked(kind), _calibrate_verdict(_planted(kind))
+    assert EXIT_CODES[rep.verdict.verdict] == EXIT_CODES[cal.verdict] == cal.exit_code
+    if cal.refused:
+        assert rep.verdict.verdict == cal.verdict
+    else:  # check's own findings (conventions, outliers) can add warnings, never remove any
+        assert VERDICT_RANK[rep.verdict.verdict] >= VERDICT_RANK[cal.verdict]
+    if expected is not None:
+        assert rep.verdict.verdict == expected, rep.verdict
+
+
+VERDICT_RANK = {"ok": 0, "warning": 1, "inconsistent": 2, "undetermined": 3}
+
+
+def test_check_explains_what_it_finds_once_and_names_only_real_options():
+    """Inverted B: the convention is named, `--robust` is tried, no sentence twice, no
+    `max_nfev` (a Python argument no command has)."""
+    rep = _checked("inverted-B")
+    messages = [f.message for f in rep.findings]
+    assert len(messages) == len(set(messages))
+    assert not any("max_nfev" in m for m in messages)
+    assert any("much better with inverted B" in m for m in messages)
+    refined = [r for r in rep.conventions if r.get("refined")]
+    assert [r["convention"] for r in refined] == ["inverted B"]
+    # The refined fit of the right convention is at the simulated noise (medians ~0.5 deg).
+    assert refined[0]["median_rotation_deg"] < 1.5
+
+
+def test_outlier_heavy_data_get_the_robust_hint():
+    rep = _checked("outliers")
+    hint = [f.message for f in rep.findings if f.message.startswith("with `--robust` the data fit")]
+    assert rep.verdict.verdict == "inconsistent" and len(hint) == 1
+    left_out = int(hint[0].split(": ")[1].split(" of ")[0])
+    assert 10 <= left_out <= 16  # 12 planted (a swapped pair can fit by chance; a few borderline)
+
+
+def test_judge_rules_and_exit_codes():
+    from relax.estimate import Estimate
+    from relax.quality import EXIT_CODES, Finding, judge
+
+    I4 = np.eye(4)
+
+    def est(consistent):
+        return Estimate(
+            I4,
+            I4,
+            I4,
+            method="t",
+            diagnostics={"consistency": {"consistent": consistent, "message": "m", "reason": "r"}},
+        )
+
+    assert judge((), est(True)).verdict == "ok"
+    assert judge([Finding("note", "x", "a note")], est(True)).verdict == "ok"
+    w = judge([Finding("warning", "x", "w"), Finding("warning", "y", "w")], est(True))
+    assert w.verdict == "warning" and w.reasons == ("w",)
+    assert judge([Finding("warning", "x", "w")], est(False)).verdict == "inconsistent"
+    assert judge(error=DegenerateMotionError("only 2")).verdict == "undetermined"
+    assert EXIT_CODES == {"ok": 0, "warning": 0, "inconsistent": 3, "undetermined": 4}
+
+
+def test_check_reports_progress_in_its_declared_steps():
+    from relax.quality import CHECK_STEPS, check_data
+
+    seen = []
+    check_data(_planted("clean"), "auto", progress=seen.append)
+    assert len(seen) == CHECK_STEPS
+
+
+def test_check_keeps_a_repair_proposal():
+    from relax.quality import check_data
+
+    rep = check_data(_planted("clean"), "auto", repair=lambda data, report: {"changes": []})
+    assert rep.repair == {"changes": []} and rep.to_dict()["repair"] == {"changes": []}
+
+
+@pytest.mark.parametrize("n", [10, 12, 60])
+def test_lift_closed_form_is_exact_on_noise_free_data(n):
+    from relax.sdp.rounding import lift_estimate, lift_hypothesis
+    from studies.simulate import Noise
+
+    sim = simulate(n, 0, noise=Noise(), rng=n)
+    est = lift_estimate(sim.data)
+    for T, T0 in zip(est.transforms, sim.truth):
+        np.testing.assert_allclose(T, T0, atol=1e-6)
+    if n >= 40:  # the hypotheses' cap of sweeps suffices where measurements are many
+        hyp = lift_hypothesis(sim.data)
+        for T, T0 in zip(hyp.transforms, sim.truth):
+            np.testing.assert_allclose(T, T0, atol=1e-6)
+    with pytest.raises(DegenerateMotionError, match="at least 5"):
+        lift_estimate(sim.data.subset(np.arange(4)))
+
+
+def test_consensus_of_sdp_makes_closed_form_hypotheses_and_finds_the_outliers():
+    from relax.robust import consensus
+
+    d = _planted("clean")
+    B = d.B.copy()
+    rows = np.array([1, 7, 13, 22, 30, 35])
+    B[rows] = B[rows] @ exp_se3(np.tile([0.3, 0.0, 0.0, 0.05, 0.0, 0.0], (rows.size, 1)))
+    out = consensus(CalibrationData(d.A, B, d.C), init="sdp")
+    info = out.diagnostics["robust"]["consensus"]
+    assert info["hypotheses"] == "lift" and info["subset_size"] == 6
+    np.testing.assert_array_equal(np.flatnonzero(~out.diagnostics["inliers"]), rows)
