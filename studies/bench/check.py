@@ -1,0 +1,109 @@
+"""Benchmark: ``axbycz check`` against ``axbycz calibrate`` of the same file (issue 22, item 5).
+
+Targets: ``check`` at most 4x a ``calibrate`` of the same file, ``check --robust`` at most 5x,
+n = 10-150. Each row times :func:`relax.quality.check_data` (what ``check`` runs, without file
+reading and printing) and :func:`relax.calibrate` with the same options, on simulated data (two
+Puma560, Table 2 noise) of three kinds:
+
+- ``joint``: joint measurements only (``init="auto"`` takes the certified ``sdp``);
+- ``hand-eye``: the same with 30 hand-eye measurements (``auto`` takes ``dq``);
+- ``outliers``: ``joint`` with 30 % of the tracker poses paired with the wrong robot poses, which
+  no X, Y, Z fits: ``calibrate`` refuses, and ``check`` also tries ``--robust`` to say whether
+  outliers explain it.
+
+The clock is the process's CPU time with one BLAS thread (median of repeated calls after a warm-up,
+:func:`studies.bench.methods.cpu_time`), so other load on a shared machine inflates it less than
+wall time. Columns: CPU ms of calibrate, check and their ratio; the same with ``--robust``
+(consensus+huber) for both, and check --robust over a plain calibrate.
+
+Run as ``python -m studies.bench.check [--sizes 10,40,120,150] [--kinds joint,hand-eye,outliers]``.
+"""
+
+from __future__ import annotations
+
+import os
+
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ[_var] = "1"  # single-core figures by definition, before numpy is imported
+
+import argparse  # noqa: E402
+import warnings  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+KINDS = ("joint", "hand-eye", "outliers")
+SIZES = (10, 40, 120, 150)
+ROBUST = "consensus+huber"
+#: Fraction of the joint rows re-paired in the ``outliers`` kind.
+OUTLIER_FRACTION = 0.3
+
+
+def data_set(kind, n, seed=0):
+    """A simulated data set of ``kind`` (see the module docstring) with ``n`` joint rows."""
+    from relax import CalibrationData
+
+    from ..simulate import simulate
+
+    sim = simulate(n, 30 if kind == "hand-eye" else 0, rng=seed)
+    d = sim.data
+    if kind != "outliers":
+        return d
+    rng = np.random.default_rng(seed)
+    rows = rng.choice(n, max(2, int(OUTLIER_FRACTION * n)), replace=False)
+    B = d.B.copy()
+    B[rows] = B[np.roll(rows, 1)]
+    return CalibrationData(d.A, B, d.C)
+
+
+def measure(data, quick=False):
+    """Median CPU seconds of calibrate, check, calibrate --robust, check --robust on ``data``."""
+    from relax import calibrate
+    from relax.errors import DegenerateMotionError
+    from relax.quality import check_data
+
+    from .methods import cpu_time
+
+    def cal(robust):
+        def run():
+            try:
+                calibrate(data, robust=robust)
+            except DegenerateMotionError:
+                pass
+
+        return run
+
+    reps = {"min_total": 0.0, "min_reps": 2 if quick else 5}
+    return (
+        cpu_time(cal(None), **reps)[0],
+        cpu_time(lambda: check_data(data, "auto"), **reps)[0],
+        cpu_time(cal(ROBUST), **reps)[0],
+        cpu_time(lambda: check_data(data, "auto", robust=ROBUST), **reps)[0],
+    )
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(prog="python -m studies.bench.check")
+    parser.add_argument("--sizes", default=",".join(map(str, SIZES)), help="comma-separated n")
+    parser.add_argument("--kinds", default=",".join(KINDS), help=f"of {', '.join(KINDS)}")
+    parser.add_argument("--quick", action="store_true", help="fewer repetitions")
+    args = parser.parse_args(argv)
+    kinds = [k for k in args.kinds.split(",") if k]
+    unknown = sorted(set(kinds) - set(KINDS))
+    if unknown:
+        parser.error(f"argument --kinds: expected some of {', '.join(KINDS)}, got {unknown}")
+    warnings.simplefilter("ignore")  # refused and uncertified cases are rows, not warnings
+    print(
+        f"{'kind':>9} {'n':>4} {'calibrate':>10} {'check':>8} {'ratio':>6} "
+        f"{'cal -r':>8} {'check -r':>9} {'ratio':>6} {'/cal':>6}   (CPU ms, one BLAS thread)"
+    )
+    for kind in kinds:
+        for n in (int(x) for x in args.sizes.split(",") if x):
+            c, k, cr, kr = (1e3 * t for t in measure(data_set(kind, n), args.quick))
+            print(
+                f"{kind:>9} {n:4d} {c:10.1f} {k:8.1f} {k / c:6.2f} "
+                f"{cr:8.1f} {kr:9.1f} {kr / cr:6.2f} {kr / c:6.2f}"
+            )
+
+
+if __name__ == "__main__":
+    main()
