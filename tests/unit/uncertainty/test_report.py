@@ -143,3 +143,27 @@ def test_report_bad_input(case, tmp_path):
         write_report(None, sim.data, budget, tmp_path)
     with pytest.raises(ValueError, match="budget"):
         write_report(post, sim.data, {"total": 1}, tmp_path)
+
+
+@pytest.mark.slow
+def test_report_opens_with_the_verdict(case, tmp_path):
+    """The banner comes before the title; an accepted inconsistent fit says not to use it."""
+    sim, post = case
+    budget = accuracy_budget(post, sim.data, [0.0, 0.0, 0.1], "B2")
+    reason = "no X, Y, Z fits these data: median residuals 54.8 deg"
+    path = write_report(
+        post, sim.data, budget, tmp_path, verdict={"verdict": "inconsistent", "reasons": [reason]}
+    )
+    body = path.read_text().split("<body>", 1)[1]
+    assert body.index("id='verdict'") < body.index("<h1>")
+    assert "INCONSISTENT DATA" in body and reason in body
+
+
+def test_verdict_banner():
+    """Fast version of the above: the banner's text for each verdict (escaped HTML)."""
+    from uncertainty.report import _verdict_html
+
+    bad = _verdict_html({"verdict": "inconsistent", "reasons": ["median 54.8 deg > 4.6 deg"]})
+    assert "INCONSISTENT DATA" in bad and "&gt; 4.6 deg" in bad and "class='warn'" in bad
+    ok = _verdict_html({"verdict": "ok", "reasons": []})
+    assert "Verdict: ok" in ok and "INCONSISTENT" not in ok
