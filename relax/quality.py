@@ -72,6 +72,10 @@ VERDICTS = ("ok", "warning", "inconsistent", "undetermined")
 EXIT_CODES = {"ok": 0, "warning": 0, "inconsistent": 3, "undetermined": 4}
 #: Exit status of bad input (a malformed file, an unknown option), before any verdict.
 BAD_INPUT = 2
+#: Suspected outliers are a warning above this fraction of the measurements, a note below: the
+#: chi-square cut flags 0.1 % of inliers, and the bundled NAO set, a good one, has 7.7 % (23 of
+#: 298) beyond it in a plain fit.
+OUTLIER_WARN_FRACTION = 0.1
 #: Outlier indices listed in the note (the rest are counted).
 _LISTED = 20
 #: The robust method ``check`` tries when the fit as given is inconsistent (``--robust`` alone).
@@ -293,9 +297,10 @@ def _calibration(data, est, noise, robust):
     if out_idx.size:
         listed = ", ".join(map(str, out_idx[:_LISTED])) + (" ..." if out_idx.size > _LISTED else "")
         advice = "" if robust else "; `--robust` leaves such measurements out of the fit"
+        heavy = out_idx.size > OUTLIER_WARN_FRACTION * data.n
         found.append(
             Finding(
-                "warning" if robust is None else "note",
+                "warning" if heavy else "note",
                 "outliers",
                 f"{out_idx.size} of {data.n} measurements suspected as outliers (rows of the "
                 f"joint group, from 0): {listed}{advice}",
@@ -316,7 +321,7 @@ def _robust_hint(data, init, noise):
         return None
     kept = int(inlier_flags(est, data.n).sum())
     return Finding(
-        "error",
+        "note",
         "outliers",
         f"with `--robust` the data fit: {data.n - kept} of {data.n} measurements left out as "
         f"outliers, median residuals {est.diagnostics['consistency']['median_rotation_deg']:.3g} "
