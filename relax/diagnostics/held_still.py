@@ -1,0 +1,169 @@
+r"""Held-still structure found in the data: rows over which one measured transform stays put.
+
+A file written as "one row per measurement" often holds, untagged, the groups recorded with one
+robot held still (Ma et al.'s layout: the navigation robot still for a while, then the operation
+robot). Such rows are valid joint measurements, but the initializers that solve a hand-eye
+problem from a held-still group (``dq``, ``prob1``, ...) only see them when they are tagged, and
+the motion checks count them as motions. :func:`detect_held_still` finds runs of consecutive rows
+over which A, B or C stays within a stated repeatability; :func:`tag_held_still` adds them to the
+data set as held-still groups.
+
+The rows stay joint measurements too, as in the bundled NAO data (whose joint file is its
+held-still rows): they satisfy :math:`A X B = Y C Z` like any other row, and a set of held-still
+groups with few moving rows would otherwise leave the refiner almost nothing.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from ..data import HELD_STILL, CalibrationData
+from ..units import deg_to_rad, m_to_mm, rad_to_deg
+
+__all__ = ["StillRun", "detect_held_still", "tag_held_still", "REPEATABILITY", "MIN_ROWS"]
+
+#: Default repeatability (rotation rad, translation m) within which a held-still pose stays:
+#: 0.01 deg and 0.1 mm, an industrial robot's encoders at rest.
+REPEATABILITY = (float(deg_to_rad(0.01)), 1e-4)
+#: Fewest consecutive rows that make a held-still group.
+MIN_ROWS = 5
+#: A run's poses may spread this many repeatabilities from its first (slow drift is motion).
+_SPREAD = 2.0
+#: Who is held still, in words.
+_WHO = {"A": "robot 1 (A)", "C": "robot 2 (C)", "B": "the tool in the tracker (B)"}
+
+
+@dataclass(frozen=True)
+class StillRun:
+    """Rows ``start`` to ``stop - 1`` of the joint measurements, over which ``kind`` stays put.
+
+    Attributes
+    ----------
+    kind : {"A", "B", "C"}
+        The measurement held still (as in :data:`relax.data.HELD_STILL`).
+    start, stop : int
+        The rows, 0-based, ``stop`` exclusive.
+    rotation_deg, translation_mm : float
+        Largest deviation of a row's pose from the run's first.
+    """
+
+    kind: str
+    start: int
+    stop: int
+    rotation_deg: float
+    translation_mm: float
+
+    @property
+    def rows(self) -> int:
+        return self.stop - self.start
+
+    def describe(self, label=None) -> str:
+        """One line: which rows, who is still, to what precision, and the group label."""
+        tag = f", tagged {label}" if label else ""
+        return (
+            f"rows {self.start}-{self.stop - 1}: {_WHO[self.kind]} held still (within "
+            f"{self.rotation_deg:.2g} deg, {self.translation_mm:.2g} mm){tag}"
+        )
+
+    def to_dict(self) -> dict:
+        return {
+            "kind": self.kind,
+            "start": self.start,
+            "stop": self.stop,
+            "rows": self.rows,
+            "rotation_deg": self.rotation_deg,
+            "translation_mm": self.translation_mm,
+        }
+
+
+def _angles(R1, R2):
+    """Rotation angles (rad) between rotation stacks (k, 3, 3), accurate for small angles."""
+    d = np.linalg.norm(R1 - R2, axis=(-2, -1)) / (2.0 * np.sqrt(2.0))
+    return 2.0 * np.arcsin(np.clip(d, 0.0, 1.0))
+
+
+def _runs(still, min_rows):
+    """``(start, stop)`` of the runs of rows joined by ``still`` links (n - 1,), >= min_rows."""
+    edge = np.diff(np.concatenate([[0], still.astype(int), [0]]))
+    starts, stops = np.flatnonzero(edge == 1), np.flatnonzero(edge == -1)
+    # A run of k links joins k + 1 rows.
+    return [(int(a), int(b) + 1) for a, b in zip(starts, stops) if b + 1 - a >= min_rows]
+
+
+def detect_held_still(data, repeatability=REPEATABILITY, min_rows=MIN_ROWS) -> list[StillRun]:
+    """Runs of consecutive joint rows over which A, B or C stays within ``repeatability``.
+
+    Two consecutive rows are linked when the transform moved less than ``repeatability`` between
+    them; a run of at least ``min_rows`` linked rows whose poses also stay within twice the
+    repeatability of its first (slow drift is motion) is a held-still run. Rows over which A and
+    C are both still are repeated measurements of one pose, not a held-still group, and are left
+    out.
+
+    Parameters
+    ----------
+    data : CalibrationData
+    repeatability : (float, float)
+        Rotation (rad) and translation (m).
+    min_rows : int
+
+    Returns
+    -------
+    list of StillRun
+        Ordered by first row, then kind.
+    """
+    rep = np.asarray(repeatability, dtype=float)
+    if rep.shape != (2,) or not np.all(rep > 0):
+        raise ValueError(
+            f"Expected `repeatability` as two positive numbers (rad, m), got {repeatability!r}"
+        )
+    if int(min_rows) < 2:
+        raise ValueError(f"Expected `min_rows` >= 2, got {min_rows}")
+    links = {}
+    for kind in "ABC":
+        T = getattr(data, kind)
+        rot = _angles(T[1:, :3, :3], T[:-1, :3, :3])
+        tr = np.linalg.norm(T[1:, :3, 3] - T[:-1, :3, 3], axis=1)
+        links[kind] = (rot <= rep[0]) & (tr <= rep[1])
+    both = links["A"] & links["C"]
+    out = []
+    for kind in "ABC":
+        still = links[kind] & ~both
+        T = getattr(data, kind)
+        for a, b in _runs(still, int(min_rows)):
+            rot = _angles(T[a:b, :3, :3], T[a, :3, :3])
+            tr = np.linalg.norm(T[a:b, :3, 3] - T[a, :3, 3], axis=1)
+            if rot.max() > _SPREAD * rep[0] or tr.max() > _SPREAD * rep[1]:
+                continue
+            out.append(StillRun(kind, a, b, float(rad_to_deg(rot.max())), float(m_to_mm(tr.max()))))
+    return sorted(out, key=lambda r: (r.start, r.kind))
+
+
+def tag_held_still(data, runs) -> tuple[CalibrationData, list[tuple[StillRun, str]]]:
+    """``data`` with ``runs`` added as held-still groups (the rows stay joint rows too).
+
+    Runs of a kind the data set already has a group of are left alone (the data set states its
+    held-still structure already, as the bundled NAO data does).
+
+    Returns
+    -------
+    data : CalibrationData
+        A new data set (``data`` itself when nothing was tagged).
+    tagged : list of (StillRun, str)
+        Each run added and its CSV group label (``hand_eye:0``, ...).
+    """
+    tagged, fields = [], {}
+    for kind in "ABC":
+        mine = [r for r in runs if r.kind == kind]
+        if not mine or data.has_held_still(kind):
+            continue
+        sfx, label = HELD_STILL[kind]
+        rows = np.concatenate([np.arange(r.start, r.stop) for r in mine])
+        group = np.concatenate([np.full(r.rows, k) for k, r in enumerate(mine)])
+        fields.update({f"{m}_{sfx}": getattr(data, m)[rows] for m in "ABC"})
+        fields[f"{sfx}_group"] = group
+        tagged += [(r, f"{label}:{k}") for k, r in enumerate(mine)]
+    if not fields:
+        return data, []
+    return replace(data, metadata=dict(data.metadata), **fields), tagged
