@@ -393,32 +393,43 @@ class _Scorer:
 def _search(sc, n, max_lag):
     """Screened hypotheses: conventions without lag, then lags (see the module's docstring)."""
 
+    given = Hypothesis()
+
+    def fits(out):
+        return any(s.consistent and not s.degenerate for s in out)
+
+    def lagged(classes, fallback):
+        return [
+            s
+            for h in classes
+            for m, k in _lags(n, max_lag)
+            for s in sc.screen(replace(h, lag_stream=m, lag=k), fallback)
+        ]
+
     def stage(fallback):
         # Wu's closed form is not symmetric under the exchange: from the wu stage on, each member
         # of a class gets its own start.
         reps = conventions() + ([h.partner() for h in conventions()] if fallback else [])
         out = [s for h in reps for s in sc.screen(h, fallback)]
-        by_key = _best_per_key(out)
-        if not by_key:
-            return out, False
-        if by_key[0].degenerate and not fallback:
-            return out, False
-        fits = by_key[0].consistent
         classes = []
-        for s in by_key:
+        for s in _best_per_key(out):
             rep = replace(s.hypothesis, scale=1.0)
-            if rep not in classes:
+            if rep not in classes and rep.partner() not in classes:
                 classes.append(rep)
-        given = Hypothesis()
-        for h in [given] + [c for c in classes[:2] if c != given] if fits else classes:
-            for m, k in _lags(n, max_lag):
-                out += sc.screen(replace(h, lag_stream=m, lag=k), fallback)
-        return out, any(s.consistent for s in out)
+        others = [c for c in classes if c.class_key() != given.class_key()]
+        if fits(out):  # a convention fits: lags of the file as given and of the two best
+            return out + lagged([given] + others[:2], fallback)
+        # Nothing fits without a lag, and a lag spoils every convention alike: the file's own
+        # first (a lag alone is the likelier mistake), then every other class.
+        out += lagged([given], fallback)
+        if fits(out) or (not fallback and all(s.degenerate for s in out)):
+            return out
+        # With wu's slower starts, a lag and a convention together only for the two best.
+        return out + lagged(others[:2] if fallback else others, fallback)
 
-    screened, fits = stage(False)
-    if not fits:  # kron may be what fails (rotations that barely vary): once more with wu
-        again, fits = stage(True)
-        screened += again
+    screened = stage(False)
+    if not fits(screened):  # kron may be what fails (rotations that barely vary): wu next
+        screened += stage(True)
     return screened
 
 

@@ -97,9 +97,9 @@ def detect_held_still(data, repeatability=REPEATABILITY, min_rows=MIN_ROWS) -> l
 
     Two consecutive rows are linked when the transform moved less than ``repeatability`` between
     them; a run of at least ``min_rows`` linked rows whose poses also stay within twice the
-    repeatability of its first (slow drift is motion) is a held-still run. Rows over which A and
-    C are both still are repeated measurements of one pose, not a held-still group, and are left
-    out.
+    repeatability of its first (slow drift is motion) is a held-still run. A run over most of
+    which the other robot is still too is one pose measured again, not a held-still group, and
+    is left out.
 
     Parameters
     ----------
@@ -126,12 +126,15 @@ def detect_held_still(data, repeatability=REPEATABILITY, min_rows=MIN_ROWS) -> l
         rot = _angles(T[1:, :3, :3], T[:-1, :3, :3])
         tr = np.linalg.norm(T[1:, :3, 3] - T[:-1, :3, 3], axis=1)
         links[kind] = (rot <= rep[0]) & (tr <= rep[1])
-    both = links["A"] & links["C"]
     out = []
     for kind in "ABC":
-        still = links[kind] & ~both
         T = getattr(data, kind)
-        for a, b in _runs(still, int(min_rows)):
+        other = {"A": "C", "C": "A"}.get(kind)
+        for a, b in _runs(links[kind], int(min_rows)):
+            # The other robot may pause now and then while this one is still; still together over
+            # most of the run, they are one pose measured again.
+            if other and links[other][a : b - 1].mean() > 0.5:
+                continue
             rot = _angles(T[a:b, :3, :3], T[a, :3, :3])
             tr = np.linalg.norm(T[a:b, :3, 3] - T[a, :3, 3], axis=1)
             if rot.max() > _SPREAD * rep[0] or tr.max() > _SPREAD * rep[1]:
