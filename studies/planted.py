@@ -21,7 +21,7 @@ import numpy as np
 
 from relax import calibrate
 from relax.data import HELD_STILL, CalibrationData
-from relax.diagnostics.conventions import repair_data
+from relax.diagnostics.repair import repair_data
 from relax.io import load_nao
 from relax.se3 import inverse_transform
 from relax.units import deg_to_rad, mm_to_m

@@ -46,14 +46,13 @@ from ..residuals import tangent_residuals
 from ..translation import solve_translations, solve_translations_and_scale
 from ..units import m_to_mm, rad_to_deg
 from .consistency import check_consistency
-from .held_still import MIN_ROWS, REPEATABILITY, detect_held_still, tag_held_still
 from .hypotheses import Hypothesis, apply_hypothesis, conventions, partner_estimate
 
 __all__ = [
     "Scored",
     "Ranking",
     "rank_hypotheses",
-    "repair_data",
+    "screen_score",
     "DECISIVE",
     "SCALE_TOL",
     "MAX_LAG",
@@ -551,50 +550,11 @@ def rank_hypotheses(
     return Ranking(entries, verdict, gap, float(margin), given, time.process_time() - t0)
 
 
-def repair_data(
-    data,
-    ranking=None,
-    *,
-    repeatability=REPEATABILITY,
-    min_rows=MIN_ROWS,
-    held_still=True,
-    **options,
-):
-    """Rank the hypotheses, undo the chosen one and tag the held-still rows found.
-
-    Parameters
-    ----------
-    data : CalibrationData
-    ranking : Ranking, optional
-        From :func:`rank_hypotheses` (computed with ``options`` when not given).
-    repeatability : (float, float)
-        For :func:`relax.diagnostics.held_still.detect_held_still` (rad, m).
-    min_rows : int
-    held_still : bool
-        Look for held-still rows.
-
-    Returns
-    -------
-    repaired : CalibrationData or None
-        None when the ranking applies nothing (``"ambiguous"``, ``"no fit"``).
-    changes : list of str
-        What was changed, in words; empty when nothing was.
-    ranking : Ranking
-    runs : list of dict
-        The held-still runs found (:meth:`StillRun.to_dict`, with ``label`` when tagged).
-    """
-    ranking = rank_hypotheses(data, **options) if ranking is None else ranking
-    h = ranking.chosen
-    if h is None:
-        return None, [], ranking, []
-    out = apply_hypothesis(data, h) if not h.is_given else data
-    changes = list(h.words())
-    runs = []
-    if held_still:
-        found = detect_held_still(out, repeatability, min_rows)
-        out, tagged = tag_held_still(out, found)
-        labels = {id(r): lab for r, lab in tagged}
-        for r in found:
-            runs.append({**r.to_dict(), "label": labels.get(id(r))})
-        changes += [r.describe(lab) for r, lab in tagged]
-    return out, changes, ranking, runs
+def screen_score(data, margin=DECISIVE) -> float:
+    """The best closed-form score of the conventions without lag (kron, then wu): cheap, to
+    compare readings of the same files (a quaternion order) before ranking one of them."""
+    sc = _Scorer(data, False, True, MAX_NFEV)
+    out = [s for h in conventions() for s in sc.screen(h)]
+    if not out or min(out, key=lambda s: s.score).degenerate:
+        out += [s for h in conventions() for s in sc.screen(h, True)]
+    return min((s.score for s in out), default=float("inf"))

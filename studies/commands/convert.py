@@ -10,14 +10,21 @@ recording at a time.
 
 from __future__ import annotations
 
+import itertools
 import os
 import sys
 from pathlib import Path
 
+import numpy as np
+
 from relax.data import HELD_STILL
 from relax.diagnostics.consistency import check_units
+from relax.diagnostics.conventions import screen_score
+from relax.diagnostics.repair import repair_data
 from relax.formats import QUAT_ORDERS, UNITS, add_measurements, parse_group, read_triple
 from relax.io import load, save
+
+from .repair import add_repair_options, print_report, repair_options, report, write_repaired
 
 NAME = "convert"
 HELP = "convert stacked 4x4 text, MATLAB .mat or pose CSV files to a data set (.csv or .npz)"
@@ -78,6 +85,13 @@ def add_arguments(p):
         "repeatable, or A,B",
     )
     p.add_argument("--force", action="store_true", help="overwrite an existing --out")
+    p.add_argument(
+        "--repair",
+        action="store_true",
+        help="find and undo mistakes on the way in, as `axbycz repair` does, and the quaternion "
+        "order of pose files without a header; writes OUT.repair.json beside --out",
+    )
+    add_repair_options(p)
 
 
 def _mat_key(text):
@@ -131,27 +145,74 @@ def _summary(data):
     return ", ".join(parts)
 
 
+def _read(paths, args, order):
+    return read_triple(
+        paths,
+        mat_key=_mat_key(args.mat_key),
+        quat_order=order,
+        units=args.units,
+        invert=_invert(args.invert),
+    )
+
+
+def _quaternion_orders(paths, args, base, stacks):
+    """The readings of the pose files' quaternion orders that fit best, and what changed.
+
+    A headerless pose file reads differently in the other order; each combination of the files
+    that do is scored (:func:`relax.diagnostics.conventions.screen_score`), and another than
+    ``--quat-order`` is taken only when it is likelier by the margin.
+    """
+    other_order = next(o for o in QUAT_ORDERS if o != args.quat_order)
+    other = _read(paths, args, other_order)
+    differ = [m for m in "ABC" if not np.array_equal(stacks[m].T, other[m].T)]
+    best, best_score, given_score = (), None, None
+    for k in range(len(differ) + 1):
+        for flip in itertools.combinations(differ, k):
+            trial = {m: other[m] if m in flip else stacks[m] for m in "ABC"}
+            score = screen_score(add_measurements(base, trial, args.group))
+            if not flip:
+                given_score = score
+            if best_score is None or score < best_score:
+                best, best_score = flip, score
+    if not best or given_score - best_score < args.margin:
+        return stacks, []
+    words = [f"{m}'s quaternions read as {other_order} (not {args.quat_order})" for m in best]
+    return {m: other[m] if m in best else stacks[m] for m in "ABC"}, words
+
+
 def run(args):
     paths = {m: getattr(args, m) for m in "ABC"}
     parse_group(args.group)  # a bad label fails before any file is read
     out = _check_out(args, paths.values())
-    stacks = read_triple(
-        paths,
-        mat_key=_mat_key(args.mat_key),
-        quat_order=args.quat_order,
-        units=args.units,
-        invert=_invert(args.invert),
-    )
+    stacks = _read(paths, args, args.quat_order)
     base = load(out) if args.append else None
+    orders = []
+    if args.repair:
+        stacks, orders = _quaternion_orders(paths, args, base, stacks)
     data = add_measurements(base, stacks, args.group, name=out.stem)
+    rep = None
+    if args.repair:
+        fixed, changes, ranking, runs = repair_data(data, **repair_options(args))
+        data = data if fixed is None else fixed
+        rep = report(
+            ", ".join(str(p) for p in paths.values()), out, data, orders + changes, ranking, runs
+        )
+        if fixed is None:
+            rep["verdict"] = ranking.verdict
     # Written beside the target and moved over it: a failure leaves the user's file as it was.
-    tmp = out.with_name(f".{out.stem}.partial{out.suffix}")
-    save(data, tmp, overwrite=True)
-    os.replace(tmp, out)
+    if rep is not None:
+        write_repaired(data, out, rep)
+    else:
+        tmp = out.with_name(f".{out.stem}.partial{out.suffix}")
+        save(data, tmp, overwrite=True)
+        os.replace(tmp, out)
     n = stacks["A"].T.shape[0]
     dev = ", ".join(f"{m} {s.deviation:.2g}" for m, s in stacks.items())
     print(f"added {n} {args.group} measurements; wrote {out}: {_summary(data)}")
     print(f"rotations projected onto SO(3); largest max|R^T R - I| as read: {dev}")
     for finding in check_units(data):
         print(f"axbycz: warning: {finding.message} (or pass --units mm)", file=sys.stderr)
+    if rep is not None:
+        print_report(rep)
+        return 0 if rep["verdict"] in ("repaired", "nothing to repair") else 1
     return 0

@@ -16,7 +16,8 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from relax.diagnostics.conventions import DECISIVE, MAX_LAG, repair_data
+from relax.diagnostics.conventions import DECISIVE, MAX_LAG
+from relax.diagnostics.repair import repair_data
 from relax.diagnostics.held_still import MIN_ROWS, REPEATABILITY
 from relax.io import save
 from relax.jsonio import dump

@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 
 from relax.data import CalibrationData
-from relax.diagnostics.conventions import rank_hypotheses, repair_data
+from relax.diagnostics.conventions import rank_hypotheses
+from relax.diagnostics.repair import repair_data
 from relax.diagnostics.held_still import detect_held_still, tag_held_still
 from relax.diagnostics.hypotheses import Hypothesis, apply_hypothesis, partner_estimate
 from relax.residuals import tangent_residuals
