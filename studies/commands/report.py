@@ -59,6 +59,11 @@ def add_arguments(p):
         "--json", action="store_true", help="print the budget and the report's path as JSON"
     )
     p.add_argument("--force", action="store_true", help="overwrite an existing report")
+    p.add_argument(
+        "--no-validate",
+        action="store_true",
+        help="leave out the validation on held-out folds and the GUM budget (faster)",
+    )
 
 
 def _target(text):
@@ -108,7 +113,9 @@ def run(args):
             "(pass --force or choose another folder)"
         )
     robot_sd = _robot_sd(args.robot_sd)
-    data, post = sample(args)
+    data, post, verdict = sample(args)
+    if post is None:
+        return verdict.exit_code
     choice = post.estimate.diagnostics.get("init_choice")
     started = f"; {init_line(choice)}" if choice else ""
     budget = accuracy_budget(
@@ -122,6 +129,9 @@ def run(args):
         tracker_source="given (--tracker-mm)",
         tracker_in_loop=args.tracker_in_loop,
     )
+    from uncertainty.report_validation import report_checks
+
+    checks = None if args.no_validate else report_checks(post, data, budget, rng=args.seed)
     path = write_report(
         post,
         data,
@@ -130,13 +140,23 @@ def run(args):
         title=f"Calibration report: {Path(args.file).name}",
         source=f"input {args.file}{started}",
         rng=args.seed,
+        verdict=verdict.to_dict(),
+        checks=checks,
     )
     if args.json:
-        print_json({"report": str(path), "budget": budget.to_dict()})
+        extra = {}
+        if checks is not None:
+            val, why, gum = checks
+            extra = {"validation": why if val is None else val.summary(args.seed)}
+            extra["gum"] = gum.to_dict()
+        print_json({"report": str(path), **verdict.to_dict(), "budget": budget.to_dict(), **extra})
         return 0
     print(f"report written to {path}")
+    print(verdict.line())
     if choice:
         print(init_line(choice))
+    if checks is not None:
+        print(f"validation: {checks[1] or checks[0].verdict()}")
     print(
         f"target 95% bounds: calibration {budget.calibration_95:.3f} mm, "
         f"tracker {budget.tracker_95:.3f} mm ({budget.tracker_source}), "
