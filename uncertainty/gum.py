@@ -70,6 +70,7 @@ ISO_9283 = (
 
 _BATCH = 10_000  # JCGM 101 7.9.4: M = max(100 / (1 - p), 10^4) for p = 0.95
 _MAX_BATCHES = 100
+UNCONVERGED = " (the Monte Carlo's own numerical tolerance not reached in these trials)"
 
 
 def _block(R, q):
@@ -189,6 +190,7 @@ class GumBudget:
             + f" mm; tolerance delta {mc['tolerance_mm']:.2g} mm; endpoint differences "
             + ", ".join(f"{v:.2g}" for v in mc["endpoint_difference_mm"])
             + f" mm: GUM {'validated' if mc['validated'] else 'NOT validated'}"
+            + ("" if mc["numerically_converged"] is not False else UNCONVERGED)
         )
         out += [f"  ISO 9283: {s}" for s in self.iso_9283]
         return out
@@ -482,20 +484,22 @@ def _point(estimate, data, pose, p, frame, xi):
     """The measurement function: y (M, 3) in metres for input draws ``xi`` (dict of (M, 6))."""
     X, Y, Z = (np.asarray(T, dtype=float) for T in estimate.transforms)
     A, C = data.A[pose], data.C[pose]
-    ph = np.append(p, 1.0)
-    if xi is None:
-        return {"E": A @ X @ ph, "T": Y @ C @ Z @ ph, "F2": Y @ C @ ph, "B2": Y @ ph}[frame][:3]
-    E = {k: exp_se3(v) for k, v in xi.items()}
-    if frame == "E":
-        return ((A @ E["A"]) @ (X @ E["X"]) @ ph)[:, :3]
-    Yp = Y @ E["Y"]
-    if frame == "B2":
-        return (Yp @ ph)[:, :3]
-    Cp = C @ E["C"]
+    v = np.append(p, 1.0)
+    # right to left: v <- T exp(xi_key) v; an input without draws (or xi None) is the identity
+    steps = {
+        "T": ((np.eye(4), "B"), (Z, "Z"), (C, "C"), (Y, "Y")),
+        "F2": ((Z, "B"), (C, "C"), (Y, "Y")),
+        "B2": ((Y, "Y"),),
+        "E": ((X, "X"), (A, "A")),
+    }[frame]
     if frame == "F2":
-        tip = Z @ E["B"] @ (np.linalg.inv(Z) @ ph)
-        return (Yp @ Cp @ tip[..., None])[..., :3, 0]
-    return (Yp @ Cp @ (Z @ E["Z"]) @ E["B"] @ ph)[:, :3]
+        v = np.linalg.solve(Z, v)
+    xi = {} if xi is None else xi
+    for T, key in steps:
+        if key in xi:
+            v = np.einsum("mij,mj->mi" if v.ndim == 2 else "mij,j->mi", exp_se3(xi[key]), v)
+        v = v @ T.T
+    return v[..., :3]
 
 
 def _draw(cov, nu, M, rng):
@@ -542,7 +546,8 @@ def _monte_carlo(
         d = _draw(cov, dof_cal, M, rng)
         xi = {"X": d[:, 0:6], "Y": d[:, 6:12], "Z": d[:, 12:18]}
         for key, s in use.items():
-            xi[key] = _draw(s.cov, s.dof, M, rng) if np.any(s.cov) else np.zeros((M, 6))
+            if np.any(s.cov):
+                xi[key] = _draw(s.cov, s.dof, M, rng)
         yy = _point(estimate, data, pose, p, frame, xi) * MM_PER_M
         if np.any(mis):  # a scaled t with the misfit's degrees of freedom, as the GUM's k
             yy = yy + _draw(mis, nu_m, M, rng)

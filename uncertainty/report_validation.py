@@ -15,6 +15,7 @@ import numpy as np
 
 from ._html import png as _png
 from ._html import table as _table
+from .gum import UNCONVERGED, gum_budget
 from .validate import PARTS, RESIDUALS_NOTE, validate
 
 __all__ = ["MIN_PER_FOLD", "report_checks", "validation_section", "gum_section"]
@@ -23,7 +24,7 @@ __all__ = ["MIN_PER_FOLD", "report_checks", "validation_section", "gum_section"]
 MIN_PER_FOLD = 8
 
 
-def report_checks(posterior, data, budget, rng=0, folds=10):
+def report_checks(posterior, data, budget, rng=0, folds=10, trials="adaptive"):
     """The validation (or None, with the reason) and the GUM budget for a report.
 
     Parameters
@@ -35,6 +36,8 @@ def report_checks(posterior, data, budget, rng=0, folds=10):
     rng : int
     folds : int
         At most this many folds, fewer where the data are few (:data:`MIN_PER_FOLD` each).
+    trials : "adaptive" or int
+        Of the JCGM 101 Monte Carlo (:func:`uncertainty.gum.gum_budget`).
 
     Returns
     -------
@@ -42,8 +45,6 @@ def report_checks(posterior, data, budget, rng=0, folds=10):
         The reason is empty when validated.
     """
     from relax.information import recorded_noise
-
-    from .gum import gum_budget
 
     k = min(int(folds), data.n // MIN_PER_FOLD)
     val, why = None, ""
@@ -71,6 +72,7 @@ def report_checks(posterior, data, budget, rng=0, folds=10):
         pose=budget.worst_pose,
         misfit=misfit,
         rng=rng,
+        trials=trials,
     )
     return val, why, gum
 
@@ -198,7 +200,9 @@ def gum_section(gum):
         f"), u = {', '.join(f'{v:.4f}' for v in mc['u_mm'])} mm; numerical tolerance "
         f"&delta; = {mc['tolerance_mm']:.2g} mm ({html.escape(mc['tolerance_rule'])}); largest "
         f"endpoint difference {max(mc['endpoint_difference_mm']):.2g} mm: the GUM interval is "
-        f"<b>{ok}</b> ({html.escape(mc['validation_rule'])}).</p>"
+        f"<b>{ok}</b> ({html.escape(mc['validation_rule'])})"
+        + ("" if mc["numerically_converged"] is not False else UNCONVERGED)
+        + ".</p>"
     )
     parts.append("<p>ISO 9283:</p><ul>")
     parts += [f"<li>{html.escape(s)}</li>" for s in gum.iso_9283]

@@ -5,7 +5,7 @@ import pytest
 from scipy.stats import binomtest, chi2, t
 
 from relax.io import load_nao
-from studies.simulate import B_ONLY, Noise, simulate
+from studies.simulate import ABC, B_ONLY, Noise, simulate
 from uncertainty.coverage import binomial_bounds
 from uncertainty.validate import AXB_YCZ, Chain, clopper_pearson, split_indices, validate
 
@@ -150,3 +150,35 @@ def test_nao_ten_folds_runs_and_reports_both_parts():
     assert v.trials == 298 and len(v.index) == 298
     cov = v.coverage()
     assert np.all((cov > 0.8) & (cov < 1.0))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("noise", [B_ONLY, ABC], ids=["B-only", "ABC"])
+def test_predictive_coverage_over_200_held_out_sets(noise):
+    """The issue's criterion: 200 data sets x 5 folds (1000 held-out sets, 12 000 predictions
+    per part), coverage of the 95 % predictive region in 92-98 % for rotation and translation
+    separately, the model right (B's noise alone, or A's, B's and C's, as "auto" finds them)."""
+    d2 = _pooled(noise, 200, seed=1000)
+    cover = np.mean(d2 <= chi2.ppf(0.95, 3), axis=0)
+    print(f"coverage over {len(d2)} predictions (rotation, translation): {cover}")
+    assert np.all((cover >= 0.92) & (cover <= 0.98)), cover
+
+
+@pytest.mark.slow
+def test_planted_heavy_tails_widening_restores_95_percent_on_fresh_data():
+    """Student-t(4) on B: the verdict says the bound failed (one large data set, 10 folds); the
+    widening factor from 100 cross-validated sets agrees within 10 % with the one fresh data
+    need (100 other sets), and the widened region holds 95 % +- 2 % on those fresh data."""
+    big = validate(simulate(600, 20, HEAVY, rng=77).data, 10, rng=0)
+    assert "failed" in big.verdicts() and "widen by x" in big.verdict()
+    q = chi2.ppf(0.95, 3)
+    fitted = np.sqrt(np.quantile(_pooled(HEAVY, 100, seed=2000), 0.95, axis=0) / q)
+    fresh = _pooled(HEAVY, 100, seed=3000)
+    need = np.sqrt(np.quantile(fresh, 0.95, axis=0) / q)
+    assert np.all(fitted > 1.03)
+    np.testing.assert_allclose(fitted, need, rtol=0.10)
+    restored = np.mean(fresh <= fitted**2 * q, axis=0)
+    print(
+        f"big set: {big.verdict()}; widening {fitted}, fresh data need {need}, restored {restored}"
+    )
+    assert np.all(np.abs(restored - 0.95) <= 0.02), restored

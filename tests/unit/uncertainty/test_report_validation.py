@@ -1,0 +1,48 @@
+"""The report's validation and GUM sections (uncertainty.report_validation)."""
+
+import numpy as np
+import pytest
+
+from relax.estimate import Estimate
+from relax.noise import NoiseModel
+from studies.simulate import B_ONLY, simulate
+from uncertainty.budget import accuracy_budget
+from uncertainty.laplace import laplace_covariance
+from uncertainty.posterior import Posterior
+from uncertainty.report_validation import (
+    MIN_PER_FOLD,
+    gum_section,
+    report_checks,
+    validation_section,
+)
+
+
+def _posterior(data, truth):
+    noise = NoiseModel(B=B_ONLY.B)
+    est = Estimate(*truth, method="truth", diagnostics={"noise": {"estimated": False}})
+    cov = laplace_covariance(data, est, noise)
+    x = np.random.default_rng(0).multivariate_normal(np.zeros(18), cov, size=2000)
+    return Posterior(
+        estimate=est, samples=x, noise_samples=None, mean=x.mean(0), cov=cov, laplace=cov,
+        tau=np.ones(18), acceptance=1.0, ess=2000, steps=1, walkers=1, burn=0, thin=1,
+        converged=True, wall_time=0.0, mode="fixed", moves="none", noise=noise,
+    )  # fmt: skip
+
+
+@pytest.mark.parametrize("n", [3 * MIN_PER_FOLD - 1, 40])
+def test_report_checks_validate_when_the_data_allow(n):
+    sim = simulate(n, 20, B_ONLY, rng=n)
+    post = _posterior(sim.data, sim.truth)
+    budget = accuracy_budget(post, sim.data, [0.0, 0.0, 0.12], "T", rng=1)
+    val, why, gum = report_checks(post, sim.data, budget, rng=2, trials=20_000)
+    page = "".join(validation_section(val, why))
+    assert "Residuals are not accuracy" in page
+    if n < 3 * MIN_PER_FOLD:
+        assert val is None and "too few" in why and why in page
+        assert not any(r["source"] == "model misfit (validation)" for r in gum.rows)
+    else:
+        assert val.splits == 5 and "Verdict: rotation:" in page and "<img" in page
+        assert any(r["source"] == "model misfit (validation)" for r in gum.rows)
+    assert gum.pose == budget.worst_pose
+    html = "".join(gum_section(gum))
+    assert "JCGM 101 Monte Carlo" in html and "ISO 9283" in html and "Welch" in html
