@@ -128,7 +128,7 @@ def posterior_predictive(posterior: Posterior, data, draws=300, rng=None):
         ns = posterior.noise_samples[idx]
         theta = np.concatenate([theta, np.log(ns[:, :1]), ns[:, 1:]], axis=1)
     r = model.residuals(theta)
-    n = data.n
+    n = r.shape[1]  # every measurement the model holds (joint and paired held-still rows)
     obs = np.stack(
         [
             np.sqrt(np.mean(r[..., :3] ** 2, axis=(1, 2))),
@@ -161,13 +161,18 @@ def _residual_plots(posterior, data):
 
     r = posterior.model(data).residuals_at_mode
     fig, axes = plt.subplots(2, 2, figsize=(11, 6))
-    idx = np.arange(data.n)
+    # The model's rows are every measurement: the joint rows, then paired held-still rows.
+    idx = np.arange(len(r))
     axes[0, 0].plot(idx, np.linalg.norm(r[:, :3], axis=1) * DEG_PER_RAD, ".", ms=4)
     axes[0, 0].set_ylabel("rotation residual [deg]")
     axes[0, 1].plot(idx, np.linalg.norm(r[:, 3:], axis=1) * MM_PER_M, ".", ms=4, color="tab:orange")
     axes[0, 1].set_ylabel("translation residual [mm]")
     for ax in axes[0]:
-        ax.set_xlabel("measurement")
+        ax.set_xlabel(
+            "measurement (joint rows, then held-still rows)" if len(r) > data.n else "measurement"
+        )
+        if len(r) > data.n:
+            ax.axvline(data.n - 0.5, color="0.6", lw=0.8, ls="--")
     panels = (
         (axes[1, 0], slice(0, 3), "deg", DEG_PER_RAD),
         (axes[1, 1], slice(3, 6), "mm", MM_PER_M),
@@ -311,6 +316,17 @@ _CSS = (
 )
 
 
+def _verdict_html(verdict):
+    """The banner a report opens with: the verdict and its reasons."""
+    v = verdict["verdict"]
+    reasons = "; ".join(verdict.get("reasons", []))
+    text = f"Verdict: {v}" + (f" ({reasons})" if reasons else "")
+    if v == "inconsistent":
+        text = f"INCONSISTENT DATA: this estimate does not explain the measurements. {text}"
+    cls = "warn" if v != "ok" else "small"
+    return f"<p class='{cls}' id='verdict'><b>{html.escape(text)}</b></p>"
+
+
 def write_report(
     posterior: Posterior,
     data,
@@ -319,6 +335,7 @@ def write_report(
     title="Calibration report",
     source="",
     rng=None,
+    verdict=None,
     checks=None,
 ) -> Path:
     """Write ``out/report.html`` (self-contained) and return its path.
@@ -336,6 +353,9 @@ def write_report(
         Heading and a note of the input file.
     rng : numpy.random.Generator or int or None
         For the posterior-predictive replicates.
+    verdict : dict, optional
+        :meth:`relax.quality.Verdict.to_dict` of the fit: the report opens with it (a banner
+        that says not to use the estimate when it is ``inconsistent``).
     checks : tuple, optional
         ``(Validation or None, reason, GumBudget)`` from
         :func:`uncertainty.report_validation.report_checks`: the report then leads with the
@@ -351,7 +371,8 @@ def write_report(
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     f = _units(posterior.names[:18])
-    parts = [
+    parts = [_verdict_html(verdict)] if verdict is not None else []
+    parts += [
         f"<h1>{html.escape(title)}</h1>",
         f"<p class='small'>{html.escape(source)} &middot; n = {data.n} joint measurements "
         f"&middot; generated {datetime.now(UTC):%Y-%m-%d %H:%M} UTC by axbycz</p>",

@@ -113,7 +113,9 @@ def run(args):
             "(pass --force or choose another folder)"
         )
     robot_sd = _robot_sd(args.robot_sd)
-    data, post = sample(args)
+    data, post, verdict = sample(args)
+    if post is None:
+        return verdict.exit_code
     choice = post.estimate.diagnostics.get("init_choice")
     started = f"; {init_line(choice)}" if choice else ""
     budget = accuracy_budget(
@@ -138,6 +140,7 @@ def run(args):
         title=f"Calibration report: {Path(args.file).name}",
         source=f"input {args.file}{started}",
         rng=args.seed,
+        verdict=verdict.to_dict(),
         checks=checks,
     )
     if args.json:
@@ -146,9 +149,10 @@ def run(args):
             val, why, gum = checks
             extra = {"validation": why if val is None else val.summary(args.seed)}
             extra["gum"] = gum.to_dict()
-        print_json({"report": str(path), "budget": budget.to_dict(), **extra})
+        print_json({"report": str(path), **verdict.to_dict(), "budget": budget.to_dict(), **extra})
         return 0
     print(f"report written to {path}")
+    print(verdict.line())
     if choice:
         print(init_line(choice))
     if checks is not None:
