@@ -15,13 +15,18 @@ as the fixed-noise posterior evaluates its whitening there. In the blocks
 
 so one walker costs a 3x3 determinant and adjugate per measurement, vectorised over walkers.
 
-Priors, in the sampled coordinates :math:`u_k = \log\sigma_k`: B's rotation scale gets the
-scale-invariant :math:`p(\sigma) \propto 1/\sigma` (flat in :math:`u`, as in the B-only
-posterior). The translation scale and A's and C's rotation scales get the uniform prior on
+Priors, in the sampled coordinates :math:`u_k = \log\sigma_k`: every scale gets the uniform prior on
 :math:`\sigma` (Gelman 2006, https://doi.org/10.1214/06-BA117A), a density :math:`e^{u}` in
-:math:`u`, proper at zero where :math:`1/\sigma` is not: the lever arms of A's and C's rotation
-noise (metres) can explain the translation residuals alone, leaving the translation's own scale
-unbounded below, and A's or C's scale may be zero. All four are bounded to
+:math:`u`, proper at zero where the scale-invariant :math:`1/\sigma` is not. Zero is where any of
+them can sit, or be pushed: the lever arms of A's and C's rotation noise (metres) can explain
+the translation residuals alone, leaving the translation's own scale unbounded below; A's or
+C's scale may be zero; and C's rotation noise, whose lever arm (the translation of
+:math:`Z^{-1}`) is short, can stand in for B's, so the likelihood stays positive as B's rotation
+scale goes to zero. With :math:`1/\sigma` on B's (flat in :math:`u`, as in the B-only posterior,
+where the likelihood does vanish there) the posterior then had a plateau in :math:`u` down to
+the lower bound, whose mass grew with the bound's distance and which the walkers crossed slowly
+(``docs/uncertainty.md``). B's rotation scale is sampled in logs, the others as they are (their
+posterior may reach zero, where a log would stretch it without end). All four are bounded to
 :math:`[10^{-9}, 10^{3}]`.
 """
 

@@ -243,9 +243,12 @@ class PosteriorModel:
         inside = (coords[:, 0] > _LOG_SIGMA_BOUNDS[0]) & np.all(sd < 1e3, axis=1)
         inside &= np.all(sd[:, 1:] > 0, axis=1)
         sd = np.where(inside[:, None], sd, 1.0)
-        # the coordinates are log sigma for B's rotation (prior 1/sigma: flat) and sigma itself
-        # for the translation and A's and C's rotation (uniform prior on sigma: flat too)
-        ll = self._components.log_likelihood(r, sd * sd)
+        # every scale has the uniform prior on sigma: flat in the translation's and A's and C's
+        # rotation coordinates (sigma itself), density sigma = e^u in B's rotation (u = log sigma).
+        # Not 1/sigma for B's: C's (and A's) rotation noise can stand in for B's, so the
+        # likelihood stays positive as B's scale goes to zero and 1/sigma left a plateau in u down
+        # to the bound (components.py).
+        ll = self._components.log_likelihood(r, sd * sd) + coords[:, 0]
         return np.where(inside, ll, -np.inf)
 
     @property

@@ -292,7 +292,7 @@ def test_component_likelihood_matches_scipy():
 
 
 def test_components_log_prob_and_noise_choice():
-    """ "ABC": 22-d log-posterior = Haar + Gaussian likelihood of Sigma_i(s) (uniform-sigma priors);
+    """ "ABC": 22-d log-posterior = Haar + Gaussian likelihood of Sigma_i(s) + uniform-sigma priors;
     "auto" follows the refiner's score test; bad choices are refused."""
     from uncertainty.posterior.components import ComponentLikelihood
     from uncertainty.posterior.model import _log_haar
@@ -310,7 +310,11 @@ def test_components_log_prob_and_noise_choice():
     X, _, Z = est.transforms
     P = tangent_residuals(sim.data.A, sim.data.B, sim.data.C, *est.transforms, jacobian=False)[2]
     ll = ComponentLikelihood.at(X, Z, P).log_likelihood(r, sd**2)
-    np.testing.assert_allclose(model.log_prob(theta), ll + _log_haar(theta[:, :18]), rtol=1e-12)
+    # the uniform prior on every sigma: density sigma_B = e^u in B's coordinate u = log sigma_B
+    prior = theta[:, 18]
+    np.testing.assert_allclose(
+        model.log_prob(theta), ll + _log_haar(theta[:, :18]) + prior, rtol=1e-12
+    )
     bad = theta.copy()
     bad[0, 20] = -1e-3  # a negative scale
     assert model.log_prob(bad)[0] == -np.inf
