@@ -9,6 +9,7 @@ import numpy as np
 import pandas as pd
 import pytest
 from scipy.spatial.transform import Rotation
+from scipy.stats import chi2
 
 from relax import calibrate, pose_errors
 from relax.se3 import inverse_transform
@@ -160,8 +161,16 @@ def test_method_trial_rows_crb_and_recorded_failures():
     assert row["ok"] and row["success"] and row["time_s"] > 0
     crb = method_trial({**base, "method": "crb"}, np.random.default_rng(0))[0]
     assert all(crb[f"{k}_rot_deg"] > 0 for k in "XYZ")
-    # the ML estimate is near the bound on one draw: within a factor of 5 (not a statistical test)
-    assert row["Z_rot_deg"] < 5 * crb["Z_rot_deg"] + 1e-6 or row["X_rot_deg"] < 5 * crb["X_rot_deg"]
+    # One draw of the ML estimate against the bound, every part. Each error e (3-vector) is
+    # ~ N(0, S) for an efficient estimator, |e|^2 a weighted chi-square of mean tr S = crb^2;
+    # above 1.54 its upper tail is at most chi-square(1)'s whatever the weights (Szekely and
+    # Bakirov 2003), so P(|e| > 3.29 crb) <= 0.1 % per part. The squared errors of the ML with
+    # estimated noise are up to 1.08x the bound at n = 40 (docs/noise-model.md): 1.1x allowed.
+    # Measured on this draw: 0.79-1.81x the bound (Y's translation the largest).
+    factor = np.sqrt(1.1 * chi2.ppf(0.999, 1))
+    for k in "XYZ":
+        for part in ("rot_deg", "trans_mm"):
+            assert row[f"{k}_{part}"] < factor * crb[f"{k}_{part}"], (k, part)
     bad = method_trial(
         {**base, "scenario": "wu2016", "noise": "small", "method": "nope"}, np.random.default_rng(0)
     )[0]
@@ -222,7 +231,10 @@ def test_study_list_shows_every_catalog_module(monkeypatch, tmp_path, capsys):
     assert (tmp_path / "r" / "fake-dask" / "scheduler.txt").read_text() == "tcp://h:1 3 2"
 
 
+@pytest.mark.slow
 def test_paper_fig2_quick_writes_table_and_figure(tmp_path):
+    # Every initializer through the installed command (a subprocess): what
+    # test_paper_fig2_quick_on_dq checks in-process on dq, in the default run.
     # How long the study takes is the timing study's and the bench's to say, not a test's.
     res = subprocess.run(
         AXBYCZ + ["study", "paper-fig2", "--quick", "--jobs", "2", "--out", str(tmp_path)],
@@ -231,6 +243,27 @@ def test_paper_fig2_quick_writes_table_and_figure(tmp_path):
         timeout=180,
     )
     assert res.returncode == 0, res.stderr[-2000:]
+    _check_paper_fig2(
+        tmp_path,
+        lambda argv: subprocess.run(AXBYCZ + argv, capture_output=True, timeout=120).returncode,
+    )
+
+
+def test_paper_fig2_quick_on_dq(tmp_path, monkeypatch):
+    """The quick study through ``cli.main``, serial (the slow test runs two workers, as
+    test_runner does), its initializers cut to ``dq``: trials and plots are alike for each, and
+    the plots are four fifths of the time (a 2x3 box plot per initializer)."""
+    from studies.catalog import _trials
+
+    keep = {k: v for k, v in _trials.initializers().items() if k == "dq"}
+    monkeypatch.setattr(_trials, "initializers", lambda: keep)
+    assert cli.main(["study", "paper-fig2", "--quick", "--out", str(tmp_path)]) == 0
+    df = _check_paper_fig2(tmp_path, cli.main)
+    assert set(df["method"]) == {"dq", "dq+ml"} and df["ok"].all() and len(df) == 2 * 3 * 2
+
+
+def _check_paper_fig2(tmp_path, main):
+    """The quick paper-fig2 table and figures under ``tmp_path``; a second run resumes."""
     out = tmp_path / "paper-fig2"
     df = pd.read_csv(out / "table.csv")
     assert {"dq", "dq+ml"} <= set(df["method"]) and set(df["size"]) == {10, 40, 120}
@@ -241,14 +274,9 @@ def test_paper_fig2_quick_writes_table_and_figure(tmp_path):
     big = df[df["size"] == 120].groupby("method")["x_mm"].median()
     assert big["dq+ml"] < big["dq"]
     # a second run resumes: nothing to compute, same table
-    res2 = subprocess.run(
-        AXBYCZ + ["study", "paper-fig2", "--quick", "--out", str(tmp_path)],
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
-    assert res2.returncode == 0
+    assert main(["study", "paper-fig2", "--quick", "--out", str(tmp_path)]) == 0
     pd.testing.assert_frame_equal(pd.read_csv(out / "table.csv"), df)
+    return df
 
 
 # paper-fig4-5 runs in the default suite through the study notebook; noise is the slowest
@@ -267,10 +295,15 @@ def test_other_studies_quick(tmp_path, name):
     for f in summary["figures"]:
         assert (tmp_path / name / f.split("/")[-1]).exists()
     df = pd.read_csv(tmp_path / name / "table.csv")
-    assert len(df) and df["ok"].any()
+    # Every row: a method that raises on these scenarios is a bug, not a result to average away.
+    assert len(df) and df["ok"].all(), df.loc[~df["ok"], ["method", "error"]].to_string()
     if name == "basin":
+        # From every initializer and from the truth moved by 5 deg / 5 cm, the refiner reaches the
+        # optimum on each quick draw (n = 40, Table 2 noise: the converged errors are ~100x below
+        # the success threshold, so a miss is a start outside the basin, not noise).
         r = summary["success rate"]
-        assert r["truth@5+ml"] == 1.0 and r["dq+ml"] == 1.0
+        starts = [m for m in r if not m.startswith("truth@")] + ["truth@5+ml"]
+        assert len(starts) >= 5 and all(r[m] == 1.0 for m in starts), r
 
 
 def test_wu2016_noise_model_is_the_covariance_of_wus_noise():

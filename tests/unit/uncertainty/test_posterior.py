@@ -240,21 +240,24 @@ def test_hdf5_backend_resumes(tmp_path):
     pytest.importorskip("h5py")
     sim, est = _refined(20, TABLE2, 10)
     path = tmp_path / "chain.h5"
+    # B's scales only (noise="B"): the backend is the same for every mode, and "auto" would pick
+    # "ABC" on Table 2 noise, whose warm-up chains were 90 % of this test's time.
+    b = {"noise": "B"}
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
         first = sample_posterior(
-            sim.data, est, backend=path, max_steps=100, tau_multiple=1e6, rng=0
+            sim.data, est, backend=path, max_steps=100, **b, tau_multiple=1e6, rng=0
         )
         assert first.steps == 100
         with pytest.raises(ValueError, match="overwrite"):
-            sample_posterior(sim.data, est, backend=path, max_steps=150, rng=0)
+            sample_posterior(sim.data, est, backend=path, max_steps=150, rng=0, **b)
         more = sample_posterior(
-            sim.data, est, backend=path, resume=True, max_steps=150, tau_multiple=1e6, rng=1
+            sim.data, est, backend=path, resume=True, max_steps=150, tau_multiple=1e6, rng=1, **b
         )
     assert more.steps == 150
     other, est2 = _refined(20, TABLE2, 11)
     with pytest.raises(ValueError, match="belong"):
-        sample_posterior(other.data, est2, backend=path, resume=True, max_steps=200)
+        sample_posterior(other.data, est2, backend=path, resume=True, max_steps=200, **b)
 
 
 def test_to_arviz(paper120):
@@ -292,7 +295,7 @@ def test_component_likelihood_matches_scipy():
 
 
 def test_components_log_prob_and_noise_choice():
-    """ "ABC": 22-d log-posterior = Haar + Gaussian likelihood of Sigma_i(s) (uniform-sigma priors);
+    """ "ABC": 22-d log-posterior = Haar + Gaussian likelihood of Sigma_i(s) + uniform-sigma priors;
     "auto" follows the refiner's score test; bad choices are refused."""
     from uncertainty.posterior.components import ComponentLikelihood
     from uncertainty.posterior.model import _log_haar
@@ -310,7 +313,11 @@ def test_components_log_prob_and_noise_choice():
     X, _, Z = est.transforms
     P = tangent_residuals(sim.data.A, sim.data.B, sim.data.C, *est.transforms, jacobian=False)[2]
     ll = ComponentLikelihood.at(X, Z, P).log_likelihood(r, sd**2)
-    np.testing.assert_allclose(model.log_prob(theta), ll + _log_haar(theta[:, :18]), rtol=1e-12)
+    # the uniform prior on every sigma: density sigma_B = e^u in B's coordinate u = log sigma_B
+    prior = theta[:, 18]
+    np.testing.assert_allclose(
+        model.log_prob(theta), ll + _log_haar(theta[:, :18]) + prior, rtol=1e-12
+    )
     bad = theta.copy()
     bad[0, 20] = -1e-3  # a negative scale
     assert model.log_prob(bad)[0] == -np.inf
@@ -329,6 +336,20 @@ def test_auto_keeps_b_only_data_b_only():
     assert post.summary()["noise_selection"]["requested"] == "auto"
 
 
+def test_abc_chosen_on_b_only_data_accepts_after_the_burn_in():
+    """The fast version of the next test: the same data, 200 steps after the DE burn-in and the
+    warm-up (their cost is fixed). Without the burn-in the chain accepted 0.09 from the Laplace
+    start (docs/uncertainty.md); with it, measured 0.41 and largest tau 5.9 at 200 steps."""
+    sim, est = _refined(120, B_ONLY, 32, model_noise="auto")
+    assert est.diagnostics["noise"]["estimated_components"] == "ABC"
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # 200 steps: the cap is the point
+        post = sample_posterior(sim.data, est, rng=32, max_steps=200)
+    assert post.mode == "components" and post.steps == 200
+    assert 0.2 <= post.acceptance <= 0.6 and np.all(np.isfinite(post.tau))
+
+
+@pytest.mark.slow
 def test_abc_chosen_on_b_only_data_converges():
     """B-only data where the score test picks "ABC" (n = 120, seed 32: statistic 6.8): C's scale
     reaches zero and the Laplace start sits far from its posterior. The DE burn-in before the
