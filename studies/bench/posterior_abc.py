@@ -13,7 +13,7 @@ truth lies in each 95 % interval (:func:`uncertainty.coverage.posterior_coverage
 appended to a JSON-lines file as each set finishes, so an interrupted run resumes where it
 stopped (``--results``); the summary is computed from the file.
 
-Run as ``python -m studies.bench_posterior_abc [--sets 200] [--results FILE.jsonl] [--jobs 1]``
+Run as ``python -m studies.bench.posterior_abc [--sets 200] [--results FILE.jsonl] [--jobs 1]``
 (``--summary`` only summarises an existing file).
 """
 
