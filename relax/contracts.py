@@ -129,6 +129,9 @@ class RefineDiagnostics(TypedDict):
     far_start: NotRequired[FarStartRecord]
     #: ``"frobenius"``: metres per unit of rotation-matrix entry.
     length_scale: NotRequired[float]
+    #: The rows fitted: ``{"joint": n, "held_still": k}`` (the paired held-still rows of
+    #: ``CalibrationData.measurements``; 0 for ``"frobenius"`` and ``"two-stage"``).
+    rows: NotRequired[dict]
 
 
 class ConsistencyRecord(TypedDict):
@@ -328,8 +331,9 @@ class SE3CertificateRecord(TypedDict):
     distance_mm: float
     #: ``"dual check"`` (multipliers of stationarity) or ``"sdp"`` (the full relaxation).
     method: str
-    #: The constraint set of the lift (``"redundant"`` by default).
+    #: The constraint set of the lift (``"redundant"`` by default) and its number of rows.
     constraints: str
+    constraint_rows: int
     #: Smallest eigenvalue of the balanced certificate matrix on the complement of the optimum
     #: (>= 0: a certificate), and the eigendecompositions the multiplier search used.
     reduced_eigenvalue: float
