@@ -13,7 +13,9 @@ this command formats its report and exits with the verdict's code
 
 from __future__ import annotations
 
-from relax.quality import CHECK_STEPS, check_data
+from relax.diagnostics.findings import Finding
+from relax.diagnostics.repair import repair_data
+from relax.quality import CHECK_STEPS, Verdict, check_data
 from relax.units import m_to_mm, rad_to_deg
 
 from ._common import (
@@ -45,13 +47,47 @@ def add_arguments(p):
     )
     add_robust_argument(p)
     p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument(
+        "--no-repair", action="store_true", help="skip `axbycz repair`'s hypotheses (faster)"
+    )
+
+
+def _repair(data, report):
+    """``axbycz repair``'s proposal, as ``check --json``'s ``repair``; one that changes something
+    is a warning finding (it turns ``ok`` into ``warning``, as :func:`relax.quality.judge`)."""
+    from .repair import verdict_of
+
+    try:
+        _, changes, ranking, runs = repair_data(data)
+    except ValueError as exc:  # fewer than 10 joint measurements
+        return {"verdict": "not ranked", "changes": [], "message": str(exc)}
+    if changes:
+        msg = "`axbycz repair` would change: " + "; ".join(changes)
+        report.findings.append(Finding("warning", "repair", msg))
+        if report.verdict.verdict == "ok":
+            report.verdict = Verdict("warning", (msg,))
+    d = ranking.to_dict()
+    return {
+        **{k: d[k] for k in ("message", "notes", "margin")},
+        "verdict": verdict_of(ranking, changes),
+        "changes": changes,
+        "held_still": runs,
+        "table": d["table"][:5],
+    }
 
 
 def run(args):
     data = load_data(args.file)
     noise = noise_from_args(args)
     with progress_bar(CHECK_STEPS, "check") as bar:
-        report = check_data(data, args.init, noise, args.robust, progress=bar.step)
+        report = check_data(
+            data,
+            args.init,
+            noise,
+            args.robust,
+            progress=bar.step,
+            repair=None if args.no_repair else _repair,
+        )
     out = {"file": str(args.file), **report.to_dict()}
     if args.json:
         print_json(out)
@@ -113,5 +149,7 @@ def _print(rep):
     for f in rep["findings"]:
         label = {"error": "PROBLEM", "warning": "warning", "note": "note"}[f["level"]]
         print(f"  {label}: {f['message']}")
+    if rep.get("repair"):
+        print(f"  repair: {rep['repair']['verdict']} ({rep['repair']['message']})")
     reasons = f" ({len(rep['reasons'])} reason(s) above)" if rep["reasons"] else ""
     print(f"  verdict: {rep['verdict']}{reasons}")

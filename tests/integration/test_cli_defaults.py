@@ -128,7 +128,9 @@ def test_ten_measurements_at_eight_digits_check_calibrate_posterior(ten_8digit, 
     np.testing.assert_allclose(got["median_translation_mm"], dist, rtol=0.02)
     assert spread[0, 0] < got["median_rotation_deg"] < spread[0, 1]
     assert spread[1, 0] < got["median_translation_mm"] < spread[1, 1]
-    assert rep["repair"] is None and isinstance(rep["findings"], list)
+    assert isinstance(rep["findings"], list)
+    # A clean set: `axbycz repair`'s hypotheses change nothing.
+    assert rep["repair"]["verdict"] == "nothing to repair" and rep["repair"]["changes"] == []
     errs = [cap.err]
     assert main(["calibrate", str(path), "--json"]) == 0
     cap = capsys.readouterr()
