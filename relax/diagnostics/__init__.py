@@ -4,6 +4,10 @@
   the linearised rank check and its null space, predicted precision (:func:`check_motions`).
 - :mod:`relax.diagnostics.consistency`: can any X, Y, Z explain the data as given? Residuals
   against plausible noise, magnitudes, units and frame conventions.
+- :mod:`relax.diagnostics.conventions`: which convention, pairing and scale make a file fit?
+  Hypotheses (:mod:`~relax.diagnostics.hypotheses`) ranked by one score; held-still rows found
+  (:mod:`~relax.diagnostics.held_still`); :func:`repair_data` (:mod:`~relax.diagnostics.repair`)
+  undoes the decisive one (``axbycz repair``).
 - :mod:`relax.diagnostics.findings`: the :class:`Finding` both report.
 
 The warnings they issue are in :mod:`relax.errors`; the whole data-quality report that
@@ -25,7 +29,10 @@ from .consistency import (
     inverted,
     median_residuals,
 )
+from .conventions import Ranking, Scored, rank_hypotheses
 from .findings import LEVELS, Finding
+from .held_still import StillRun, detect_held_still, tag_held_still
+from .hypotheses import Hypothesis, apply_hypothesis
 from .identifiability import (
     ANISOTROPY_WARN,
     AXIS_TOL_DEG,
@@ -41,8 +48,18 @@ from .identifiability import (
     motion_spread,
     predicted_precision,
 )
+from .repair import repair_data
 
 __all__ = [
+    "Hypothesis",
+    "apply_hypothesis",
+    "rank_hypotheses",
+    "Ranking",
+    "Scored",
+    "repair_data",
+    "StillRun",
+    "detect_held_still",
+    "tag_held_still",
     "Finding",
     "LEVELS",
     "MotionSpread",
