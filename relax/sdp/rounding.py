@@ -28,8 +28,8 @@ from ..estimate import Estimate
 from ..quaternion import matrix_from_quaternion
 from ..registry import Initializer, Requirements
 from ..translation import solve_translations
-from . import lift
 from .joint import maximize_product, round_product
+from .lift import cost_matrix
 from .solver import single_thread
 
 __all__ = ["lift_estimate", "lift_hypothesis", "MIN_MEASUREMENTS", "MAX_SWEEPS", "LIFT"]
@@ -82,7 +82,7 @@ def lift_estimate(data, max_sweeps=MAX_SWEEPS, **_ignored) -> Estimate:
             f"form, got {data.n}"
         )
     t0 = time.perf_counter()
-    W = lift.cost_matrix(data.A, data.B, data.C)
+    W = cost_matrix(data.A, data.B, data.C)
     with single_thread():
         v = np.linalg.eigh(W)[1][:, -1]
         factors, sweeps = maximize_product(W, round_product(v), max_iter=max_sweeps)
