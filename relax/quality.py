@@ -43,6 +43,7 @@ from .diagnostics import (
     check_units,
     median_residuals,
 )
+from .diagnostics.consistency import CONVENTION_STEPS
 from .errors import (
     ConvergenceWarning,
     DegeneracyWarning,
@@ -357,8 +358,9 @@ def _warning_findings(caught, seen):
     return out
 
 
-#: The steps of :func:`check_data`, for a progress bar's total.
-CHECK_STEPS = 3
+#: The steps of :func:`check_data`, for a progress bar's total: the calibration, the convention
+#: table (:data:`relax.diagnostics.consistency.CONVENTION_STEPS`), the ``--robust`` hint.
+CHECK_STEPS = 2 + CONVENTION_STEPS
 
 
 def check_data(data, init, noise=None, robust=None, progress=None, repair=None) -> DataReport:
@@ -442,10 +444,9 @@ def check_data(data, init, noise=None, robust=None, progress=None, repair=None) 
         base = (cons["median_rotation_deg"], cons["median_translation_mm"])
     solve = partial(calibrate, init=init, noise=noise)
     fit = lift_hypothesis if data.n >= 5 else solve
-    rep.conventions, better = check_conventions(data, solve, base, fit=fit)
+    rep.conventions, better = check_conventions(data, solve, base, fit=fit, progress=step)
     if better is not None:
         findings.append(_convention_finding(better, base, est is not None, consistent))
-    step("conventions")
     # Outliers are the other common cause; a convention that explains the data rules them out.
     if est is not None and not consistent and robust is None and better is None:
         hint = _robust_hint(data, init, noise)

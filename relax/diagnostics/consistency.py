@@ -37,6 +37,7 @@ __all__ = [
     "MM_SUSPECT",
     "BETTER",
     "ROUGH_SLACK",
+    "CONVENTION_STEPS",
 ]
 
 #: Per-axis standard deviations (rotation rad, translation m) of the residual that are still
@@ -260,7 +261,11 @@ def attempt(solve, data):
     return est, None, [str(w.message) for w in caught]
 
 
-def check_conventions(data, solve, base, better=BETTER, fit=None):
+#: Calls of ``progress`` by :func:`check_conventions`: one per inversion, one for the refit.
+CONVENTION_STEPS = 8
+
+
+def check_conventions(data, solve, base, better=BETTER, fit=None, progress=None):
     """Median residuals for every inversion of A, B, C, and the best one if it fits much better.
 
     Parameters
@@ -281,6 +286,9 @@ def check_conventions(data, solve, base, better=BETTER, fit=None):
         smaller than the refined ones, so it can miss a convention only when the refined fit is
         within a factor of ``better`` too; one whose rotation residual exceeds :data:`ROUGH_SLACK`
         times that is not fitted again. Default: ``solve`` for every inversion.
+    progress : callable, optional
+        Called with a short description :data:`CONVENTION_STEPS` times, after each inversion
+        and after the refit (skipped or not).
 
     Returns
     -------
@@ -292,14 +300,16 @@ def check_conventions(data, solve, base, better=BETTER, fit=None):
         The row that fits much better, if any.
     """
     fit = fit or solve
-    rows = [
-        _convention_row(data, which, fit)
-        for k in range(1, 4)
-        for which in itertools.combinations("ABC", k)
-    ]
+    step = progress or (lambda what: None)
+    rows = []
+    for k in range(1, 4):
+        for which in itertools.combinations("ABC", k):
+            rows.append(_convention_row(data, which, fit))
+            step(rows[-1]["convention"])
     fits = [r for r in rows if "error" not in r]
     if not fits:
-        return rows, None
+        step("no convention solves")
+        return [{k: v for k, v in r.items() if k != "which"} for r in rows], None
     cand = min(
         fits,
         key=lambda r: (
@@ -313,6 +323,7 @@ def check_conventions(data, solve, base, better=BETTER, fit=None):
         if "error" in refit:  # the closed form's residuals stand: solve could not do better
             refit = cand
         rows[i] = cand = {**refit, "refined": True}
+    step("refit of the best")
     for r in rows:
         r.pop("which", None)
     if (

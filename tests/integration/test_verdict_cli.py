@@ -114,3 +114,22 @@ def test_undetermined_exits_4(files, tmp_path):
     assert rc == 4 and err.startswith("axbycz: error:")
     rc, out, _ = run_main("check", two, "--json")
     assert rc == 4 and json.loads(out)["verdict"] == "undetermined"
+
+
+class _Terminal(io.StringIO):
+    def isatty(self):
+        return True
+
+
+def test_check_shows_a_progress_bar_on_a_terminal_only(files, monkeypatch):
+    from relax.quality import CHECK_STEPS
+    from studies.commands._common import progress_bar
+
+    clean, _ = files
+    monkeypatch.setattr(progress_bar, "DELAY_S", 0.0)  # as if each step took over 2 s
+    err = _Terminal()
+    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+        assert main(["check", str(clean)]) == 0
+    assert f"{CHECK_STEPS}/{CHECK_STEPS}" in err.getvalue() and "check" in err.getvalue()
+    rc, _, piped = run_main("check", clean)  # not a terminal: nothing on stderr
+    assert rc == 0 and piped == ""
