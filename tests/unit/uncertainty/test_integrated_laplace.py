@@ -28,11 +28,12 @@ def _ratios(seed, n=40):
     return emcee_var / np.diag(post.laplace), emcee_var / np.diag(plug)
 
 
-@pytest.mark.parametrize("seed", [1002, 1012])
+@pytest.mark.parametrize("seed", [1002, pytest.param(1012, marks=pytest.mark.slow)])
 def test_laplace_agrees_with_emcee_at_n40(seed):
     """A, B, C noise of unknown level, n = 40: every coordinate's variance within 20 %.
 
-    Seeds whose translations were 1.17-1.19 times the previous (scale-averaged) correction."""
+    Seeds whose translations were 1.17-1.19 times the previous (scale-averaged) correction;
+    1012 is slow-only (as in the 20 sets of the next test), 1002 the default run's."""
     ratio, _ = _ratios(seed)
     assert np.all((ratio > 0.8) & (ratio < 1.2)), ratio
 
