@@ -19,10 +19,11 @@ Shared data
 Simulated data come from :mod:`studies.simulate` (the paper's section 3.1 simulator, the fixed
 designs and noise draws of the efficiency and coverage checks), never from a study module under
 ``studies/catalog/``. The fixtures below build what several files construct alike once a
-session: the NAO data (:func:`relax.io.load_nao`), its halves, and the paper's simulations by
-seed. They are shared, so a test must not change them; :class:`relax.data.CalibrationData` is a
-frozen dataclass whose arrays are read-only, and a :class:`studies.simulate.Simulation` is frozen
-too (its truth and ``B_true`` arrays are not read-only: only read them).
+session: the NAO data (:func:`relax.io.load_nao`), its halves and their default fits, and the
+paper's simulations by seed. They are shared, so a test must not change them;
+:class:`relax.data.CalibrationData` is a frozen dataclass whose arrays are read-only, and a
+:class:`studies.simulate.Simulation` is frozen too (its truth and ``B_true`` arrays are not
+read-only: only read them).
 
 BLAS threads
 ------------
@@ -53,6 +54,28 @@ def nao():
 def nao_halves(nao):
     """``nao_halves(seed)``: ``nao.split(0.5, rng=seed)``, the (calibration, held-out) halves."""
     return functools.cache(lambda seed: nao.split(0.5, rng=seed))
+
+
+@pytest.fixture(scope="session")
+def nao_fit(nao_halves):
+    """``nao_fit(seed, init="auto")``: ``calibrate(nao_halves(seed)[0], init=init)``, once a
+    session (the held-out tests of several files fit the same halves).
+
+    NAO's head rotations nearly share one axis and the library says so with a warning; it is
+    silenced here, so a test of that warning calibrates by itself. An
+    :class:`relax.estimate.Estimate` is frozen: only read it.
+    """
+    import warnings
+
+    from relax.calibrate import calibrate
+
+    @functools.cache
+    def fit(seed, init="auto"):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            return calibrate(nao_halves(seed)[0], init=init)
+
+    return fit
 
 
 @pytest.fixture(scope="session")

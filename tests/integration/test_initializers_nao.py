@@ -64,7 +64,7 @@ def held_out(est, held):
 
 
 @pytest.fixture(scope="module")
-def results(nao, nao_halves):
+def results(nao, nao_halves, nao_fit):
     assert nao.n == 298
     out = {}
     with warnings.catch_warnings():
@@ -73,7 +73,9 @@ def results(nao, nao_halves):
         for seed in SEEDS:
             cal, held = nao_halves(seed)
             for init in INITS:
-                est = calibrate(cal, init=init)
+                # "dq" is what "auto" picks on these halves: the session's shared fit
+                est = nao_fit(seed) if init == "dq" else calibrate(cal, init=init)
+                assert est.method == f"{init}+ml"
                 out[seed, init] = (est, held_out(est, held))
             out[seed, "wu-alone"] = (None, held_out(calibrate(cal, init="wu", refine=False), held))
     return out

@@ -130,7 +130,7 @@ def test_b_errors_match_the_paper_definition():
     np.testing.assert_allclose(euler_zyx(R), [0.01, 0, 0], atol=1e-15)
 
 
-def test_nao_held_out_errors(nao_halves):
+def test_nao_held_out_errors(nao_halves, nao_fit):
     """Real data, 50/50 splits: held-out median B errors <= 0.7 deg and <= 1.2 mm.
 
     Measured per split (seeds 0-4, dq + ml): 0.62-0.72 deg and 0.94-1.01 mm; the
@@ -140,8 +140,8 @@ def test_nao_held_out_errors(nao_halves):
     """
     rot, trans = [], []
     for seed in range(5):
-        train, test = nao_halves(seed)
-        est = calibrate(train)
+        _, test = nao_halves(seed)
+        est = nao_fit(seed)  # calibrate(train), shared with test_initializers_nao
         s = held_out_errors(est, test)
         rot.append(s["median_rotation_deg"])
         trans.append(s["median_translation_mm"])
