@@ -22,8 +22,8 @@ Measured on 21 Dec 2026 (the shared 2-core machine, loaded; n = 10, 40, 120, 150
 calibrate 2.8, 2.5, 2.2, 1.6 (joint) and 3.3, 2.7, 2.8, 2.5 (hand-eye); check --robust over
 calibrate --robust 1.0-1.4 (joint), 1.4-2.1 (hand-eye), i.e. 5.0-8.5x (joint) and 6.0-10.8x
 (hand-eye) a plain calibrate; outliers 3.2, 7.1, 9.8, 9.1 (the --robust attempt is most of it).
-Before this module's change (issue 22) check cost 6-12x a calibrate and ran an SDP per
-consensus subset and per convention.
+Before the change this benchmark came with (issue 22), check_data took 9.5 s CPU on a joint set
+of n = 40 against 0.14 s for calibrate: an SDP per consensus subset and per convention.
 """
 
 from __future__ import annotations
