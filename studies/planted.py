@@ -2,7 +2,7 @@
 
 Each mistake of :data:`MISTAKES` is planted in a clean data set (simulated draws of
 :func:`studies.simulate.simulated_set`, or the bundled NAO data) as a user's file would hold it;
-:func:`trial` repairs it (:func:`relax.diagnostics.repair_data`), calibrates the repaired set and
+:func:`trial` repairs it (:func:`relax.repair_data`), calibrates the repaired set and
 the clean one (:func:`relax.calibrate`, default options) and compares their median residuals.
 :func:`rates` counts the trials within ``tolerance`` (10 %) of the clean set's medians.
 
@@ -21,8 +21,8 @@ import numpy as np
 
 from relax import calibrate
 from relax.data import HELD_STILL, CalibrationData
-from relax.diagnostics.repair import repair_data
 from relax.io import load_nao
+from relax.repair import repair_data
 from relax.se3 import inverse_transform
 from relax.units import deg_to_rad, mm_to_m
 

@@ -6,7 +6,7 @@
   against plausible noise, magnitudes, units and frame conventions.
 - :mod:`relax.diagnostics.conventions`: which convention, pairing and scale make a file fit?
   Hypotheses (:mod:`~relax.diagnostics.hypotheses`) ranked by one score; held-still rows found
-  (:mod:`~relax.diagnostics.held_still`); :func:`repair_data` (:mod:`~relax.diagnostics.repair`)
+  (:mod:`~relax.diagnostics.held_still`); :func:`repair_data` (:mod:`~relax.repair`)
   undoes the decisive one (``axbycz repair``).
 - :mod:`relax.diagnostics.findings`: the :class:`Finding` both report.
 
@@ -48,7 +48,6 @@ from .identifiability import (
     motion_spread,
     predicted_precision,
 )
-from .repair import repair_data
 
 __all__ = [
     "Hypothesis",
@@ -56,7 +55,6 @@ __all__ = [
     "rank_hypotheses",
     "Ranking",
     "Scored",
-    "repair_data",
     "StillRun",
     "detect_held_still",
     "tag_held_still",

@@ -14,8 +14,8 @@ this command formats its report and exits with the verdict's code
 from __future__ import annotations
 
 from relax.diagnostics.findings import Finding
-from relax.diagnostics.repair import repair_data
 from relax.quality import CHECK_STEPS, Verdict, check_data
+from relax.repair import repair_data
 from relax.units import m_to_mm, rad_to_deg
 
 from ._common import (

@@ -20,9 +20,9 @@ import numpy as np
 from relax.data import HELD_STILL
 from relax.diagnostics.consistency import check_units
 from relax.diagnostics.conventions import screen_score
-from relax.diagnostics.repair import repair_data
 from relax.formats import QUAT_ORDERS, UNITS, add_measurements, parse_group, read_triple
 from relax.io import load, save
+from relax.repair import repair_data
 
 from .repair import add_repair_options, print_report, repair_options, report, write_repaired
 

@@ -18,9 +18,9 @@ from pathlib import Path
 
 from relax.diagnostics.conventions import DECISIVE, MAX_LAG
 from relax.diagnostics.held_still import MIN_ROWS, REPEATABILITY
-from relax.diagnostics.repair import repair_data
 from relax.io import save
 from relax.jsonio import dump
+from relax.repair import repair_data
 from relax.units import m_to_mm, rad_to_deg
 
 from ._common import add_data_argument, load_data, print_json, rotation_translation

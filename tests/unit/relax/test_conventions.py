@@ -15,7 +15,7 @@ from relax.data import CalibrationData
 from relax.diagnostics.conventions import rank_hypotheses
 from relax.diagnostics.held_still import detect_held_still, tag_held_still
 from relax.diagnostics.hypotheses import Hypothesis, apply_hypothesis, partner_estimate
-from relax.diagnostics.repair import repair_data
+from relax.repair import repair_data
 from relax.residuals import tangent_residuals
 from relax.translation import solve_translations_and_scale
 from studies.planted import MISTAKES, NAO_REPEATABILITY, plant, rates, trial

@@ -1,5 +1,8 @@
 """Repair a data set: undo the decisive hypothesis, tag the held-still rows found.
 
+It calibrates (to judge a set whose held-still rows, once tagged, fit), so it sits beside
+:mod:`relax.calibrate` rather than in :mod:`relax.diagnostics`, which calibrate uses.
+
 :func:`repair_data` is what ``axbycz repair`` and ``convert --repair`` run: the ranking of
 :func:`relax.diagnostics.conventions.rank_hypotheses`, the chosen hypothesis undone
 (:func:`relax.diagnostics.hypotheses.apply_hypothesis`), then the held-still runs of
@@ -8,9 +11,13 @@
 
 from __future__ import annotations
 
-from .conventions import rank_hypotheses
-from .held_still import MIN_ROWS, REPEATABILITY, detect_held_still, tag_held_still
-from .hypotheses import apply_hypothesis
+import warnings
+
+import numpy as np
+
+from .diagnostics.conventions import rank_hypotheses
+from .diagnostics.held_still import MIN_ROWS, REPEATABILITY, detect_held_still, tag_held_still
+from .diagnostics.hypotheses import apply_hypothesis
 
 __all__ = ["repair_data"]
 
@@ -49,10 +56,10 @@ def repair_data(
     """
     ranking = rank_hypotheses(data, **options) if ranking is None else ranking
     h = ranking.chosen
-    if h is None:
+    if h is None and not held_still:
         return None, [], ranking, []
-    out = apply_hypothesis(data, h) if not h.is_given else data
-    changes = list(h.words())
+    out = data if h is None or h.is_given else apply_hypothesis(data, h)
+    changes = [] if h is None else list(h.words())
     runs = []
     if held_still:
         found = detect_held_still(out, repeatability, min_rows)
@@ -61,4 +68,23 @@ def repair_data(
         for r in found:
             runs.append({**r.to_dict(), "label": labels.get(id(r))})
         changes += [r.describe(lab) for r, lab in tagged]
+        # No hypothesis fits the rows as joint rows, but tagged as held-still groups they may:
+        # the initializers that solve a hand-eye problem from a group then apply.
+        if h is None and tagged and _fits(out):
+            return out, changes, ranking, runs
+    if h is None:
+        return None, [], ranking, runs
     return out, changes, ranking, runs
+
+
+def _fits(data):
+    """Whether :func:`relax.calibrate` (default options) finds residuals within plausible noise."""
+    from .calibrate import calibrate
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        try:
+            est = calibrate(data)
+        except (ValueError, np.linalg.LinAlgError):
+            return False
+    return bool(est.diagnostics["consistency"]["consistent"])
