@@ -118,7 +118,8 @@ def refine(
     -------
     Estimate
         ``method`` is ``"<initial>+<objective>"``; diagnostics hold the
-        evaluations, initial and final cost, the stop reason and, for ``"ml"``,
+        evaluations, initial and final cost, the stop reason, the rows fitted
+        (``rows``: ``{"joint": n, "held_still": k}``) and, for ``"ml"``,
         the noise scales used (``diagnostics["noise"]``, estimated or given)
         and, from a far start (see :mod:`relax.refiner`), ``far_start``: the
         start's median residual rotation, the two routes' scores and which end
@@ -148,7 +149,8 @@ def refine(
     used = _used(sw, data.n)
     if noise == "ABC" and used < _ABC_MIN_MEASUREMENTS:
         raise ValueError(
-            f"Expected at least {_ABC_MIN_MEASUREMENTS} joint measurements to estimate "
+            f"Expected at least {_ABC_MIN_MEASUREMENTS} "
+            f"{'joint measurements' if data.n == n_joint else 'measurements'} to estimate "
             f"A's and C's noise with `noise='ABC'` (6 n - 18 residual degrees of "
             f"freedom for 4 variances), got {used}"
         )
@@ -167,6 +169,7 @@ def refine(
         )
     diag.update(route.problem.diagnostics())
     diag["objective"] = objective
+    diag["rows"] = {"joint": n_joint, "held_still": data.n - n_joint}
     Ts = route.problem.complete(route.Ts)
     return Estimate(
         *Ts,
