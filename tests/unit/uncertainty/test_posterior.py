@@ -348,3 +348,22 @@ def test_abc_chosen_on_b_only_data_converges():
     assert np.all(np.isfinite(post.tau)) and post.tau.max() < 30
     assert 0.2 <= post.acceptance <= 0.6
     assert post.ess >= 2000
+
+
+def test_b_rotation_scale_has_no_plateau_at_zero():
+    """A, B, C noise of unknown level, n = 40, seed 1063 (the coverage family): C's rotation
+    noise can stand in for B's, and with the old 1/sigma prior on B's rotation scale the
+    posterior had a plateau in log sigma_B down to the 1e-9 bound (at delta = 0 only 4.5 below
+    the mode at log sigma_B = -15). Measured before the uniform prior: not converged at 3000
+    steps, tau 68 in log sigma_B and growing, 8.5 % of draws more than 1 below its median
+    (47 s CPU); with it: converged at 1100 steps, tau 20, 0.3 % (15 s CPU)."""
+    from studies.simulate import ABC
+
+    sim, est = _refined(40, ABC, 1063, model_noise="auto")
+    assert est.diagnostics["noise"]["estimated_components"] == "ABC"
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)  # the cap's warning fails the test
+        post = sample_posterior(sim.data, est, rng=1063, max_steps=2000)
+    assert post.converged and post.tau.max() < 40, post.tau.max()
+    log_b = np.log(post.noise_samples[:, 0])
+    assert np.mean(log_b < np.median(log_b) - 1.0) < 0.02
