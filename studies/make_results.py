@@ -246,7 +246,8 @@ def write_page(results, page, runs):
         lines += [
             f"Command: `axbycz study {name}{quick}{ms} --out {info['out_arg']} "
             f"--jobs {info['jobs']}` "
-            f"({_worker_seconds(out):.0f} s of worker time over all stored trials, some of which "
+            f"({_worker_seconds(out) or info.get('worker_s', 0.0):.0f} s of worker time over all "
+            "stored trials, some of which "
             f"may lie outside this grid; last run {info['wall_s']:.0f} s"
             + (
                 f", load average {info['load_average'][0]}–{info['load_average'][1]} "
@@ -349,6 +350,8 @@ def main(argv=None):
             "summary": summary,
             "out_arg": os.path.relpath(results),
             "load_average": [round(load0, 1), round(os.getloadavg()[0], 1)],
+            # trials.jsonl is not committed: the page reads the worker time from here without it
+            "worker_s": round(_worker_seconds(out), 1),
             **({"methods": methods} if methods else {}),
             **({"scenarios": scenarios} if scenarios else {}),
         }

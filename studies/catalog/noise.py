@@ -12,8 +12,9 @@ The same comparison runs on Wu et al. (2016)'s simulation at its three noise
 levels (scenario ``wu2016``, n = 30), with the bound of Gaussian noise of the
 same covariance (Wu's noise is uniform in angle and length, so that line is a
 reference, not a bound); its tables are in the subfolder ``wu2016``. Two
-bounds are drawn: for the joint measurements (which the refiner uses) and for
-the joint and hand-eye measurements together (initializers with a Z0 step see
+bounds are drawn: for the joint measurements (which ``+two-stage`` and
+``+frobenius`` use) and for the joint and hand-eye measurements together (which
+``+ml`` uses, ``CalibrationData.measurements``; initializers with a Z0 step see
 the hand-eye group too, so they can fall below the first).
 """
 
@@ -102,8 +103,8 @@ def plot(
     name="noise.png",
     xlabel="noise level (× Table 2, Gaussian)",
     categorical=False,
-    title="Section 3.1 simulation, Gaussian noise, n = 40 (quick: 30); the refiner uses the joint "
-    "measurements, initializers with a Z0 step the hand-eye group too",
+    title="Section 3.1 simulation, Gaussian noise, n = 40 (quick: 30); +ml uses the joint and "
+    "hand-eye measurements, +two-stage and +frobenius the joint ones",
 ):
     plt = _plots.pyplot()
     if categorical:  # named levels (Wu et al.'s): plot them in their order, evenly spaced
