@@ -129,6 +129,9 @@ class RefineDiagnostics(TypedDict):
     far_start: NotRequired[FarStartRecord]
     #: ``"frobenius"``: metres per unit of rotation-matrix entry.
     length_scale: NotRequired[float]
+    #: The rows fitted: ``{"joint": n, "held_still": k}`` (the paired held-still rows of
+    #: ``CalibrationData.measurements``; 0 for ``"frobenius"`` and ``"two-stage"``).
+    rows: NotRequired[dict]
 
 
 class ConsistencyRecord(TypedDict):
@@ -146,6 +149,8 @@ class ConsistencyRecord(TypedDict):
     consistent: bool
     #: The verdict in words (why not, when not).
     message: str
+    #: The message without its advice to run ``axbycz check``.
+    reason: NotRequired[str]
     #: Plausible default: the limits on the median residuals.
     limit_rotation_deg: NotRequired[float]
     limit_translation_mm: NotRequired[float]

@@ -19,10 +19,11 @@ Shared data
 Simulated data come from :mod:`studies.simulate` (the paper's section 3.1 simulator, the fixed
 designs and noise draws of the efficiency and coverage checks), never from a study module under
 ``studies/catalog/``. The fixtures below build what several files construct alike once a
-session: the NAO data (:func:`relax.io.load_nao`), its halves, and the paper's simulations by
-seed. They are shared, so a test must not change them; :class:`relax.data.CalibrationData` is a
-frozen dataclass whose arrays are read-only, and a :class:`studies.simulate.Simulation` is frozen
-too (its truth and ``B_true`` arrays are not read-only: only read them).
+session: the NAO data (:func:`relax.io.load_nao`), its halves and their default fits, and the
+paper's simulations by seed. They are shared, so a test must not change them;
+:class:`relax.data.CalibrationData` is a frozen dataclass whose arrays are read-only, and a
+:class:`studies.simulate.Simulation` is frozen too (its truth and ``B_true`` arrays are not
+read-only: only read them).
 
 BLAS threads
 ------------
@@ -56,6 +57,28 @@ def nao_halves(nao):
 
 
 @pytest.fixture(scope="session")
+def nao_fit(nao_halves):
+    """``nao_fit(seed, init="auto")``: ``calibrate(nao_halves(seed)[0], init=init)``, once a
+    session (the held-out tests of several files fit the same halves).
+
+    NAO's head rotations nearly share one axis and the library says so with a warning; it is
+    silenced here, so a test of that warning calibrates by itself. An
+    :class:`relax.estimate.Estimate` is frozen: only read it.
+    """
+    import warnings
+
+    from relax.calibrate import calibrate
+
+    @functools.cache
+    def fit(seed, init="auto"):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            return calibrate(nao_halves(seed)[0], init=init)
+
+    return fit
+
+
+@pytest.fixture(scope="session")
 def paper_sim():
     """``paper_sim(n, m, seed, noise=TABLE2)``: ``simulate(n, m, noise, rng=seed)``, once a session.
 
@@ -83,6 +106,7 @@ def fixed_b_crb():
     from uncertainty.laplace import cramer_rao_bound
 
     sim = fixed_design(30, seed=0)
-    crb = cramer_rao_bound(sim.data.A, sim.data.C, sim.truth, noise_model(B_ONLY.scaled(1.0)))
+    A, _, C = sim.data.measurements()  # the 30 joint and 30 hand-eye rows, as the ML refiner
+    crb = cramer_rao_bound(A, C, sim.truth, noise_model(B_ONLY.scaled(1.0)))
     crb.setflags(write=False)  # shared by the tests of a session
     return crb

@@ -1,6 +1,6 @@
 """Benchmark: every registered initializer and the refiner's objectives at n = 30, 120, 1000.
 
-Run as ``python -m studies.bench`` or ``axbycz bench``. BLAS is limited to one thread (the
+Run as ``python -m studies.bench.methods`` or ``axbycz bench``. BLAS is limited to one thread (the
 environment variables are set before numpy is imported), and the clock is the process's CPU time
 (:func:`time.process_time`), so the figures are single-core times that other load on the machine
 inflates less than wall time. Each cell is the median and, in brackets, the minimum over repeated
@@ -58,7 +58,7 @@ def run(sizes=SIZES, methods=None, refiners=REFINERS, seed=0, quick=False):
     from relax.refiner import refine
     from relax.registry import get_initializer, initializers
 
-    from .simulate import simulate
+    from ..simulate import simulate
 
     kw = dict(min_total=0.05, min_reps=2) if quick else {}
     rows = []
@@ -67,7 +67,17 @@ def run(sizes=SIZES, methods=None, refiners=REFINERS, seed=0, quick=False):
         data = simulate(n=n, m=30, rng=seed).data
         for name in names:
             # The initializer alone, as registered: calibrate() adds its data checks (timed below).
-            init = get_initializer(name).function
+            entry = get_initializer(name)
+            init = entry.function
+            # What the data lack is said as declared (fu needs a C-fixed group, which the
+            # simulation has not), not as whatever the function trips over first.
+            unmet = entry.requirements.unmet(data, name)
+            if unmet:
+                print(
+                    f"  skipped {name} at n = {n}: {unmet} (the paper's simulation: {data.n} "
+                    "joint measurements and a hand-eye group)"
+                )
+                continue
             try:
                 t = cpu_time(partial(init, data), **kw)
             except ValueError as exc:  # e.g. a method that needs data this set lacks
@@ -105,7 +115,9 @@ def format_rows(rows):
 
 
 def main(argv=None):
-    p = argparse.ArgumentParser(prog="python -m studies.bench", description=__doc__.splitlines()[0])
+    p = argparse.ArgumentParser(
+        prog="python -m studies.bench.methods", description=__doc__.splitlines()[0]
+    )
     p.add_argument(
         "--sizes", default=",".join(map(str, SIZES)), help="comma-separated n (default 30,120,1000)"
     )
