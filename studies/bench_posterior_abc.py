@@ -89,14 +89,24 @@ def _read(path, n, max_steps):
     return rows
 
 
-def run(sets=200, n=40, max_steps=20000, results=None, jobs=1, first_seed=FIRST_SEED, log=None):
-    """Rows (list of dict, by seed) for seeds ``first_seed .. first_seed + sets - 1``.
+def run(
+    sets=200,
+    n=40,
+    max_steps=20000,
+    results=None,
+    jobs=1,
+    first_seed=FIRST_SEED,
+    log=None,
+    seeds=None,
+):
+    """Rows (list of dict, by seed) for seeds ``first_seed .. first_seed + sets - 1``, or ``seeds``.
 
     Rows already in ``results`` (a JSON-lines file) are read, not recomputed; new ones are
     appended as they finish. ``jobs`` worker processes (each timed on its own CPU clock).
     """
     rows = _read(results, n, max_steps)
-    todo = [s for s in range(first_seed, first_seed + sets) if s not in rows]
+    seeds = list(range(first_seed, first_seed + sets)) if seeds is None else [int(s) for s in seeds]
+    todo = [s for s in seeds if s not in rows]
 
     def keep(row):
         rows[row["seed"]] = row
@@ -122,7 +132,7 @@ def run(sets=200, n=40, max_steps=20000, results=None, jobs=1, first_seed=FIRST_
     else:
         for s in todo:
             keep(bench_set(s, n, max_steps))
-    return [rows[s] for s in sorted(rows) if first_seed <= s < first_seed + sets]
+    return [rows[s] for s in sorted(set(seeds))]
 
 
 def summary(rows):
@@ -154,6 +164,7 @@ def main(argv=None):
     p.add_argument("--n", type=int, default=40)
     p.add_argument("--max-steps", type=int, default=20000)
     p.add_argument("--first-seed", type=int, default=FIRST_SEED)
+    p.add_argument("--seeds", help="comma-separated seeds, in place of --sets and --first-seed")
     p.add_argument("--results", help="JSON-lines file of rows: read, resumed, appended")
     p.add_argument("--jobs", type=int, default=1)
     p.add_argument("--summary", action="store_true", help="summarise --results, run nothing")
@@ -168,8 +179,16 @@ def main(argv=None):
         if not rows:
             p.error(f"no rows in {args.results}")
     else:
+        seeds = None if args.seeds is None else [int(v) for v in args.seeds.split(",")]
         rows = run(
-            args.sets, args.n, args.max_steps, args.results, args.jobs, args.first_seed, sys.stderr
+            args.sets,
+            args.n,
+            args.max_steps,
+            args.results,
+            args.jobs,
+            args.first_seed,
+            sys.stderr,
+            seeds,
         )
     s = summary(rows)
     if args.json:
