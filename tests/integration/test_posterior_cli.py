@@ -1,11 +1,19 @@
 """``axbycz posterior`` and ``axbycz report`` through studies.cli.main."""
 
+import contextlib
+import io
 import json
 
 import numpy as np
 import pytest
 
+from relax.estimate import Estimate
+from relax.io import load
+from relax.units import DEG_PER_RAD, MM_PER_M
 from studies.cli import main
+from tests.unit.uncertainty.test_posterior import _importance_reference
+from uncertainty.coverage import truth_offsets
+from uncertainty.posterior import PosteriorModel
 
 
 @pytest.fixture(scope="module")
@@ -21,11 +29,23 @@ def _one_line_error(capsys, argv, match):
     assert len(err) == 1 and err[0].startswith("axbycz: error:") and match in err[0], err
 
 
-def test_posterior_json_and_samples(datafile, tmp_path, capsys):
-    out = tmp_path / "draws.npz"
-    capsys.readouterr()
-    assert main(["posterior", str(datafile), "--json", "--samples", str(out), "--seed", "1"]) == 0
-    res = json.loads(capsys.readouterr().out)
+#: Reported units per coordinate (deg for rotations, mm for translations).
+_UNIT = np.tile(np.r_[[DEG_PER_RAD] * 3, [MM_PER_M] * 3], 3)
+
+
+@pytest.fixture(scope="module")
+def posterior_run(datafile, tmp_path_factory):
+    """``axbycz posterior FILE --json --samples OUT --seed 1``: (the JSON, the draws' path)."""
+    out = tmp_path_factory.mktemp("post") / "draws.npz"
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        argv = ["posterior", str(datafile), "--json", "--samples", str(out), "--seed", "1"]
+        assert main(argv) == 0
+    return json.loads(buf.getvalue()), out
+
+
+def test_posterior_json_and_samples(posterior_run):
+    res, out = posterior_run
     assert len(res["intervals_95"]) == 18 and np.shape(res["cov_delta"]) == (18, 18)
     assert res["diagnostics"]["converged"] and res["diagnostics"]["ess_min"] > 2000
     with np.load(out) as f:
@@ -36,10 +56,50 @@ def test_posterior_json_and_samples(datafile, tmp_path, capsys):
     np.testing.assert_allclose(
         R @ np.swapaxes(R, 1, 2), np.broadcast_to(np.eye(3), R.shape), atol=1e-10
     )
-    # the draws scatter around the estimate by the reported posterior sd (translation of Y, mm)
-    sd_mm = np.std(Y[:, :3, 3] - np.array(res["Y"])[:3, 3], axis=0) * 1e3
-    reported = [i["sd"] for i in res["intervals_95"][9:12]]
-    np.testing.assert_allclose(np.sort(sd_mm), np.sort(reported), rtol=0.5)
+    # the written draws are the reported ones: their tangent coordinates about the reported
+    # estimate are delta, and delta's sd (deg, mm) is the reported sd
+    E = Estimate(*(np.array(res[k]) for k in "XYZ"), method="from json")
+    picks = (0, S // 2, S - 1)
+    np.testing.assert_allclose(
+        np.concatenate([truth_offsets(E, (X[k], Y[k], Z[k])) for k in picks]),
+        delta[list(picks)].ravel(),
+        atol=1e-9,
+    )
+    sd = np.array([i["sd"] for i in res["intervals_95"]])
+    np.testing.assert_allclose(np.std(delta, axis=0, ddof=1) * _UNIT, sd, rtol=1e-9)
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="emcee's sds measured 0.4-7 % below importance sampling's on this set (all 18 "
+    "lower; a chain 12 times longer, 7600 steps, ESS 26617: 1-5 % lower), beyond the Monte "
+    "Carlo bound; issue 25",
+)
+def test_posterior_matches_importance_sampling(posterior_run, datafile):
+    """The reported means and sds against an independent sampler of the same posterior:
+    self-normalised importance sampling from a multivariate t about its Laplace Gaussian
+    (``test_posterior._importance_reference``; at inflations 1.5 and 2.0 it agrees within 2 %).
+
+    Monte Carlo error of an sd from ESS effective draws of a near-Gaussian posterior: relative
+    1/sqrt(2 ESS); of a mean: sd/sqrt(ESS). emcee's ESS is its smallest (the largest tau), the
+    reference's Kish's. Bound: 4 combined standard errors per coordinate (18 coordinates: a
+    false failure has probability about 1e-3; the seeds are fixed). At ESS 4300 and 12400 that
+    is 5.5 % on an sd.
+    """
+    res, _ = posterior_run
+    E = Estimate(*(np.array(res[k]) for k in "XYZ"), method="from json")
+    noise = "ABC" if res["diagnostics"]["noise_mode"] == "components" else None
+    model = PosteriorModel(load(datafile), E, noise)
+    m, c, ess_ref = _importance_reference(model, 200_000, np.random.default_rng(5))
+    ess = res["diagnostics"]["ess_min"]
+    assert ess_ref > 2000, ess_ref
+    sd_ref = np.sqrt(np.diag(c)[:18]) * _UNIT
+    sd = np.array([i["sd"] for i in res["intervals_95"]])
+    mean = np.array([i["mean"] for i in res["intervals_95"]])
+    err = (mean - m[:18] * _UNIT) / sd_ref
+    assert np.all(np.abs(err) < 4 * np.sqrt(1 / ess + 1 / ess_ref)), err
+    rel = np.sqrt(1 / (2 * ess) + 1 / (2 * ess_ref))
+    assert np.all(np.abs(sd / sd_ref - 1) < 4 * rel), (sd / sd_ref - 1) / rel
 
 
 def test_posterior_text_output(datafile, capsys):
