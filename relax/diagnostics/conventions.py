@@ -257,13 +257,14 @@ def _closed_form(data, fallback=False):
 
     ``kron`` (a few milliseconds); with ``fallback``, where it warns of a poorly separated null
     vector (rotations that barely vary, as on the NAO data), ``wu`` with three iterations; where
-    neither applies, what ``init="auto"`` would try.
+    neither is registered, what ``init="auto"`` would try.
     """
     names = [s for s in _STARTS if s in initializers()]
-    try:
-        names += [s.name for s in auto_plan(data)[0] if s.name not in names]
-    except DegenerateMotionError:
-        pass
+    if not names:  # neither installed: what auto would run (slower: sdp takes seconds)
+        try:
+            names = [s.name for s in auto_plan(data)[0]]
+        except DegenerateMotionError:
+            pass
     kept = None
     for name in names:
         spec = get_initializer(name)
