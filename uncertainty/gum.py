@@ -46,6 +46,7 @@ distance accuracy, path criteria or drift.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import partial
 
 import numpy as np
 from scipy.stats import t as student_t
@@ -445,24 +446,11 @@ def gum_budget(
     y = _point(estimate, data, pose, p, frame, None) * MM_PER_M
     z = rng.standard_normal((200_000, 3)) @ np.linalg.cholesky(total + 1e-18 * np.eye(3)).T
     radial = float(np.quantile(np.linalg.norm(z, axis=1), level))
-    mc = _monte_carlo(
-        estimate,
-        data,
-        pose,
-        p,
-        frame,
-        cov,
-        sources,
-        (mis, nu_m),
-        dof_cal,
-        y,
-        U,
-        u_c,
-        level,
-        trials,
-        digits,
-        rng,
-    )
+    # the Monte Carlo's inputs: each a covariance and its degrees of freedom (inf: Gaussian)
+    inputs = {"XYZ": (cov, dof_cal), "misfit": (mis, nu_m)}
+    inputs.update({key: (s.cov, s.dof) for key, s in zip("ACB", sources[3:6])})
+    point = partial(_point, estimate, data, pose, p, frame)
+    mc = _monte_carlo(point, inputs, (y, U, u_c), level, trials, digits, rng)
     return GumBudget(
         target=tuple(float(v) for v in p),
         frame=frame,
@@ -519,36 +507,22 @@ def _tolerance(u, digits):
     return 0.5 * 10.0**ell
 
 
-def _monte_carlo(
-    estimate,
-    data,
-    pose,
-    p,
-    frame,
-    cov,
-    sources,
-    mis,
-    dof_cal,
-    y0,
-    U,
-    u_c,
-    level,
-    trials,
-    digits,
-    rng,
-):
+def _monte_carlo(point, inputs, gum, level, trials, digits, rng):
+    """JCGM 101: ``point(xi)`` (M, 3) for drawn ``inputs`` against the GUM's ``(y, U, u_c)``."""
+    y0, U, u_c = gum
     a = (1 - level) / 2
     delta = _tolerance(u_c, digits)
-    use = {"A": sources[3], "C": sources[4], "B": sources[5]}
-    mis, nu_m = mis
+    cov, dof_cal = inputs["XYZ"]
+    mis, nu_m = inputs["misfit"]
+    use = {key: inputs[key] for key in "ACB"}
 
     def batch(M):
         d = _draw(cov, dof_cal, M, rng)
         xi = {"X": d[:, 0:6], "Y": d[:, 6:12], "Z": d[:, 12:18]}
-        for key, s in use.items():
-            if np.any(s.cov):
-                xi[key] = _draw(s.cov, s.dof, M, rng)
-        yy = _point(estimate, data, pose, p, frame, xi) * MM_PER_M
+        for key, (c, nu) in use.items():
+            if np.any(c):
+                xi[key] = _draw(c, nu, M, rng)
+        yy = point(xi) * MM_PER_M
         if np.any(mis):  # a scaled t with the misfit's degrees of freedom, as the GUM's k
             yy = yy + _draw(mis, nu_m, M, rng)
         lo, hi = np.quantile(yy, [a, 1 - a], axis=0)

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from ._target_args import add_location_arguments, check_location
+
 
 def add_arguments(p):
-    from uncertainty.budget import FRAMES
-
     p.add_argument(
         "--target",
         default=None,
@@ -15,23 +15,7 @@ def add_arguments(p):
         help="also a GUM (JCGM 100) budget of this target point in FRAME, millimetres, with the "
         "validated misfit as a source and the JCGM 101 Monte Carlo check",
     )
-    p.add_argument(
-        "--frame",
-        default="T",
-        help="frame of the target: " + "; ".join(f"{k}: {v}" for k, v in FRAMES.items()),
-    )
-    p.add_argument(
-        "--tracker-in-loop",
-        action="store_true",
-        help="the target is located through the tracker at use time (frames T, F2)",
-    )
-    p.add_argument(
-        "--robot-sd",
-        default=None,
-        metavar="ROT_DEG,TRANS_MM",
-        help="pose repeatability of the robot carrying the target (data sheet; default: the noise "
-        "model's)",
-    )
+    add_location_arguments(p)
     p.add_argument(
         "--k",
         default="ws",
@@ -46,41 +30,29 @@ def add_arguments(p):
     )
 
 
+def _keyword_or_number(text, option, keyword, kind, what):
+    """``text`` if it is ``keyword``, else ``kind(text)``; ``option`` names it in the error."""
+    if text == keyword:
+        return text
+    try:
+        return kind(text)
+    except ValueError:
+        raise ValueError(f"Expected `{option}` {keyword!r} or {what}, got {text!r}") from None
+
+
 def options(args):
     """The budget's checked options, or None without ``--target``."""
     if args.target is None:
         return None
-    from uncertainty.budget import FRAMES
-
-    from .report import _robot_sd, _target
-
-    if args.frame not in FRAMES:
-        raise ValueError(f"Expected `--frame` to be one of {', '.join(FRAMES)}, got {args.frame!r}")
-    if args.tracker_in_loop and args.frame not in ("T", "F2"):
-        raise ValueError(f"Expected `--frame` T or F2 with --tracker-in-loop, got {args.frame!r}")
-    k = args.k
-    if k != "ws":
-        try:
-            k = float(k)
-        except ValueError:
-            raise ValueError(f"Expected `--k` 'ws' or a number, got {args.k!r}") from None
-        if not np.isfinite(k) or k <= 0:
-            raise ValueError(f"Expected `--k` > 0, got {args.k!r}")
-    trials = args.mc_trials
-    if trials != "adaptive":
-        try:
-            trials = int(trials)
-        except ValueError:
-            raise ValueError(
-                f"Expected `--mc-trials` 'adaptive' or an integer, got {args.mc_trials!r}"
-            ) from None
-        if trials < 1000:
-            raise ValueError(f"Expected `--mc-trials` >= 1000, got {trials}")
+    where = check_location(args)
+    k = _keyword_or_number(args.k, "--k", "ws", float, "a number")
+    if k != "ws" and (not np.isfinite(k) or k <= 0):
+        raise ValueError(f"Expected `--k` > 0, got {args.k!r}")
+    trials = _keyword_or_number(args.mc_trials, "--mc-trials", "adaptive", int, "an integer")
+    if trials != "adaptive" and trials < 1000:
+        raise ValueError(f"Expected `--mc-trials` >= 1000, got {trials}")
     return {
-        "target": _target(args.target),
-        "frame": args.frame,
-        "robot_sd": _robot_sd(args.robot_sd),
-        "tracker_in_loop": args.tracker_in_loop,
+        **where,
         "coverage": k,
         "trials": trials,
     }

@@ -19,7 +19,7 @@ import numpy as np
 from relax.units import mm_to_m
 
 from ._common import add_noise_arguments, check_writable, load_data, noise_from_args, print_json
-from .report import _target
+from ._target_args import parse_target as _target
 
 NAME = "plan"
 HELP = "plan the poses to measure: N of the candidate configurations that minimise the error"

@@ -9,8 +9,8 @@ import numpy as np
 from relax.units import MM_PER_M, m_to_mm
 
 from ._common import check_writable, load_data, noise_from_args
+from ._target_args import parse_target as _target
 from .posterior import add_sampler_arguments, judged_estimate, sample
-from .report import _target
 
 NAME = "plot"
 HELP = (

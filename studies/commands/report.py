@@ -9,9 +9,8 @@ from pathlib import Path
 
 import numpy as np
 
-from relax.units import mm_to_m
-
-from ._common import init_line, print_json, rotation_translation
+from ._common import init_line, print_json
+from ._target_args import add_location_arguments, check_location
 from .posterior import add_sampler_arguments, sample
 
 NAME = "report"
@@ -23,16 +22,9 @@ ORDER = 31
 
 
 def add_arguments(p):
-    from uncertainty.budget import FRAMES
-
     add_sampler_arguments(p)
     p.add_argument(
         "--target", required=True, metavar="X,Y,Z", help="target point in FRAME, millimetres"
-    )
-    p.add_argument(
-        "--frame",
-        default="T",
-        help="frame of the target: " + "; ".join(f"{k}: {v}" for k, v in FRAMES.items()),
     )
     p.add_argument(
         "--tracker-mm",
@@ -41,19 +33,7 @@ def add_arguments(p):
         help="the tracker's 95%% radial error bound in mm, combined by root-sum-square (default: "
         "estimated from B's noise with --tracker-in-loop, else 0)",
     )
-    p.add_argument(
-        "--tracker-in-loop",
-        action="store_true",
-        help="the target is located through the tracker at use time (frames T and F2): without "
-        "--tracker-mm the tracker term is estimated from B's noise",
-    )
-    p.add_argument(
-        "--robot-sd",
-        default=None,
-        metavar="ROT_DEG,TRANS_MM",
-        help="per-axis pose error of the robot that carries the target at use time (C for "
-        "frames T and F2, A for E), from its data sheet (default: the posterior's noise model)",
-    )
+    add_location_arguments(p)
     p.add_argument("--out", required=True, metavar="DIR", help="folder for report.html")
     p.add_argument(
         "--json", action="store_true", help="print the budget and the report's path as JSON"
@@ -66,44 +46,13 @@ def add_arguments(p):
     )
 
 
-def _target(text):
-    try:
-        v = np.array([float(x) for x in text.split(",")])
-    except ValueError:
-        raise ValueError(
-            f"Expected `--target` as X,Y,Z in millimetres (three numbers), got {text!r}"
-        ) from None
-    if v.shape != (3,) or not np.all(np.isfinite(v)):
-        raise ValueError(
-            f"Expected `--target` as X,Y,Z in millimetres (three numbers), got {text!r}"
-        )
-    return mm_to_m(v)
-
-
-def _robot_sd(text):
-    """``--robot-sd`` ROT_DEG,TRANS_MM as (rad, m), or None."""
-    if text is None:
-        return None
-    rot, trans = rotation_translation(text, "--robot-sd")
-    if not (np.isfinite(rot) and np.isfinite(trans)) or rot < 0 or trans < 0:
-        raise ValueError(f"Expected `--robot-sd` >= 0 and finite, got {text!r}")
-    return rot, trans
-
-
 def run(args):
-    from uncertainty.budget import FRAMES, accuracy_budget
+    from uncertainty.budget import accuracy_budget
     from uncertainty.report import write_report
 
-    target = _target(args.target)
-    if args.frame not in FRAMES:
-        raise ValueError(f"Expected `--frame` to be one of {', '.join(FRAMES)}, got {args.frame!r}")
+    where = check_location(args)
     if args.tracker_mm is not None and (not np.isfinite(args.tracker_mm) or args.tracker_mm < 0):
         raise ValueError(f"Expected `--tracker-mm` >= 0, got {args.tracker_mm!r}")
-    if args.tracker_in_loop and args.frame not in ("T", "F2"):
-        raise ValueError(
-            f"Expected `--frame` T or F2 with --tracker-in-loop (a point on the tracked marker), "
-            f"got {args.frame!r}"
-        )
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise ValueError(f"Expected `--out` to be a folder, got the file {str(out)!r}")
@@ -112,7 +61,6 @@ def run(args):
             f"Refusing to overwrite {str(out / 'report.html')!r} "
             "(pass --force or choose another folder)"
         )
-    robot_sd = _robot_sd(args.robot_sd)
     data, post, verdict = sample(args)
     if post is None:
         return verdict.exit_code
@@ -121,13 +69,13 @@ def run(args):
     budget = accuracy_budget(
         post,
         data,
-        target,
-        args.frame,
+        where["target"],
+        where["frame"],
         tracker_95_mm=args.tracker_mm,
         rng=args.seed,
-        robot_sd=robot_sd,
+        robot_sd=where["robot_sd"],
         tracker_source="given (--tracker-mm)",
-        tracker_in_loop=args.tracker_in_loop,
+        tracker_in_loop=where["tracker_in_loop"],
     )
     from uncertainty.report_validation import report_checks
 

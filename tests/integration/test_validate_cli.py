@@ -48,6 +48,9 @@ def test_validate_text_random_splits(datafile, capsys):
         (["--target", "0,0,150", "--k", "two"], "--k"),
         (["--target", "0,0,150", "--mc-trials", "10"], "--mc-trials"),
         (["--target", "0,0", "--json"], "--target"),
+        (["--target", "0,0,150", "--frame", "Q"], "--frame"),
+        (["--target", "0,0,150", "--frame", "E", "--tracker-in-loop"], "--tracker-in-loop"),
+        (["--target", "0,0,150", "--robot-sd=-1,0"], "--robot-sd"),
     ],
 )
 def test_validate_errors_are_one_line(datafile, capsys, extra, match):
