@@ -58,13 +58,12 @@ def options(args):
     }
 
 
-def budget(data, args, opts, validation):
-    """The GUM budget of the calibration on all of ``data``, the validated misfit a source."""
-    from relax.calibrate import calibrate
+def budget(data, est, args, opts, validation):
+    """The GUM budget of ``est``, the calibration on all of ``data``, the validated misfit a
+    source."""
     from uncertainty.coverage import laplace_moments
     from uncertainty.gum import gum_budget
 
-    est = calibrate(data, init=args.init)
     _, cov, noise = laplace_moments(data, est)
     k = int(np.argmax(validation.widening()))
     misfit = (float(validation.widening()[k]), float(validation.widening_sd(args.seed)[k]))

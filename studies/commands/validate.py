@@ -12,7 +12,14 @@ import time
 
 import numpy as np
 
-from ._common import add_data_argument, add_init_argument, load_data, print_json
+from ._common import (
+    INCONSISTENT_MARK,
+    add_accept_argument,
+    add_data_argument,
+    add_init_argument,
+    load_data,
+    print_json,
+)
 
 NAME = "validate"
 HELP = (
@@ -51,6 +58,7 @@ def add_arguments(p):
     )
     p.add_argument("--seed", type=int, default=0, help="random seed of the splits (default 0)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
+    add_accept_argument(p)
     from . import _gum_args
 
     _gum_args.add_arguments(p)
@@ -73,8 +81,15 @@ def run(args):
     from . import _gum_args
 
     gum_options = _gum_args.options(args)  # checked before the work starts
+    from .posterior import judged_estimate
+
     t0 = time.process_time()
     data = load_data(args.file)
+    # the verdict calibrate reaches on all of the data: folds of data no X, Y, Z explains
+    # validate nothing, so they are refused (or marked) as in every command
+    est, verdict, go_on = judged_estimate(args, data, None)
+    if not go_on:
+        return verdict.exit_code
     val = validate(
         data,
         splits=args.splits,
@@ -85,10 +100,15 @@ def run(args):
         rng=args.seed,
     )
     summary = val.summary(rng=args.seed)
-    gum = None if gum_options is None else _gum_args.budget(data, args, gum_options, val)
+    gum = None if gum_options is None else _gum_args.budget(data, est, args, gum_options, val)
     cpu = time.process_time() - t0
     if args.json:
-        out = {"validation": summary, "note": RESIDUALS_NOTE, "cpu_time_total_s": cpu}
+        out = {
+            **verdict.to_dict(),
+            "validation": summary,
+            "note": RESIDUALS_NOTE,
+            "cpu_time_total_s": cpu,
+        }
         if gum is not None:
             out["gum"] = gum.to_dict()
         print_json(out)
@@ -99,10 +119,13 @@ def run(args):
         else f"{val.splits} random splits (training {100 * val.fraction:g} %)"
     )
     sizes = sorted({s["train"] for s in val.per_split})
+    if verdict.verdict == "inconsistent":
+        print(f"{INCONSISTENT_MARK} (accepted with --accept-inconsistent)")
     print(
         f"{data!r}: {scheme}, training {sizes[0]}-{sizes[-1]} joint measurements, "
         f"{val.posterior}, seed {args.seed}; chain {val.chain}"
     )
+    print(verdict.line())
     print(f"  {len(val.index)} held-out B predictions ({val.trials} distinct measurements)")
     pct = round(100 * val.level)
     print(
@@ -134,7 +157,8 @@ def run(args):
             f"  PIT histogram, {part} (10 bins, uniform {len(val.index) / 10:.0f} each): "
             + " ".join(str(int(v)) for v in hist[:, k])
         )
-    print(f"verdict: {val.verdict()}")
+    # "validation:", as report prints it: "verdict:" is the data's (ok, warning, ...) above
+    print(f"validation: {val.verdict()}")
     print(RESIDUALS_NOTE)
     if gum is not None:
         for line in gum.lines():

@@ -27,6 +27,7 @@ def test_validate_json(datafile, capsys):
         assert 0 <= lo <= v["coverage"][part] <= hi <= 1
         assert v["verdicts"][part] in ("held", "failed", "conservative")
     assert "Residuals are not accuracy" in res["note"]
+    assert res["verdict"] in ("ok", "warning") and isinstance(res["reasons"], list)
     g = res["gum"]
     assert len(g["combined_standard_uncertainty_mm"]) == 3 and g["monte_carlo"]["trials"] >= 20000
     assert any(r["source"] == "model misfit (validation)" for r in g["rows"])
@@ -36,7 +37,10 @@ def test_validate_text_random_splits(datafile, capsys):
     capsys.readouterr()
     assert main(["validate", str(datafile), "--splits", "3", "--fraction", "0.7"]) == 0
     out = capsys.readouterr().out
-    assert "3 random splits (training 70 %)" in out and "verdict: rotation:" in out
+    assert "3 random splits (training 70 %)" in out and "validation: rotation:" in out
+    # the data's verdict as every command prints it, the validation's apart from it
+    verdicts = [line for line in out.splitlines() if line.startswith("verdict:")]
+    assert len(verdicts) == 1 and verdicts[0].split()[1] in ("ok", "warning"), verdicts
     assert "PIT histogram, translation" in out and "cpu time" in out
 
 
@@ -66,3 +70,24 @@ def test_validate_nao_ten_folds_within_30_s_cpu(capsys):
     assert main(["validate", "nao", "--splits", "10"]) == 0
     assert time.process_time() - t0 <= 30
     assert "verdict:" in capsys.readouterr().out
+
+
+def test_validate_judges_the_data_as_every_command(tmp_path, capsys):
+    """B inverted: no X, Y, Z explains the file; validate refuses it (exit 3) as calibrate does,
+    and with --accept-inconsistent its output is marked."""
+    from relax import CalibrationData
+    from relax.io import save
+    from relax.se3 import inverse_transform
+    from studies.simulate import simulate
+
+    d = simulate(30, 0, rng=1).data
+    path = save(CalibrationData(d.A, inverse_transform(d.B), d.C), tmp_path / "inverted_b.csv")
+    capsys.readouterr()
+    assert main(["validate", str(path), "--splits", "3"]) == 3
+    cap = capsys.readouterr()
+    err = cap.err.strip().splitlines()
+    assert cap.out == "" and len(err) == 1 and err[0].startswith("axbycz: error: inconsistent")
+    assert main(["validate", str(path), "--splits", "3", "--accept-inconsistent"]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith("INCONSISTENT DATA") and "\nverdict: inconsistent" in out
+    assert "validation: rotation:" in out
