@@ -60,8 +60,11 @@ def calibrate(
     robust : {None, "huber", "cauchy", "consensus", "consensus+huber", "consensus+cauchy"}
         Robust estimation after the initializer (see :mod:`relax.robust`):
         a consensus stage over random subsets with ``init`` (seeded), and/or
-        the Huber or Cauchy loss by reweighting the ``"ml"`` refiner. Each
-        measurement's inlier flag is in ``diagnostics["inliers"]``.
+        the Huber or Cauchy loss by reweighting the ``"ml"`` refiner. Every row of
+        ``data.measurements()`` (the joint rows, then the paired held-still rows) is
+        reweighted and flagged alike; the flags, shape (``data.n_measurements``,), are in
+        ``diagnostics["inliers"]`` (:func:`relax.contracts.inlier_flags`), their order in
+        ``diagnostics["robust"]["rows"]``.
     **refine_options
         Passed to :func:`relax.refine`.
 
@@ -115,10 +118,11 @@ def calibrate(
         out = _refine(data, est, objective=objective, noise=noise, **refine_options)
         inliers = None
     # How precisely the motions determine each part, at the result and under its noise model.
+    # The flags index every row of data.measurements(): the inliers among them, as joint rows.
     used = (
         data
         if inliers is None
-        else data.subset(np.flatnonzero(inliers))
+        else data.as_measurements().subset(np.flatnonzero(inliers))
         if inliers.sum() >= 3
         else None
     )

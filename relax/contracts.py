@@ -141,8 +141,11 @@ class ConsistencyRecord(TypedDict):
     median_translation_mm: float
     rms_rotation_deg: float
     rms_translation_mm: float
-    #: Fraction of measurements flagged as inliers.
+    #: Fraction of the rows judged that are flagged as inliers.
     inlier_fraction: float
+    #: The rows judged, those the fit used: ``{"joint": n, "held_still": k, "n": N}``
+    #: (:func:`relax.diagnostics.consistency.fitted_rows`).
+    rows: dict
     #: ``"given"`` or ``"plausible default"``: what the residuals were compared with.
     noise: str
     #: Whether some X, Y, Z explains the data.
@@ -224,7 +227,7 @@ class ConsensusRecord(TypedDict):
     #: The initializer fitted to each subset.
     init: str
     best_median_score: float
-    #: Inlier flags of the best hypothesis, shape (n,).
+    #: Inlier flags of the best hypothesis, shape (N,): the rows of ``data.measurements()``.
     inliers: np.ndarray
     wall_time_s: float
 
@@ -232,13 +235,17 @@ class ConsensusRecord(TypedDict):
 class RobustRecord(TypedDict):
     """``diagnostics["robust"]``: robust estimation (``calibrate(robust=...)``)."""
 
-    #: Inlier flags, shape (n,) (also ``diagnostics["inliers"]``).
+    #: Inlier flags, shape (N,), one per row of ``CalibrationData.measurements()`` (the joint
+    #: rows, then the paired held-still rows; also ``diagnostics["inliers"]``).
     inliers: np.ndarray
     n_inliers: int
     scales: ScalesRecord
+    #: What the flags and weights index: ``{"joint": n, "held_still": k, "order": ...}``
+    #: (N = n + k; :data:`relax.robust.ROWS_ORDER`).
+    rows: dict
     #: A consensus stage ran.
     consensus: NotRequired[ConsensusRecord]
-    #: A loss ran (``"huber"``, ``"cauchy"``): its tuning constant, final weights (n,), ...
+    #: A loss ran (``"huber"``, ``"cauchy"``): its tuning constant, final weights (N,), ...
     loss: NotRequired[str]
     tuning: NotRequired[float]
     weights: NotRequired[np.ndarray]
@@ -280,7 +287,9 @@ class CalibrateDiagnostics(RefineDiagnostics):
     identifiability: IdentifiabilityRecord
     #: ``robust=...``: the robust stage.
     robust: NotRequired[RobustRecord]
-    #: ``robust=...``: each measurement's inlier flag, shape (n,) (read with :func:`inlier_flags`).
+    #: ``robust=...``: each measurement row's inlier flag, shape (N,): the joint rows, then the
+    #: paired held-still rows of ``CalibrationData.measurements()`` (read with
+    #: :func:`inlier_flags`).
     inliers: NotRequired[np.ndarray]
 
 
@@ -381,7 +390,11 @@ def noise_model(estimate) -> NoiseModel | None:
 
 
 def inlier_flags(estimate, n: int) -> np.ndarray:
-    """Each measurement's inlier flag, shape (n,): ``diagnostics["inliers"]``, else all True."""
+    """Each measurement row's inlier flag, shape (n,): ``diagnostics["inliers"]``, else all True.
+
+    ``n`` is the number of rows of ``data.measurements()`` (``data.n_measurements``: the joint
+    rows, then the paired held-still rows), which a robust fit's flags index.
+    """
     flags = estimate.diagnostics.get("inliers")
     return np.ones(n, bool) if flags is None else np.asarray(flags, bool)
 

@@ -215,6 +215,28 @@ class CalibrationData:
         extra = self._extra_rows()
         return self.n + (0 if extra is None else extra["A"].shape[0])
 
+    def measurement_rows(self) -> tuple[np.ndarray, np.ndarray]:
+        """Which group each row of :meth:`measurements` comes from, and its index there.
+
+        Returns
+        -------
+        kind : ndarray of str, shape (N,)
+            ``"joint"``, or the held-still kind (``"A"``, ``"C"``, ``"B"``: the constant
+            measurement) of the row.
+        index : ndarray of int, shape (N,)
+            The row's index in its own arrays (``A``, or ``A_he``, ``A_fc``, ``A_fb``), from 0.
+        """
+        sizes = [("joint", self.n)]
+        if self._extra_rows() is not None:
+            sizes += [
+                (kind, getattr(self, f"A_{sfx}").shape[0])
+                for kind, (sfx, _) in HELD_STILL.items()
+                if self.has_held_still(kind)
+            ]
+        kind = np.concatenate([np.full(m, k) for k, m in sizes])
+        index = np.concatenate([np.arange(m) for _, m in sizes])
+        return kind, index
+
     def as_measurements(self) -> CalibrationData:
         """A data set whose joint rows are :meth:`measurements` and that has no held-still group
         (itself where there are no paired held-still rows): what the refiner and the information

@@ -79,6 +79,8 @@ BAD_INPUT = 2
 OUTLIER_WARN_FRACTION = 0.1
 #: Outlier indices listed in the note (the rest are counted).
 _LISTED = 20
+#: How an outlier's group is named (:meth:`relax.data.CalibrationData.measurement_rows` kinds).
+_GROUP_NAMES = {"joint": "joint", "A": "hand-eye", "C": "C-fixed", "B": "B-fixed"}
 #: The robust method ``check`` tries when the fit as given is inconsistent (``--robust`` alone).
 _ROBUST_HINT = "consensus+huber"
 
@@ -255,7 +257,8 @@ def _counts(data):
 
 
 def _outlier_flags(est, r, n):
-    """The fit's outliers: a robust fit's own flags, else residuals beyond the chi-square cut.
+    """The fit's outliers, shape (n,) over the rows of ``data.measurements()`` (joint, then
+    paired held-still): a robust fit's own flags, else residuals beyond the chi-square cut.
 
     Without a robust fit the cut is applied at B scales from the median residual norms (50 %
     breakdown), as the robust stages of :mod:`relax.robust` do.
@@ -271,9 +274,9 @@ def _calibration(data, est, noise, robust):
     Without a robust fit, outliers are looked for only in a fit that explains the data: the
     residuals of one that does not say nothing about single measurements.
     """
-    _, _, r = median_residuals(data, est)
+    _, _, r = median_residuals(data, est)  # every row of data.measurements()
     cons = est.diagnostics["consistency"]
-    flags = _outlier_flags(est, r, data.n)
+    flags = _outlier_flags(est, r, len(r))
     if robust is None and not cons["consistent"]:
         flags[:] = False
     out_idx = np.flatnonzero(flags)
@@ -286,9 +289,12 @@ def _calibration(data, est, noise, robust):
         "predicted_sd": est.diagnostics.get("identifiability", {}).get("predicted_sd"),
         "expected_noise": None if noise is None else noise.to_dict(),
     }
+    kind, row = data.measurement_rows()
     outliers = [
         {
             "index": int(i),
+            "group": _GROUP_NAMES[str(kind[i])],
+            "row": int(row[i]),
             "rotation_deg": float(rad_to_deg(np.linalg.norm(r[i, :3]))),
             "translation_mm": float(m_to_mm(np.linalg.norm(r[i, 3:]))),
         }
@@ -296,15 +302,17 @@ def _calibration(data, est, noise, robust):
     ]
     found = []
     if out_idx.size:
-        listed = ", ".join(map(str, out_idx[:_LISTED])) + (" ..." if out_idx.size > _LISTED else "")
+        listed = ", ".join(f"{_GROUP_NAMES[str(kind[i])]} {row[i]}" for i in out_idx[:_LISTED]) + (
+            " ..." if out_idx.size > _LISTED else ""
+        )
         advice = "" if robust else "; `--robust` leaves such measurements out of the fit"
-        heavy = out_idx.size > OUTLIER_WARN_FRACTION * data.n
+        heavy = out_idx.size > OUTLIER_WARN_FRACTION * len(r)
         found.append(
             Finding(
                 "warning" if heavy else "note",
                 "outliers",
-                f"{out_idx.size} of {data.n} measurements suspected as outliers (rows of the "
-                f"joint group, from 0): {listed}{advice}",
+                f"{out_idx.size} of {len(r)} measurements suspected as outliers (group and row "
+                f"in it, from 0): {listed}{advice}",
             )
         )
     return cal, outliers, found
@@ -320,11 +328,12 @@ def _robust_hint(data, init, noise):
         return None
     if not est.diagnostics["consistency"]["consistent"]:
         return None
-    kept = int(inlier_flags(est, data.n).sum())
+    n = data.n_measurements
+    kept = int(inlier_flags(est, n).sum())
     return Finding(
         "note",
         "outliers",
-        f"with `--robust` the data fit: {data.n - kept} of {data.n} measurements left out as "
+        f"with `--robust` the data fit: {n - kept} of {n} measurements left out as "
         f"outliers, median residuals {est.diagnostics['consistency']['median_rotation_deg']:.3g} "
         f"deg, {est.diagnostics['consistency']['median_translation_mm']:.3g} mm",
     )

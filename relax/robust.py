@@ -1,6 +1,6 @@
 r"""Robust estimation: Huber and Cauchy losses by reweighting, and a consensus stage before them.
 
-*Robust losses.* Each measurement's whitened residual norm
+*Robust losses.* Each measurement row's whitened residual norm
 :math:`e_i = \lVert \Sigma^{-1/2} r_i \rVert` (six components; :math:`e_i^2 \sim
 \chi^2_6` for an inlier) gets the weight of an M-estimator,
 
@@ -13,7 +13,9 @@ and the shared refiner (:func:`relax.refiner.refine`, objective ``"ml"``)
 minimises :math:`\sum_i w_i e_i^2`; iterating to a fixed point of the weights
 (iteratively reweighted least squares) minimises :math:`\sum_i \rho(e_i)`.
 When no noise model is given, the scales are estimated robustly each
-iteration from the median residual norms (50% breakdown). Once the weights
+iteration from the median residual norms (50% breakdown). The rows are those of
+:meth:`relax.data.CalibrationData.measurements`: the joint rows and the paired
+held-still rows are weighted, flagged and left out alike. Once the weights
 settle, the measurements whose squared whitened residual exceeds the 0.999
 quantile of :math:`\chi^2_6` are flagged as outliers and the rest are refitted
 by plain ML, the refiner estimating the noise (A's and C's components too)
@@ -74,6 +76,7 @@ __all__ = [
     "robust_refine",
     "INLIER_CHI2",
     "TUNING",
+    "ROWS_ORDER",
 ]
 
 LOSSES = ("huber", "cauchy")
@@ -88,6 +91,11 @@ INLIER_CHI2 = float(chi2.ppf(0.999, 6))
 #: sigmas.
 _MEDIAN_NORM3 = float(np.sqrt(chi2.ppf(0.5, 3)))
 _FLOOR = 1e-12
+#: The rows that the weights and inlier flags of a robust fit index, in order.
+ROWS_ORDER = (
+    "the rows of CalibrationData.measurements(): the joint rows, then the paired held-still "
+    "rows (A-, C-, then B-fixed groups, each in stored order)"
+)
 
 
 def loss_weights(e, loss, c=None):
@@ -119,14 +127,28 @@ def whitened_norms(r, scales):
 
 
 def _residuals(data, Ts):
-    return tangent_residuals(data.A, data.B, data.C, *Ts, jacobian=False)[0]
+    """Tangent residuals of every row of ``data.measurements()``, shape (N, 6)."""
+    return tangent_residuals(*data.measurements(), *Ts, jacobian=False)[0]
 
 
 def model_whitened_norms(data, Ts, model):
-    """``e_i = |L_i r_i|``, each residual whitened by its covariance under ``model``, shape (n,)."""
-    r, _, P = tangent_residuals(data.A, data.B, data.C, *Ts, jacobian=False)
-    L = model.whitening(data.A, Ts[0], Ts[2], P)
+    """``e_i = |L_i r_i|``, each residual whitened by its covariance under ``model``, shape (N,).
+
+    One per row of ``data.measurements()`` (the joint rows, then the paired held-still rows).
+    """
+    A, B, C = data.measurements()
+    r, _, P = tangent_residuals(A, B, C, *Ts, jacobian=False)
+    L = model.whitening(A, Ts[0], Ts[2], P)
     return np.linalg.norm(np.einsum("nij,nj->ni", L, r), axis=1)
+
+
+def _rows(data):
+    """What the flags and weights (N,) index: counts and order of ``data.measurements()``."""
+    return {
+        "joint": data.n,
+        "held_still": data.n_measurements - data.n,
+        "order": ROWS_ORDER,
+    }
 
 
 def _model_of(est, noise):
@@ -206,10 +228,13 @@ def irls(
     Returns
     -------
     Estimate
-        ``diagnostics["robust"]`` holds the loss, weights (n,), the inlier
-        flags (n,), the noise scales and the iteration count;
-        ``diagnostics["inliers"]`` repeats the flags. A measurement is an
+        ``diagnostics["robust"]`` holds the loss, weights (N,), the inlier
+        flags (N,), the noise scales, the iteration count and ``rows`` (what
+        the N entries are: :data:`ROWS_ORDER`, the joint and held-still
+        counts); ``diagnostics["inliers"]`` repeats the flags. A row is an
         inlier when its squared whitened residual is below :data:`INLIER_CHI2`.
+        N is ``data.n_measurements``: every row of ``data.measurements()``,
+        joint and paired held-still alike, is weighted and flagged.
     """
     if loss not in LOSSES:
         raise ValueError(f"Expected `loss` to be one of {LOSSES}, got {loss!r}")
@@ -237,6 +262,7 @@ def irls(
         "scales": _scales_info(model, noise is None),
         "iterations": it,
         "final_refit": bool(final_refit),
+        "rows": _rows(data),
         "wall_time_s": time.perf_counter() - t0,
     }
     diag = {
@@ -300,7 +326,11 @@ def consensus(
     Estimate
         The ML refit of the best hypothesis's inliers (weights 0/1);
         ``diagnostics["robust"]["consensus"]`` holds trials, subset size, the
-        best median score, the inlier flags and the stage's wall time.
+        best median score, the inlier flags and the stage's wall time. The
+        subsets are drawn from the joint rows (the held-still groups stay
+        whole, as the initializers take them); every hypothesis is scored and
+        the inliers flagged over all N rows of ``data.measurements()``
+        (:data:`ROWS_ORDER`).
     """
     t0 = time.perf_counter()
     rng = np.random.default_rng(rng)
@@ -361,7 +391,7 @@ def consensus(
     inliers = e**2 <= INLIER_CHI2
     if inliers.sum() < max(s, 3):
         # Too few within the cut (a poor best subset): keep the better half rather than give up.
-        inliers = np.isin(np.arange(n), np.argsort(e)[: max(s, n // 2)])
+        inliers = np.isin(np.arange(e.size), np.argsort(e)[: max(s, e.size // 2)])
     t_consensus = time.perf_counter() - t0
     out, inliers, model = _inlier_refit(data, best, inliers, noise, max_nfev)
     info = {
@@ -381,6 +411,7 @@ def consensus(
             "inliers": inliers,
             "n_inliers": int(inliers.sum()),
             "scales": _scales_info(model, noise is None),
+            "rows": _rows(data),
         },
         "inliers": inliers,
     }

@@ -26,8 +26,10 @@ from .consistency import (
     check_conventions,
     check_magnitudes,
     check_units,
+    fitted_rows,
     inverted,
     median_residuals,
+    rows_text,
 )
 from .conventions import Ranking, Scored, rank_hypotheses
 from .findings import LEVELS, Finding
@@ -74,6 +76,8 @@ __all__ = [
     "check_conventions",
     "inverted",
     "median_residuals",
+    "fitted_rows",
+    "rows_text",
     "attempt",
     "PLAUSIBLE_NOISE",
     "CONSISTENCY_FACTOR",

@@ -14,10 +14,11 @@ from __future__ import annotations
 
 import itertools
 import warnings
+from dataclasses import replace
 
 import numpy as np
 
-from ..data import CalibrationData
+from ..data import HELD_STILL, CalibrationData
 from ..residuals import tangent_residuals
 from ..se3 import inverse_transform
 from ..units import deg_to_rad, m_to_mm, rad_to_deg
@@ -30,6 +31,8 @@ __all__ = [
     "check_conventions",
     "inverted",
     "median_residuals",
+    "fitted_rows",
+    "rows_text",
     "attempt",
     "PLAUSIBLE_NOISE",
     "CONSISTENCY_FACTOR",
@@ -84,25 +87,40 @@ def check_consistency(
     plausible : (float, float)
         Per-axis (rad, m) residual deviations still plausible when ``noise`` is None.
     factor : float
-    inliers : ndarray of bool, shape (n,), optional
-        Judge only these (a robust fit's inliers); fewer than half inliers is inconsistent by
-        itself.
+    inliers : ndarray of bool, shape (N,), optional
+        Judge only these (a robust fit's inliers, over the same rows); fewer than half inliers
+        is inconsistent by itself.
 
     Returns
     -------
     dict
         ``consistent`` (bool), ``median_rotation_deg``, ``median_translation_mm``,
         ``rms_rotation_deg``, ``rms_translation_mm``, ``limit_rotation_deg``,
-        ``limit_translation_mm``, ``inlier_fraction``, ``message`` and ``reason`` (the message
-        without its advice, for ``axbycz check``, which is that advice).
+        ``limit_translation_mm``, ``inlier_fraction``, ``rows`` (the rows judged, see
+        :func:`fitted_rows`), ``message`` and ``reason`` (the message without its advice, for
+        ``axbycz check``, which is that advice).
+
+    Notes
+    -----
+    The rows judged are those the fit used (:func:`fitted_rows`): every row of
+    ``data.measurements()`` (joint and paired held-still) unless the estimate's
+    ``diagnostics["rows"]`` says it fitted the joint rows only (``"frobenius"``,
+    ``"two-stage"``).
     """
     Ts = estimate.transforms if hasattr(estimate, "transforms") else tuple(estimate)
-    r = tangent_residuals(data.A, data.B, data.C, *Ts, jacobian=False)[0]
+    (A, B, C), rows = fitted_rows(data, estimate)
+    r, _, P = tangent_residuals(A, B, C, *Ts, jacobian=False)
+    N = len(r)
     rot, tr = np.linalg.norm(r[:, :3], axis=1), np.linalg.norm(r[:, 3:], axis=1)
-    use = np.ones(data.n, bool) if inliers is None else np.asarray(inliers, bool)
+    use = np.ones(N, bool) if inliers is None else np.asarray(inliers, bool)
+    if use.shape != (N,):
+        raise ValueError(
+            f"Expected `inliers` to have shape ({N},) (the rows fitted: {rows_text(rows)}), "
+            f"got {use.shape}"
+        )
     frac = float(use.mean())
     if not use.any():  # no inliers at all: judge (and report) the residuals of every measurement
-        use = np.ones(data.n, bool)
+        use = np.ones(N, bool)
     med_r, med_t = float(np.median(rot[use])), float(np.median(tr[use]))
     out = {
         "median_rotation_deg": float(rad_to_deg(med_r)),
@@ -110,6 +128,7 @@ def check_consistency(
         "rms_rotation_deg": float(rad_to_deg(np.sqrt(np.mean(rot**2)))),
         "rms_translation_mm": float(m_to_mm(np.sqrt(np.mean(tr**2)))),
         "inlier_fraction": frac,
+        "rows": rows,
         "noise": "given" if noise is not None else "plausible default",
     }
     why = []
@@ -117,8 +136,7 @@ def check_consistency(
         why.append(f"only {100 * frac:.0f}% of the measurements are inliers")
     if noise is not None:
         # Each residual whitened by its own propagated covariance: e^2 ~ chi^2_6 under the model.
-        _, _, P = tangent_residuals(data.A, data.B, data.C, *Ts, jacobian=False)
-        L = noise.whitening(data.A, Ts[0], Ts[2], P)
+        L = noise.whitening(A, Ts[0], Ts[2], P)
         e = np.linalg.norm(np.einsum("nij,nj->ni", L, r), axis=1)
         med_e = float(np.median(e[use]))
         lim_e = factor * _MEDIAN_NORM6
@@ -153,6 +171,35 @@ def check_consistency(
             + " (check frame conventions and units with `axbycz check`, and row correspondence)"
         )
     return out
+
+
+def fitted_rows(data, estimate=None):
+    """The rows a fit at ``estimate`` used, and their counts.
+
+    Every row of ``data.measurements()`` (the joint rows, then the paired held-still rows),
+    unless ``estimate.diagnostics["rows"]`` records that the fit used none of the held-still
+    rows (the ``"frobenius"`` and ``"two-stage"`` objectives): then the joint rows.
+
+    Returns
+    -------
+    (A, B, C) : tuple of ndarray, shape (N, 4, 4)
+    rows : dict
+        ``{"joint": n, "held_still": k, "n": N}``.
+    """
+    record = getattr(estimate, "diagnostics", {}).get("rows")
+    if record is not None and record.get("held_still", 0) == 0:
+        arrays = (data.A, data.B, data.C)
+    else:
+        arrays = data.measurements()
+    N = len(arrays[0])
+    return arrays, {"joint": data.n, "held_still": N - data.n, "n": N}
+
+
+def rows_text(rows):
+    """``"45: 5 joint + 40 held-still"`` (or ``"5"``) for a :func:`fitted_rows` count."""
+    if not rows.get("held_still"):
+        return f"{rows['n']}"
+    return f"{rows['n']}: {rows['joint']} joint + {rows['held_still']} held-still"
 
 
 def check_magnitudes(data, limit=MAX_TRANSLATION_M):
@@ -206,34 +253,30 @@ def check_units(data, limit=MM_SUSPECT) -> list:
 def inverted(data, which) -> CalibrationData:
     """``data`` with the measurements named in ``which`` (a subset of ``"ABC"``) inverted.
 
-    The held-still groups' A, B, C are inverted with the joint ones.
+    Every held-still group's A, B, C are inverted with the joint ones (and kept, so that the
+    inverted data have the same rows as ``data``).
     """
-
-    def inv(key, T):
-        return inverse_transform(T) if key[0] in which and T is not None else T
-
-    return CalibrationData(
-        inv("A", data.A),
-        inv("B", data.B),
-        inv("C", data.C),
-        inv("A", data.A_he),
-        inv("B", data.B_he),
-        inv("C", data.C_he),
-        data.he_group,
-        data.name,
-    )
+    keys = ["A", "B", "C"] + [f"{m}_{sfx}" for sfx, _ in HELD_STILL.values() for m in "ABC"]
+    flipped = {
+        k: inverse_transform(getattr(data, k))
+        for k in keys
+        if k[0] in which and getattr(data, k) is not None
+    }
+    return replace(data, **flipped, metadata=dict(data.metadata))
 
 
 def median_residuals(data, estimate):
-    """Median rotation (deg) and translation (mm) residual norms at ``estimate``, and the residuals.
+    """Median rotation (deg) and translation (mm) residual norms at ``estimate``, and the residuals,
+    over the rows the fit used (:func:`fitted_rows`: every row of ``data.measurements()``, the
+    joint rows then the paired held-still rows, unless it fitted the joint rows only).
 
     Returns
     -------
     rotation_deg, translation_mm : float
-    r : ndarray, shape (n, 6)
+    r : ndarray, shape (N, 6)
         Tangent residuals (rad, m).
     """
-    r = tangent_residuals(data.A, data.B, data.C, *estimate.transforms, jacobian=False)[0]
+    r = tangent_residuals(*fitted_rows(data, estimate)[0], *estimate.transforms, jacobian=False)[0]
     return (
         float(rad_to_deg(np.median(np.linalg.norm(r[:, :3], axis=1)))),
         float(m_to_mm(np.median(np.linalg.norm(r[:, 3:], axis=1)))),

@@ -8,6 +8,7 @@ the log-likelihood, and by identity with the joint-only path where no held-still
 
 import dataclasses
 import json
+import warnings
 
 import numpy as np
 import pytest
@@ -209,3 +210,46 @@ def test_npz_keeps_whether_held_still_rows_are_paired(tmp_path):
     assert load(tmp_path / "p.npz").held_still_paired is True
     with pytest.raises(ValueError, match="save it as .npz"):
         save(unpaired, tmp_path / "u.csv")
+
+
+def _planted_hand_eye_outlier(seed=6, row=7):
+    """``two_groups`` with a gross error (about 15 deg, 70 mm) in hand-eye row ``row``'s B."""
+    data, truth = two_groups(n=5, noise=B_ONLY, seed=seed)
+    B_he = data.B_he.copy()
+    B_he[row] = B_he[row] @ exp_se3(np.array([0.2, -0.1, 0.15, 0.05, 0.03, -0.04]))
+    return dataclasses.replace(data, B_he=B_he), truth
+
+
+@pytest.mark.parametrize("robust", ["huber", "cauchy", "consensus"])
+def test_robust_losses_flag_and_drop_a_held_still_outlier(robust):
+    """The robust stages weigh every row of ``measurements()`` alike: a planted outlier among
+    the hand-eye rows is flagged (row 5 + 7 of the 45) and left out; the result is the plain ML
+    fit of the data without that row (an independent fit)."""
+    bad, truth = _planted_hand_eye_outlier()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the plain fit's degeneracy and consistency warnings
+        est = calibrate(bad, robust=robust)
+        plain = calibrate(bad)
+    d = est.diagnostics
+    assert d["inliers"].shape == (45,)
+    assert np.flatnonzero(~d["inliers"]).tolist() == [5 + 7]
+    assert d["robust"]["rows"]["joint"] == 5 and d["robust"]["rows"]["held_still"] == 40
+    if robust != "consensus":
+        assert d["robust"]["weights"][12] < 0.05 * np.median(d["robust"]["weights"])
+    keep = np.arange(M) != 7
+    clean = dataclasses.replace(
+        bad, A_he=bad.A_he[keep], B_he=bad.B_he[keep], C_he=bad.C_he[keep], he_group=None
+    )
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        ref = calibrate(clean)
+    for a, b in zip(est.transforms, ref.transforms):
+        assert np.abs(a - b).max() < 1e-7
+
+    # the outlier drags the plain fit's translations by millimetres (2.6 mm measured), not the
+    # robust one's (0.1 mm; B noise 0.5 mm per axis)
+    def trans_error(e):
+        return max(np.abs(a - b)[:3, 3].max() for a, b in zip(e.transforms, truth))
+
+    assert trans_error(plain) > 1.5e-3 > 5e-4 > trans_error(est)
+    assert d["consistency"]["rows"] == {"joint": 5, "held_still": 40, "n": 45}

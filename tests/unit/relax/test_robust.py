@@ -87,7 +87,8 @@ def test_robust_on_clean_data_matches_ml_and_flags_nearly_all_inliers():
     for robust in ("huber", "cauchy", "consensus+huber"):
         est = calibrate(sim.data, robust=robust)
         inl = est.diagnostics["inliers"]
-        assert inl.shape == (60,) and inl.dtype == bool
+        # one flag per row of measurements(): 60 joint rows, then the 30 hand-eye rows
+        assert inl.shape == (sim.data.n_measurements,) == (90,) and inl.dtype == bool
         assert inl.mean() >= 0.95, (
             robust
         )  # false-alarm rate of the 0.999 chi^2 cut is well below 5%
