@@ -6,7 +6,7 @@ import sys
 import warnings
 
 from relax.calibrate import calibrate
-from relax.diagnostics import check_magnitudes
+from relax.diagnostics import check_magnitudes, fitted_rows, rows_text
 from relax.errors import InconsistentDataWarning
 from relax.metrics import b_errors, summarize_b_errors
 from relax.quality import estimate_findings, judge
@@ -137,7 +137,9 @@ def run(args):
             robust=args.robust,
             noise=noise_from_args(args),
         )
-    summary = summarize_b_errors(b_errors(data.A, data.B, data.C, *est.transforms))
+    # Over every row the fit used (joint and paired held-still), as the consistency check judges.
+    rows_used, rows = fitted_rows(data, est)
+    summary = {**summarize_b_errors(b_errors(*rows_used, *est.transforms)), "rows": rows}
     verdict = judge(estimate_findings(data, est), est)
     if not refuse_or_mark(verdict, args.accept_inconsistent, est):
         return verdict.exit_code
@@ -164,7 +166,7 @@ def run(args):
     print(verdict.line())
     for name, T in zip("XYZ", est.transforms):
         print(f"{name} =\n{_matrix(T)}")
-    print(f"B residuals: {figures_line(est.diagnostics['consistency'])} (n = {summary['n']})")
+    print(f"B residuals: {figures_line(est.diagnostics['consistency'])} (n = {rows_text(rows)})")
     total = est.wall_time + (est.initial.wall_time if est.initial is not None else 0.0)
     print(f"time {1e3 * total:.2f} ms")
     if args.certify == "se3":

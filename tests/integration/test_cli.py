@@ -42,7 +42,9 @@ def _printed(out):
         rows = lines[i + 1 : i + 5]
         mats[k] = np.array([[float(v) for v in ln.strip(" []").split()] for ln in rows])
     m = re.search(
-        r"B residuals: median (\S+) deg, (\S+) mm; RMS (\S+) deg, (\S+) mm \(n = (\d+)\)", out
+        r"B residuals: median (\S+) deg, (\S+) mm; RMS (\S+) deg, (\S+) mm "
+        r"\(n = (\d+): (\d+) joint \+ (\d+) held-still\)",
+        out,
     )
     return mats, [float(v) for v in m.groups()]
 
@@ -54,7 +56,8 @@ def test_calibrate_human_readable(sim_csv, tmp_path, capsys):
     mats, figures = _printed(capsys.readouterr().out)
     for k, T in zip("XYZ", sim.truth):
         np.testing.assert_allclose(mats[k], T, atol=5e-7 + 1e-9)
-    assert figures == [0.0, 0.0, 0.0, 0.0, 40]
+    # every row the fit used: the 40 joint rows and the 20 (paired) hand-eye rows
+    assert figures == [0.0, 0.0, 0.0, 0.0, 60, 40, 20]
     # Noisy: the printed text is the library's estimate and its B errors (relax.metrics), to the
     # printed precision (6 decimals for the matrices, 4 for the figures: half a unit of each).
     noisy = simulate(n=40, m=20, noise=B_ONLY, rng=3)
@@ -65,10 +68,11 @@ def test_calibrate_human_readable(sim_csv, tmp_path, capsys):
     est = calibrate(data)
     for k, T in zip("XYZ", est.transforms):
         np.testing.assert_allclose(mats[k], T, atol=5e-7 + 1e-9)
-    want = summarize_b_errors(b_errors(data.A, data.B, data.C, *est.transforms))
+    want = summarize_b_errors(b_errors(*data.measurements(), *est.transforms))
     keys = [f"{s}_{q}" for s in ("median", "rms") for q in ("rotation_deg", "translation_mm")]
     np.testing.assert_allclose(figures[:4], [want[k] for k in keys], atol=5e-5 + 1e-9)
-    assert figures[4] == want["n"] == 40 and figures[0] > 0.05  # B noise 0.2 deg per axis
+    assert figures[4:] == [want["n"], 40, 20] == [60, 40, 20]
+    assert figures[0] > 0.05  # B noise 0.2 deg per axis
 
 
 def test_simulate_writes_and_refuses_to_overwrite(tmp_path, capsys):

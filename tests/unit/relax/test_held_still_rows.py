@@ -15,7 +15,7 @@ import pytest
 
 from relax import calibrate
 from relax.data import CalibrationData
-from relax.diagnostics import check_motions, predicted_precision
+from relax.diagnostics import check_consistency, check_motions, predicted_precision
 from relax.errors import DegenerateMotionError
 from relax.estimate import Estimate
 from relax.io import load, save
@@ -253,3 +253,33 @@ def test_robust_losses_flag_and_drop_a_held_still_outlier(robust):
 
     assert trans_error(plain) > 1.5e-3 > 5e-4 > trans_error(est)
     assert d["consistency"]["rows"] == {"joint": 5, "held_still": 40, "n": 45}
+
+
+def test_consistency_judges_every_row_the_fit_used(tmp_path, capsys):
+    """At the truth, joint rows that fit and 40 held-still rows 5 cm off: inconsistent over the
+    45 rows (judged over the 5 joint rows alone, as before, it passed); unpaired, the 5 joint
+    rows are the measurements and are consistent. The CLI reports the residuals of all rows."""
+    data, truth = two_groups(n=5, noise=B_ONLY, seed=1)
+    shift = np.eye(4)
+    shift[:3, 3] = [0.05, 0.0, 0.0]
+    off = dataclasses.replace(data, B_he=data.B_he @ shift, B_fc=data.B_fc @ shift)
+    at_truth = Estimate(*truth, method="truth")
+    cons = check_consistency(off, at_truth)
+    assert cons["rows"] == {"joint": 5, "held_still": 40, "n": 45}
+    assert not cons["consistent"] and cons["median_translation_mm"] > 40
+    joint = check_consistency(dataclasses.replace(off, held_still_paired=False), at_truth)
+    assert joint["rows"]["n"] == 5 and joint["consistent"]
+    assert joint["median_translation_mm"] < 5
+    # the CLI's residual line and JSON: every row of the fit, the same figures as the record
+    path = tmp_path / "two_groups.csv"
+    save(data, path)
+    assert main(["calibrate", str(path)]) == 0
+    out = capsys.readouterr().out
+    assert "(n = 45: 5 joint + 40 held-still)" in out
+    assert main(["calibrate", str(path), "--json"]) == 0
+    res = json.loads(capsys.readouterr().out)
+    assert res["residuals"]["n"] == 45 and res["residuals"]["rows"]["held_still"] == 40
+    assert res["diagnostics"]["consistency"]["rows"]["n"] == 45
+    # the joint-row objectives fit the joint rows only, and are judged on them
+    fro = calibrate(load(path), objective="frobenius")
+    assert fro.diagnostics["consistency"]["rows"] == {"joint": 5, "held_still": 0, "n": 5}
