@@ -35,13 +35,17 @@ def test_check_json_is_one_object_with_the_verdict(files):
     clean, inverted = files
     rc, out, _ = run_main("check", clean, "--json")
     rep = json.loads(out)
-    assert rc == 0 and rep["verdict"] == "ok" and rep["repair"] is None
+    assert rc == 0 and rep["verdict"] == "ok"
+    # The repair search (axbycz repair's hypotheses) finds nothing to change in a clean file...
+    assert rep["repair"]["verdict"] == "nothing to repair" and rep["repair"]["changes"] == []
     assert isinstance(rep["findings"], list) and rep["reasons"] == []
     rc, out, _ = run_main("check", inverted, "--json")
     rep = json.loads(out)
     assert rc == 3 and rep["verdict"] == "inconsistent"
     whats = [f["what"] for f in rep["findings"]]
     assert "consistency" in whats and "convention" in whats
+    # ... and names the planted mistake in the inverted one.
+    assert rep["repair"]["changes"] == ["B inverted (the file held the inverse transforms)"]
 
 
 def test_check_reads_once_per_message_and_names_no_missing_option(files):
