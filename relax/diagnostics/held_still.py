@@ -8,9 +8,10 @@ the motion checks count them as motions. :func:`detect_held_still` finds runs of
 over which A, B or C stays within a stated repeatability; :func:`tag_held_still` adds them to the
 data set as held-still groups.
 
-The rows stay joint measurements too, as in the bundled NAO data (whose joint file is its
-held-still rows): they satisfy :math:`A X B = Y C Z` like any other row, and a set of held-still
-groups with few moving rows would otherwise leave the refiner almost nothing.
+Tagged rows leave the joint rows (held-still rows are measurements of the refiner too), except
+where too few joint rows would remain: then they stay joint rows as well, as in the bundled NAO
+data (whose joint file is its held-still rows), so that the initializers that need joint rows
+still have them.
 """
 
 from __future__ import annotations
@@ -22,13 +23,22 @@ import numpy as np
 from ..data import HELD_STILL, CalibrationData
 from ..units import deg_to_rad, m_to_mm, rad_to_deg
 
-__all__ = ["StillRun", "detect_held_still", "tag_held_still", "REPEATABILITY", "MIN_ROWS"]
+__all__ = [
+    "StillRun",
+    "detect_held_still",
+    "tag_held_still",
+    "REPEATABILITY",
+    "MIN_ROWS",
+    "MIN_JOINT",
+]
 
 #: Default repeatability (rotation rad, translation m) within which a held-still pose stays:
 #: 0.01 deg and 0.1 mm, an industrial robot's encoders at rest.
 REPEATABILITY = (float(deg_to_rad(0.01)), 1e-4)
 #: Fewest consecutive rows that make a held-still group.
 MIN_ROWS = 5
+#: Fewest joint rows left when tagged rows leave the joint rows (else they stay joint rows too).
+MIN_JOINT = 10
 #: A run's poses may spread this many repeatabilities from its first (slow drift is motion).
 _SPREAD = 2.0
 #: Who is held still, in words.
@@ -143,11 +153,16 @@ def detect_held_still(data, repeatability=REPEATABILITY, min_rows=MIN_ROWS) -> l
     return sorted(out, key=lambda r: (r.start, r.kind))
 
 
-def tag_held_still(data, runs) -> tuple[CalibrationData, list[tuple[StillRun, str]]]:
-    """``data`` with ``runs`` added as held-still groups (the rows stay joint rows too).
+def tag_held_still(
+    data, runs, min_joint=MIN_JOINT
+) -> tuple[CalibrationData, list[tuple[StillRun, str]]]:
+    """``data`` with ``runs`` made held-still groups.
 
-    Runs of a kind the data set already has a group of are left alone (the data set states its
-    held-still structure already, as the bundled NAO data does).
+    The tagged rows leave the joint rows (held-still rows are measurements of the refiner, the
+    information and the posterior all the same, :meth:`relax.data.CalibrationData.measurements`)
+    unless fewer than ``min_joint`` joint rows would remain; then they stay joint rows too, as in
+    the bundled NAO data (copies are counted once). Runs of a kind the data set already has a
+    group of are left alone (the data set states its held-still structure already).
 
     Returns
     -------
@@ -157,16 +172,20 @@ def tag_held_still(data, runs) -> tuple[CalibrationData, list[tuple[StillRun, st
         Each run added and its CSV group label (``hand_eye:0``, ...).
     """
     tagged, fields = [], {}
+    moved = np.zeros(data.n, dtype=bool)
     for kind in "ABC":
         mine = [r for r in runs if r.kind == kind]
         if not mine or data.has_held_still(kind):
             continue
         sfx, label = HELD_STILL[kind]
         rows = np.concatenate([np.arange(r.start, r.stop) for r in mine])
+        moved[rows] = True
         group = np.concatenate([np.full(r.rows, k) for k, r in enumerate(mine)])
         fields.update({f"{m}_{sfx}": getattr(data, m)[rows] for m in "ABC"})
         fields[f"{sfx}_group"] = group
         tagged += [(r, f"{label}:{k}") for k, r in enumerate(mine)]
     if not fields:
         return data, []
+    if np.count_nonzero(~moved) >= min_joint:
+        fields.update({m: getattr(data, m)[~moved] for m in "ABC"})
     return replace(data, metadata=dict(data.metadata), **fields), tagged
