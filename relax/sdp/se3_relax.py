@@ -65,6 +65,9 @@ noise model; shared 2-core machine at load 5-7):
   null(J) applied through the sparse J (no dense basis), a Cholesky factorisation as the PSD
   test before any eigendecomposition, the start's eigendecomposition shared with the search
   and ``M^T M`` formed once. The lift's size does not grow with n.
+- With the normalised weights (:data:`WEIGHT_REFERENCE`), the damped polish and the estimate's
+  basin, in interleaved runs of ``studies.bench_certify`` (load 11): median 33.4 ms at n = 120,
+  1x (49.0 before), 46.7 ms at 10x (60.3 before), 3-5 search evaluations (5-13 before).
 - Through the CLI (ML estimate, noise estimated by the refiner; n = 40 and 120 at the paper's
   noise): tight, the certified optimum 0.013-0.020 deg and 0.09-0.35 mm from the ML estimate.
 
@@ -191,14 +194,14 @@ def surrogate_weights(data, estimate, noise=None):
 def normalised_weights(data, estimate, noise=None):
     r""":func:`surrogate_weights` divided by one common scale, so the surrogate is scale-invariant.
 
-    The scale ``c`` is the median over measurements of each one's largest weight
-    (:math:`\max(1/\sigma_{r,i}, \|W_i\|_2)`): the weights are then O(1) whatever the noise
-    level, and so are ``Q`` and its multipliers. Before, the weights grew as the estimated noise
-    went to zero (noise-free data: the refiner's floor of 1e-12), ``Q`` reached 1e27 and the
-    multiplier search, whose gradient in the multipliers shrinks as ``Q`` grows, stopped at
-    once: not certified. The relative gap, the eigenvalue tests and the optimum do not depend
-    on ``c``; the cost in the noise model's units (a chi-square) is ``c**2`` times the
-    normalised one.
+    The scale ``c`` makes the median over measurements of each one's largest weight
+    (:math:`\max(1/\sigma_{r,i}, \|W_i\|_2)`) equal to :data:`WEIGHT_REFERENCE`: the weights
+    are then the same size whatever the noise level, and so are ``Q`` and its multipliers.
+    Before, the weights grew as the estimated noise went to zero (noise-free data: the
+    refiner's floor of 1e-12), ``Q`` reached 1e27 and the multiplier search, whose gradient in
+    the multipliers shrinks as ``Q`` grows, stopped at once: not certified. The relative gap,
+    the eigenvalue tests and the optimum do not depend on ``c``; the cost in the noise model's
+    units (a chi-square) is ``c**2`` times the normalised one.
 
     Returns
     -------
@@ -209,8 +212,17 @@ def normalised_weights(data, estimate, noise=None):
     """
     sd, W = surrogate_weights(data, estimate, noise)
     largest = np.maximum(1.0 / sd, np.linalg.norm(W, ord=2, axis=(1, 2)))
-    c = float(np.median(largest))
+    c = float(np.median(largest)) / WEIGHT_REFERENCE
     return sd * c, W / c, c
+
+
+#: The median measurement's largest weight after :func:`normalised_weights`. Any fixed value
+#: makes the surrogate scale-invariant; the multiplier search (L-BFGS in the multipliers' own
+#: units) is not indifferent to which. Measured search evaluations on 10 sets each (the truth as
+#: the estimate, paper's Table 2 noise): at n = 120, 10x, references 1 / 3 / 10 / 30 / 100 /
+#: 1000 took 4-23 / 3-9 / 3-5 / 3-10 / 5-11 / 8-17; at n = 30, 10x, 1 took 7-600 (one set not
+#: certified), 10 took 3-5.
+WEIGHT_REFERENCE = 10.0
 
 
 def length_unit(X, Y, Z):
@@ -261,14 +273,20 @@ def polish(Q, X, Y, Z, L, max_iter=50, tol=1e-13, M=None):
 
     z = lift_vector(X, Y, Z, L)
     f, qz = cost_and_qz(z)
-    # z^T Q z rounds at about eps |z|^T |Q| |z| (terms that cancel): a step within that is no rise.
-    slack = (
-        0.0
-        if M is not None
-        else 16 * np.finfo(float).eps * float(np.abs(z) @ np.abs(Q) @ np.abs(z))
-    )
+    # The cost rounds at about eps |z|^T |Q| |z| (z^T Q z: terms that cancel) or 2 eps |r| ||M||z||
+    # (|M z|^2, r = M z): a step within that is no rise, so the steps go on sharpening the
+    # stationarity (that the multipliers need) after the cost stops falling visibly.
+    eps = float(np.finfo(float).eps)
+    absQ, absM = (np.abs(Q), None) if M is None else (None, np.abs(M))
+
+    def slack_at(z, f):
+        if M is None:
+            return 16 * eps * float(np.abs(z) @ absQ @ np.abs(z))
+        return 16 * eps * np.sqrt(f) * float(np.linalg.norm(absM @ np.abs(z)))
+
     lam = 1e-9
     for it in range(1, max_iter + 1):
+        slack = slack_at(z, f)
         J = tangent_jacobian(X, Y, Z, L)
         H = J.T @ Q @ J
         H = 0.5 * (H + H.T)
