@@ -68,7 +68,13 @@ ROUGH_SLACK = 3.0
 
 
 def check_consistency(
-    data, estimate, noise=None, plausible=PLAUSIBLE_NOISE, factor=CONSISTENCY_FACTOR, inliers=None
+    data,
+    estimate,
+    noise=None,
+    plausible=PLAUSIBLE_NOISE,
+    factor=CONSISTENCY_FACTOR,
+    inliers=None,
+    residuals=None,
 ) -> dict:
     r"""Whether the residuals at ``estimate`` are within plausible noise.
 
@@ -90,6 +96,9 @@ def check_consistency(
     inliers : ndarray of bool, shape (N,), optional
         Judge only these (a robust fit's inliers, over the same rows); fewer than half inliers
         is inconsistent by itself.
+    residuals : ndarray, shape (N, 6), optional
+        The tangent residuals at ``estimate`` of the rows :func:`fitted_rows` gives, when the
+        caller has them already (used when ``noise`` is None).
 
     Returns
     -------
@@ -109,7 +118,10 @@ def check_consistency(
     """
     Ts = estimate.transforms if hasattr(estimate, "transforms") else tuple(estimate)
     (A, B, C), rows = fitted_rows(data, estimate)
-    r, _, P = tangent_residuals(A, B, C, *Ts, jacobian=False)
+    if residuals is None or noise is not None:
+        r, _, P = tangent_residuals(A, B, C, *Ts, jacobian=False)
+    else:
+        r = np.asarray(residuals)
     N = len(r)
     rot, tr = np.linalg.norm(r[:, :3], axis=1), np.linalg.norm(r[:, 3:], axis=1)
     use = np.ones(N, bool) if inliers is None else np.asarray(inliers, bool)

@@ -45,8 +45,14 @@ from ..registry import auto_plan, get_initializer, initializers
 from ..residuals import tangent_residuals
 from ..translation import solve_translations, solve_translations_and_scale
 from ..units import m_to_mm, rad_to_deg
-from .consistency import check_consistency
-from .hypotheses import Hypothesis, apply_hypothesis, conventions, partner_estimate
+from .consistency import check_consistency, fitted_rows
+from .hypotheses import (
+    Hypothesis,
+    apply_hypothesis,
+    conventions,
+    partner_estimate,
+    stream_inverses,
+)
 
 __all__ = [
     "Scored",
@@ -298,15 +304,25 @@ class _Scorer:
         self.data, self.robust, self.scale, self.max_nfev = data, robust, scale, max_nfev
         self.n = data.n
         self.penalty = 0.5 * np.log(self.n)
+        self.inverses = stream_inverses(data)
+
+    def apply(self, h):
+        """``data`` with ``h`` undone, from the shared inverses and without re-validation (the
+        screen's many hypotheses are all the validated file's own transforms)."""
+        return apply_hypothesis(self.data, h, inverses=self.inverses, check=False)
 
     def scored(self, h, d, Ts, refined):
         est = Ts if isinstance(Ts, Estimate) else Estimate(*Ts, method="hypothesis")
-        r = tangent_residuals(d.A, d.B, d.C, *est.transforms, jacobian=False)[0]
+        # One evaluation of the residuals for the score (the joint rows, first) and consistency
+        # (every row the fit used).
+        (A, B, C), _ = fitted_rows(d, est)
+        r_all = tangent_residuals(A, B, C, *est.transforms, jacobian=False)[0]
+        r = r_all[: d.n]
         if not np.isfinite(r).all():
             return None
         nll, sigma = _per_row(r, self.robust)
         score = self.n * nll + (self.penalty if h.scale != 1.0 else 0.0)
-        cons = check_consistency(d, est)
+        cons = check_consistency(d, est, residuals=r_all)
         return Scored(
             h,
             float(score),
@@ -331,27 +347,30 @@ class _Scorer:
         The scaled variant is kept where the LS scale is more than :data:`SCALE_TOL` from 1; the
         LS scale is recorded either way (``scale_fit``).
         """
-        d = apply_hypothesis(self.data, h)
+        d = self.apply(h)
         est, degenerate = _closed_form(d, fallback)
         if est is None:
             return []
         R = [T[:3, :3] for T in est.transforms]
         variants = []
-        Ts, _ = _quiet(solve_translations, d.A, d.B, d.C, *R)
+        if est.method == "kron":  # its translations are this very least squares
+            Ts = est.transforms
+        else:
+            Ts, _ = _quiet(solve_translations, d.A, d.B, d.C, *R)
         s_fit = self.scale_fit(d, R)
         if Ts is not None:
             variants.append((h, d, Ts))
         s_new = _snapped(h.scale * s_fit) if s_fit is not None and not degenerate else 1.0
         if s_new != 1.0:
             hs = replace(h, scale=s_new)
-            ds = apply_hypothesis(self.data, hs)
+            ds = self.apply(hs)
             Ts_s, _ = _quiet(solve_translations, ds.A, ds.B, ds.C, *R)
             if Ts_s is not None:
                 variants.append((hs, ds, Ts_s))
         out = []
         for hv, dv, Tv in variants:
             for hp, dp, Tp in ((hv, dv, Tv), (hv.partner(), None, partner_estimate(Tv))):
-                dp = apply_hypothesis(self.data, hp) if dp is None else dp
+                dp = self.apply(hp) if dp is None else dp
                 sc = self.scored(hp, dp, Tp, False)
                 if sc is not None:
                     sc.degenerate = degenerate
@@ -361,7 +380,7 @@ class _Scorer:
 
     def refined(self, h, start):
         """``h`` after the capped refinement from ``start`` (B's scale re-estimated once)."""
-        d = apply_hypothesis(self.data, h)
+        d = self.apply(h)
         est, _ = _quiet(refine, d, start, objective="ml", noise="B", max_nfev=self.max_nfev)
         if est is None:
             return None
@@ -370,7 +389,7 @@ class _Scorer:
         s_new = _snapped(h.scale * s_fit) if h.scale != 1.0 and s_fit is not None else h.scale
         if s_new != h.scale:
             h = replace(h, scale=s_new)
-            d = apply_hypothesis(self.data, h)
+            d = self.apply(h)
             X, Y, Z = est.transforms
             Ts, _ = _quiet(solve_translations, d.A, d.B, d.C, X[:3, :3], Y[:3, :3], Z[:3, :3])
             if Ts is not None:

@@ -21,14 +21,21 @@ translation. They are one *class* (:meth:`Hypothesis.class_key`).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import MISSING, dataclass, fields, replace
 
 import numpy as np
 
 from ..data import HELD_STILL, CalibrationData
 from ..se3 import inverse_transform
 
-__all__ = ["Hypothesis", "apply_hypothesis", "conventions", "partner_estimate", "scale_words"]
+__all__ = [
+    "Hypothesis",
+    "apply_hypothesis",
+    "conventions",
+    "partner_estimate",
+    "scale_words",
+    "stream_inverses",
+]
 
 #: Scales named in words: the factor, what it means.
 _NAMED_SCALES = (
@@ -160,36 +167,91 @@ def _lagged(A, B, C, stream, k):
     return tuple(streams[m][mine if m == stream else rest] for m in "ABC")
 
 
-def _fixed(h, A, B, C):
-    """Scale, inversions and the robots' exchange of ``h`` on one set of (A, B, C)."""
+def _fixed(h, A, B, C, inv=None):
+    """Scale, inversions and the robots' exchange of ``h`` on one set of (A, B, C).
+
+    ``inv``: the inverses of (A, B, C) when known (the same rows), used where the stream is not
+    rescaled.
+    """
     if h.scale != 1.0:
         B = np.array(B)
         B[:, :3, 3] *= h.scale
-    A, B, C = (inverse_transform(T) if m in h.inverted else T for m, T in zip("ABC", (A, B, C)))
+        inv = None if inv is None else (inv[0], None, inv[2])
+    out = []
+    for k, (m, T) in enumerate(zip("ABC", (A, B, C))):
+        if m in h.inverted:
+            T = inv[k] if inv is not None and inv[k] is not None else inverse_transform(T)
+        out.append(T)
+    A, B, C = out
     return (C, B, A) if h.swap else (A, B, C)
 
 
-def apply_hypothesis(data, h) -> CalibrationData:
+def stream_inverses(data) -> dict:
+    """The inverses of every stream of ``data``, ``{(suffix, stream): (m, 4, 4)}`` (suffix ``""``
+    for the joint rows, else the held-still group's), computed once for the hypotheses that share
+    them (:func:`apply_hypothesis`'s ``inverses``)."""
+    out = {("", m): inverse_transform(getattr(data, m)) for m in "ABC"}
+    for sfx, _ in HELD_STILL.values():
+        if getattr(data, f"A_{sfx}") is not None:
+            out.update({(sfx, m): inverse_transform(getattr(data, f"{m}_{sfx}")) for m in "ABC"})
+    return out
+
+
+def _unchecked(**kw) -> CalibrationData:
+    """A data set of arrays taken from a validated one (sliced, inverted, rescaled): built
+    without :class:`CalibrationData`'s validation and copies, the arrays made read-only."""
+    d = object.__new__(CalibrationData)
+    for f in fields(CalibrationData):
+        if f.name in kw:
+            v = kw[f.name]
+        else:
+            v = f.default if f.default is not MISSING else f.default_factory()
+        if isinstance(v, np.ndarray) and v.flags.writeable:
+            v = v.view()
+            v.setflags(write=False)
+        object.__setattr__(d, f.name, v)
+    return d
+
+
+def apply_hypothesis(data, h, *, inverses=None, check=True) -> CalibrationData:
     """``data`` with the mistakes ``h`` names undone (a new data set; ``data`` is unchanged).
 
     Held-still groups get the same scale, inversions and exchange (with the robots exchanged,
     the A-fixed group becomes the C-fixed one and back); a lag concerns the joint rows only.
+
+    Parameters
+    ----------
+    data : CalibrationData
+    h : Hypothesis
+    inverses : dict, optional
+        :func:`stream_inverses` of ``data``, reused instead of inverting again (a screen of many
+        hypotheses on one file).
+    check : bool
+        Validate the new data set as :class:`CalibrationData` does. False skips it (and the
+        copies): the transforms are ``data``'s own, validated already, sliced, inverted or
+        rescaled.
     """
     if not isinstance(h, Hypothesis):
         raise ValueError(f"Expected `h` to be a Hypothesis, got {type(h).__name__}")
     if abs(h.lag) >= data.n - 2:
         raise ValueError(f"Expected `lag` below {data.n - 2} for {data.n} rows, got {h.lag}")
-    joint = _fixed(h, *_lagged(data.A, data.B, data.C, h.lag_stream, h.lag))
+    inv = None
+    if inverses is not None:
+        inv = _lagged(*(inverses[("", m)] for m in "ABC"), h.lag_stream, h.lag)
+    joint = _fixed(h, *_lagged(data.A, data.B, data.C, h.lag_stream, h.lag), inv)
     kw = {}
     for kind, (sfx, _) in HELD_STILL.items():
         if not data.has_held_still(kind):
             continue
         new = {"A": "C", "C": "A"}.get(kind, kind) if h.swap else kind
         nsfx = HELD_STILL[new][0]
-        parts = _fixed(h, *(getattr(data, f"{m}_{sfx}") for m in "ABC"))
+        inv = None if inverses is None else tuple(inverses[(sfx, m)] for m in "ABC")
+        parts = _fixed(h, *(getattr(data, f"{m}_{sfx}") for m in "ABC"), inv)
         kw.update({f"{m}_{nsfx}": T for m, T in zip("ABC", parts)})
         kw[f"{nsfx}_group"] = getattr(data, f"{sfx}_group")
-    return CalibrationData(*joint, name=data.name, metadata=dict(data.metadata), **kw)
+    build = CalibrationData if check else _unchecked
+    kw.update(zip("ABC", joint))
+    return build(name=data.name, metadata=dict(data.metadata), **kw)
 
 
 def partner_estimate(Ts):

@@ -13,10 +13,14 @@ Puma560, Table 2 noise) of three kinds:
 
 The clock is the process's CPU time with one BLAS thread (median of repeated calls after a warm-up,
 :func:`studies.bench.methods.cpu_time`), so other load on a shared machine inflates it less than
-wall time. Columns: CPU ms of calibrate, check and their ratio; the same with ``--robust``
-(consensus+huber) for both, and check --robust over a plain calibrate.
+wall time. Columns: CPU ms of calibrate, check without the repair search (``--no-repair``) and
+their ratio; ``check+R``, check as the CLI runs it (with ``axbycz repair``'s hypothesis search,
+:func:`relax.diagnostics.rank_hypotheses`) and its ratio to calibrate; ``repair``
+(:func:`relax.repair.repair_data`) and its ratio; the same with ``--robust`` (consensus+huber)
+for calibrate and check (``--no-robust`` skips them), and check --robust over a plain calibrate.
 
-Run as ``python -m studies.bench.check [--sizes 10,40,120,150] [--kinds joint,hand-eye,outliers]``.
+Run as ``python -m studies.bench.check [--sizes 10,40,120,150] [--kinds joint,hand-eye,outliers]
+[--no-robust]``.
 
 Measured on 21 Dec 2026 (the shared 2-core machine, loaded; n = 10, 40, 120, 150): check over
 calibrate 2.8, 2.5, 2.2, 1.6 (joint) and 3.3, 2.7, 2.8, 2.5 (hand-eye); check --robust over
@@ -62,13 +66,24 @@ def data_set(kind, n, seed=0):
     return CalibrationData(d.A, B, d.C)
 
 
-def measure(data, quick=False):
-    """Median CPU seconds of calibrate, check, calibrate --robust, check --robust on ``data``."""
+def measure(data, quick=False, robust=True):
+    """Median CPU seconds on ``data`` of calibrate, check (``--no-repair``), check as the CLI runs
+    it (with ``axbycz repair``'s hypothesis search), ``repair`` (the search and the held-still
+    tagging, :func:`relax.repair.repair_data`), then calibrate --robust and check --robust (NaN
+    when not ``robust``)."""
     from relax import calibrate
     from relax.errors import DegenerateMotionError
     from relax.quality import check_data
+    from relax.repair import repair_data
 
+    from ..commands.check import _repair
     from .methods import cpu_time
+
+    def rep():
+        try:
+            repair_data(data)
+        except ValueError:  # fewer than 10 joint rows: check reports it, as here
+            pass
 
     def cal(robust):
         def run():
@@ -80,9 +95,15 @@ def measure(data, quick=False):
         return run
 
     reps = {"min_total": 0.0, "min_reps": 2 if quick else 5}
-    return (
+    out = (
         cpu_time(cal(None), **reps)[0],
         cpu_time(lambda: check_data(data, "auto"), **reps)[0],
+        cpu_time(lambda: check_data(data, "auto", repair=_repair), **reps)[0],
+        cpu_time(rep, **reps)[0],
+    )
+    if not robust:
+        return out + (float("nan"), float("nan"))
+    return out + (
         cpu_time(cal(ROBUST), **reps)[0],
         cpu_time(lambda: check_data(data, "auto", robust=ROBUST), **reps)[0],
     )
@@ -93,6 +114,7 @@ def main(argv=None):
     parser.add_argument("--sizes", default=",".join(map(str, SIZES)), help="comma-separated n")
     parser.add_argument("--kinds", default=",".join(KINDS), help=f"of {', '.join(KINDS)}")
     parser.add_argument("--quick", action="store_true", help="fewer repetitions")
+    parser.add_argument("--no-robust", action="store_true", help="skip the --robust columns")
     args = parser.parse_args(argv)
     kinds = [k for k in args.kinds.split(",") if k]
     unknown = sorted(set(kinds) - set(KINDS))
@@ -101,13 +123,17 @@ def main(argv=None):
     warnings.simplefilter("ignore")  # refused and uncertified cases are rows, not warnings
     print(
         f"{'kind':>9} {'n':>4} {'calibrate':>10} {'check':>8} {'ratio':>6} "
+        f"{'check+R':>8} {'ratio':>6} {'repair':>8} {'ratio':>6} "
         f"{'cal -r':>8} {'check -r':>9} {'ratio':>6} {'/cal':>6}   (CPU ms, one BLAS thread)"
     )
     for kind in kinds:
         for n in (int(x) for x in args.sizes.split(",") if x):
-            c, k, cr, kr = (1e3 * t for t in measure(data_set(kind, n), args.quick))
+            c, k, kR, rep, cr, kr = (
+                1e3 * t for t in measure(data_set(kind, n), args.quick, not args.no_robust)
+            )
             print(
                 f"{kind:>9} {n:4d} {c:10.1f} {k:8.1f} {k / c:6.2f} "
+                f"{kR:8.1f} {kR / c:6.2f} {rep:8.1f} {rep / c:6.2f} "
                 f"{cr:8.1f} {kr:9.1f} {kr / cr:6.2f} {kr / c:6.2f}"
             )
 
