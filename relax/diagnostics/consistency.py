@@ -96,9 +96,9 @@ def check_consistency(
     inliers : ndarray of bool, shape (N,), optional
         Judge only these (a robust fit's inliers, over the same rows); fewer than half inliers
         is inconsistent by itself.
-    residuals : ndarray, shape (N, 6), optional
-        The tangent residuals at ``estimate`` of the rows :func:`fitted_rows` gives, when the
-        caller has them already (used when ``noise`` is None).
+    residuals : (ndarray, dict), optional
+        The tangent residuals (N, 6) at ``estimate`` of the rows :func:`fitted_rows` gives and
+        its row counts, when the caller has them already (used when ``noise`` is None).
 
     Returns
     -------
@@ -117,11 +117,11 @@ def check_consistency(
     ``"two-stage"``).
     """
     Ts = estimate.transforms if hasattr(estimate, "transforms") else tuple(estimate)
-    (A, B, C), rows = fitted_rows(data, estimate)
     if residuals is None or noise is not None:
+        (A, B, C), rows = fitted_rows(data, estimate)
         r, _, P = tangent_residuals(A, B, C, *Ts, jacobian=False)
     else:
-        r = np.asarray(residuals)
+        r, rows = np.asarray(residuals[0]), residuals[1]
     N = len(r)
     rot, tr = np.linalg.norm(r[:, :3], axis=1), np.linalg.norm(r[:, 3:], axis=1)
     use = np.ones(N, bool) if inliers is None else np.asarray(inliers, bool)

@@ -315,14 +315,14 @@ class _Scorer:
         est = Ts if isinstance(Ts, Estimate) else Estimate(*Ts, method="hypothesis")
         # One evaluation of the residuals for the score (the joint rows, first) and consistency
         # (every row the fit used).
-        (A, B, C), _ = fitted_rows(d, est)
+        (A, B, C), rows = fitted_rows(d, est)
         r_all = tangent_residuals(A, B, C, *est.transforms, jacobian=False)[0]
         r = r_all[: d.n]
         if not np.isfinite(r).all():
             return None
         nll, sigma = _per_row(r, self.robust)
         score = self.n * nll + (self.penalty if h.scale != 1.0 else 0.0)
-        cons = check_consistency(d, est, residuals=r_all)
+        cons = check_consistency(d, est, residuals=(r_all, rows))
         return Scored(
             h,
             float(score),

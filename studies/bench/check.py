@@ -26,6 +26,10 @@ Measured on 21 Dec 2026 (the shared 2-core machine, loaded; n = 10, 40, 120, 150
 calibrate 2.8, 2.5, 2.2, 1.6 (joint) and 3.3, 2.7, 2.8, 2.5 (hand-eye); check --robust over
 calibrate --robust 1.0-1.4 (joint), 1.4-2.1 (hand-eye), i.e. 5.0-8.5x (joint) and 6.0-10.8x
 (hand-eye) a plain calibrate; outliers 3.2, 7.1, 9.8, 9.1 (the --robust attempt is most of it).
+With the repair search (``check+R``, joint; the same machine, loaded, ``--quick``): 5.9, 14.9,
+19.6, 14.3x calibrate and ``repair`` 3.1, 12.6, 15.5, 14.2x before the screen shared inverses and
+skipped re-validation; after: 5.2, 11.0, 11.9, 9.5x and 2.1, 6.9, 12.5, 8.6x (hand-eye, n = 10,
+40, 120: 4.9, 11.5, 10.7x and 1.6, 8.8, 9.4x, from 11.0, 22.9, 23.9x and 5.2, 17.3, 21.9x).
 Before the change this benchmark came with (issue 22), check_data took 9.5 s CPU on a joint set
 of n = 40 against 0.14 s for calibrate: an SDP per consensus subset and per convention.
 """
