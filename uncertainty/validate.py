@@ -43,6 +43,7 @@ from scipy.stats import beta, chi2
 from relax.calibrate import calibrate
 from relax.data import CalibrationData
 from relax.noise import NoiseModel
+from relax.quality import estimate_findings, judge
 from relax.residuals import tangent_residuals
 from relax.units import DEG_PER_RAD, MM_PER_M
 
@@ -390,6 +391,8 @@ class Validation:
             "widening_sd": dict(zip(PARTS, self.widening_sd(rng).tolist())),
             "verdicts": dict(zip(PARTS, self.verdicts())),
             "verdict": self.verdict(),
+            # the data verdict (relax.quality.judge) of each split's training fit
+            "split_verdicts": [s.get("verdict") for s in self.per_split],
             "reliability": {
                 "nominal": levels.tolist(),
                 **{part: rel[:, k].tolist() for k, part in enumerate(PARTS)},
@@ -469,7 +472,11 @@ def validate(
             -1,
         )
         parts.append((te, np.full(len(te), s), r, m, S, d2))
-        per_split.append({"train": int(len(tr)), "test": int(len(te)), "method": est.method})
+        # Each training part's fit judged as `calibrate` judges it (relax.quality.judge).
+        judged = judge(estimate_findings(train, est), est).verdict
+        per_split.append(
+            {"train": int(len(tr)), "test": int(len(te)), "method": est.method, "verdict": judged}
+        )
     index, split, r, m, S, d2 = (np.concatenate([p[k] for p in parts]) for k in range(6))
     return Validation(
         index=index,

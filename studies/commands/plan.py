@@ -6,7 +6,9 @@ whose X, Y, Z ``axbycz candidates`` uses to keep the marker in view (built-in ro
 restricted pools), with its simulated noise unless ``--noise-B`` is given.
 
 The JSON: ``selected`` holds 0-based indices of CANDIDATES' data rows (the header not counted),
-in measuring order; ``target_mm`` the target as given (mm, in ``frame``).
+in measuring order; ``target_mm`` the target as given (mm, in ``frame``). With ``--after`` alone,
+the data's fit is judged as ``calibrate`` judges it (``verdict``, ``reasons``; exit 3 for
+inconsistent data unless ``--accept-inconsistent``).
 """
 
 from __future__ import annotations
@@ -18,7 +20,16 @@ import numpy as np
 
 from relax.units import mm_to_m
 
-from ._common import add_noise_arguments, check_writable, load_data, noise_from_args, print_json
+from ._common import (
+    INCONSISTENT_MARK,
+    add_accept_argument,
+    add_noise_arguments,
+    check_writable,
+    load_data,
+    noise_from_args,
+    print_json,
+)
+from .posterior import judged_estimate
 from .report import _target
 
 NAME = "plan"
@@ -56,6 +67,7 @@ def add_arguments(p):
         p, "{what} noise, per-axis standard deviations (B needed unless --after or --prior builtin)"
     )
     p.add_argument("--after", default=None, help="data already measured: plan the next N")
+    add_accept_argument(p)
     p.add_argument("--out", default=None, help="write the chosen rows of CANDIDATES here")
     p.add_argument("--force", action="store_true", help="overwrite --out")
     p.add_argument("--random", type=int, default=100, help="random subsets for the comparison")
@@ -63,7 +75,12 @@ def add_arguments(p):
 
 
 def _inputs(args):
-    """Everything read and checked before any computation: (pool, prior, noise, I0, use, ...)."""
+    """Everything read and checked before any computation: (pool, prior, noise, I0, use, ...).
+
+    With ``--after`` alone the data are calibrated and judged (:func:`relax.quality.judge`, as
+    ``calibrate`` judges them); the verdict is the last item, None where nothing was fitted. An
+    inconsistent fit is refused (the prior is then None) unless ``--accept-inconsistent``.
+    """
     from uncertainty.budget import FRAMES
     from uncertainty.candidates import load_candidates, load_prior
 
@@ -78,6 +95,7 @@ def _inputs(args):
         )
     noise = noise_from_args(args)
     data = load_data(args.after) if args.after else None
+    verdict = None
     if args.prior == BUILTIN_PRIOR:
         from studies.scenarios import EXPERIMENT_TRUTH, POLARIS_NOISE
         from studies.simulate import noise_model
@@ -88,9 +106,9 @@ def _inputs(args):
     elif args.prior:
         prior = load_prior(args.prior)
     elif data is not None:
-        from relax.calibrate import calibrate
-
-        est = calibrate(data, noise=noise)
+        est, verdict, go_on = judged_estimate(args, data, noise)
+        if not go_on:
+            return (None,) * 7 + (verdict,)
         prior = est.transforms
         if noise is None:
             from relax.information import recorded_noise
@@ -108,14 +126,16 @@ def _inputs(args):
         )
     use = load_candidates(args.use) if args.use else pool
     target = _target(args.target) if args.target else mm_to_m(np.array(DEFAULT_TARGET_MM))
-    return out, pool, prior, noise, data, use, target
+    return out, pool, prior, noise, data, use, target, verdict
 
 
 def run(args):
     from uncertainty import design
 
     t0 = time.perf_counter()
-    out, pool, prior, noise, data, use, target = _inputs(args)
+    out, pool, prior, noise, data, use, target, verdict = _inputs(args)
+    if prior is None:  # the data of --after refused as inconsistent
+        return verdict.exit_code
     contributions = design.candidate_information(pool.A, pool.C, prior, noise)
     I0 = None if data is None else design.information_of(data, prior, noise)
     criterion = (
@@ -155,9 +175,15 @@ def run(args):
         "noise": noise.to_dict(),
         "wall_time_s": time.perf_counter() - t0,
     }
+    if verdict is not None:  # the fit of --after (relax.quality.judge)
+        result.update(verdict.to_dict())
     if args.json:
         print_json(result)
         return 0
+    if verdict is not None:
+        if verdict.verdict == "inconsistent":
+            print(f"{INCONSISTENT_MARK} (accepted with --accept-inconsistent)")
+        print(f"{args.after}: {verdict.line()}")
     p, r = predicted, rnd
     print(f"chosen {args.n} of {len(pool)} candidates ({d.method}), in measuring order:")
     print("  " + " ".join(str(i) for i in d.selected))

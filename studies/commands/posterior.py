@@ -83,15 +83,21 @@ def add_arguments(p):
 
 def judged_estimate(args, data, noise):
     """``calibrate``'s fit of ``data`` and its verdict (:func:`relax.quality.judge`), refused or
-    marked as ``calibrate`` does it: ``(estimate, verdict, go_on)``."""
+    marked as ``calibrate`` does it: ``(estimate, verdict, go_on)``.
+
+    Every command that fits the user's data before its own work uses it (``posterior``,
+    ``report``, ``plot``, ``validate``, ``plan --after``); ``args.init`` where the command has
+    ``--init``, else ``"auto"``, and ``args.accept_inconsistent``.
+    """
     from relax import calibrate
     from relax.errors import InconsistentDataWarning
     from relax.quality import estimate_findings, judge
+    from relax.registry import AUTO
 
     with warnings.catch_warnings():
         # Inconsistency is said once, by refuse_or_mark, not also as a stray warning line.
         warnings.simplefilter("ignore", InconsistentDataWarning)
-        est = calibrate(data, init=args.init, noise=noise)
+        est = calibrate(data, init=getattr(args, "init", AUTO), noise=noise)
     verdict = judge(estimate_findings(data, est), est)
     return est, verdict, refuse_or_mark(verdict, args.accept_inconsistent, est)
 

@@ -3,7 +3,10 @@
 K folds (or K random splits with ``--fraction``), each calibrated with its uncertainty on the
 training part alone; every held-out B predicted with its predictive distribution
 (:mod:`uncertainty.validate`), and, with ``--target``, the GUM budget of a target point with the
-validated misfit as one of its sources (:mod:`uncertainty.gum`).
+validated misfit as one of its sources (:mod:`uncertainty.gum`). The fit of all the data is first
+judged as ``calibrate`` judges it (:func:`relax.quality.judge`: ``verdict`` and ``reasons`` in the
+JSON, the ``verdict:`` line; exit 3 for inconsistent data unless ``--accept-inconsistent``); the
+coverage verdict of the predictions is ``validation.verdict`` (``validation verdict:``).
 """
 
 from __future__ import annotations
@@ -12,7 +15,15 @@ import time
 
 import numpy as np
 
-from ._common import add_data_argument, add_init_argument, load_data, print_json
+from ._common import (
+    INCONSISTENT_MARK,
+    add_accept_argument,
+    add_data_argument,
+    add_init_argument,
+    load_data,
+    print_json,
+)
+from .posterior import judged_estimate
 
 NAME = "validate"
 HELP = (
@@ -51,6 +62,7 @@ def add_arguments(p):
     )
     p.add_argument("--seed", type=int, default=0, help="random seed of the splits (default 0)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
+    add_accept_argument(p)
     from . import _gum_args
 
     _gum_args.add_arguments(p)
@@ -75,6 +87,11 @@ def run(args):
     gum_options = _gum_args.options(args)  # checked before the work starts
     t0 = time.process_time()
     data = load_data(args.file)
+    # The fit of all the data judged as `calibrate` judges it: inconsistent data are refused
+    # before the K calibrations (exit 3) unless --accept-inconsistent.
+    _, verdict, go_on = judged_estimate(args, data, None)
+    if not go_on:
+        return verdict.exit_code
     val = validate(
         data,
         splits=args.splits,
@@ -88,7 +105,12 @@ def run(args):
     gum = None if gum_options is None else _gum_args.budget(data, args, gum_options, val)
     cpu = time.process_time() - t0
     if args.json:
-        out = {"validation": summary, "note": RESIDUALS_NOTE, "cpu_time_total_s": cpu}
+        out = {
+            **verdict.to_dict(),
+            "validation": summary,
+            "note": RESIDUALS_NOTE,
+            "cpu_time_total_s": cpu,
+        }
         if gum is not None:
             out["gum"] = gum.to_dict()
         print_json(out)
@@ -99,10 +121,13 @@ def run(args):
         else f"{val.splits} random splits (training {100 * val.fraction:g} %)"
     )
     sizes = sorted({s["train"] for s in val.per_split})
+    if verdict.verdict == "inconsistent":
+        print(f"{INCONSISTENT_MARK} (accepted with --accept-inconsistent)")
     print(
         f"{data!r}: {scheme}, training {sizes[0]}-{sizes[-1]} joint measurements, "
         f"{val.posterior}, seed {args.seed}; chain {val.chain}"
     )
+    print(verdict.line())
     print(f"  {len(val.index)} held-out B predictions ({val.trials} distinct measurements)")
     pct = round(100 * val.level)
     print(
@@ -134,7 +159,8 @@ def run(args):
             f"  PIT histogram, {part} (10 bins, uniform {len(val.index) / 10:.0f} each): "
             + " ".join(str(int(v)) for v in hist[:, k])
         )
-    print(f"verdict: {val.verdict()}")
+    # The coverage verdict of the stated bound; the data's verdict is the line above.
+    print(f"validation verdict: {val.verdict()}")
     print(RESIDUALS_NOTE)
     if gum is not None:
         for line in gum.lines():

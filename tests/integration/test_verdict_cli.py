@@ -133,3 +133,27 @@ def test_check_shows_a_progress_bar_on_a_terminal_only(files, monkeypatch):
     assert f"{CHECK_STEPS}/{CHECK_STEPS}" in err.getvalue() and "check" in err.getvalue()
     rc, _, piped = run_main("check", clean)  # not a terminal: nothing on stderr
     assert rc == 0 and piped == ""
+
+
+def test_validate_and_plan_after_judge_alike(files, tmp_path):
+    """``validate`` and ``plan --after`` judge the fit of the data as ``calibrate`` does: exit 3
+    and nothing on stdout for inconsistent data, or, with ``--accept-inconsistent``, the verdict
+    in the JSON and the printed line; clean data say ok."""
+    clean, inverted = files
+    rc, out, err = run_main("validate", inverted, "--splits", "2")
+    assert rc == 3 and out == "" and "inconsistent data" in err
+    rc, out, _ = run_main("validate", inverted, "--splits", "2", "--accept-inconsistent", "--json")
+    res = json.loads(out)
+    assert rc == 0 and res["verdict"] == "inconsistent" and res["reasons"]
+    assert res["validation"]["split_verdicts"] == ["inconsistent"] * 2
+    rc, out, _ = run_main("validate", clean, "--splits", "2")
+    assert rc == 0 and "verdict: ok" in out.splitlines() and "validation verdict: " in out
+    pool = tmp_path / "pool.csv"
+    assert run_main("candidates", "--restricted", "30,150", "--n", "30", "--out", pool)[0] == 0
+    plan = ("plan", pool, "--n", "3", "--random", "3", "--after")
+    rc, out, err = run_main(*plan, inverted)
+    assert rc == 3 and out == "" and "inconsistent data" in err
+    rc, out, _ = run_main(*plan, inverted, "--accept-inconsistent", "--json")
+    assert rc == 0 and json.loads(out)["verdict"] == "inconsistent"
+    rc, out, _ = run_main(*plan, clean)
+    assert rc == 0 and f"{clean}: verdict: ok" in out
