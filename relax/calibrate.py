@@ -66,7 +66,9 @@ def calibrate(
         ``diagnostics["inliers"]`` (:func:`relax.contracts.inlier_flags`), their order in
         ``diagnostics["robust"]["rows"]``.
     **refine_options
-        Passed to :func:`relax.refine`.
+        Passed to :func:`relax.refine` (for example ``max_nfev``, the cap on residual
+        evaluations, which a :class:`relax.errors.ConvergenceWarning` advises raising; with
+        ``robust``, only ``max_nfev`` applies, to every stage).
 
     Returns
     -------
@@ -112,7 +114,17 @@ def calibrate(
     # what they leave undetermined rather than return an arbitrary point of a flat valley.
     ident = check_motions(data, motion_groups=groups, estimate=est, noise=model)
     if robust is not None:
-        out = robust_refine(data, est, robust, init=spec.name, init_options=options, noise=model)
+        # The refiner's evaluation cap reaches every robust stage: the convergence warning's
+        # advice (a larger `max_nfev`) holds for a robust fit too.
+        out = robust_refine(
+            data,
+            est,
+            robust,
+            init=spec.name,
+            init_options=options,
+            noise=model,
+            **{k: v for k, v in refine_options.items() if k == "max_nfev"},
+        )
         inliers = out.diagnostics["inliers"]
     else:
         out = _refine(data, est, objective=objective, noise=noise, **refine_options)

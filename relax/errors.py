@@ -31,7 +31,30 @@ class InconsistentDataWarning(UserWarning):
 
 
 class ConvergenceWarning(UserWarning):
-    """The refiner stopped at its evaluation cap, before its stop rule was met."""
+    """The refiner stopped at its evaluation cap, before its stop rule was met.
+
+    Parameters
+    ----------
+    finding : str
+        What happened, without advice.
+    advice : str, optional
+        What a Python caller can do (the argument that raises the cap); ``str()`` of the
+        warning is the finding with it.
+    cli_advice : str, optional
+        What a command-line user can do: the command line prints :attr:`cli`, never an
+        option it does not have.
+
+    Attributes
+    ----------
+    finding, cli : str
+        The finding alone (for a report that pools several fits, where neither advice
+        applies), and the finding with ``cli_advice``.
+    """
+
+    def __init__(self, finding, advice="", cli_advice=""):
+        self.finding = str(finding)
+        super().__init__(f"{self.finding}; {advice}" if advice else self.finding)
+        self.cli = f"{self.finding}; {cli_advice}" if cli_advice else self.finding
 
 
 class ReorthonormalisedWarning(UserWarning):

@@ -447,14 +447,16 @@ def robust_refine(
     """Apply ``robust`` (one of :data:`ROBUST`) after ``estimate`` (the initializer's, on all data).
 
     ``"consensus"`` alone returns the inlier refit; ``"consensus+LOSS"`` reweights it with the loss;
-    ``"huber"``/``"cauchy"`` reweight starting from ``estimate``. ``options`` go to :func:`irls`.
+    ``"huber"``/``"cauchy"`` reweight starting from ``estimate``. ``options`` go to :func:`irls`
+    (``max_nfev`` also to :func:`consensus`).
     """
     if robust not in ROBUST:
         raise ValueError(f"Expected `robust` to be None or one of {ROBUST}, got {robust!r}")
     stages = robust.split("+")
     start = estimate
     if stages[0] == "consensus":
-        start = consensus(data, init=init, init_options=init_options, noise=noise, rng=rng)
+        cap = {k: v for k, v in options.items() if k == "max_nfev"}
+        start = consensus(data, init=init, init_options=init_options, noise=noise, rng=rng, **cap)
         stages = stages[1:]
     if not stages:
         return start

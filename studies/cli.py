@@ -52,7 +52,9 @@ def build_parser():
 
 
 def _one_line_warning(message, category, filename, lineno, file=None, line=None):
-    return f"axbycz: warning: {message}\n"
+    # A warning that carries command-line advice (relax.errors.ConvergenceWarning) is printed
+    # with it rather than with the Python argument its message names.
+    return f"axbycz: warning: {getattr(message, 'cli', message)}\n"
 
 
 def _bare_options_spelled_out(parser, argv):

@@ -462,7 +462,8 @@ def validate(
             else:
                 draws, est, noise = chain.draws(train, est, rng)
                 r, m, S = chain.predictive(test, est, noise, draws=draws)
-        notes += [f"split {s}: {w.message}" for w in caught]
+        # A split's fit is not the caller's to tune: the finding alone (ConvergenceWarning).
+        notes += [f"split {s}: {getattr(w.message, 'finding', w.message)}" for w in caught]
         e = r - m
         d2 = np.stack(
             [

@@ -134,7 +134,9 @@ def refine(
     Warns
     -----
     ConvergenceWarning
-        When the refiner stops at ``max_nfev`` before its stop rule is met.
+        When the refiner stops at ``max_nfev`` before its stop rule is met: its message
+        advises a larger ``max_nfev``; its ``cli`` text, what the command line prints, the
+        ``check`` command instead (no command has an evaluation cap).
     """
     noise = _checked(data, objective, noise, solver)
     max_nfev = int(max_nfev)
@@ -161,10 +163,14 @@ def refine(
     diag = route.diagnostics
     if not diag["converged"]:
         warnings.warn(
-            f"The refiner stopped before converging ({diag['message']}, {diag['nfev']} "
-            f"evaluations): the estimate may not be the optimum; raise `max_nfev` or "
-            f"check the data",
-            ConvergenceWarning,
+            ConvergenceWarning(
+                f"The refiner stopped before converging ({diag['message']}, {diag['nfev']} "
+                f"evaluations): the estimate may not be the optimum",
+                advice=f"pass a larger `max_nfev` (now {max_nfev}; an argument of relax.refine "
+                f"and relax.calibrate) or check the data",
+                # The command line has no evaluation cap to raise: what it can do is look.
+                cli_advice="check the data with `axbycz check` (conventions, units, outliers)",
+            ),
             stacklevel=2,
         )
     diag.update(route.problem.diagnostics())

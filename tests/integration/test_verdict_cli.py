@@ -157,3 +157,36 @@ def test_validate_and_plan_after_judge_alike(files, tmp_path):
     assert rc == 0 and json.loads(out)["verdict"] == "inconsistent"
     rc, out, _ = run_main(*plan, clean)
     assert rc == 0 and f"{clean}: verdict: ok" in out
+
+
+def test_convergence_advice_names_only_what_the_user_has(files, tmp_path):
+    """A refiner stopped at its cap: from Python the warning names `max_nfev`, which
+    ``calibrate`` honours (with ``robust=`` too: capped it warns, uncapped it does not); the
+    command line, which has no such option, prints advice it can follow instead."""
+    import subprocess
+    import sys
+    import warnings
+
+    from relax import calibrate
+    from relax.errors import ConvergenceWarning
+    from relax.io import load
+
+    data = load(files[0])
+    for robust in (None, "huber"):
+        with pytest.warns(ConvergenceWarning, match=r"larger `max_nfev` \(now 2;"):
+            calibrate(data, robust=robust, max_nfev=2)
+        with warnings.catch_warnings():
+            warnings.simplefilter("error", ConvergenceWarning)
+            calibrate(data, robust=robust, max_nfev=200)
+    # The CLI's own run, its refiner capped at 2 evaluations from inside (no option can).
+    script = (
+        "import functools, sys, relax; from relax.refiner import refine; "
+        "c = sys.modules['relax.calibrate']; c._refine = functools.partial(refine, max_nfev=2); "
+        "from studies.cli import main; "
+        f"sys.exit(main(['calibrate', {str(files[0])!r}]))"
+    )
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    assert "axbycz: warning: The refiner stopped before converging" in done.stderr
+    assert "max_nfev" not in done.stderr + done.stdout
+    assert "check the data with `axbycz check`" in done.stderr
