@@ -349,6 +349,7 @@ class SE3Formulation(Formulation):
 
     def update(self, data, estimate=None):
         """Set ``Q`` from a data set (scales from ``noise`` or the estimate's refiner record)."""
+        data = data.as_measurements()  # the paired held-still rows too, as the refiner
         self.data, self.n = data, data.n
         self.L = 1.0 if estimate is None else length_unit(*estimate.transforms)
         if estimate is None:  # no estimate to carry the lever arms: B's scales alone
@@ -446,6 +447,8 @@ def certify_se3(
     from .se3_verdict import basin, degenerate_weights, gap_verdict, partly_floored, reason
 
     t0 = time.perf_counter()
+    # Every row of A X B = Y C Z, the paired held-still rows too: what the ML refiner fitted.
+    data = data.as_measurements()
     X0, Y0, Z0 = (np.asarray(T, float) for T in estimate.transforms)
     *weights, weight_scale = normalised_weights(data, estimate, noise)
     L = length_unit(X0, Y0, Z0)

@@ -27,6 +27,9 @@ Two questions each:
   through cvxpy/SCS it took about 180 s at n = 10 (measured with an earlier, larger redundant set;
   the set has 3049 redundant rows now), beyond this grid's budget.
 
+The certificate takes every row of A X B = Y C Z, the paired hand-eye rows too, as the ML
+refiner now does: a re-run's se3 rows have 30 more rows per data set than the run below.
+
 Outputs: ``table.csv`` (one row per trial and relaxation), ``summary.csv`` and
 ``relaxations.png``.
 

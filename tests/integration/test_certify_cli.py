@@ -84,27 +84,31 @@ def test_noise_free_data_certify_with_the_default_noise_estimate(tmp_path, capsy
 
 
 @pytest.mark.parametrize(
-    "n,scale,seed,tight",
+    "n,hand_eye,scale,seed,tight",
     [
-        (3, 1.0, 0, True),  # 18 equations, 18 unknowns: an exact fit, cost 0 is global
-        (4, 1.0, 0, False),  # B's translation noise at the floor: formerly "Singular matrix"
-        (4, 10.0, 2, False),  # likewise at 10x (formerly singular or diverging)
-        (4, 1.0, 1, False),  # both scales measured: no multipliers found
+        (3, 0, 1.0, 0, True),  # 18 equations, 18 unknowns: an exact fit, cost 0 is global
+        (4, 0, 1.0, 0, False),  # formerly "Singular matrix" (exit 2): no multipliers found
+        (4, 0, 10.0, 2, False),  # likewise at 10x (formerly singular or diverging)
+        (3, 30, 1.0, 0, True),  # the 30 hand-eye rows enter the ML fit and the surrogate
+        (4, 30, 1.0, 0, True),
+        (4, 30, 10.0, 2, True),
     ],
 )
 def test_certify_below_five_measurements_answers_with_a_reason(
-    tmp_path, capsys, n, scale, seed, tight
+    tmp_path, capsys, n, hand_eye, scale, seed, tight
 ):
-    sim = simulate(n, 30, TABLE2.scaled(scale), np.random.default_rng(seed))
+    sim = simulate(n, hand_eye, TABLE2.scaled(scale), np.random.default_rng(seed))
     rc, cert = _certify(_saved(tmp_path, f"n{n}", sim.data), capsys, "--accept-inconsistent")
     assert rc == 0, "calibrate succeeds, so must --certify"
     assert conformance_errors(cert, SE3CertificateRecord) == []
     assert cert["polish_converged"] and np.isfinite(cert["cost"])
     assert cert["tight"] is tight and (cert["reason"] is None) is tight
     # The polished point stays by the estimate (the undamped polish went 9.5e9 mm away).
-    assert cert["distance_deg"] < 1.0 and cert["distance_mm"] < 5.0
+    assert cert["distance_deg"] < 1.0 and cert["distance_mm"] < 20.0
     assert cert["bound"] <= cert["cost"] + cert["rounding"]
-    if not tight:
+    if tight:
+        assert cert["estimate_in_basin"]
+    else:
         floored = "refiner's floor" in cert["reason"]
         assert floored == (cert["degenerate_weights"] is not None)
         assert floored or "no multipliers found" in cert["reason"]

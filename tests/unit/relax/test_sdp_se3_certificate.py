@@ -19,13 +19,17 @@ from relax.so3 import exp_so3
 from studies.simulate import TABLE2, noise_model, simulate
 
 
-def _case(n, scale, seed):
-    sim = simulate(n, 30, TABLE2.scaled(scale), np.random.default_rng(seed))
+def _case(n, scale, seed, hand_eye=30):
+    sim = simulate(n, hand_eye, TABLE2.scaled(scale), np.random.default_rng(seed))
     return sim.data, Estimate(*sim.truth, method="truth"), noise_model(TABLE2)
 
 
 def _weighted(data, est, noise):
-    """The certificate's surrogate (normalised weights), and the weight scale to undo them."""
+    """The certificate's surrogate (normalised weights), and the weight scale to undo them.
+
+    Over every row of A X B = Y C Z (the paired hand-eye rows too), as the certificate.
+    """
+    data = data.as_measurements()
     L = length_unit(*est.transforms)
     *weights, c = normalised_weights(data, est, noise)
     M = se3_lift.weighted_residual_matrices(data, L, *weights).reshape(-1, se3_lift.DIM)
@@ -84,7 +88,7 @@ def test_n10_certified_and_never_above_local_solutions(scale, seed):
 
     The former smooth stages (beta 30, 300, 3000) ended at -2e-4 here (no certificate found).
     """
-    data, est, _ = _case(10, scale, seed)
+    data, est, _ = _case(10, scale, seed, hand_eye=0)  # the joint rows alone
     noise = noise_model(TABLE2.scaled(scale))
     c = certify_se3(data, est, noise=noise)
     assert c["tight"] and c["reduced_eigenvalue"] > 0 and c["evaluations"] > 10
@@ -110,7 +114,7 @@ def test_weights_carry_the_lever_arms_of_the_ml_cost():
     Measured: surrogate 764.7, ML with the block-diagonal Sigma_i (the rotation-translation
     correlation dropped, as in the surrogate) 766.7, full ML 725.6; B's scales alone 5x more.
     """
-    data, est, noise = _case(120, 1.0, 3)
+    data, est, noise = _case(120, 1.0, 3, hand_eye=0)  # the ML cost below: the joint rows
     M, _, L, c = _weighted(data, est, noise)
     surrogate = c**2 * float(np.sum((M @ se3_lift.lift_vector(*est.transforms, L)) ** 2))
     X, Y, Z = est.transforms
