@@ -66,8 +66,9 @@ noise model; shared 2-core machine at load 5-7):
   test before any eigendecomposition, the start's eigendecomposition shared with the search
   and ``M^T M`` formed once. The lift's size does not grow with n.
 - With the normalised weights (:data:`WEIGHT_REFERENCE`), the damped polish and the estimate's
-  basin, in interleaved runs of ``studies.bench_certify`` (load 11): median 33.4 ms at n = 120,
-  1x (49.0 before), 46.7 ms at 10x (60.3 before), 3-5 search evaluations (5-13 before).
+  basin, in interleaved runs of ``studies.bench.certify`` (load 11, the joint rows alone):
+  median 33.4 ms at n = 120, 1x (49.0 before), 46.7 ms at 10x (60.3 before), 3-5 search
+  evaluations (5-13 before); with the 30 hand-eye rows in too, 44.7 and 62.5 ms.
 - Through the CLI (ML estimate, noise estimated by the refiner; n = 40 and 120 at the paper's
   noise): tight, the certified optimum 0.013-0.020 deg and 0.09-0.35 mm from the ML estimate.
 
