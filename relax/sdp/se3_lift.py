@@ -49,7 +49,7 @@ Constraint sets (``A_k``, with :math:`\langle A_k, zz^\top\rangle = b_k`, ``b_0 
 ``"default"`` (169 default rows)
     :math:`h^2 = 1`; for each rotation row and column orthogonality and handedness (20 each after
     the one dependent trace row is removed); the linking :math:`h\,p_{abcd} = (R_Y)_{ab}(T_Z)_{cd}`.
-``"redundant"`` (hand-derived: 2880 more, 3049 redundant rows in all)
+``"redundant"`` (3049 redundant rows: the default ones and 2880 hand-derived rows)
     commutation of the products (:math:`p_{abcd}(R_Y)_{a'b'} = p_{a'b'cd}(R_Y)_{ab}` and
     :math:`p_{abcd}(T_Z)_{c'd'} = p_{abc'd'}(T_Z)_{cd}`), the orthogonality of R_Y and R_Z carried
     into p (:math:`\sum_b p_{abcd}(R_Y)_{a'b} = \delta_{aa'} h (T_Z)_{cd}` and the like), and the

@@ -96,14 +96,18 @@ _COUNTED = (
 
 
 def test_the_written_constraint_counts_are_the_counted_ones():
-    """Every "N default rows", "N redundant rows" and "N more" agrees with the built sets."""
+    """Every "N default rows", "N redundant rows", "N hand-derived rows" agrees with the sets."""
     import re
     from pathlib import Path
 
     root = Path(__file__).resolve().parents[3]
     default, redundant = (se3_lift.constraint_rows(s) for s in ("default", "redundant"))
     assert se3_lift.constraints("redundant").shape == (redundant, se3_lift.DIM**2)
-    expected = {"default rows": default, "redundant rows": redundant, "more": redundant - default}
+    expected = {
+        "default rows": default,
+        "redundant rows": redundant,
+        "hand-derived rows": redundant - default,
+    }
     seen = {k: 0 for k in expected}
     for rel in _COUNTED:
         text = " ".join((root / rel).read_text(encoding="utf-8").split())  # joined lines
