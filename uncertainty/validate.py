@@ -346,8 +346,9 @@ class Validation:
             lo, hi = 100 * ci[k]
             share = f"{100 * cov[k]:.1f} % of held-out poses (95 % CI {lo:.1f}–{hi:.1f} %)"
             if v == "failed":
+                # "failed" said first: "held for 90 %" beside "held, 92 % inside" reads as held
                 lines.append(
-                    f"{part}: the stated {pct} % bound held for {share}: widen by x{c[k]:.2f}"
+                    f"{part}: the stated {pct} % bound failed, {share} inside: widen by x{c[k]:.2f}"
                 )
             elif v == "conservative":
                 lines.append(

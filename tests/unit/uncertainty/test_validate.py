@@ -113,6 +113,14 @@ def test_validation_summary_and_verdict_on_a_simulation():
     c = v.widening()
     assert np.all(np.mean(v.d2 / c**2 <= chi2.ppf(0.95, 3) + 1e-12, axis=0) >= 0.95)
     assert "rotation:" in v.verdict() and "translation:" in v.verdict()
+    # each part's sentence says its verdict first: with rotation's d2 x4 (its region too small
+    # by x2) the rotation bound fails; "held for 80 %" beside "held, 92 % inside" read as held
+    from dataclasses import replace
+
+    moved = replace(v, d2=v.d2 * np.array([4.0, 1.0]))
+    assert moved.verdicts()[0] == "failed"
+    rot = moved.verdict().split("; ")[0]
+    assert rot.startswith("rotation: the stated 95 % bound failed, ") and "widen by x" in rot
 
 
 def test_random_splits_count_distinct_measurements():
