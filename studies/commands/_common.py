@@ -122,6 +122,28 @@ def load_data(name):
     return load(name)
 
 
+#: Who is held still in each held-still kind (relax.data.HELD_STILL), in a user's words.
+_STILL_WORDS = {
+    "A": "the navigation robot (A) held still (hand-eye group)",
+    "C": "the operation robot (C) held still",
+    "B": "the tool held still in the tracker (B)",
+}
+
+
+def data_line(file, data):
+    """``nao: 298 joint measurements; 149 rows with ... held still (3 still poses); ...``."""
+    from relax.data import HELD_STILL
+
+    parts = [f"{file}: {data.n} joint measurements"]
+    for kind, (sfx, _) in HELD_STILL.items():
+        if data.has_held_still(kind):
+            groups = getattr(data, f"{sfx}_group")
+            still = "" if groups is None else f" ({len(set(groups.tolist()))} still poses)"
+            rows = getattr(data, f"A_{sfx}").shape[0]
+            parts.append(f"{rows} rows with {_STILL_WORDS[kind]}{still}")
+    return "; ".join(parts)
+
+
 def add_accept_argument(parser):
     """``--accept-inconsistent``: go on (every output marked) when the verdict is inconsistent."""
     parser.add_argument(

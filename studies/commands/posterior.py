@@ -13,6 +13,7 @@ from ._common import (
     add_init_argument,
     add_noise_arguments,
     check_writable,
+    data_line,
     init_line,
     load_data,
     noise_from_args,
@@ -172,7 +173,7 @@ def run(args):
         return 0
     if verdict.verdict == "inconsistent":
         print(f"{INCONSISTENT_MARK} (accepted with --accept-inconsistent)")
-    print(f"{data!r}  estimate={post.estimate.method}  noise={post.mode}")
+    print(f"{data_line(args.file, data)}  estimate={post.estimate.method}  noise={post.mode}")
     print(verdict.line())
     if "init_choice" in post.estimate.diagnostics:
         print(init_line(post.estimate.diagnostics["init_choice"]))

@@ -17,6 +17,7 @@ from ._common import (
     add_accept_argument,
     add_data_argument,
     add_init_argument,
+    data_line,
     load_data,
     print_json,
 )
@@ -121,11 +122,12 @@ def run(args):
     sizes = sorted({s["train"] for s in val.per_split})
     if verdict.verdict == "inconsistent":
         print(f"{INCONSISTENT_MARK} (accepted with --accept-inconsistent)")
-    print(
-        f"{data!r}: {scheme}, training {sizes[0]}-{sizes[-1]} joint measurements, "
-        f"{val.posterior}, seed {args.seed}; chain {val.chain}"
-    )
+    print(data_line(args.file, data))
     print(verdict.line())
+    print(
+        f"  {scheme}, training {sizes[0]}-{sizes[-1]} joint measurements, {val.posterior}, "
+        f"seed {args.seed}; chain {val.chain}"
+    )
     print(f"  {len(val.index)} held-out B predictions ({val.trials} distinct measurements)")
     pct = round(100 * val.level)
     print(

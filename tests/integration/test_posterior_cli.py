@@ -67,6 +67,7 @@ def test_posterior_text_output(datafile, capsys):
         and "converged" in out
         and "noise=fixed" in out
     )
+    assert out.startswith(f"{datafile}: ") and "CalibrationData(" not in out  # the file in words
 
 
 def test_posterior_noise_choice(datafile, capsys):

@@ -41,6 +41,8 @@ def test_validate_text_random_splits(datafile, capsys):
     # the data's verdict as every command prints it, the validation's apart from it
     verdicts = [line for line in out.splitlines() if line.startswith("verdict:")]
     assert len(verdicts) == 1 and verdicts[0].split()[1] in ("ok", "warning"), verdicts
+    # the file in words, not the data set's repr
+    assert out.startswith(f"{datafile}: 40 joint measurements") and "CalibrationData(" not in out
     assert "PIT histogram, translation" in out and "cpu time" in out
 
 
