@@ -46,7 +46,16 @@ def add_arguments(p):
         "of `axbycz candidates` (needed unless --after)",
     )
     p.add_argument("--n", type=int, required=True, help="how many poses to choose")
-    p.add_argument("--criterion", default="target", choices=("target", "d", "a"))
+    from uncertainty.design import CRITERIA
+
+    p.add_argument(
+        "--criterion",
+        default="target",
+        choices=tuple(CRITERIA),
+        help="what the poses minimise: "
+        + "; ".join(f"{k}: {v}" for k, v in CRITERIA.items())
+        + " (default target)",
+    )
     p.add_argument(
         "--target", default=None, help="target point X,Y,Z in mm in FRAME (default 0,0,150)"
     )
@@ -163,13 +172,14 @@ def run(args):
     print("  " + " ".join(str(i) for i in d.selected))
     print(
         f"tip RMS {p['target_rms_mm']:.4f} mm, 95 % {p['target_95_mm']:.4f} mm, worst 95 % "
-        f"{p['target_worst_95_mm']:.4f} mm (random {args.n}: {r['target_rms_mm']:.4f}, "
-        f"{r['target_95_mm']:.4f}, {r['target_worst_95_mm']:.4f} mm; "
-        f"{p['target_rms_mm'] / r['target_rms_mm']:.2f}x)"
+        f"{p['target_worst_95_mm']:.4f} mm (median of {args.random} random {args.n}-pose "
+        f"subsets: {r['target_rms_mm']:.4f}, {r['target_95_mm']:.4f}, "
+        f"{r['target_worst_95_mm']:.4f} mm; tip RMS planned / random "
+        f"{p['target_rms_mm'] / r['target_rms_mm']:.2f})"
     )
     print(
-        f"criterion {args.criterion}: {p['criterion']:.6g}; relaxation bound {p['bound']:.6g} "
-        f"(rounding gap {d.gap:.3g})"
+        f"criterion {args.criterion} ({design.CRITERIA[args.criterion]}): {p['criterion']:.6g}; "
+        f"relaxation bound {p['bound']:.6g} (rounding gap {d.gap:.3g})"
     )
     if out is not None:
         print(f"wrote {out}")

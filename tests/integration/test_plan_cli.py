@@ -143,3 +143,19 @@ def test_plan_says_what_it_needs(files, capsys):
     assert main(["plan", str(files / "pool.csv"), "--n", "3"]) == 2
     err = capsys.readouterr().err
     assert "--prior builtin" in err and "\n" not in err.strip()
+
+
+def test_plan_text_names_its_figures(files, capsys):
+    """Every printed number says what it is: the criterion its meaning and unit, the comparison
+    how many random subsets and which ratio (--help explains each criterion)."""
+    from studies.cli import build_parser
+    from uncertainty.design import CRITERIA
+
+    sub = next(a for a in build_parser()._actions if a.dest == "command").choices["plan"]
+    text = " ".join(sub.format_help().split())
+    assert all(f"{k}: {v}" in text for k, v in CRITERIA.items())
+    capsys.readouterr()
+    assert main(_plan(files, "--n", "6", "--noise-B", "0.1,0.25", "--random", "3")) == 0
+    out = capsys.readouterr().out
+    assert "median of 3 random 6-pose subsets" in out and "tip RMS planned / random" in out
+    assert f"criterion target ({CRITERIA['target']}):" in out
