@@ -119,8 +119,20 @@ def validation_section(val, why="", rng=0):
         "B predicted with its predictive distribution (estimate uncertainty plus measurement "
         "noise, in B's tangent space).</p>"
     )
-    verdict_class = "warn" if "failed" in val.verdicts() else ""
-    parts.append(f"<p class='{verdict_class}'>Verdict: {html.escape(val.verdict())}</p>")
+    failed = "failed" in val.verdicts()
+    # "Validation verdict", not "Verdict": the page opens with the data's verdict (ok, ...),
+    # which a failed bound here does not contradict; the sentence says why
+    parts.append(
+        f"<p class='{'warn' if failed else ''}'>Validation verdict: "
+        f"{html.escape(val.verdict())}</p>"
+    )
+    if failed:
+        parts.append(
+            "<p>The verdict at the top judges the fit against plausible noise; this one tests "
+            "the stated uncertainty on measurements the fit did not see. Where the stated 95 % "
+            "bound failed, use the widened bounds (widened p95 below; the GUM budget's model "
+            "misfit term).</p>"
+        )
     s = val.summary(rng)
     rows = []
     for part, unit in zip(PARTS, ("deg", "mm")):

@@ -108,7 +108,8 @@ def test_report_command_writes_a_self_contained_page(tmp_path, capsys):
     # validation on held-out folds leads (3 folds of 10), and the GUM budget follows the budget
     head = page.index("Validation: predicted against achieved")
     assert head < page.index("Estimates") and "Residuals are not accuracy" in page[head:]
-    assert "Verdict: rotation:" in page and "3 folds of the 30 joint measurements" in page
+    assert "Validation verdict: rotation:" in page
+    assert "3 folds of the 30 joint measurements" in page
     assert page.index("Accuracy budget") < page.index("Uncertainty budget (GUM, JCGM 100)")
     assert "JCGM 101 Monte Carlo" in page and "ISO 9283" in page
     rows = dict(re.findall(r"<tr><td>([^<]+)</td><td>([\d.]+)</td></tr>", page))

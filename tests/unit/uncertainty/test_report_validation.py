@@ -41,8 +41,26 @@ def test_report_checks_validate_when_the_data_allow(n):
         assert val is None and "too few" in why and why in page
         assert not any(r["source"] == "model misfit (validation)" for r in gum.rows)
     else:
-        assert val.splits == 5 and "Verdict: rotation:" in page and "<img" in page
+        assert val.splits == 5 and "Validation verdict: rotation:" in page and "<img" in page
         assert any(r["source"] == "model misfit (validation)" for r in gum.rows)
     assert gum.pose == budget.worst_pose
     html = "".join(gum_section(gum))
     assert "JCGM 101 Monte Carlo" in html and "ISO 9283" in html and "Welch" in html
+
+
+def test_a_failed_bound_is_explained_beside_the_data_verdict():
+    """A validation whose rotation bound failed (its region made x2 too small) is labelled as
+    the validation's verdict and says why it does not contradict the page's data verdict."""
+    from dataclasses import replace
+
+    from uncertainty.validate import validate
+
+    sim = simulate(30, 20, B_ONLY, rng=5)
+    val = validate(sim.data, 3, rng=0)
+    held = "".join(validation_section(val))
+    failed = replace(val, d2=val.d2 * np.array([4.0, 1.0]))
+    assert failed.verdicts()[0] == "failed"
+    page = "".join(validation_section(failed))
+    assert "Validation verdict: rotation: the stated 95 % bound failed" in page
+    assert "The verdict at the top judges the fit against plausible noise" in page
+    assert ("The verdict at the top" in held) == ("failed" in val.verdicts())
