@@ -104,7 +104,7 @@ def run(args):
     if choice:
         print(init_line(choice))
     if checks is not None:
-        print(f"validation: {checks[1] or checks[0].verdict()}")
+        print(f"validation verdict: {checks[1] or checks[0].verdict()}")
     print(
         f"target 95% bounds: calibration {budget.calibration_95:.3f} mm, "
         f"tracker {budget.tracker_95:.3f} mm ({budget.tracker_source}), "

@@ -37,7 +37,7 @@ def test_validate_text_random_splits(datafile, capsys):
     capsys.readouterr()
     assert main(["validate", str(datafile), "--splits", "3", "--fraction", "0.7"]) == 0
     out = capsys.readouterr().out
-    assert "3 random splits (training 70 %)" in out and "validation: rotation:" in out
+    assert "3 random splits (training 70 %)" in out and "validation verdict: rotation:" in out
     # the data's verdict as every command prints it, the validation's apart from it
     verdicts = [line for line in out.splitlines() if line.startswith("verdict:")]
     assert len(verdicts) == 1 and verdicts[0].split()[1] in ("ok", "warning"), verdicts
@@ -92,4 +92,4 @@ def test_validate_judges_the_data_as_every_command(tmp_path, capsys):
     assert main(["validate", str(path), "--splits", "3", "--accept-inconsistent"]) == 0
     out = capsys.readouterr().out
     assert out.startswith("INCONSISTENT DATA") and "\nverdict: inconsistent" in out
-    assert "validation: rotation:" in out
+    assert "validation verdict: rotation:" in out
