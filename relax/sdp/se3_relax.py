@@ -65,6 +65,10 @@ noise model; shared 2-core machine at load 5-7):
   null(J) applied through the sparse J (no dense basis), a Cholesky factorisation as the PSD
   test before any eigendecomposition, the start's eigendecomposition shared with the search
   and ``M^T M`` formed once. The lift's size does not grow with n.
+- With the normalised weights (:data:`WEIGHT_REFERENCE`), the damped polish and the estimate's
+  basin, in interleaved runs of ``studies.bench.certify`` (load 11, the joint rows alone):
+  median 33.4 ms at n = 120, 1x (49.0 before), 46.7 ms at 10x (60.3 before), 3-5 search
+  evaluations (5-13 before); with the 30 hand-eye rows in too, 44.7 and 62.5 ms.
 - Through the CLI (ML estimate, noise estimated by the refiner; n = 40 and 120 at the paper's
   noise): tight, the certified optimum 0.013-0.020 deg and 0.09-0.35 mm from the ML estimate.
 
@@ -191,14 +195,14 @@ def surrogate_weights(data, estimate, noise=None):
 def normalised_weights(data, estimate, noise=None):
     r""":func:`surrogate_weights` divided by one common scale, so the surrogate is scale-invariant.
 
-    The scale ``c`` is the median over measurements of each one's largest weight
-    (:math:`\max(1/\sigma_{r,i}, \|W_i\|_2)`): the weights are then O(1) whatever the noise
-    level, and so are ``Q`` and its multipliers. Before, the weights grew as the estimated noise
-    went to zero (noise-free data: the refiner's floor of 1e-12), ``Q`` reached 1e27 and the
-    multiplier search, whose gradient in the multipliers shrinks as ``Q`` grows, stopped at
-    once: not certified. The relative gap, the eigenvalue tests and the optimum do not depend
-    on ``c``; the cost in the noise model's units (a chi-square) is ``c**2`` times the
-    normalised one.
+    The scale ``c`` makes the median over measurements of each one's largest weight
+    (:math:`\max(1/\sigma_{r,i}, \|W_i\|_2)`) equal to :data:`WEIGHT_REFERENCE`: the weights
+    are then the same size whatever the noise level, and so are ``Q`` and its multipliers.
+    Before, the weights grew as the estimated noise went to zero (noise-free data: the
+    refiner's floor of 1e-12), ``Q`` reached 1e27 and the multiplier search, whose gradient in
+    the multipliers shrinks as ``Q`` grows, stopped at once: not certified. The relative gap,
+    the eigenvalue tests and the optimum do not depend on ``c``; the cost in the noise model's
+    units (a chi-square) is ``c**2`` times the normalised one.
 
     Returns
     -------
@@ -209,8 +213,17 @@ def normalised_weights(data, estimate, noise=None):
     """
     sd, W = surrogate_weights(data, estimate, noise)
     largest = np.maximum(1.0 / sd, np.linalg.norm(W, ord=2, axis=(1, 2)))
-    c = float(np.median(largest))
+    c = float(np.median(largest)) / WEIGHT_REFERENCE
     return sd * c, W / c, c
+
+
+#: The median measurement's largest weight after :func:`normalised_weights`. Any fixed value
+#: makes the surrogate scale-invariant; the multiplier search (L-BFGS in the multipliers' own
+#: units) is not indifferent to which. Measured search evaluations on 10 sets each (the truth as
+#: the estimate, paper's Table 2 noise): at n = 120, 10x, references 1 / 3 / 10 / 30 / 100 /
+#: 1000 took 4-23 / 3-9 / 3-5 / 3-10 / 5-11 / 8-17; at n = 30, 10x, 1 took 7-600 (one set not
+#: certified), 10 took 3-5.
+WEIGHT_REFERENCE = 10.0
 
 
 def length_unit(X, Y, Z):
@@ -337,6 +350,7 @@ class SE3Formulation(Formulation):
 
     def update(self, data, estimate=None):
         """Set ``Q`` from a data set (scales from ``noise`` or the estimate's refiner record)."""
+        data = data.as_measurements()  # the paired held-still rows too, as the refiner
         self.data, self.n = data, data.n
         self.L = 1.0 if estimate is None else length_unit(*estimate.transforms)
         if estimate is None:  # no estimate to carry the lever arms: B's scales alone
@@ -434,6 +448,8 @@ def certify_se3(
     from .se3_verdict import basin, degenerate_weights, gap_verdict, partly_floored, reason
 
     t0 = time.perf_counter()
+    # Every row of A X B = Y C Z, the paired held-still rows too: what the ML refiner fitted.
+    data = data.as_measurements()
     X0, Y0, Z0 = (np.asarray(T, float) for T in estimate.transforms)
     *weights, weight_scale = normalised_weights(data, estimate, noise)
     L = length_unit(X0, Y0, Z0)

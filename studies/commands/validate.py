@@ -20,6 +20,7 @@ from ._common import (
     add_accept_argument,
     add_data_argument,
     add_init_argument,
+    data_line,
     load_data,
     print_json,
 )
@@ -89,7 +90,7 @@ def run(args):
     data = load_data(args.file)
     # The fit of all the data judged as `calibrate` judges it: inconsistent data are refused
     # before the K calibrations (exit 3) unless --accept-inconsistent.
-    _, verdict, go_on = judged_estimate(args, data, None)
+    est, verdict, go_on = judged_estimate(args, data, None)
     if not go_on:
         return verdict.exit_code
     val = validate(
@@ -102,7 +103,7 @@ def run(args):
         rng=args.seed,
     )
     summary = val.summary(rng=args.seed)
-    gum = None if gum_options is None else _gum_args.budget(data, args, gum_options, val)
+    gum = None if gum_options is None else _gum_args.budget(data, est, args, gum_options, val)
     cpu = time.process_time() - t0
     if args.json:
         out = {
@@ -123,11 +124,12 @@ def run(args):
     sizes = sorted({s["train"] for s in val.per_split})
     if verdict.verdict == "inconsistent":
         print(f"{INCONSISTENT_MARK} (accepted with --accept-inconsistent)")
-    print(
-        f"{data!r}: {scheme}, training {sizes[0]}-{sizes[-1]} joint measurements, "
-        f"{val.posterior}, seed {args.seed}; chain {val.chain}"
-    )
+    print(data_line(args.file, data))
     print(verdict.line())
+    print(
+        f"  {scheme}, training {sizes[0]}-{sizes[-1]} joint measurements, {val.posterior}, "
+        f"seed {args.seed}; chain {val.chain}"
+    )
     print(f"  {len(val.index)} held-out B predictions ({val.trials} distinct measurements)")
     pct = round(100 * val.level)
     print(
