@@ -24,7 +24,16 @@ __all__ = ["MIN_PER_FOLD", "report_checks", "validation_section", "gum_section"]
 MIN_PER_FOLD = 8
 
 
-def report_checks(posterior, data, budget, rng=0, folds=10, trials="adaptive"):
+def report_checks(
+    posterior,
+    data,
+    budget,
+    rng=0,
+    folds=10,
+    trials="adaptive",
+    robot_sd=None,
+    tracker_in_loop=False,
+):
     """The validation (or None, with the reason) and the GUM budget for a report.
 
     Parameters
@@ -38,6 +47,11 @@ def report_checks(posterior, data, budget, rng=0, folds=10, trials="adaptive"):
         At most this many folds, fewer where the data are few (:data:`MIN_PER_FOLD` each).
     trials : "adaptive" or int
         Of the JCGM 101 Monte Carlo (:func:`uncertainty.gum.gum_budget`).
+    robot_sd : (float, float), optional
+        The robot's pose error at use time (rad, m) from a data sheet, as the accuracy
+        budget was given it (``report --robot-sd``).
+    tracker_in_loop : bool
+        As the accuracy budget's (``report --tracker-in-loop``).
 
     Returns
     -------
@@ -73,6 +87,8 @@ def report_checks(posterior, data, budget, rng=0, folds=10, trials="adaptive"):
         misfit=misfit,
         rng=rng,
         trials=trials,
+        robot_sd=robot_sd,
+        tracker_in_loop=tracker_in_loop,
     )
     return val, why, gum
 

@@ -79,7 +79,19 @@ def run(args):
     )
     from uncertainty.report_validation import report_checks
 
-    checks = None if args.no_validate else report_checks(post, data, budget, rng=args.seed)
+    # the GUM budget with the same robot and tracker terms as the accuracy budget above it
+    checks = (
+        None
+        if args.no_validate
+        else report_checks(
+            post,
+            data,
+            budget,
+            rng=args.seed,
+            robot_sd=where["robot_sd"],
+            tracker_in_loop=where["tracker_in_loop"],
+        )
+    )
     path = write_report(
         post,
         data,

@@ -64,3 +64,25 @@ def test_a_failed_bound_is_explained_beside_the_data_verdict():
     assert "Validation verdict: rotation: the stated 95 % bound failed" in page
     assert "The verdict at the top judges the fit against plausible noise" in page
     assert ("The verdict at the top" in held) == ("failed" in val.verdicts())
+
+
+def test_report_checks_pass_the_robot_and_tracker_terms_to_the_gum_budget():
+    """report --robot-sd / --tracker-in-loop reach the GUM table, not only the accuracy budget."""
+    sim = simulate(3 * MIN_PER_FOLD - 1, 20, B_ONLY, rng=6)  # too few to validate: fast
+    post = _posterior(sim.data, sim.truth)
+    sd = (np.deg2rad(0.05), 0.2e-3)
+    budget = accuracy_budget(
+        post, sim.data, [0.0, 0.0, 0.12], "T", rng=1, robot_sd=sd, tracker_in_loop=True
+    )
+    _, _, plain = report_checks(post, sim.data, budget, rng=2, trials=20_000)
+    _, _, gum = report_checks(
+        post, sim.data, budget, rng=2, trials=20_000, robot_sd=sd, tracker_in_loop=True
+    )
+    rows = {r["source"]: r for r in gum.rows}
+    robot = rows["operation robot (C) noise at use"]
+    assert robot["note"] == "from a data sheet"
+    assert np.isclose(robot["u_translation_mm"], 0.2) and np.isclose(robot["u_rotation_deg"], 0.05)
+    assert max(rows["tracker (B) noise at use"]["contribution_mm"]) > 0
+    plain_rows = {r["source"]: r for r in plain.rows}
+    assert max(plain_rows["tracker (B) noise at use"]["contribution_mm"]) == 0
+    assert np.all(np.asarray(gum.u_c) > np.asarray(plain.u_c))
