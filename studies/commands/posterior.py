@@ -173,7 +173,8 @@ def run(args):
         return 0
     if verdict.verdict == "inconsistent":
         print(f"{INCONSISTENT_MARK} (accepted with --accept-inconsistent)")
-    print(f"{data_line(args.file, data)}  estimate={post.estimate.method}  noise={post.mode}")
+    # the noise model is named once, by noise_line (post.mode is the sampler's internal name)
+    print(f"{data_line(args.file, data)}  estimate={post.estimate.method}")
     print(verdict.line())
     if "init_choice" in post.estimate.diagnostics:
         print(init_line(post.estimate.diagnostics["init_choice"]))

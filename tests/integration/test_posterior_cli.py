@@ -65,7 +65,8 @@ def test_posterior_text_output(datafile, capsys):
         "95% credible intervals" in out
         and "Z.vz" in out
         and "converged" in out
-        and "noise=fixed" in out
+        and "noise model: given (--noise-*)" in out
+        and "noise=" not in out  # one name for the noise model, not also the sampler's mode
     )
     assert out.startswith(f"{datafile}: ") and "CalibrationData(" not in out  # the file in words
 
