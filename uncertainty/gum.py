@@ -197,7 +197,9 @@ class GumBudget:
         return out
 
 
-def _sources(data, estimate, cov, noise, p, frame, pose, robot_sd, tracker_in_loop, dof_cal):
+def _sources(
+    data, estimate, cov, noise, p, frame, pose, robot_sd, tracker_in_loop, dof_cal, robot_source
+):
     X, Y, Z = (np.asarray(T, dtype=float) for T in estimate.transforms)
     A, C = data.A[pose], data.C[pose]
     ph = np.append(p, 1.0)
@@ -235,7 +237,7 @@ def _sources(data, estimate, cov, noise, p, frame, pose, robot_sd, tracker_in_lo
     carriers = {"A": "navigation robot (A) noise at use", "C": "operation robot (C) noise at use"}
     for key in ("A", "C"):
         if key == robot:
-            sd, nu, note = _robot_sd(noise, key, robot_sd, nu_noise)
+            sd, nu, note = _robot_sd(noise, key, robot_sd, nu_noise, robot_source)
             out.append(
                 _Source(
                     carriers[key],
@@ -283,9 +285,9 @@ def _sources(data, estimate, cov, noise, p, frame, pose, robot_sd, tracker_in_lo
     return J, out
 
 
-def _robot_sd(noise, key, robot_sd, nu_noise):
+def _robot_sd(noise, key, robot_sd, nu_noise, source="from a data sheet"):
     if robot_sd is not None:
-        return np.asarray(robot_sd, dtype=float), np.inf, "from a data sheet"
+        return np.asarray(robot_sd, dtype=float), np.inf, source
     sd = getattr(noise, key)
     if sd is None or not np.any(sd):
         return np.zeros(2), np.inf, "none in the noise model: the robot taken as exact"
@@ -307,6 +309,7 @@ def gum_budget(
     *,
     pose=None,
     robot_sd=None,
+    robot_source="from a data sheet",
     tracker_in_loop=False,
     misfit=None,
     coverage="ws",
@@ -333,6 +336,9 @@ def gum_budget(
         The configuration; default the one where the calibration's contribution is largest.
     robot_sd : (float, float), optional
         Robot pose repeatability (rad, m per axis) from a data sheet (Type B).
+    robot_source : str
+        Where ``robot_sd`` came from, as the row states it (the accuracy budget's estimate of
+        the robot's noise, say, rather than a data sheet).
     tracker_in_loop : bool
         The target located through the tracker at use time (frames T, F2).
     misfit : (float, float), optional
@@ -372,7 +378,7 @@ def gum_budget(
     pose = int(pose)
     dof_cal = float(3 * data.n - 9)  # residual components per scale minus the fit's share
     J, sources = _sources(
-        data, estimate, cov, noise, p, frame, pose, robot_sd, tracker_in_loop, dof_cal
+        data, estimate, cov, noise, p, frame, pose, robot_sd, tracker_in_loop, dof_cal, robot_source
     )
     f2 = MM_PER_M**2
     rows, var_terms, nus = [], [], []

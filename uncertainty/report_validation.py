@@ -15,6 +15,7 @@ import numpy as np
 
 from ._html import png as _png
 from ._html import table as _table
+from .budget import robot_scales
 from .gum import UNCONVERGED, gum_budget
 from .validate import PARTS, RESIDUALS_NOTE, validate
 
@@ -76,6 +77,13 @@ def report_checks(
     noise = (
         posterior.noise if posterior.noise is not None else recorded_noise(data, posterior.estimate)
     )
+    # The robot term from the source the accuracy budget beside it uses (a data sheet, the given
+    # noise, or the posterior's estimate of the carrying robot's noise), so the two tables agree.
+    robot = {"T": "C", "F2": "C", "E": "A"}.get(budget.frame)
+    robot_source = "from a data sheet"
+    if robot is not None:
+        sd, robot_source = robot_scales(posterior, robot, robot_sd)
+        robot_sd = None if sd is None else sd
     gum = gum_budget(
         data,
         posterior.estimate,
@@ -88,6 +96,7 @@ def report_checks(
         rng=rng,
         trials=trials,
         robot_sd=robot_sd,
+        robot_source=robot_source,
         tracker_in_loop=tracker_in_loop,
     )
     return val, why, gum

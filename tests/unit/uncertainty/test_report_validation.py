@@ -86,3 +86,25 @@ def test_report_checks_pass_the_robot_and_tracker_terms_to_the_gum_budget():
     plain_rows = {r["source"]: r for r in plain.rows}
     assert max(plain_rows["tracker (B) noise at use"]["contribution_mm"]) == 0
     assert np.all(np.asarray(gum.u_c) > np.asarray(plain.u_c))
+
+
+def test_gum_robot_term_is_the_accuracy_budgets_estimate():
+    """With the robot's noise estimated (noise "ABC"), the GUM row uses the posterior's estimate
+    of C's rotation noise, as the accuracy budget beside it does; it took the robot as exact."""
+    sim = simulate(3 * MIN_PER_FOLD - 1, 20, B_ONLY, rng=6)  # too few to validate: fast
+    fixed = _posterior(sim.data, sim.truth)
+    rng = np.random.default_rng(3)
+    # columns: B's rotation and translation scales, A's and C's rotation scales (rad, m)
+    ns = np.abs(rng.normal([2e-3, 3e-4, 1e-4, 8e-4], 1e-5, size=(len(fixed.samples), 4)))
+    # the refiner's record of the noise it estimated: B's scales (C's is the posterior's)
+    record = {"estimated": True, **NoiseModel(B=B_ONLY.B).to_dict()}
+    est = fixed.estimate.with_(diagnostics={"noise": record})
+    fields = {**fixed.__dict__, "estimate": est, "mode": "components", "noise": None}
+    post = Posterior(**{**fields, "noise_samples": ns})
+    budget = accuracy_budget(post, sim.data, [0.0, 0.0, 0.12], "T", rng=1)
+    _, _, gum = report_checks(post, sim.data, budget, rng=2, trials=20_000)
+    robot = {r["source"]: r for r in gum.rows}["operation robot (C) noise at use"]
+    assert robot["note"] == budget.robot_source and robot["note"].startswith("estimated")
+    expected = np.rad2deg(np.median(ns[:, 3]))
+    assert np.isclose(robot["u_rotation_deg"], expected) and robot["u_translation_mm"] == 0
+    assert max(robot["contribution_mm"]) > 0 and budget.robot_95 > 0
