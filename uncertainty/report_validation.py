@@ -15,6 +15,7 @@ import numpy as np
 
 from ._html import png as _png
 from ._html import table as _table
+from .budget import robot_scales
 from .gum import UNCONVERGED, gum_budget
 from .validate import PARTS, RESIDUALS_NOTE, validate
 
@@ -24,7 +25,16 @@ __all__ = ["MIN_PER_FOLD", "report_checks", "validation_section", "gum_section"]
 MIN_PER_FOLD = 8
 
 
-def report_checks(posterior, data, budget, rng=0, folds=10, trials="adaptive"):
+def report_checks(
+    posterior,
+    data,
+    budget,
+    rng=0,
+    folds=10,
+    trials="adaptive",
+    robot_sd=None,
+    tracker_in_loop=False,
+):
     """The validation (or None, with the reason) and the GUM budget for a report.
 
     Parameters
@@ -38,6 +48,11 @@ def report_checks(posterior, data, budget, rng=0, folds=10, trials="adaptive"):
         At most this many folds, fewer where the data are few (:data:`MIN_PER_FOLD` each).
     trials : "adaptive" or int
         Of the JCGM 101 Monte Carlo (:func:`uncertainty.gum.gum_budget`).
+    robot_sd : (float, float), optional
+        The robot's pose error at use time (rad, m) from a data sheet, as the accuracy
+        budget was given it (``report --robot-sd``).
+    tracker_in_loop : bool
+        As the accuracy budget's (``report --tracker-in-loop``).
 
     Returns
     -------
@@ -62,6 +77,13 @@ def report_checks(posterior, data, budget, rng=0, folds=10, trials="adaptive"):
     noise = (
         posterior.noise if posterior.noise is not None else recorded_noise(data, posterior.estimate)
     )
+    # The robot term from the source the accuracy budget beside it uses (a data sheet, the given
+    # noise, or the posterior's estimate of the carrying robot's noise), so the two tables agree.
+    robot = {"T": "C", "F2": "C", "E": "A"}.get(budget.frame)
+    robot_source = "from a data sheet"
+    if robot is not None:
+        sd, robot_source = robot_scales(posterior, robot, robot_sd)
+        robot_sd = None if sd is None else sd
     gum = gum_budget(
         data,
         posterior.estimate,
@@ -73,6 +95,9 @@ def report_checks(posterior, data, budget, rng=0, folds=10, trials="adaptive"):
         misfit=misfit,
         rng=rng,
         trials=trials,
+        robot_sd=robot_sd,
+        robot_source=robot_source,
+        tracker_in_loop=tracker_in_loop,
     )
     return val, why, gum
 
@@ -119,8 +144,20 @@ def validation_section(val, why="", rng=0):
         "B predicted with its predictive distribution (estimate uncertainty plus measurement "
         "noise, in B's tangent space).</p>"
     )
-    verdict_class = "warn" if "failed" in val.verdicts() else ""
-    parts.append(f"<p class='{verdict_class}'>Verdict: {html.escape(val.verdict())}</p>")
+    failed = "failed" in val.verdicts()
+    # "Validation verdict", not "Verdict": the page opens with the data's verdict (ok, ...),
+    # which a failed bound here does not contradict; the sentence says why
+    parts.append(
+        f"<p class='{'warn' if failed else ''}'>Validation verdict: "
+        f"{html.escape(val.verdict())}</p>"
+    )
+    if failed:
+        parts.append(
+            "<p>The verdict at the top judges the fit against plausible noise; this one tests "
+            "the stated uncertainty on measurements the fit did not see. Where the stated 95 % "
+            "bound failed, use the widened bounds (widened p95 below; the GUM budget's model "
+            "misfit term).</p>"
+        )
     s = val.summary(rng)
     rows = []
     for part, unit in zip(PARTS, ("deg", "mm")):

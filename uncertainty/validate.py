@@ -43,6 +43,7 @@ from scipy.stats import beta, chi2
 from relax.calibrate import calibrate
 from relax.data import CalibrationData
 from relax.noise import NoiseModel
+from relax.quality import estimate_findings, judge
 from relax.residuals import tangent_residuals
 from relax.units import DEG_PER_RAD, MM_PER_M
 
@@ -346,8 +347,9 @@ class Validation:
             lo, hi = 100 * ci[k]
             share = f"{100 * cov[k]:.1f} % of held-out poses (95 % CI {lo:.1f}–{hi:.1f} %)"
             if v == "failed":
+                # "failed" said first: "held for 90 %" beside "held, 92 % inside" reads as held
                 lines.append(
-                    f"{part}: the stated {pct} % bound held for {share}: widen by x{c[k]:.2f}"
+                    f"{part}: the stated {pct} % bound failed, {share} inside: widen by x{c[k]:.2f}"
                 )
             elif v == "conservative":
                 lines.append(
@@ -390,6 +392,8 @@ class Validation:
             "widening_sd": dict(zip(PARTS, self.widening_sd(rng).tolist())),
             "verdicts": dict(zip(PARTS, self.verdicts())),
             "verdict": self.verdict(),
+            # the data verdict (relax.quality.judge) of each split's training fit
+            "split_verdicts": [s.get("verdict") for s in self.per_split],
             "reliability": {
                 "nominal": levels.tolist(),
                 **{part: rel[:, k].tolist() for k, part in enumerate(PARTS)},
@@ -459,7 +463,8 @@ def validate(
             else:
                 draws, est, noise = chain.draws(train, est, rng)
                 r, m, S = chain.predictive(test, est, noise, draws=draws)
-        notes += [f"split {s}: {w.message}" for w in caught]
+        # A split's fit is not the caller's to tune: the finding alone (ConvergenceWarning).
+        notes += [f"split {s}: {getattr(w.message, 'finding', w.message)}" for w in caught]
         e = r - m
         d2 = np.stack(
             [
@@ -469,7 +474,11 @@ def validate(
             -1,
         )
         parts.append((te, np.full(len(te), s), r, m, S, d2))
-        per_split.append({"train": int(len(tr)), "test": int(len(te)), "method": est.method})
+        # Each training part's fit judged as `calibrate` judges it (relax.quality.judge).
+        judged = judge(estimate_findings(train, est), est).verdict
+        per_split.append(
+            {"train": int(len(tr)), "test": int(len(te)), "method": est.method, "verdict": judged}
+        )
     index, split, r, m, S, d2 = (np.concatenate([p[k] for p in parts]) for k in range(6))
     return Validation(
         index=index,

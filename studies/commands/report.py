@@ -79,7 +79,19 @@ def run(args):
     )
     from uncertainty.report_validation import report_checks
 
-    checks = None if args.no_validate else report_checks(post, data, budget, rng=args.seed)
+    # the GUM budget with the same robot and tracker terms as the accuracy budget above it
+    checks = (
+        None
+        if args.no_validate
+        else report_checks(
+            post,
+            data,
+            budget,
+            rng=args.seed,
+            robot_sd=where["robot_sd"],
+            tracker_in_loop=where["tracker_in_loop"],
+        )
+    )
     path = write_report(
         post,
         data,
@@ -104,7 +116,7 @@ def run(args):
     if choice:
         print(init_line(choice))
     if checks is not None:
-        print(f"validation: {checks[1] or checks[0].verdict()}")
+        print(f"validation verdict: {checks[1] or checks[0].verdict()}")
     print(
         f"target 95% bounds: calibration {budget.calibration_95:.3f} mm, "
         f"tracker {budget.tracker_95:.3f} mm ({budget.tracker_source}), "

@@ -3,7 +3,10 @@
 K folds (or K random splits with ``--fraction``), each calibrated with its uncertainty on the
 training part alone; every held-out B predicted with its predictive distribution
 (:mod:`uncertainty.validate`), and, with ``--target``, the GUM budget of a target point with the
-validated misfit as one of its sources (:mod:`uncertainty.gum`).
+validated misfit as one of its sources (:mod:`uncertainty.gum`). The fit of all the data is first
+judged as ``calibrate`` judges it (:func:`relax.quality.judge`: ``verdict`` and ``reasons`` in the
+JSON, the ``verdict:`` line; exit 3 for inconsistent data unless ``--accept-inconsistent``); the
+coverage verdict of the predictions is ``validation.verdict`` (``validation verdict:``).
 """
 
 from __future__ import annotations
@@ -17,9 +20,11 @@ from ._common import (
     add_accept_argument,
     add_data_argument,
     add_init_argument,
+    data_line,
     load_data,
     print_json,
 )
+from .posterior import judged_estimate
 
 NAME = "validate"
 HELP = (
@@ -81,12 +86,10 @@ def run(args):
     from . import _gum_args
 
     gum_options = _gum_args.options(args)  # checked before the work starts
-    from .posterior import judged_estimate
-
     t0 = time.process_time()
     data = load_data(args.file)
-    # the verdict calibrate reaches on all of the data: folds of data no X, Y, Z explains
-    # validate nothing, so they are refused (or marked) as in every command
+    # The fit of all the data judged as `calibrate` judges it: inconsistent data are refused
+    # before the K calibrations (exit 3) unless --accept-inconsistent.
     est, verdict, go_on = judged_estimate(args, data, None)
     if not go_on:
         return verdict.exit_code
@@ -121,11 +124,12 @@ def run(args):
     sizes = sorted({s["train"] for s in val.per_split})
     if verdict.verdict == "inconsistent":
         print(f"{INCONSISTENT_MARK} (accepted with --accept-inconsistent)")
-    print(
-        f"{data!r}: {scheme}, training {sizes[0]}-{sizes[-1]} joint measurements, "
-        f"{val.posterior}, seed {args.seed}; chain {val.chain}"
-    )
+    print(data_line(args.file, data))
     print(verdict.line())
+    print(
+        f"  {scheme}, training {sizes[0]}-{sizes[-1]} joint measurements, {val.posterior}, "
+        f"seed {args.seed}; chain {val.chain}"
+    )
     print(f"  {len(val.index)} held-out B predictions ({val.trials} distinct measurements)")
     pct = round(100 * val.level)
     print(
@@ -157,8 +161,8 @@ def run(args):
             f"  PIT histogram, {part} (10 bins, uniform {len(val.index) / 10:.0f} each): "
             + " ".join(str(int(v)) for v in hist[:, k])
         )
-    # "validation:", as report prints it: "verdict:" is the data's (ok, warning, ...) above
-    print(f"validation: {val.verdict()}")
+    # The coverage verdict of the stated bound; the data's verdict is the line above.
+    print(f"validation verdict: {val.verdict()}")
     print(RESIDUALS_NOTE)
     if gum is not None:
         for line in gum.lines():

@@ -137,3 +137,60 @@ def test_check_shows_a_progress_bar_on_a_terminal_only(files, monkeypatch):
     assert f"{CHECK_STEPS}/{CHECK_STEPS}" in err.getvalue() and "check" in err.getvalue()
     rc, _, piped = run_main("check", clean)  # not a terminal: nothing on stderr
     assert rc == 0 and piped == ""
+
+
+def test_validate_and_plan_after_judge_alike(files, tmp_path):
+    """``validate`` and ``plan --after`` judge the fit of the data as ``calibrate`` does: exit 3
+    and nothing on stdout for inconsistent data, or, with ``--accept-inconsistent``, the verdict
+    in the JSON and the printed line; clean data say ok."""
+    clean, inverted = files
+    rc, out, err = run_main("validate", inverted, "--splits", "2")
+    assert rc == 3 and out == "" and "inconsistent data" in err
+    rc, out, _ = run_main("validate", inverted, "--splits", "2", "--accept-inconsistent", "--json")
+    res = json.loads(out)
+    assert rc == 0 and res["verdict"] == "inconsistent" and res["reasons"]
+    assert res["validation"]["split_verdicts"] == ["inconsistent"] * 2
+    rc, out, _ = run_main("validate", clean, "--splits", "2")
+    assert rc == 0 and "verdict: ok" in out.splitlines() and "validation verdict: " in out
+    pool = tmp_path / "pool.csv"
+    assert run_main("candidates", "--restricted", "30,150", "--n", "30", "--out", pool)[0] == 0
+    plan = ("plan", pool, "--n", "3", "--random", "3", "--after")
+    rc, out, err = run_main(*plan, inverted)
+    assert rc == 3 and out == "" and "inconsistent data" in err
+    rc, out, _ = run_main(*plan, inverted, "--accept-inconsistent", "--json")
+    assert rc == 0 and json.loads(out)["verdict"] == "inconsistent"
+    rc, out, _ = run_main(*plan, clean)
+    assert rc == 0 and f"{clean}: verdict: ok" in out
+
+
+def test_convergence_advice_names_only_what_the_user_has(files, tmp_path):
+    """A refiner stopped at its cap: from Python the warning names `max_nfev`, which
+    ``calibrate`` honours (with ``robust=`` too: capped it warns, uncapped it does not); the
+    command line, which has no such option, prints advice it can follow instead."""
+    import subprocess
+    import sys
+    import warnings
+
+    from relax import calibrate
+    from relax.errors import ConvergenceWarning
+    from relax.io import load
+
+    data = load(files[0])
+    for robust in (None, "huber"):
+        with pytest.warns(ConvergenceWarning, match=r"larger `max_nfev` \(now 2;"):
+            calibrate(data, robust=robust, max_nfev=2)
+        with warnings.catch_warnings():
+            warnings.simplefilter("error", ConvergenceWarning)
+            calibrate(data, robust=robust, max_nfev=200)
+    # The CLI's own run, its refiner capped at 2 evaluations from inside (no option can).
+    script = (
+        "import functools, sys, relax; from relax.refiner import refine; "
+        "c = sys.modules['relax.calibrate']; c._refine = functools.partial(refine, max_nfev=2); "
+        "from studies.cli import main; "
+        f"sys.exit(main(['calibrate', {str(files[0])!r}]))"
+    )
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    assert "axbycz: warning: The refiner stopped before converging" in done.stderr
+    assert "max_nfev" not in done.stderr + done.stdout
+    assert "check the data with `axbycz check`" in done.stderr
