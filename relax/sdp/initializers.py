@@ -26,8 +26,7 @@ import warnings
 
 import numpy as np
 
-from ..data import CalibrationData
-from ..errors import DegenerateMotionError, SDPWarning
+from ..errors import SDPWarning
 from ..estimate import Estimate
 from ..refiner import refine
 from ..registry import Initializer, Requirements, initializers
@@ -43,7 +42,7 @@ from .conditional import (
 )
 from .joint import solve_joint
 from .lift import cost_matrix, product_vector, rotation_cost
-from .rounding import LIFT
+from .rounding import LIFT, check_joint
 from .solver import SOLVED, single_thread
 
 __all__ = ["joint_sdp_initializer", "conditional_sdp", "MIN_MEASUREMENTS", "INITIALIZER"]
@@ -53,13 +52,7 @@ COST = "sum_i ||R_A R_X R_B - R_Y R_C R_Z||_F^2 (rotation cost)"
 
 
 def _check(data, name):
-    if not isinstance(data, CalibrationData):
-        raise ValueError(f"Expected `data` to be a CalibrationData, got {type(data).__name__}")
-    if data.n < MIN_MEASUREMENTS:
-        raise DegenerateMotionError(
-            f"Expected at least {MIN_MEASUREMENTS} joint measurements for init {name!r}, "
-            f"got {data.n}"
-        )
+    check_joint(data, f"init {name!r}", MIN_MEASUREMENTS)
 
 
 def _fallback(name, data, options):

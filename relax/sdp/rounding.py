@@ -51,6 +51,16 @@ HYPOTHESIS_SWEEPS = 20
 MIN_MEASUREMENTS = 5
 
 
+def check_joint(data, what, minimum=MIN_MEASUREMENTS):
+    """``data`` a CalibrationData with the ``minimum`` joint rows that ``what`` needs."""
+    if not isinstance(data, CalibrationData):
+        raise ValueError(f"Expected `data` to be a CalibrationData, got {type(data).__name__}")
+    if data.n < minimum:
+        raise DegenerateMotionError(
+            f"Expected at least {minimum} joint measurements for {what}, got {data.n}"
+        )
+
+
 def lift_estimate(data, max_sweeps=MAX_SWEEPS, **_ignored) -> Estimate:
     """X, Y, Z from the rounded leading eigenvector of the lift's cost matrix, then translations.
 
@@ -74,13 +84,7 @@ def lift_estimate(data, max_sweeps=MAX_SWEEPS, **_ignored) -> Estimate:
     DegenerateMotionError
         Fewer than 3 joint measurements, or translations the motions leave undetermined.
     """
-    if not isinstance(data, CalibrationData):
-        raise ValueError(f"Expected `data` to be a CalibrationData, got {type(data).__name__}")
-    if data.n < MIN_MEASUREMENTS:
-        raise DegenerateMotionError(
-            f"Expected at least {MIN_MEASUREMENTS} joint measurements for the lift's closed "
-            f"form, got {data.n}"
-        )
+    check_joint(data, "the lift's closed form")
     t0 = time.perf_counter()
     W = cost_matrix(data.A, data.B, data.C)
     with single_thread():
