@@ -219,14 +219,16 @@ def _radial_quantile_gaussian(cov, level, rng, draws=20000):
     return float(np.quantile(np.linalg.norm(e, axis=1), level))
 
 
+#: The robot that carries a point given in each frame at use time (B2: none).
+CARRIER = {"T": "C", "F2": "C", "E": "A"}  # E: A_i X p, the point carried by A through X
+
+
 def _flange_point(Z, p, frame):
     """The point in the flange of the robot that carries it (3,), and that robot, or None."""
     if frame == "T":
-        return (np.asarray(Z) @ np.append(p, 1.0))[:3], "C"
-    if frame == "F2":
-        return p, "C"
-    if frame == "E":
-        return p, "A"  # A_i X p: the point sits in {E}, carried by A through X
+        return (np.asarray(Z) @ np.append(p, 1.0))[:3], CARRIER[frame]
+    if frame in CARRIER:
+        return p, CARRIER[frame]
     return None, None
 
 

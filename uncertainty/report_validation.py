@@ -15,7 +15,7 @@ import numpy as np
 
 from ._html import png as _png
 from ._html import table as _table
-from .budget import robot_scales
+from .budget import CARRIER, robot_scales
 from .gum import UNCONVERGED, gum_budget
 from .validate import PARTS, RESIDUALS_NOTE, validate
 
@@ -79,7 +79,7 @@ def report_checks(
     )
     # The robot term from the source the accuracy budget beside it uses (a data sheet, the given
     # noise, or the posterior's estimate of the carrying robot's noise), so the two tables agree.
-    robot = {"T": "C", "F2": "C", "E": "A"}.get(budget.frame)
+    robot = CARRIER.get(budget.frame)
     robot_source = "from a data sheet"
     if robot is not None:
         sd, robot_source = robot_scales(posterior, robot, robot_sd)
