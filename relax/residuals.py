@@ -9,7 +9,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from .se3 import _jac_right_inv, _log_se3, adjoint, inverse_transform
+from .chain.kernel import ChainKernel
+from .chain.model import DEFAULT_CHAIN, Chain
+from .se3 import inverse_transform
+
+_DEFAULT = Chain.parse(DEFAULT_CHAIN)
 
 __all__ = ["predict_B", "tangent_residuals", "frobenius_residuals", "GENERATORS"]
 
@@ -50,43 +54,15 @@ def tangent_residuals(A, B, C, X, Y, Z, jacobian=True):
     return _tangent_residuals(_TangentData(A, B, C), X, Y, Z, jacobian)
 
 
-class _TangentData:
-    """What the residuals need of the measurements, computed once per data set.
-
-    These are the inverses of A and B and the adjoints of the inverses of B and C (for the
-    Jacobian).
-    """
-
-    def __init__(self, A, B, C):
-        self.A_inv, self.B_inv, self.C = (
-            inverse_transform(A),
-            inverse_transform(B),
-            np.asarray(C, dtype=float),
-        )
-        self._ad = None
-
-    @property
-    def adjoints(self):
-        if self._ad is None:
-            self._ad = (adjoint(self.B_inv), adjoint(inverse_transform(self.C)))
-        return self._ad
+def _TangentData(A, B, C):
+    """What the residuals need of A, B, C, formed once per data set: the kernel of the chain
+    ``"A X B = Y C Z"`` (:class:`relax.chain.ChainKernel`, the one kernel of every chain)."""
+    return ChainKernel(_DEFAULT, {"A": A, "B": B, "C": C})
 
 
 def _tangent_residuals(data, X, Y, Z, jacobian=True):
-    """:func:`tangent_residuals` from a :class:`_TangentData`."""
-    CZ = data.C @ Z
-    P = inverse_transform(X) @ (data.A_inv @ (Y @ CZ))
-    r, th2, c = _log_se3(data.B_inv @ P)
-    if not jacobian:
-        return r, None, P
-    JJ = _jac_right_inv(r, th2, c, left=True)
-    Jr, Jl = JJ[:, 0], JJ[:, 1]
-    # -J_r^-1(r) Ad_{P^-1} = -J_l^-1(r) Ad_{B^-1} (as J_r^-1(r) Ad_{exp(-r)} = J_l^-1(r) and
-    # P = B exp(r)), and Ad_{(CZ)^-1} = Ad_{Z^-1} Ad_{C^-1}: the measurements' adjoints are computed
-    # once per data set.
-    ad_B, ad_C = data.adjoints
-    J = np.concatenate([-(Jl @ ad_B), Jr @ (adjoint(inverse_transform(Z)) @ ad_C), Jr], axis=-1)
-    return r, J, P
+    """:func:`tangent_residuals` from a :func:`_TangentData`."""
+    return data.evaluate((X, Y, Z), jacobian)
 
 
 def frobenius_residuals(A, B, C, X, Y, Z, length_scale=1.0, rotation_only=False):

@@ -131,9 +131,9 @@ def manifold_lm(problem, T0, max_nfev, raw0=None):
             status = StopReason.ROUNDING_STEP
             break
         predicted = float(-g @ step - 0.5 * step @ H @ step)
-        d = np.zeros(18)
+        d = np.zeros(len(free))
         d[free] = step
-        trial = Ts @ exp_se3(d.reshape(3, 6))
+        trial = Ts @ exp_se3(d.reshape(-1, 6))
         raw_t = problem.evaluate(trial)
         nfev += 1
         actual = cost - problem.cost(raw_t)

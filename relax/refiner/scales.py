@@ -82,7 +82,8 @@ def gram(J, sw=None):
     """Gram matrices (18, 18) of the rotation and of the translation rows of J (n, 6, 18), each row
     times its measurement's square-root weight ``sw`` (n,)."""
     Jw = J if sw is None else J * sw[:, None, None]
-    Jr, Jt = Jw[:, :3].reshape(-1, 18), Jw[:, 3:].reshape(-1, 18)
+    p = J.shape[-1]  # 18 for X, Y, Z; 6 per unknown of any chain
+    Jr, Jt = Jw[:, :3].reshape(-1, p), Jw[:, 3:].reshape(-1, p)
     return Jr.T @ Jr, Jt.T @ Jt
 
 
@@ -103,13 +104,14 @@ def leverage(grams, scales):
     Returns
     -------
     (float, float)
-        :math:`(h_r, h_t)`, summing to 18.
+        :math:`(h_r, h_t)`, summing to the parameters (18 for X, Y, Z).
     """
     Mr, Mt = grams
     vr, vt = np.square(scales)
-    Hinv = newton_step(Mr / vr + Mt / vt, np.zeros(18))[1]
+    p = Mr.shape[0]
+    Hinv = newton_step(Mr / vr + Mt / vt, np.zeros(p))[1]
     h_r = float(np.sum(Hinv * Mr)) / vr
-    return h_r, 18.0 - h_r
+    return h_r, p - h_r
 
 
 def profiled_nll(data, Ts, sw=None):

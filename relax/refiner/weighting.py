@@ -37,11 +37,11 @@ class Diagonal:
     def normal(self, raw):
         """Information (18, 18), gradient (18,) and cost."""
         r, J, _ = raw
-        J2 = J.reshape(-1, 18)
+        J2 = J.reshape(-1, J.shape[-1])
         if self.gram is not None:  # estimated B: the Gram matrices of the leverage already hold it
             H = self.gram[0] * self.lam[0] + self.gram[1] * self.lam[3]
         else:
-            H = J2.T @ (J * np.broadcast_to(self.rows, r.shape)[:, :, None]).reshape(-1, 18)
+            H = J2.T @ (J * np.broadcast_to(self.rows, r.shape)[:, :, None]).reshape(-1, J.shape[-1])
         Wr = (r * self.rows).ravel()
         return H, J2.T @ Wr, 0.5 * float(r.ravel() @ Wr)
 
@@ -65,9 +65,9 @@ class Dense:
     def normal(self, raw):
         """Information (18, 18), gradient (18,) and cost."""
         r, J, _ = raw
-        J2 = J.reshape(-1, 18)
+        J2 = J.reshape(-1, J.shape[-1])
         Wr = (self.W @ r[:, :, None]).ravel()
-        return J2.T @ (self.W @ J).reshape(-1, 18), J2.T @ Wr, 0.5 * float(r.ravel() @ Wr)
+        return J2.T @ (self.W @ J).reshape(-1, J.shape[-1]), J2.T @ Wr, 0.5 * float(r.ravel() @ Wr)
 
     def cost(self, r):
         """Half the weighted squared residual of r (n, 6)."""
