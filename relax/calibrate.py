@@ -8,6 +8,8 @@ import warnings
 
 import numpy as np
 
+from .chain.calibrate import calibrate_chain
+from .chain.model import Chain
 from .data import CalibrationData
 from .diagnostics import analyze_motions, check_consistency, check_motions, predicted_precision
 from .errors import (
@@ -33,13 +35,15 @@ def calibrate(
     noise=None,
     init_options=None,
     robust=None,
+    chain=None,
     **refine_options,
 ) -> Estimate:
-    """Calibrate X, Y, Z from a data set.
+    """Calibrate X, Y, Z from a data set (or the unknowns of another chain).
 
     Parameters
     ----------
     data : CalibrationData
+        (With ``chain``: a :class:`relax.chain.ChainData` or a dict of streams too.)
     init : str
         A registered initializer (see ``relax.initializers()``; ``axbycz methods``), or
         ``"auto"`` (default): chosen from the data by the initializers' declared requirements
@@ -65,6 +69,11 @@ def calibrate(
         reweighted and flagged alike; the flags, shape (``data.n_measurements``,), are in
         ``diagnostics["inliers"]`` (:func:`relax.contracts.inlier_flags`), their order in
         ``diagnostics["robust"]["rows"]``.
+    chain : str or relax.chain.Chain, optional
+        Another closed chain (``"A X B = Y"``, ``"A X = Y B"``, ``"A X = X B"``,
+        ``"A X B Y = Z C W D"``): then :func:`relax.chain.calibrate_chain` solves it and returns a
+        :class:`relax.chain.ChainEstimate`. ``None`` or ``"A X B = Y C Z"``: this function's own
+        path (held-still groups, variance components, diagnostics), on the same kernel.
     **refine_options
         Passed to :func:`relax.refine` (for example ``max_nfev``, the cap on residual
         evaluations, which a :class:`relax.errors.ConvergenceWarning` advises raising; with
@@ -91,6 +100,11 @@ def calibrate(
         ``"auto"``: than every candidate declared), or the motions leave part of X, Y, Z
         undetermined; the message says which (see :mod:`relax.diagnostics`).
     """
+    if chain is not None and not Chain.parse(chain).is_default:
+        options = {k: v for k, v in refine_options.items() if k == "max_nfev"}
+        return calibrate_chain(
+            data, chain, init=init, refine=refine, noise=noise, init_options=init_options, **options
+        )
     if not isinstance(data, CalibrationData):
         raise ValueError(f"Expected `data` to be a CalibrationData, got {type(data).__name__}")
     if robust is not None and (not refine or objective != "ml"):

@@ -32,6 +32,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from importlib.metadata import entry_points
 
+from .chain.model import DEFAULT_CHAIN
 from .errors import DegenerateMotionError
 
 __all__ = [
@@ -79,12 +80,26 @@ class Requirements:
     given_Z : bool
         It accepts option ``Z`` in place of the Z it computes from the held-still groups alone
         (so a consensus stage over subsets of joint measurements computes that Z once).
+    chains : tuple of str
+        The chains it solves (:class:`relax.chain.Chain` equations, normalised): by default
+        ``"A X B = Y C Z"`` alone, whose data set is a :class:`relax.data.CalibrationData`;
+        ``"*"`` for every chain of the chain engine. An initializer of another chain is called
+        ``function(data, chain=..., **options)`` with a :class:`relax.chain.ChainData` and
+        returns a :class:`relax.chain.ChainEstimate`.
     """
 
     min_measurements: int = 3
     held_still: tuple[str, ...] = ()
     motion_groups: tuple[str, ...] = ()
     given_Z: bool = False
+    chains: tuple[str, ...] = (DEFAULT_CHAIN,)
+
+    def serves(self, chain) -> bool:
+        """Whether it solves ``chain`` (a :class:`relax.chain.Chain`): named, or ``"*"`` for any
+        chain but the default one (which has its own data model, held-still groups included)."""
+        if chain.is_default:
+            return DEFAULT_CHAIN in self.chains
+        return "*" in self.chains or chain.equation in self.chains
 
     def __post_init__(self):
         unknown = sorted(set(self.held_still + self.motion_groups) - set(HELD_STILL))
@@ -220,10 +235,11 @@ def initializers() -> dict[str, Initializer]:
     return dict(_registry())
 
 
-def auto_plan(data):
+def auto_plan(data, chain=None):
     """The initializers ``init="auto"`` tries on ``data``, in order, and those it skips.
 
-    Candidates are the registered initializers with an ``auto_rank``, lowest rank first (ties by
+    Candidates are the registered initializers with an ``auto_rank`` that serve ``chain``
+    (:meth:`Requirements.serves`; default ``"A X B = Y C Z"``), lowest rank first (ties by
     name); a candidate is eligible when :meth:`Requirements.unmet` finds nothing wanting.
 
     Returns
@@ -240,7 +256,11 @@ def auto_plan(data):
         its fewest joint measurements).
     """
     ranked = sorted(
-        (s for s in _registry().values() if s.auto_rank is not None),
+        (
+            s
+            for s in _registry().values()
+            if s.auto_rank is not None and (chain is None or s.requirements.serves(chain))
+        ),
         key=lambda s: (s.auto_rank, s.name),
     )
     eligible, skipped = [], []

@@ -89,7 +89,11 @@ class ChainKernel:
         # The suffix adjoints are needed down to the leftmost unknown that reads one (position 0
         # inverted reads the measurements' own).
         self._stop = min(
-            (j if items[j].inverted else j + 1 for j in slots if not (j == 0 and items[j].inverted)),
+            (
+                j if items[j].inverted else j + 1
+                for j in slots
+                if not (j == 0 and items[j].inverted)
+            ),
             default=len(items),
         )
         self._counts = np.bincount([items[j].k for j in slots], minlength=len(chain.unknowns))

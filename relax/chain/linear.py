@@ -85,16 +85,22 @@ def _rotation_solve(chain, streams, n):
             cols.append(sign * coef)
     M = np.concatenate(cols, axis=-1).reshape(9 * n, -1)
     sizes = [c.shape[-1] for c in cols]
-    if np.any(rhs):
+    homogeneous = not np.any(rhs)
+    need = -(-(M.shape[1] - homogeneous) // 9)
+    if n < need:
+        raise DegenerateMotionError(
+            f"Expected at least {need} measurements for the linear closed form of "
+            f"{chain.equation!r} (its lifted rotations have {M.shape[1]} entries, nine equations "
+            f"each), got {n}"
+        )
+    if not homogeneous:
         x, *_ = np.linalg.lstsq(M, rhs.reshape(-1), rcond=None)
         s = np.linalg.svd(M, compute_uv=False)
         gap = s[-1] / s[0] if s[0] > 0 else 0.0
-        homogeneous = False
     else:
         _, s, Vt = np.linalg.svd(M, full_matrices=False)
         x = Vt[-1]
         gap = s[-2] / s[0] if s[0] > 0 and len(s) > 1 else 0.0
-        homogeneous = True
     if gap < 1e-10:
         raise DegenerateMotionError(
             f"The motions leave the rotations of {', '.join(chain.unknowns)} undetermined in "
@@ -190,5 +196,7 @@ def linear_closed_form(chain, streams):
             f"The motions leave a translation of {', '.join(chain.unknowns)} undetermined in "
             f"{chain.equation!r} (rank {rank} of {M.shape[1]}); vary the rotations"
         )
-    Ts = np.stack([make_transform(R[u], t[3 * j : 3 * j + 3]) for j, u in enumerate(chain.unknowns)])
+    Ts = np.stack(
+        [make_transform(R[u], t[3 * j : 3 * j + 3]) for j, u in enumerate(chain.unknowns)]
+    )
     return Ts, {**info, "translation_rank": int(rank)}

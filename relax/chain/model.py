@@ -135,7 +135,11 @@ class Chain:
         sides = equation.split("=")
         if len(sides) != 2:
             raise ValueError(f"Expected `chain` to have one '=', got {equation!r}")
-        known = (lambda name: name not in UNKNOWN_LETTERS) if streams is None else set(streams).__contains__
+        known = (
+            (lambda name: name not in UNKNOWN_LETTERS)
+            if streams is None
+            else set(streams).__contains__
+        )
         left, right = (
             tuple(Factor(n, inv, known(n)) for n, inv in _tokens(s, equation)) for s in sides
         )
@@ -148,8 +152,10 @@ class Chain:
             raise ValueError(f"Expected `chain` to have a measured stream, got {equation!r}")
         counts = {n: sum(f.name == n for f in everything) for n in names}
         if measured is None:
-            measured = "B" if "B" in names else next(
-                (f.name for f in reversed(right) if f.known), names[-1]
+            measured = (
+                "B"
+                if "B" in names
+                else next((f.name for f in reversed(right) if f.known), names[-1])
             )
         if measured not in names:
             raise ValueError(
@@ -162,7 +168,9 @@ class Chain:
                 f"{counts[measured]} times"
             )
         normal = " ".join(map(str, left)) + " = " + " ".join(map(str, right))
-        return cls(normal, left, right, unknowns, names, measured, _solve_for(left, right, measured))
+        return cls(
+            normal, left, right, unknowns, names, measured, _solve_for(left, right, measured)
+        )
 
     # -- what the engine reads --------------------------------------------------------------------
 

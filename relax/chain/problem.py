@@ -136,7 +136,9 @@ class ChainProblem(Problem):
         S = self.kernel.chain.measured
         return {
             "noise": {
-                "scales": {k: None if v is None else [float(x) for x in v] for k, v in self.scales.items()},
+                "scales": {
+                    k: None if v is None else [float(x) for x in v] for k, v in self.scales.items()
+                },
                 "measured": S,
                 "estimated": [S] if self.estimated else [],
                 "units": "rad, m (per-axis standard deviations)",

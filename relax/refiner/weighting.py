@@ -41,7 +41,9 @@ class Diagonal:
         if self.gram is not None:  # estimated B: the Gram matrices of the leverage already hold it
             H = self.gram[0] * self.lam[0] + self.gram[1] * self.lam[3]
         else:
-            H = J2.T @ (J * np.broadcast_to(self.rows, r.shape)[:, :, None]).reshape(-1, J.shape[-1])
+            H = J2.T @ (J * np.broadcast_to(self.rows, r.shape)[:, :, None]).reshape(
+                -1, J.shape[-1]
+            )
         Wr = (r * self.rows).ravel()
         return H, J2.T @ Wr, 0.5 * float(r.ravel() @ Wr)
 
