@@ -169,8 +169,9 @@ def weighted_cost_matrix(data, L, rotation_sd, translation_whitening):
 
 
 def gram(M):
-    """``Q = M^T M`` (145, 145) of stacked residual matrices ``M`` (..., 145), exactly symmetric."""
-    M = np.asarray(M).reshape(-1, DIM)
+    """``Q = M^T M`` (d, d) of stacked residual matrices ``M`` (..., d), exactly symmetric."""
+    M = np.asarray(M)
+    M = M.reshape(-1, M.shape[-1])
     Q = M.T @ M
     return 0.5 * (Q + Q.T)
 
@@ -194,19 +195,21 @@ def tangent_jacobian(X, Y, Z, L):
 class _Builder:
     """Constraints as sparse symmetric matrices: terms ``c z_i z_j``; ``rhs`` 1 only for h^2."""
 
-    def __init__(self):
-        self.rows, self.cols, self.vals, self.k = [], [], [], 0
+    def __init__(self, dim=DIM):
+        self.rows, self.cols, self.vals, self.k, self.dim = [], [], [], 0, dim
 
     def add(self, terms):
+        d = self.dim
         for c, i, j in terms:
             self.rows += [self.k, self.k]
-            self.cols += [i * DIM + j, j * DIM + i]
+            self.cols += [i * d + j, j * d + i]
             self.vals += [0.5 * c, 0.5 * c]
         self.k += 1
 
     def matrix(self):
-        """(k, 145 * 145) sparse, row k the row-major flattening of A_k."""
-        return sp.csr_matrix((self.vals, (self.rows, self.cols)), shape=(self.k, DIM * DIM))
+        """(k, dim * dim) sparse, row k the row-major flattening of A_k."""
+        d = self.dim
+        return sp.csr_matrix((self.vals, (self.rows, self.cols)), shape=(self.k, d * d))
 
 
 def _rotation_rows(b, off):
@@ -229,51 +232,75 @@ def _default(b):
     b.add([(1.0, H, H)])
     for off in (RX, RY, RZ):
         _rotation_rows(b, off)
-    for a in range(3):
-        for bb in range(3):
-            for c in range(3):
-                for d in range(4):
-                    b.add([(1.0, H, _p(a, bb, c, d)), (-1.0, RY + 3 * a + bb, _tz(c, d))])
+    product_linking(b, RY, _tz, _p)
 
 
 def _redundant(b):
+    product_redundant(b, RY, RZ, _tz, _p)
+
+
+def product_linking(b, r1, tz, p, ncols=4):
+    r"""The linking rows :math:`h\,p_{abcd} = (R_1)_{ab} (T_2)_{cd}` of one product block.
+
+    Parameters
+    ----------
+    b : _Builder
+    r1 : int
+        Offset of :math:`\mathrm{vec} R_1` (row-major) in the lift.
+    tz, p : callable
+        ``tz(c, d)``: the lift index of entry (c, d) of :math:`T_2 = [R_2\ t_2]`;
+        ``p(a, b, c, d)``: that of the product entry.
+    ncols : int
+        Columns of :math:`T_2`: 4 (a pose), 3 (a rotation alone).
+    """
+    for a in range(3):
+        for bb in range(3):
+            for c in range(3):
+                for d in range(ncols):
+                    b.add([(1.0, H, p(a, bb, c, d)), (-1.0, r1 + 3 * a + bb, tz(c, d))])
+
+
+def product_redundant(b, r1, r2, tz, p, ncols=4):
+    r"""The redundant rows of one product block :math:`R_1 \otimes T_2` (module docstring):
+    commutation, the orthogonality of both rotations carried into it, its quadratic forms.
+    Parameters as :func:`product_linking`; ``r2`` the offset of :math:`\mathrm{vec} R_2`."""
     ab = [(a, c) for a in range(3) for c in range(3)]
-    cd = [(c, d) for c in range(3) for d in range(4)]
+    cd = [(c, d) for c in range(3) for d in range(ncols)]
     for i, (a, bb) in enumerate(ab):  # commutation
         for a2, b2 in ab[i + 1 :]:
             for c, d in cd:
-                y1, y2 = RY + 3 * a + bb, RY + 3 * a2 + b2
-                b.add([(1.0, _p(a, bb, c, d), y2), (-1.0, _p(a2, b2, c, d), y1)])
+                y1, y2 = r1 + 3 * a + bb, r1 + 3 * a2 + b2
+                b.add([(1.0, p(a, bb, c, d), y2), (-1.0, p(a2, b2, c, d), y1)])
         for j, (c, d) in enumerate(cd):
             for c2, d2 in cd[j + 1 :]:
-                b.add([(1.0, _p(a, bb, c, d), _tz(c2, d2)), (-1.0, _p(a, bb, c2, d2), _tz(c, d))])
-    for a in range(3):  # orthogonality of R_Y (rows, columns) carried into p, times h
+                b.add([(1.0, p(a, bb, c, d), tz(c2, d2)), (-1.0, p(a, bb, c2, d2), tz(c, d))])
+    for a in range(3):  # orthogonality of R_1 (rows, columns) carried into p, times h
         for a2 in range(3):
             for c, d in cd:
-                dlt = [(-1.0, H, _tz(c, d))] if a == a2 else []
-                b.add([(1.0, _p(a, j, c, d), RY + 3 * a2 + j) for j in range(3)] + dlt)
-                b.add([(1.0, _p(j, a, c, d), RY + 3 * j + a2) for j in range(3)] + dlt)
-    for a, bb in ab:  # orthogonality of R_Z carried into p, times h
+                dlt = [(-1.0, H, tz(c, d))] if a == a2 else []
+                b.add([(1.0, p(a, j, c, d), r1 + 3 * a2 + j) for j in range(3)] + dlt)
+                b.add([(1.0, p(j, a, c, d), r1 + 3 * j + a2) for j in range(3)] + dlt)
+    for a, bb in ab:  # orthogonality of R_2 carried into p, times h
         for x in range(3):
             for y in range(3):
-                dlt = [(-1.0, H, RY + 3 * a + bb)] if x == y else []
-                b.add([(1.0, _p(a, bb, j, x), RZ + 3 * j + y) for j in range(3)] + dlt)
-                b.add([(1.0, _p(a, bb, x, j), RZ + 3 * y + j) for j in range(3)] + dlt)
-    for a in range(3):  # quadratic forms of p: rows and columns of R_Y
+                dlt = [(-1.0, H, r1 + 3 * a + bb)] if x == y else []
+                b.add([(1.0, p(a, bb, j, x), r2 + 3 * j + y) for j in range(3)] + dlt)
+                b.add([(1.0, p(a, bb, x, j), r2 + 3 * y + j) for j in range(3)] + dlt)
+    for a in range(3):  # quadratic forms of p: rows and columns of R_1
         for a2 in range(a, 3):
             for j, (c, d) in enumerate(cd):
                 for c2, d2 in cd[j:]:
-                    dlt = [(-1.0, _tz(c, d), _tz(c2, d2))] if a == a2 else []
-                    b.add([(1.0, _p(a, k, c, d), _p(a2, k, c2, d2)) for k in range(3)] + dlt)
-                    b.add([(1.0, _p(k, a, c, d), _p(k, a2, c2, d2)) for k in range(3)] + dlt)
-    for i, (a, bb) in enumerate(ab):  # quadratic forms of p: columns and rows of R_Z
+                    dlt = [(-1.0, tz(c, d), tz(c2, d2))] if a == a2 else []
+                    b.add([(1.0, p(a, k, c, d), p(a2, k, c2, d2)) for k in range(3)] + dlt)
+                    b.add([(1.0, p(k, a, c, d), p(k, a2, c2, d2)) for k in range(3)] + dlt)
+    for i, (a, bb) in enumerate(ab):  # quadratic forms of p: columns and rows of R_2
         for a2, b2 in ab[i:]:
-            y = [(-1.0, RY + 3 * a + bb, RY + 3 * a2 + b2)]
+            y = [(-1.0, r1 + 3 * a + bb, r1 + 3 * a2 + b2)]
             for x in range(3):
                 for x2 in range(x, 3):
                     dlt = y if x == x2 else []
-                    b.add([(1.0, _p(a, bb, k, x), _p(a2, b2, k, x2)) for k in range(3)] + dlt)
-                    b.add([(1.0, _p(a, bb, x, k), _p(a2, b2, x2, k)) for k in range(3)] + dlt)
+                    b.add([(1.0, p(a, bb, k, x), p(a2, b2, k, x2)) for k in range(3)] + dlt)
+                    b.add([(1.0, p(a, bb, x, k), p(a2, b2, x2, k)) for k in range(3)] + dlt)
 
 
 @cache

@@ -86,11 +86,14 @@ class Stationarity:
 
     def __init__(self, Q, A, z, Qz=None):
         self.Q, self.A, self.z = Q, A, z
+        self.dim = dim = Q.shape[
+            0
+        ]  # 145 for A X B = Y C Z; any chain's lift (relax.sdp.chain_lift)
         self.Qz = Q @ z if Qz is None else np.asarray(Qz, float)
         coo = A.tocoo()
-        i, j = np.divmod(coo.col, DIM)
+        i, j = np.divmod(coo.col, dim)
         # Column k of J is A_k z (A_k symmetric, so row or column action agree).
-        self.J = sp.csr_matrix((coo.data * z[j], (i, coo.row)), shape=(DIM, A.shape[0]))
+        self.J = sp.csr_matrix((coo.data * z[j], (i, coo.row)), shape=(dim, A.shape[0]))
         self._JT = self.J.T.tocsr()
         # range(J^T) from the 145 x 145 Gram matrix J J^T = U s^2 U^T: the projector onto it is
         # J^T U s^-2 U^T J (a dense SVD of J, 145 x k for the 3049 redundant rows, took 110 ms
@@ -116,7 +119,7 @@ class Stationarity:
 
     def matrix(self, theta):
         """``S(theta)``, shape (145, 145), symmetrised."""
-        S = self.Q - (self._AT @ theta).reshape(DIM, DIM)
+        S = self.Q - (self._AT @ theta).reshape(self.dim, self.dim)
         return 0.5 * (S + S.T)
 
     def reduced(self, theta):
@@ -125,7 +128,7 @@ class Stationarity:
 
     def gradient(self, W):
         """d <W, reduced(theta)> / d theta for a symmetric ``W`` (144, 144), shape (k,)."""
-        G = np.zeros((DIM, DIM))
+        G = np.zeros((self.dim, self.dim))
         G[1:, 1:] = W
         G = _reflect(G, self._h) * self._idd  # P W P^T
         return -(self.A @ G.ravel())
@@ -265,7 +268,7 @@ def _zmax(L, radius):
     return zmax
 
 
-def bound_from_multipliers(st, theta, L, radius, c=None):
+def bound_from_multipliers(st, theta, L, radius, c=None, zmax=None):
     r"""Bound from multipliers ``theta``, valid for every feasible lift in the workspace.
 
     For every feasible ``z'``, :math:`f(z') = x^\top \tilde S x + \theta_0` with
@@ -297,7 +300,8 @@ def bound_from_multipliers(st, theta, L, radius, c=None):
     mu = 0.5 * (a + c) - float(np.hypot(0.5 * (a - c), b))
     if mu >= 0:
         return float(theta[0]), mu, c
-    tau = float(np.sum((st.d * _zmax(L, radius)) ** 2))
+    zmax = _zmax(L, radius) if zmax is None else zmax
+    tau = float(np.sum((st.d * zmax) ** 2))
     bound = float(theta[0] + mu * tau)
     delta = _shift(a, b, c, zh[0], float(np.linalg.norm(st.P[0] * st.d[0])))
     if delta is not None:  # theta_0 - delta d_0^2 makes the 2 x 2 matrix PSD: a better bound
@@ -324,8 +328,11 @@ def _shift(a, b, c, z0, p):
     return (-qb + np.sqrt(disc)) / (2.0 * qa) if qa < 0 else -qc / qb
 
 
-def dual_check(Q, A, z, L, radius, searched=True, max_evaluations=600, Qz=None):
+def dual_check(Q, A, z, L, radius, searched=True, max_evaluations=600, Qz=None, zmax=None):
     """Multipliers of stationarity at ``z`` (minimum-norm, then searched) and their bound.
+
+    ``zmax`` (d,): the largest |z_i| on the workspace, default that of the 145-entry lift of
+    A X B = Y C Z (a chain's lift gives its own, :meth:`relax.sdp.chain_lift.ChainLift.zmax`).
 
     Returns
     -------
@@ -345,7 +352,7 @@ def dual_check(Q, A, z, L, radius, searched=True, max_evaluations=600, Qz=None):
         lam_r = float(eig[0][0])
         if lam_r < 0 and searched:
             theta, lam_r, evals = search(st, theta, max_evaluations=max_evaluations, eig=eig)
-    bound, lam, lam_r = bound_from_multipliers(st, theta, L, radius, lam_r)
+    bound, lam, lam_r = bound_from_multipliers(st, theta, L, radius, lam_r, zmax)
     return {
         "theta": theta,
         "bound": bound,

@@ -110,7 +110,14 @@ from .se3_lift import constraints as constraint_set
 from .se3_lift import cost_matrix as se3_cost_matrix
 from .se3_multipliers import Stationarity, bound_from_multipliers, dual_check
 
-__all__ = ["certify_se3", "SE3Formulation", "polish", "dual_check", "surrogate_scales"]
+__all__ = [
+    "certify_se3",
+    "SE3Formulation",
+    "polish",
+    "polish_poses",
+    "dual_check",
+    "surrogate_scales",
+]
 
 #: Relative gap accepted as tight for the SE(3) certificate (the issue's goal).
 SE3_TOL = 1e-6
@@ -211,7 +218,12 @@ def normalised_weights(data, estimate, noise=None):
     weight_scale : float
         ``c``.
     """
-    sd, W = surrogate_weights(data, estimate, noise)
+    return normalise(*surrogate_weights(data, estimate, noise))
+
+
+def normalise(sd, W):
+    """``(sd * c, W / c, c)``: the common scale ``c`` of :func:`normalised_weights` applied to
+    per-measurement rotation sds (n,) and translation whitenings (n, 3, 3) of any chain."""
     largest = np.maximum(1.0 / sd, np.linalg.norm(W, ord=2, axis=(1, 2)))
     c = float(np.median(largest)) / WEIGHT_REFERENCE
     return sd * c, W / c, c
@@ -226,9 +238,9 @@ def normalised_weights(data, estimate, noise=None):
 WEIGHT_REFERENCE = 10.0
 
 
-def length_unit(X, Y, Z):
-    """The lift's length unit L (m): the RMS translation of the estimate, at least 1 mm."""
-    t = np.concatenate([T[:3, 3] for T in (X, Y, Z)])
+def length_unit(*poses):
+    """The lift's length unit L (m): the RMS translation of the estimate's poses, at least 1 mm."""
+    t = np.concatenate([T[:3, 3] for T in poses])
     return max(float(np.sqrt(np.mean(t * t))), 1e-3)
 
 
@@ -264,6 +276,21 @@ def polish(Q, X, Y, Z, L, max_iter=50, tol=1e-13, M=None):
         The step criterion met, or no step that lowers the cost at any damping (a minimum to
         rounding); False when ``max_iter`` steps were taken before either.
     """
+    return polish_poses(Q, (X, Y, Z), L, _lift_xyz, _jacobian_xyz, max_iter, tol, M)
+
+
+def _lift_xyz(poses, L):
+    return lift_vector(*poses, L)
+
+
+def _jacobian_xyz(poses, L):
+    return tangent_jacobian(*poses, L)
+
+
+def polish_poses(Q, poses, L, lift, jacobian, max_iter=50, tol=1e-13, M=None):
+    """:func:`polish` for any lift: ``lift(poses, L) -> z`` (d,), ``jacobian(poses, L)`` (d, 6k)
+    in the poses' right perturbations; ``poses`` a sequence of k (4, 4). Returns as
+    :func:`polish` (the poses a tuple)."""
 
     def cost_and_qz(z):
         if M is None:
@@ -272,7 +299,8 @@ def polish(Q, X, Y, Z, L, max_iter=50, tol=1e-13, M=None):
         r = M @ z
         return float(r @ r), M.T @ r
 
-    z = lift_vector(X, Y, Z, L)
+    poses = tuple(poses)
+    z = lift(poses, L)
     f, qz = cost_and_qz(z)
     # The cost rounds at about eps |z|^T |Q| |z| (z^T Q z: terms that cancel) or 2 eps |r| ||M||z||
     # (|M z|^2, r = M z): a step within that is no rise, so the steps go on sharpening the
@@ -288,7 +316,7 @@ def polish(Q, X, Y, Z, L, max_iter=50, tol=1e-13, M=None):
     lam = 1e-9
     for it in range(1, max_iter + 1):
         slack = slack_at(z, f)
-        J = tangent_jacobian(X, Y, Z, L)
+        J = jacobian(poses, L)
         H = J.T @ Q @ J
         H = 0.5 * (H + H.T)
         g = J.T @ qz
@@ -299,21 +327,21 @@ def polish(Q, X, Y, Z, L, max_iter=50, tol=1e-13, M=None):
             except np.linalg.LinAlgError:
                 step = None
             if step is not None and np.all(np.isfinite(step)):
-                E = exp_se3(step.reshape(3, 6))  # one batched call for the three poses
-                poses = (X @ E[0], Y @ E[1], Z @ E[2])
-                z_new = lift_vector(*poses, L)
+                E = exp_se3(step.reshape(len(poses), 6))  # one batched call for the poses
+                moved = tuple(T @ E[k] for k, T in enumerate(poses))
+                z_new = lift(moved, L)
                 f_new, qz_new = cost_and_qz(z_new)
                 if f_new <= f + slack:
                     break
             lam *= 10.0
             if lam > 1e16:  # no step lowers the cost: a minimum to rounding
-                return (X, Y, Z), it, True
-        (X, Y, Z), z, f, qz = poses, z_new, f_new, qz_new
+                return poses, it, True
+        poses, z, f, qz = moved, z_new, f_new, qz_new
         lam = max(0.1 * lam, 1e-12)
-        t = np.concatenate([T[:3, 3] for T in (X, Y, Z)])
+        t = np.concatenate([T[:3, 3] for T in poses])
         if np.linalg.norm(step) < tol * (1.0 + np.linalg.norm(t) / L):
-            return (X, Y, Z), it, True
-    return (X, Y, Z), max_iter, False
+            return poses, it, True
+    return poses, max_iter, False
 
 
 class SE3Formulation(Formulation):

@@ -30,6 +30,7 @@ from ..se3 import inverse_transform, log_se3
 __all__ = [
     "gap_verdict",
     "basin",
+    "basin_of",
     "reason",
     "degenerate_weights",
     "partly_floored",
@@ -108,10 +109,16 @@ def basin(data, estimate, optimum, model):
     est = [np.asarray(T, float) for T in estimate.transforms]
     info = fisher_information(data.A, data.B, data.C, *est, model)
     cov = np.linalg.pinv(0.5 * (info + info.T), hermitian=True)
+    return basin_of(est, optimum, cov)
+
+
+def basin_of(est, optimum, cov):
+    """:func:`basin` given the estimate's poses (k of (4, 4)), the optimum's and the Laplace
+    covariance (6k, 6k) of right perturbations (any chain's, rotation first per pose)."""
     xi = np.concatenate(
         [log_se3(inverse_transform(a) @ b) for a, b in zip(est, optimum, strict=True)]
     )
-    blocks = [slice(3 * k, 3 * k + 3) for k in range(6)]
+    blocks = [slice(3 * k, 3 * k + 3) for k in range(2 * len(est))]
     m2 = max(float(xi[b] @ np.linalg.pinv(cov[b, b], hermitian=True) @ xi[b]) for b in blocks)
     return {
         "basin_mahalanobis": float(np.sqrt(max(m2, 0.0))),
@@ -121,9 +128,10 @@ def basin(data, estimate, optimum, model):
 
 
 def _components(model):
-    """(name, value, unit) of every noise component of the model (0: taken as exact)."""
-    for name in ("B", "A", "C"):
-        pair = getattr(model, name)
+    """(name, value, unit) of every noise component of the model (0: taken as exact): a
+    NoiseModel, or a chain's mapping of stream name to (rad, m) or None."""
+    items = model.items() if isinstance(model, dict) else ((k, getattr(model, k)) for k in "BAC")
+    for name, pair in items:
         if pair is not None:
             yield from (
                 (f"{name}'s {what}", float(v), unit)
