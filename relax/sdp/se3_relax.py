@@ -473,7 +473,7 @@ def certify_se3(
         ``constraint_rows``,
         ``radius_m``, ``time_s`` and ``surrogate``.
     """
-    from .se3_verdict import basin, degenerate_weights, gap_verdict, partly_floored, reason
+    from .se3_verdict import basin, gap_verdict
 
     t0 = time.perf_counter()
     # Every row of A X B = Y C Z, the paired held-still rows too: what the ML refiner fitted.
@@ -484,8 +484,63 @@ def certify_se3(
     M = weighted_residual_matrices(data, L, *weights).reshape(-1, DIM)
     Q = gram(M)
     A = constraint_set(constraints)
-    (X, Y, Z), iters, converged = polish(Q, X0, Y0, Z0, L, max_iter=POLISH_STEPS, M=M)
-    z = lift_vector(X, Y, Z, L)
+    out, poses, state = lifted_check(
+        Q, M, A, (X0, Y0, Z0), L, _lift_xyz, _jacobian_xyz, radius, max_evaluations, t0
+    )
+    cost, rounding = out["cost"], state["rounding"]
+    if full and not gap_verdict(cost, out["bound"], rounding, tol)["tight"]:
+        out.update(_full_sdp(data, estimate, noise, constraints, Q, A, L, radius, cost))
+        poses = out.pop("poses") or poses
+    model = _noise_model(estimate, noise)
+    return lifted_verdict(
+        out,
+        poses,
+        (X0, Y0, Z0),
+        state,
+        model,
+        lambda optimum: basin(data, estimate, optimum, model),
+        tol,
+        t0,
+        weight_scale=weight_scale,
+        constraints=constraints,
+        constraint_rows=int(A.shape[0]),
+        radius_m=radius,
+        surrogate=SURROGATE,
+    )
+
+
+def lifted_check(Q, M, A, poses0, L, lift, jacobian, radius, max_evaluations, t0, zmax=None):
+    """The polish and the dual check of a lifted surrogate ``|M z|^2`` (any chain's lift).
+
+    Parameters
+    ----------
+    Q, M : ndarray, shape (d, d), (m, d)
+        ``Q = M^T M``.
+    A : scipy.sparse matrix, shape (k, d * d)
+    poses0 : sequence of ndarray, shape (4, 4)
+        The estimate's unknowns.
+    L : float
+    lift, jacobian : callable
+        As for :func:`polish_poses`.
+    radius : float
+    max_evaluations : int
+    t0 : float
+        ``time.perf_counter()`` at the start of the certificate.
+    zmax : ndarray, shape (d,), optional
+        Default that of the 145-entry lift.
+
+    Returns
+    -------
+    out : dict
+        The dual check's fields (``cost``, ``bound``, ``method``, eigenvalues, evaluations,
+        ``check_time_s``, ``sdp_time_s``).
+    poses : tuple of ndarray
+        The polished point.
+    state : dict
+        ``iterations``, ``converged``, ``scale``, ``rounding`` for :func:`lifted_verdict`.
+    """
+    poses, iters, converged = polish_poses(Q, poses0, L, lift, jacobian, max_iter=POLISH_STEPS, M=M)
+    z = lift(poses, L)
     r = M @ z
     cost = float(r @ r)  # not z^T Q z: no cancellation when the cost is ~0
     # The size of the terms that cancel in z^T Q z: what rounding in the bound is relative to.
@@ -493,7 +548,7 @@ def certify_se3(
     rounding = ROUNDING * scale
     # A cost within rounding of zero is certified by f >= 0 (below): the search is kept short.
     budget = max_evaluations if cost > rounding else min(max_evaluations, EXACT_FIT_SEARCH)
-    chk = dual_check(Q, A, z, L, radius, max_evaluations=budget, Qz=M.T @ r)
+    chk = dual_check(Q, A, z, L, radius, max_evaluations=budget, Qz=M.T @ r, zmax=zmax)
     t_check = time.perf_counter() - t0
     out = {
         "cost": cost,
@@ -505,37 +560,42 @@ def certify_se3(
         "check_time_s": t_check,
         "sdp_time_s": None,
     }
-    if full and not gap_verdict(cost, chk["bound"], rounding, tol)["tight"]:
-        out.update(_full_sdp(data, estimate, noise, constraints, Q, A, L, radius, cost))
-        X, Y, Z = out.pop("poses") or (X, Y, Z)
-        cost = out["cost"]
+    state = {"iterations": iters, "converged": converged, "scale": scale, "rounding": rounding}
+    return out, poses, state
+
+
+def lifted_verdict(out, poses, poses0, state, model, basin_at, tol, t0, **fields):
+    """The verdict of :func:`lifted_check`'s record: the bound, tight or not, why, the basin.
+
+    ``model``: the noise model (a NoiseModel or a chain's mapping of stream to scales);
+    ``basin_at(optimum)``: the basin fields of :func:`relax.sdp.se3_verdict.basin`;
+    ``fields``: recorded as given. Returns ``out`` updated.
+    """
+    from .se3_verdict import degenerate_weights, gap_verdict, partly_floored, reason
+
+    cost, rounding = out["cost"], state["rounding"]
     # The surrogate is a sum of squares: 0 is a valid bound too, the better one when the data fit
     # exactly (n = 3, 4 or noise-free) and the multipliers' bound is rounding below it.
     out["multiplier_bound"] = out["bound"]
     out["bound"] = max(out["bound"], 0.0)
     out.update(gap_verdict(cost, out["bound"], rounding, tol), rounding=rounding)
-    deg, mm = _distance((X, Y, Z), (X0, Y0, Z0))
-    model = _noise_model(estimate, noise)
+    deg, mm = _distance(poses, poses0)
     out["degenerate_weights"] = degenerate_weights(model)
     # Tight by rounding alone, with one part of the noise at the floor and the other measured:
     # the measured part's cost is below the rounding of the other, so nothing certifies it.
     out["hidden_by_rounding"] = bool(out["tight_by_rounding"] and partly_floored(model))
     if out["hidden_by_rounding"]:
         out["tight"] = out["tight_by_rounding"] = False
-    out.update(basin(data, estimate, (X, Y, Z), model) if out["tight"] else _NO_BASIN)
+    out.update(basin_at(poses) if out["tight"] else _NO_BASIN)
     out.update(
-        reason=reason(out, model, converged, POLISH_STEPS),
+        reason=reason(out, model, state["converged"], POLISH_STEPS),
         distance_deg=deg,
         distance_mm=mm,
-        polish_iterations=iters,
-        polish_converged=bool(converged),
-        cost_scale=scale,
-        weight_scale=weight_scale,
-        constraints=constraints,
-        constraint_rows=int(A.shape[0]),
-        radius_m=radius,
+        polish_iterations=state["iterations"],
+        polish_converged=bool(state["converged"]),
+        cost_scale=state["scale"],
+        **fields,
         time_s=time.perf_counter() - t0,
-        surrogate=SURROGATE,
     )
     return out
 
