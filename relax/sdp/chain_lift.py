@@ -43,14 +43,14 @@ or one unknown twice on a side.
 
 from __future__ import annotations
 
-from functools import cached_property
+from functools import cache, cached_property
 
 import numpy as np
 
 from ..so3 import hat
 from .se3_lift import H, _Builder, _rotation_rows, product_linking, product_redundant
 
-__all__ = ["ChainLift", "SETS"]
+__all__ = ["ChainLift", "chain_lift", "SETS"]
 
 SETS = ("default", "redundant")
 
@@ -124,6 +124,7 @@ class ChainLift:
             if len(us) == 2 and us not in self.products:
                 self.products[us], off = off, off + 27 * self.w
         self.dim = off
+        self._gathers = {}
 
     # -- indices ---------------------------------------------------------------------------------
 
@@ -193,45 +194,52 @@ class ChainLift:
 
     # -- residuals -------------------------------------------------------------------------------
 
-    def _map(self, us, L):
-        """(e**2p, dim) map from the entries of :math:`\\tilde U_1 \\otimes \\cdots` to z."""
+    def _gather(self, us):
+        """``(rows, cols, powers)``: the map from the entries of the side's :math:`\tilde U`
+        products to z, cached per tuple of unknowns. It is injective where it is not zero, so
+        a side's matrix is a gather of its coefficient columns, each times ``L ** power``
+        (translations are stored divided by L)."""
+        if us in self._gathers:
+            return self._gathers[us]
         e = 4 if self.translations else 3
 
-        def single(u, r, c):  # (index, scale) of entry (r, c) of U~, or None (identically 0)
+        def single(u, r, c):  # (index, power of L) of entry (r, c) of U~, or None (always 0)
             if r < 3:
-                return self.entry(u, r, c), (L if c == 3 else 1.0)
-            return (H, 1.0) if c == 3 else None
+                return self.entry(u, r, c), int(c == 3)
+            return (H, 0) if c == 3 else None
 
-        G = np.zeros((e ** (2 * len(us)), self.dim))
+        out = []
         if not us:
-            G[0, H] = 1.0
-            return G
-        if len(us) == 1:
+            out.append((0, H, 0))
+        elif len(us) == 1:
             for r in range(e):
                 for c in range(e):
                     s = single(us[0], r, c)
                     if s is not None:
-                        G[r * e + c, s[0]] = s[1]
-            return G
-        for r1 in range(e):
-            for c1 in range(e):
-                for r2 in range(e):
-                    for c2 in range(e):
-                        row = ((r1 * e + c1) * e + r2) * e + c2
-                        if r1 == 3:  # h or 0 times U_2's entry
-                            s = single(us[1], r2, c2) if c1 == 3 else None
-                        elif c1 == 3:  # t_U1 times U_2's last row (h, or 0): else 0 (K_1)
-                            s = (self.entry(us[0], r1, 3), L) if (r2, c2) == (3, 3) else None
-                        elif r2 == 3:  # R_U1 times h (or 0)
-                            s = (self.entry(us[0], r1, c1), 1.0) if c2 == 3 else None
-                        else:
-                            s = (self.product(us, r1, c1, r2, c2), L if c2 == 3 else 1.0)
-                        if s is not None:
-                            G[row, s[0]] = s[1]
-        return G
+                        out.append((r * e + c, *s))
+        else:
+            for r1 in range(e):
+                for c1 in range(e):
+                    for r2 in range(e):
+                        for c2 in range(e):
+                            row = ((r1 * e + c1) * e + r2) * e + c2
+                            if r1 == 3:  # h (or 0) times U_2's entry
+                                s = single(us[1], r2, c2) if c1 == 3 else None
+                            elif c1 == 3:  # t_U1 times U_2's last row (h or 0); else K_1's 0
+                                s = (self.entry(us[0], r1, 3), 1) if (r2, c2) == (3, 3) else None
+                            elif r2 == 3:  # R_U1 times h (or 0)
+                                s = (self.entry(us[0], r1, c1), 0) if c2 == 3 else None
+                            else:
+                                s = (self.product(us, r1, c1, r2, c2), int(c2 == 3))
+                            if s is not None:
+                                out.append((row, *s))
+        rows, cols, powers = (np.array(x) for x in zip(*out, strict=True))
+        self._gathers[us] = (rows, cols, powers)
+        return self._gathers[us]
 
-    def _side(self, side, streams, n, L):
-        """``(n, 3, w, dim)``: the side's top block as a linear map of z (metres)."""
+    def _side(self, side, streams, n, L, out, sign):
+        """Add ``sign`` times the side's top block as a linear map of z (metres) to ``out``
+        (n, 3, w, dim)."""
         t = self.translations
         runs, cur, us = [], [], []
         for f in side:
@@ -243,24 +251,33 @@ class ChainLift:
                 us.append(f.name)
         runs.append(cur)
         K = [_known_product(r, streams, n, t) for r in runs]
-        e = 4 if t else 3
         w = self.w
         if not us:
             C = K[0][:, :3, :w, None]
-            G = self._map((), L)[:1]
-            return C @ G
-        if len(us) == 1:
-            C = np.einsum("nar,ncy->nayrc", K[0][:, :3], K[1][:, :, :w])
+        elif len(us) == 1:
+            C = (
+                K[0][:, :3, None, :, None]
+                * K[1][:, None, :, :w].transpose(0, 1, 3, 2)[:, :, :, None, :]
+            )
         else:
-            C = np.einsum("nar,ncs,ndy->nayrcsd", K[0][:, :3], K[1], K[2][:, :, :w])
-        C = C.reshape(n, 3, w, e ** (2 * len(us)))
-        return C @ self._map(tuple(us), L)
+            # C[n, a, y, r1, c1, r2, c2] = K0[a, r1] K1[c1, r2] K2[c2, y], by broadcasting
+            K2 = K[2][:, :, :w].swapaxes(1, 2)  # (n, y, c2)
+            C = (
+                K[0][:, :3, None, :, None, None, None]
+                * K[1][:, None, None, None, :, :, None]
+                * K2[:, None, :, None, None, None, :]
+            )
+        C = C.reshape(n, 3, w, -1)
+        rows, cols, powers = self._gather(tuple(us))
+        out[..., cols] += (sign * L**powers) * C[..., rows]
 
     def residual_matrices(self, streams, L=1.0):
         """``M`` (n, 3w, dim): :math:`M_i z` = the top block of left - right, rotation entries
         (row-major) first, then the translation (metres)."""
         n = len(streams[self.chain.measured])
-        D = self._side(self.sides[0], streams, n, L) - self._side(self.sides[1], streams, n, L)
+        D = np.zeros((n, 3, self.w, self.dim))
+        self._side(self.sides[0], streams, n, L, D, 1.0)
+        self._side(self.sides[1], streams, n, L, D, -1.0)
         rot = D[:, :, :3].reshape(n, 9, self.dim)
         if not self.translations:
             return rot
@@ -311,3 +328,10 @@ class ChainLift:
             if self.translations:
                 out[j, :3, 3] = v[self.translation[u] : self.translation[u] + 3] * L
         return out
+
+
+@cache
+def chain_lift(chain, translations=True) -> ChainLift:
+    """The :class:`ChainLift` of ``chain`` (a :class:`relax.chain.Chain`), built once per chain:
+    its constraint sets take 0.2-0.5 s to build for two product blocks."""
+    return ChainLift(chain, translations)
