@@ -34,7 +34,7 @@ from ..errors import DegenerateMotionError
 from ..se3 import make_transform
 from ..so3 import project_so3
 
-__all__ = ["linear_closed_form"]
+__all__ = ["linear_closed_form", "solve_translations"]
 
 _LETTERS = "abcdefgh"
 
@@ -186,6 +186,20 @@ def linear_closed_form(chain, streams):
     """
     n = len(streams[chain.measured])
     R, info = _rotation_solve(chain, streams, n)
+    Ts, rank = solve_translations(chain, streams, R)
+    return Ts, {**info, "translation_rank": rank}
+
+
+def solve_translations(chain, streams, R):
+    """The unknowns (k, 4, 4) with rotations ``R`` (a dict by name) and the translations of one
+    linear least squares over every measurement (module docstring), and its rank.
+
+    Raises
+    ------
+    DegenerateMotionError
+        Where the motions leave a translation undetermined.
+    """
+    n = len(streams[chain.measured])
     index = {u: j for j, u in enumerate(chain.unknowns)}
     Al, cl = _translation_rows(chain.left, R, streams, n, index)
     Ar, cr = _translation_rows(chain.right, R, streams, n, index)
@@ -199,4 +213,4 @@ def linear_closed_form(chain, streams):
     Ts = np.stack(
         [make_transform(R[u], t[3 * j : 3 * j + 3]) for j, u in enumerate(chain.unknowns)]
     )
-    return Ts, {**info, "translation_rank": int(rank)}
+    return Ts, int(rank)

@@ -8,11 +8,11 @@ r"""``--certify se3`` for any chain: is the ML estimate the global optimum of th
 Surrogate. The residual of measurement i is the top 3 x 4 block of
 :math:`D_i = \mathrm{left}_i - \mathrm{right}_i`. With the measured stream S at position k of
 its side, :math:`D_i = \mathrm{Pre}\,(S_i - \hat S_i)\,\mathrm{Post}` and
-:math:`\hat S_i = S_i\exp(r_i^\wedge)` (the refiner's residual), so to first order
+:math:`S_i = \hat S_i\exp(-r_i^\wedge)` (the refiner's residual), so to first order
 
 .. math::
 
-    D_i \approx -\,\mathrm{Pre}\,S_i\; r_i^\wedge\; \mathrm{Post}:\quad
+    D_i \approx -\,\mathrm{Pre}\,\hat S_i\; r_i^\wedge\; \mathrm{Post}:\quad
     \Delta R = -R_{\mathrm{pre}}\,\omega^\wedge R_{\mathrm{post}},\quad
     \Delta t = -R_{\mathrm{pre}}\,(v - t_{\mathrm{post}}^\wedge\,\omega)
 
@@ -104,8 +104,10 @@ def chain_weights(chain, streams, Ts, scales):
     k = next(j for j, f in enumerate(side) if f.name == S)
     cut = k if side[k].inverted else k + 1
     n, U = kernel.n, dict(zip(chain.unknowns, Ts, strict=True))
-    R_pre = _product(side[:cut], streams, U, n)[:, :3, :3]
-    t_post = _product(side[cut:], streams, U, n)[:, :3, 3]
+    # Linearised at the predicted S (as certify_se3 at the predicted B): S - S^ = S^ (exp(-r) - I)
+    at = {**streams, S: kernel.predict(Ts)}
+    R_pre = _product(side[:cut], at, U, n)[:, :3, :3]
+    t_post = _product(side[cut:], at, U, n)[:, :3, 3]
     G = np.concatenate([-hat(t_post), np.broadcast_to(np.eye(3), (n, 3, 3))], axis=-1)
     rotation_sd = np.sqrt(np.trace(Sigma[:, :3, :3], axis1=1, axis2=2) / 3.0)
     chol = np.linalg.cholesky(G @ Sigma @ G.swapaxes(-1, -2))
