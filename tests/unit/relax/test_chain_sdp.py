@@ -22,6 +22,8 @@ SMALL = ["A X B = Y", "A X = Y B", "A X = X B"]
 TARGETS = SMALL + ["A X B Y = Z C W D"]
 #: 0.1 deg / 0.5 mm on the measured stream (a tracker), as the issue's realistic noise
 REALISTIC = (np.radians(0.1), 0.5e-3)
+#: always solve the relaxation (not the certify-first default)
+SCS = {"method": "scs"}
 
 
 def simulate(equation, n, rng, noise=(0.0, 0.0)):
@@ -125,7 +127,7 @@ def test_chain_sdp_exact_on_noise_free_data(equation):
     assert d["status"] == "solved" and d["eigenvalue_ratio"] < 1e-8  # rank one: tight
     assert d["certified"] and d["candidate"] == "rounded SDP solution"
     assert np.abs(est.transforms - U).max() <= 1e-9
-    ml = relax.calibrate(data, chain=equation, init="chain-sdp", init_options={"method": "scs"})
+    ml = relax.calibrate(data, chain=equation, init="chain-sdp", init_options=SCS)
     assert ml.method == "chain-sdp+ml"
     assert np.abs(ml.transforms - U).max() <= 1e-9
 
