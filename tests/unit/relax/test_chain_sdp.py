@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 import relax
+from relax import registry
 from relax.chain import Chain, ChainData, ChainEstimate, ChainKernel
 from relax.estimate import Estimate
 from relax.registry import initializers, register_initializer
@@ -62,9 +63,14 @@ def _closure(chain, streams, U):
 
 @pytest.fixture(scope="module", autouse=True)
 def _registered():
-    # the entry point is read from the installed metadata (pip install -e . adds it)
-    if "chain-sdp" not in initializers():
+    # the entry point is read from the installed metadata (pip install -e . adds it); registered
+    # here otherwise, and removed afterwards so that other modules see the registry as installed
+    added = "chain-sdp" not in initializers()
+    if added:
         register_initializer(CHAIN_SDP)
+    yield
+    if added:
+        registry._REGISTRY.pop("chain-sdp", None)
 
 
 def test_the_lift_of_the_dual_robot_chain_is_the_se3_lift():
