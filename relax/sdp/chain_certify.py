@@ -17,15 +17,20 @@ its side, :math:`D_i = \mathrm{Pre}\,(S_i - \hat S_i)\,\mathrm{Post}` and
     \Delta t = -R_{\mathrm{pre}}\,(v - t_{\mathrm{post}}^\wedge\,\omega)
 
 (for an inverted S, :math:`\mathrm{Pre}` without S and :math:`\mathrm{Post}` with
-:math:`S^{-1}`). Its weights come from the refiner's residual covariance :math:`\Sigma_i`
+:math:`\hat S^{-1}`). Its weights come from the refiner's residual covariance :math:`\Sigma_i`
 (:func:`relax.chain.problem.stream_covariances`: every stream's scales, through the adjoints):
-the rotation rows are divided by :math:`\sqrt 2\,\sigma_{r,i}`,
-:math:`\sigma_{r,i}^2 = \mathrm{tr}\,\Sigma_{i,\omega\omega}/3` (the chordal distance is
-:math:`2\theta^2` to second order), the translation rows whitened by
-:math:`W_i = L_i^{-1}R_{\mathrm{pre}}^\top`, :math:`L_iL_i^\top = G\Sigma_iG^\top`,
-:math:`G = [-t_{\mathrm{post}}^\wedge,\ I]` (so the lever arm of the rotation noise after S is
-in the translation weight; for ``"A X B = Y C Z"``, S = B last on its side, this is
-:func:`~relax.sdp.se3_relax.surrogate_weights`). One common scale then normalises them
+the rotation rows (the chordal :math:`\|\Delta R\|_F^2 = 2\theta^2` to second order) are
+divided by :math:`\sqrt 2\,\sigma_{r,i}`, :math:`\sigma_{r,i}^2 = \mathrm{tr}\,
+\Sigma_{i,\omega\omega}/3`; the translation rows are :math:`L_i^{-1}(R_{\mathrm{pre}}^\top
+\Delta t - t_{\mathrm{post}}^\wedge\,\omega(\Delta R)) = -L_i^{-1}v` to first order, with
+:math:`L_iL_i^\top = \Sigma_{i,vv}` and :math:`\omega(\Delta R)` read linearly off the
+rotation rows (:func:`chain_weights`): the lever arm :math:`t_{\mathrm{post}}` of the rotation
+error after S is taken out. Whitening :math:`\Delta t` by its marginal covariance instead
+(which carries :math:`\omega` through the lever arm and counts it twice) moved the surrogate's
+optimum off the ML estimate on ``"A X B Y = Z C W D"`` (S = B before Y): 29 of 40 sets at
+n = 120 had the estimate in the optimum's basin, against 10 of 10 with the rows above. For
+``"A X B = Y C Z"`` (S = B last on its side) the rows are those of
+:func:`~relax.sdp.se3_relax.surrogate_weights` (tested). One common scale then normalises them
 (:func:`~relax.sdp.se3_relax.normalise`).
 
 What it certifies: the polished point (the surrogate's local optimum reached from the
@@ -81,8 +86,14 @@ def _product(factors, streams, U, n):
     return T
 
 
+#: ``_VEE[k] @ vec(M)`` (row-major) is the k-th entry of ``vee((M - M^T) / 2)``.
+_VEE = np.zeros((3, 9))
+for _k, (_i, _j) in enumerate(((2, 1), (0, 2), (1, 0))):
+    _VEE[_k, 3 * _i + _j], _VEE[_k, 3 * _j + _i] = 0.5, -0.5
+
+
 def chain_weights(chain, streams, Ts, scales):
-    """Each measurement's surrogate weights (module docstring), before normalisation.
+    r"""Each measurement's surrogate weights (module docstring), before normalisation.
 
     Parameters
     ----------
@@ -95,7 +106,16 @@ def chain_weights(chain, streams, Ts, scales):
     Returns
     -------
     rotation_sd : ndarray, shape (n,)
-    translation_whitening : ndarray, shape (n, 3, 3)
+    translation_rows : ndarray, shape (n, 3, 12)
+        :math:`T_i` with :math:`T_i D_i` the whitened translation residual,
+        :math:`L_i^{-1}(R_{\mathrm{pre}}^\top \Delta t`
+        :math:`- t_{\mathrm{post}}^\wedge\,\omega(\Delta R))`
+        (:math:`= -L_i^{-1} v` to first order, :math:`L_iL_i^\top = \Sigma_{i,vv}`,
+        :math:`\omega(\Delta R) = -\mathrm{vee}(\mathrm{asym}(R_{\mathrm{pre}}^\top\Delta R\,
+        R_{\mathrm{post}}^\top))`) on :math:`D_i` = (vec rotation difference, translation
+        difference): the lever arm of the rotation after S taken out of the translation rows;
+        :math:`[0,\ L_i^{-1}R_{\mathrm{pre}}^\top]` when S is last on its side (A X B = Y C Z:
+        :func:`~relax.sdp.se3_relax.surrogate_weights`).
     """
     S = chain.measured
     kernel = ChainKernel(chain, streams)
@@ -107,11 +127,13 @@ def chain_weights(chain, streams, Ts, scales):
     # Linearised at the predicted S (as certify_se3 at the predicted B): S - S^ = S^ (exp(-r) - I)
     at = {**streams, S: kernel.predict(Ts)}
     R_pre = _product(side[:cut], at, U, n)[:, :3, :3]
-    t_post = _product(side[cut:], at, U, n)[:, :3, 3]
-    G = np.concatenate([-hat(t_post), np.broadcast_to(np.eye(3), (n, 3, 3))], axis=-1)
+    post = _product(side[cut:], at, U, n)
     rotation_sd = np.sqrt(np.trace(Sigma[:, :3, :3], axis1=1, axis2=2) / 3.0)
-    chol = np.linalg.cholesky(G @ Sigma @ G.swapaxes(-1, -2))
-    return rotation_sd, np.linalg.solve(chol, R_pre.swapaxes(-1, -2))
+    # omega = -vee(asym(R_pre^T dR R_post^T)): vec(P^T dR Q^T) = kron(P^T, Q) vec(dR), row-major
+    E = -_VEE @ np.einsum("nba,ndc->nadbc", R_pre, post[:, :3, :3]).reshape(n, 9, 9)
+    T = np.concatenate([-hat(post[:, :3, 3]) @ E, R_pre.swapaxes(-1, -2)], axis=-1)
+    chol = np.linalg.cholesky(Sigma[:, 3:, 3:])
+    return rotation_sd, np.linalg.solve(chol, T)
 
 
 def certify_chain(
@@ -174,8 +196,8 @@ def certify_chain(
     sd, W, weight_scale = normalise(*chain_weights(chain, streams, Ts0, scales))
     L = length_unit(*Ts0)
     M = lift.residual_matrices(streams, L)
+    M[:, 9:] = W @ M  # before the rotation rows are scaled: W reads them unweighted
     M[:, :9] /= (np.sqrt(2.0) * sd)[:, None, None]
-    M[:, 9:] = W @ M[:, 9:]
     M = M.reshape(-1, lift.dim)
     Q = gram(M)
     out, poses, state = lifted_check(

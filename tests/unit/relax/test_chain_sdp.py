@@ -181,15 +181,32 @@ def test_weights_of_the_dual_robot_chain_are_certify_se3s():
     sd0, W0 = surrogate_weights(sim.data, est, noise=pair)
     data = ChainData.from_calibration(sim.data)
     chain = Chain.parse("A X B = Y C Z")
-    sd, W = chain_weights(chain, data.streams, np.stack(sim.truth), {"B": pair})
+    sd, T = chain_weights(chain, data.streams, np.stack(sim.truth), {"B": pair})
     np.testing.assert_allclose(sd, sd0, rtol=1e-12)
-    np.testing.assert_allclose(W, W0, rtol=1e-10, atol=1e-8 * np.abs(W0).max())
+    assert np.abs(T[:, :, :9]).max() < 1e-9 * np.abs(W0).max()  # no lever arm after B
+    np.testing.assert_allclose(T[:, :, 9:], W0, rtol=1e-10, atol=1e-8 * np.abs(W0).max())
     # and the certificate: the same surrogate, the same verdict and cost
     ce = ChainEstimate(chain.equation, dict(zip("XYZ", sim.truth, strict=True)), "truth")
     c = certify_chain(data, chain, ce, noise={"B": pair})
     c0 = certify_se3(sim.data, est, noise=pair)
     assert c["tight"] == c0["tight"]
     assert c["cost"] == pytest.approx(c0["cost"], rel=1e-9)
+
+
+@pytest.mark.parametrize("equation", TARGETS + ["A X B = Y C Z", "A X B^-1 = Y", "B X = Y A"])
+def test_translation_rows_whiten_the_ml_residual(equation):
+    # T_i D_i = -+ L_i^-1 v_i to first order (v the refiner's translation residual), and the
+    # rotation rows' squares 2 |omega|^2, at a small residual (1e-4)
+    chain, U, data = simulate(equation, 5, np.random.default_rng(0), (1e-4, 1e-4))
+    streams = data.require(chain)
+    sd, T = chain_weights(chain, streams, U, {chain.measured: (1.0, 1.0)})
+    lift = ChainLift(chain)
+    D = lift.residual_matrices(streams, 1.0) @ lift.vector(U, 1.0)
+    r = ChainKernel(chain, streams).evaluate(U, False)[0]
+    got = np.einsum("nij,nj->ni", T, D)
+    err = min(np.abs(got + r[:, 3:]).max(), np.abs(got - r[:, 3:]).max())  # D's sign: S's side
+    assert err < 3e-4 * np.abs(r[:, 3:]).max()
+    np.testing.assert_allclose(np.sum(D[:, :9] ** 2, 1), 2 * np.sum(r[:, :3] ** 2, 1), rtol=1e-6)
 
 
 @pytest.mark.parametrize("equation", TARGETS)
