@@ -229,11 +229,13 @@ class ChainLift:
                                 s = (self.entry(us[0], r1, 3), 1) if (r2, c2) == (3, 3) else None
                             elif r2 == 3:  # R_U1 times h (or 0)
                                 s = (self.entry(us[0], r1, c1), 0) if c2 == 3 else None
-                            else:
-                                s = (self.product(us, r1, c1, r2, c2), int(c2 == 3))
+                            else:  # the product block: added by slices in _side
+                                s = None
                             if s is not None:
                                 out.append((row, *s))
-        rows, cols, powers = (np.array(x) for x in zip(*out, strict=True))
+        rows, cols, powers = (
+            np.array(x, int) for x in (zip(*out, strict=True) if out else [(), (), ()])
+        )
         self._gathers[us] = (rows, cols, powers)
         return self._gathers[us]
 
@@ -251,7 +253,7 @@ class ChainLift:
                 us.append(f.name)
         runs.append(cur)
         K = [_known_product(r, streams, n, t) for r in runs]
-        w = self.w
+        w, e = self.w, 4 if t else 3
         if not us:
             C = K[0][:, :3, :w, None]
         elif len(us) == 1:
@@ -260,16 +262,23 @@ class ChainLift:
                 * K[1][:, None, :, :w].transpose(0, 1, 3, 2)[:, :, :, None, :]
             )
         else:
-            # C[n, a, y, r1, c1, r2, c2] = K0[a, r1] K1[c1, r2] K2[c2, y], by broadcasting
+            # Entry (r1, c1, r2, c2) of U1~ (x) U2~ has the coefficient K0[a, r1] K1[c1, r2]
+            # K2[c2, y]; the product block (r1, c1, r2 < 3) is one slice of z, in its order.
             K2 = K[2][:, :, :w].swapaxes(1, 2)  # (n, y, c2)
-            C = (
-                K[0][:, :3, None, :, None, None, None]
-                * K[1][:, None, None, None, :, :, None]
-                * K2[:, None, :, None, None, None, :]
-            )
+            Kp = (K[0][:, :3, :3, None, None] * K[1][:, None, None, :3, :3]).reshape(n, 3, 27)
+            Cp = (Kp[:, :, None, :, None] * K2[:, None, :, None, :]).reshape(n, 3, w, 27 * w)
+            if t:
+                Cp[..., 3::4] *= L  # the translation column of T_U2, stored divided by L
+            off = self.products[tuple(us)]
+            out[..., off : off + 27 * w] += sign * Cp
+            rows, cols, powers = self._gather(tuple(us))
+            r1, c1, r2, c2 = np.unravel_index(rows, (e,) * 4)
+            C = np.einsum("naj,nj,nyj->nayj", K[0][:, :3][:, :, r1], K[1][:, c1, r2], K2[:, :, c2])
+            out[..., cols] += (sign * L**powers) * C
+            return
         C = C.reshape(n, 3, w, -1)
         rows, cols, powers = self._gather(tuple(us))
-        out[..., cols] += (sign * L**powers) * C[..., rows]
+        out[..., cols] += (sign * L**powers) * np.take(C, rows, axis=-1)
 
     def residual_matrices(self, streams, L=1.0):
         """``M`` (n, 3w, dim): :math:`M_i z` = the top block of left - right, rotation entries
