@@ -270,10 +270,13 @@ def _tight_fraction(equation, n, sets, seed0, scale=1.0):
     return float(np.mean(tight))
 
 
-@pytest.mark.parametrize("equation", ["A X B = Y", "A X = Y B"])
-def test_tight_fraction_fast(equation):
-    # the fast version of the slow statistic below: 8 sets at n = 10, every one tight
-    assert _tight_fraction(equation, 10, 8, 100) == 1.0
+@pytest.mark.parametrize(
+    "equation, n, sets", [(e, 10, 8) for e in SMALL] + [("A X B Y = Z C W D", 120, 3)]
+)
+def test_tight_fraction_fast(equation, n, sets):
+    # the fast version of the slow statistic below: every set tight (measured: 40/40 per chain
+    # and n, so a failure here is a regression, not chance)
+    assert _tight_fraction(equation, n, sets, 100) == 1.0
 
 
 @pytest.mark.slow
