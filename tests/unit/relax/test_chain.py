@@ -159,3 +159,20 @@ def test_a_product_of_unknowns_is_undetermined():
     _, _, streams = simulate("A X B = Y", 20, rng)
     with pytest.raises(DegenerateMotionError, match="undetermined"):
         relax.calibrate(streams, chain="A X B = Y C")
+
+
+def test_stream_covariances_are_the_noise_models_for_the_dual_robot_chain():
+    # one noise model: the chain's per-stream propagation equals relax.noise's A, B, C formula
+    from relax.chain.problem import stream_covariances
+    from relax.noise import NoiseModel
+
+    rng = np.random.default_rng(8)
+    A, B, C = (exp_se3(rng.normal(size=(10, 6))) for _ in range(3))
+    Ts = exp_se3(rng.normal(size=(3, 6)))
+    kernel = ChainKernel(Chain.parse("A X B = Y C Z"), {"A": A, "B": B, "C": C})
+    model = NoiseModel(B=(1e-3, 2e-3), A=(3e-4, 1e-4), C=(5e-4, 3e-4))
+    expected = model.covariances(A, Ts[0], Ts[2], kernel.predict(Ts))
+    got = stream_covariances(
+        kernel, Ts, {"A": A, "B": B, "C": C}, {"B": model.B, "A": model.A, "C": model.C}
+    )
+    np.testing.assert_allclose(got, expected, rtol=1e-10, atol=1e-18)
