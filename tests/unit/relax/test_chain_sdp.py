@@ -233,6 +233,19 @@ def test_certificate_tight_at_realistic_noise(equation):
     assert c["lift_dim"] == ChainLift(chain).dim
 
 
+def test_certificate_tight_with_robot_noise_given():
+    # the issue's eye-in-hand setting: camera B 0.1 deg / 0.5 mm, robot A 0.02 deg / 0.1 mm,
+    # A's scales given to the refiner (B's profiled): A's noise reaches the weights through the
+    # adjoints, lever arms included
+    robot = (np.radians(0.02), 0.1e-3)
+    chain, U, data = simulate("A X B = Y", 30, np.random.default_rng(8), REALISTIC)
+    A = data["A"] @ exp_se3(np.random.default_rng(9).normal(size=(30, 6)) * np.repeat(robot, 3))
+    data = ChainData({"A": A, "B": data["B"]})
+    est = relax.calibrate(data, chain="A X B = Y", noise={"A": robot})
+    c = certify_chain(data, "A X B = Y", est)
+    assert c["tight"] and c["estimate_in_basin"], c["reason"]
+
+
 def _local_minimum(equation, rng_data, rng_starts, tries=40):
     """A converged local minimum of the surrogate above the certified global cost, with the
     certificate of the ML estimate (n = 8 at 10x noise, where such minima exist)."""
@@ -279,9 +292,20 @@ def test_tight_fraction_fast(equation, n, sets):
     assert _tight_fraction(equation, n, sets, 100) == 1.0
 
 
+#: (chain, n, sets) of the slow statistic: 40 sets where a check takes milliseconds; A X B Y =
+#: Z C W D below n = 30 takes seconds a check (its 265-entry lift against 12 n residual rows)
+#: and, below n = 18, a 7-15 s SCS initializer (the linear closed form needs 18), so fewer sets.
+SLOW = [(e, n, 40) for e in SMALL for n in (10, 30, 120)] + [
+    ("A X B Y = Z C W D", 120, 40),
+    ("A X B Y = Z C W D", 30, 40),
+    ("A X B Y = Z C W D", 20, 20),
+    ("A X B Y = Z C W D", 10, 6),
+]
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("equation", TARGETS)
-@pytest.mark.parametrize("n", [10, 30, 120])
-def test_tight_in_95_percent_at_realistic_noise(equation, n):
-    # the issue's target: tight in >= 95 % of sets at 0.1 deg / 0.5 mm for n >= 10
-    assert _tight_fraction(equation, n, 40, 1000 + n) >= 0.95
+@pytest.mark.parametrize("equation, n, sets", SLOW)
+def test_tight_in_95_percent_at_realistic_noise(equation, n, sets):
+    # the issue's target: tight in >= 95 % of sets at 0.1 deg / 0.5 mm for n >= 10 (with 6
+    # sets, every one)
+    assert _tight_fraction(equation, n, sets, 1000 + n) >= min(0.95, (sets - 0.5) / sets)
