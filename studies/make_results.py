@@ -41,6 +41,7 @@ STUDIES = (
     "coverage",
     "scramble",
     "design",
+    "chains",
 )
 HERE = Path(__file__).resolve().parent
 
@@ -163,6 +164,10 @@ def _tables(name, out):
         return page_table(out)
     if name == "coverage":
         return _coverage_tables(out)
+    if name == "chains":
+        from .catalog.chains import page_table
+
+        return page_table(out)
     # The other studies write their own summary table.
     for table in ("summary.csv", "efficiency.csv", "coverage.csv"):
         if (out / table).exists():

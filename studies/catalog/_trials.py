@@ -16,6 +16,7 @@ import inspect
 import numpy as np
 
 from relax.calibrate import calibrate
+from relax.chain import DEFAULT_CHAIN, Chain
 from relax.estimate import Estimate
 from relax.metrics import euler_zyx, pose_errors
 from relax.refiner import OBJECTIVES, refine
@@ -45,10 +46,24 @@ __all__ = [
 SUCCESS = {"rotation_deg": 1.0, "translation_mm": 10.0}
 
 
+def dual_robot_initializers(available=None) -> list:
+    """The initializers of ``"A X B = Y C Z"``, the chain of these studies, by name.
+
+    ``available`` (name -> Initializer) defaults to the registered ones.
+
+    The registry also holds initializers of other chains (``linear``: any chain but this one,
+    called with a ``chain``); a study of this chain that listed them would gain rows of
+    failures (its tables would change with every initializer of another chain).
+    """
+    chain = Chain.parse(DEFAULT_CHAIN)
+    available = initializers() if available is None else available
+    return sorted(n for n, spec in available.items() if spec.requirements.serves(chain))
+
+
 def methods(objectives=OBJECTIVES, raw=True, exclude=()) -> tuple:
-    """Every registered initializer alone (``raw``) and followed by each refiner objective."""
+    """Every initializer of the chain alone (``raw``) and followed by each refiner objective."""
     out = []
-    for name in sorted(initializers()):
+    for name in dual_robot_initializers():
         if name in exclude:
             continue
         if raw:

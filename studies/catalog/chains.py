@@ -49,7 +49,16 @@ from . import _plots
 NAME = "chains"
 HELP = "every closed chain's MSE over the Cramér-Rao bound per unknown, beside OpenCV's methods"
 
-__all__ = ["CHAINS", "METHODS", "UNKNOWNS", "certifier", "trial", "summarize", "run"]
+__all__ = [
+    "CHAINS",
+    "METHODS",
+    "UNKNOWNS",
+    "certifier",
+    "trial",
+    "summarize",
+    "page_table",
+    "run",
+]
 
 #: The chains of the study, the dual-robot one last (the reference).
 CHAINS = ("A X B = Y", "A X = Y B", "A X = X B", "A X B Y = Z C W D", "A X B = Y C Z")
@@ -190,6 +199,44 @@ def summarize(table):
     s = s.assign(_c=s["chain"].map(order), _m=s["method"].map(rank))
     s = s.sort_values(["_c", "noise", "size", "_m"]).drop(columns=["_c", "_m"])
     return s.dropna(axis=1, how="all").reset_index(drop=True)
+
+
+def _md(df):
+    def fmt(v):
+        if isinstance(v, float):
+            return "–" if not np.isfinite(v) else f"{v:.2f}"
+        return str(v)
+
+    lines = ["| " + " | ".join(df.columns) + " |", "|" + "---|" * len(df.columns)]
+    lines += ["| " + " | ".join(fmt(v) for v in r) + " |" for r in df.itertuples(index=False)]
+    return "\n".join(lines)
+
+
+def page_table(out) -> str:
+    """Markdown for the results page: every method at noise ×1, then ours across noise levels."""
+    import pandas as pd
+
+    s = pd.read_csv(Path(out) / "chains.csv", keep_default_na=False, na_values=[""])
+    ratio = [f"{u}_{p}_ratio" for u in UNKNOWNS for p in PARTS if f"{u}_{p}_ratio" in s]
+    names = {
+        c: c[:-6].replace("_rotation", " rot").replace("_translation", " trans") for c in ratio
+    }
+    keep = ["chain", "method", "init"] + ratio + ["failed", "time_ms", "cert_tight_pct"]
+    at1 = s[s["noise"] == 1.0][keep].rename(columns=names)
+    ours = s[s["method"].isin(["ours", "ours-known-noise"])]
+    ours = ours[
+        ["chain", "method", "noise", "trials"] + ratio + ["cert_tight_pct", "cert_gap_median"]
+    ]
+    n = "n = " + ", ".join(str(v) for v in sorted(set(s["size"])))
+    return (
+        f"Mean squared error over the Cramér–Rao bound per unknown and part at noise ×1 ({n}; "
+        f"{int(s['trials'].max())} sets per cell; – where a method does not give that unknown; "
+        "`time_ms` the median CPU time; `cert_tight_pct` the % of sets relax's certificate "
+        "called tight, n/a where relax has none for the chain):\n\n"
+        + _md(at1.rename(columns={"cert_tight_pct": "cert tight %"}))
+        + "\n\nOurs across the noise levels:\n\n"
+        + _md(ours.rename(columns=names))
+    )
 
 
 def _plot(summary, path, command):

@@ -58,7 +58,7 @@ from ..runner import Study, run_study
 from ..scenarios import SCENARIOS, draw
 from ..simulate import ABC, B_ONLY, Noise, fixed_design, noise_model, noisy_data, perturb
 from . import _plots
-from ._trials import seeded_options
+from ._trials import dual_robot_initializers, seeded_options
 
 NAME = "efficiency"
 HELP = "mean squared error of every method against the Cramér-Rao bound, per unknown and part"
@@ -315,7 +315,9 @@ def run(
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     merge = methods is not None or scenarios is not None
-    methods = tuple(sorted(methods if methods is not None else initializers()))
+    methods = tuple(
+        sorted(methods if methods is not None else dual_robot_initializers(initializers()))
+    )
     tables = []
     for b, (scen, sizes, levels, trials) in enumerate(_scenario_grid(quick)):
         scen = tuple(s for s in scen if scenarios is None or s in scenarios)

@@ -64,6 +64,7 @@ from ..runner import Study, run_study
 from ..scramble import scramble, simulate_held_still
 from ..simulate import Noise, simulate
 from . import _plots
+from ._trials import dual_robot_initializers
 
 NAME = "scramble"
 HELP = (
@@ -80,7 +81,9 @@ _NAO_FOLDS = 3
 
 def methods() -> tuple:
     """The correspondence-free initializers, then every other registered one (one task each)."""
-    return FREE + tuple(name for name in sorted(initializers()) if name not in FREE)
+    return FREE + tuple(
+        name for name in dual_robot_initializers(initializers()) if name not in FREE
+    )
 
 
 def _estimates(init, data):

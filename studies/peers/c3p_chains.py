@@ -53,6 +53,7 @@ __all__ = [
     "check_inputs",
     "scores",
     "compare",
+    "section",
 ]
 
 #: The driver's chain names -> our equations.
@@ -269,6 +270,48 @@ def table(result) -> list[str]:
             lines.append(f"| {m} | " + " | ".join(vals) + f" | {r['median_cpu_ms']:.1f} |")
         lines.append("")
     return lines
+
+
+def section(result=None) -> list[str]:
+    """Markdown lines of the PEERS page: LibC3P on AXBY = ZCWD and AX = YB against ours."""
+    meta = load_fixture()["meta"]
+    result = compare() if result is None else result
+    return [
+        "## LibC3P on AXBY = ZCWD and AX = YB (C++)",
+        "",
+        f"Source: {meta['source']}. Driver: {meta['driver']}. Data: `{meta['data']}` "
+        "(camera 0.1 deg / 0.5 mm, robot 0.02 deg / 0.1 mm per axis: "
+        "`studies.chain_sim`). Ratios: mean squared error over the mean Cramér–Rao bound over "
+        "the sets; noise-free sets: the largest error of any unknown. Ours: "
+        "`relax.calibrate(data, chain=...)` given the simulated noise scales (known noise) and as "
+        "a user calls it (the measured stream B's scales profiled, the other streams exact). "
+        f"Times: CPU, {meta['machine']}. Regenerate with `python -m studies.peers.c3p_chains "
+        "report`.",
+        "",
+        *table(result),
+        *_behind(result),
+    ]
+
+
+def _behind(result) -> list[str]:
+    """A note of the parts where ours, as a user calls it, is behind LibC3P's LM."""
+    notes = []
+    for key, res in result.items():
+        if key.endswith("_free"):
+            continue
+        mine, theirs = res["ours"]["scores"], res["LibC3P PEM"]["scores"]
+        worse = [p for p in mine if not p.startswith("max") and mine[p] > theirs[p]]
+        if worse:
+            notes.append(
+                f"{key}: ours without the noise scales is behind LibC3P in "
+                + ", ".join(
+                    f"{p.replace('_', ' ')} ({mine[p]:.2f} vs {theirs[p]:.2f})" for p in worse
+                )
+                + ": the default ML profiles the measured stream B (here the robot) and takes the "
+                "other streams as exact, while the noise is mostly on A (the camera); given the "
+                "scales it is ahead in every part."
+            )
+    return [*notes, ""] if notes else []
 
 
 def main(argv=None):

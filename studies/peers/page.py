@@ -27,7 +27,7 @@ from relax.quaternion import quaternion_from_matrix
 from relax.residuals import frobenius_residuals
 from relax.so3 import rotation_angle
 from relax.units import rad_to_deg
-from studies.peers import pem, prob3, sui_paper
+from studies.peers import c3p_chains, pem, prob3, sui_paper
 from studies.simulate import TABLE2, Noise, simulate
 
 FIXTURES = Path(__file__).resolve().parents[2] / "tests" / "fixtures" / "peers"
@@ -217,6 +217,7 @@ def render():
             "## PEM on noisy draws: efficiency against the C++",
             "",
             *pem.section(),
+            *c3p_chains.section(),
             "## Prob1 / Prob3 (Ma et al., MATLAB under octave)",
             "",
             f"Source: {mfix['source']}. Command: `{mfix['command']}`.",

@@ -134,3 +134,23 @@ def test_ml_at_the_bound_on_every_chain(tmp_path, equation):
 
     r = _ratios(run_study(st, tmp_path, progress=False), "ours-known-noise")
     assert np.all((r > 0.75) & (r < 1.3)), r
+
+
+def test_the_dual_robot_studies_list_only_that_chains_initializers():
+    # the registry also holds `linear` (any chain but A X B = Y C Z, called with a `chain`): a
+    # study of the dual-robot chain that listed it gained rows of TypeErrors (real) or stopped
+    # (efficiency), so its tables no longer regenerated unchanged
+    import inspect
+
+    from relax.registry import initializers
+    from studies.catalog import _trials, efficiency, scramble
+
+    names = _trials.dual_robot_initializers()
+    assert "linear" in initializers() and "linear" not in names
+    assert {"dq", "sdp", "wu"} <= set(names)
+    for name in names:
+        params = inspect.signature(initializers()[name].function).parameters
+        assert "chain" not in params or params["chain"].default is not inspect.Parameter.empty
+    assert not any(m.startswith("linear") for m in _trials.methods())
+    assert "linear" not in scramble.methods()
+    assert "dual_robot_initializers" in inspect.getsource(efficiency.run)
