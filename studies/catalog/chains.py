@@ -22,8 +22,8 @@ default pipeline (``relax.calibrate(CalibrationData(A, B, C))``).
 
 The certificate columns (``cert_tight``, ``cert_gap``) hold relax's SE(3) certificate of the
 ``ours`` estimate where relax offers one for the chain at run time (:func:`certifier`:
-``relax.sdp.se3_relax.certify_se3`` for ``"A X B = Y C Z"``, ``relax.chain.certify_chain(data,
-chain, estimate)`` for the others once it exists); otherwise they say ``n/a``.
+``relax.sdp.se3_relax.certify_se3`` for ``"A X B = Y C Z"``, ``certify_chain(data, chain,
+estimate)`` of ``relax.sdp.chain_certify`` for the others once it exists); otherwise ``n/a``.
 
 Files under ``out``: ``chains.csv`` (one row per chain, method, size and noise level:
 ``<U>_<part>_ratio`` and ``_se``, trials, failures, the initializer used, median time,
@@ -85,7 +85,7 @@ def certifier(chain):
             return bool(out["tight"]), float(out["relative_gap"])
 
         return default
-    fn = getattr(relax.chain, "certify_chain", None)
+    fn = _chain_certificate()
     if fn is None:
         return None
 
@@ -94,6 +94,20 @@ def certifier(chain):
         return bool(out["tight"]), float(out["relative_gap"])
 
     return other
+
+
+def _chain_certificate():
+    """``certify_chain(data, chain, estimate)`` where relax has it (``relax.sdp.chain_certify``,
+    or exported by ``relax.chain``), else None."""
+    import importlib
+
+    fn = getattr(relax.chain, "certify_chain", None)
+    if fn is not None:
+        return fn
+    try:
+        return importlib.import_module("relax.sdp.chain_certify").certify_chain
+    except (ImportError, AttributeError):
+        return None
 
 
 def _calibration_data(draw):
@@ -154,7 +168,10 @@ def trial(config, rng) -> list[dict]:
             row[f"{u}_{part}_bound"] = bound[u][k]
     cert = certifier(equation) if method == "ours" and est is not None else None
     if cert is not None and config.get("certify", True):
-        row["cert_tight"], row["cert_gap"] = cert(draw, est)
+        try:
+            row["cert_tight"], row["cert_gap"] = cert(draw, est)
+        except ValueError as exc:  # a chain its lift does not serve: said, not a crash
+            row["cert_error"] = str(exc).splitlines()[0]
     return [row]
 
 

@@ -92,8 +92,10 @@ def test_a_small_run_writes_the_table(tmp_path):
     ours = s[s["method"] == "ours"]
     assert set(ours["init"]) == {"linear"} and (ours["trials"] == 3).all()
     assert np.isfinite(ours[["X_rotation_ratio", "X_translation_ratio"]].to_numpy()).all()
-    if getattr(relax.chain, "certify_chain", None) is None:
+    if chains._chain_certificate() is None:
         assert set(s["cert_tight_pct"]) == {"n/a"}
+    else:
+        assert set(s[s["method"] != "ours"]["cert_tight_pct"]) == {"n/a"}
     assert (tmp_path / "chains.png").exists()
 
 
