@@ -43,7 +43,7 @@ from relax.chain import ChainData
 
 from ..chain_sim import bound_traces, chain_bound, draw_chain, squared_errors
 from ..peers import opencv
-from ..runner import Study, run_study
+from ..runner import Study, run_study, write_table
 from . import _plots
 
 NAME = "chains"
@@ -68,8 +68,13 @@ METHODS = ("ours", "ours-known-noise", "linear") + opencv.METHODS
 UNKNOWNS = ("X", "Y", "Z", "W")
 PARTS = ("rotation", "translation")
 DEFAULT = "A X B = Y C Z"
-FULL = {"sizes": (30,), "noise_levels": (0.5, 1.0, 4.0), "trials": 100}
-QUICK = {"sizes": (30,), "noise_levels": (1.0,), "trials": 6}
+#: The grids of the full version: 100 sets at noise x1, 30 at x0.25 and x4 (a task's seed is its
+#: cell's, so the blocks share one folder of records).
+FULL = (
+    {"sizes": (30,), "noise_levels": (1.0,), "trials": 100},
+    {"sizes": (30,), "noise_levels": (0.25, 4.0), "trials": 30},
+)
+QUICK = ({"sizes": (30,), "noise_levels": (1.0,), "trials": 6},)
 
 
 def certifier(chain):
@@ -288,8 +293,9 @@ def _plot(summary, path, command):
 
 
 def study(quick=False, seed=0, methods=None, scenarios=None, grid=None, certify=True):
-    """The :class:`~studies.runner.Study` (``grid`` overrides :data:`QUICK` / :data:`FULL`)."""
-    g = dict(grid or (QUICK if quick else FULL))
+    """The :class:`~studies.runner.Study` of one grid (``grid``, default the first block of
+    :data:`QUICK` or :data:`FULL`)."""
+    g = dict(grid or (QUICK if quick else FULL)[0])
     return Study(
         name=NAME,
         trial=trial,
@@ -315,11 +321,27 @@ def run(
     grid=None,
     certify=True,
 ) -> dict:
-    """Run the study; write ``table.csv``, ``chains.csv`` and ``chains.png`` under ``out``."""
+    """Run the study (each block of its grid); write ``table.csv`` (every trial), ``chains.csv`` and
+    ``chains.png`` under ``out``."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    st = study(quick, seed, methods, scenarios, grid, certify)
-    table = run_study(st, out, jobs=jobs, scheduler=scheduler, progress=progress)
+    import pandas as pd
+
+    blocks = [grid] if grid is not None else (QUICK if quick else FULL)
+    table = pd.concat(
+        [
+            run_study(
+                study(quick, seed, methods, scenarios, g, certify),
+                out,
+                jobs=jobs,
+                scheduler=scheduler,
+                progress=progress,
+            )
+            for g in blocks
+        ],
+        ignore_index=True,
+    )
+    write_table(table, out / "table")  # every block (run_study wrote the last one alone)
     summary = summarize(table)
     summary.to_csv(out / "chains.csv", index=False)
     fig = _plot(summary, out / "chains.png", _plots.study_command(NAME, quick))
