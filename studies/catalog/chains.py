@@ -1,18 +1,22 @@
 r"""Chains: every closed chain's mean squared error over its Cramér–Rao bound, beside OpenCV.
 
-For each chain (``"A X B = Y"``, ``"A X = Y B"``, ``"A X = X B"``, ``"A X B Y = Z C W D"``
-and, for reference, ``"A X B = Y C Z"``), noise level and trial, one data set of
-:func:`studies.chain_sim.draw_chain` (a random design; camera 0.1 deg / 0.5 mm and robot
-0.02 deg / 0.1 mm per axis, times the level), and per unknown and part the ratio
+Per chain (``"A X B = Y"``, ``"A X = Y B"``, ``"A X = X B"``, ``"A X B Y = Z C W D"`` and, for
+reference, ``"A X B = Y C Z"``), noise level and set (:func:`studies.chain_sim.draw_chain`: a
+random design, n = 30, camera 0.1 deg / 0.5 mm and robot 0.02 deg / 0.1 mm per axis times the
+level), each method's mean squared error per unknown and part (rotation, translation) over the
+mean trace of the matching block of the Cramér–Rao bound (the Fisher information at the truth
+under the simulated noise, from the chain kernel's Jacobian and ``stream_covariances``): 1 is an
+efficient estimator. Beside ours, OpenCV's ``calibrateHandEye`` and
+``calibrateRobotWorldHandEye`` on the chains they solve.
+
+The ratio, with :math:`e_k` the geodesic angle [rad] or translation error [m] of set *k* and
+:math:`S_k` the block of its bound (:func:`studies.chain_sim.chain_bound`),
 
 .. math::
 
-    \frac{\tfrac1N\sum_k e_k^2}{\tfrac1N\sum_k \operatorname{tr} S_k}
+    \frac{\tfrac1N\sum_k e_k^2}{\tfrac1N\sum_k \operatorname{tr} S_k}.
 
-of the squared geodesic angle [rad^2] or translation error [m^2] to the matching block of that
-trial's bound :math:`S_k` (:func:`studies.chain_sim.chain_bound`: the Fisher information at the
-truth under the simulated noise, from the chain kernel's Jacobian and
-``stream_covariances``). Methods: ``ours`` (``relax.calibrate(data, chain=...)`` as a user calls
+Methods: ``ours`` (``relax.calibrate(data, chain=...)`` as a user calls
 it: ``auto`` initializer, ML with the measured stream's scales profiled and the others exact),
 ``ours-known-noise`` (the ML given every stream's simulated scales), ``linear`` (the closed form
 alone), and OpenCV's ``calibrateHandEye`` (Tsai, Park, Horaud, Andreff, Daniilidis: X of the
@@ -256,9 +260,35 @@ def page_table(out) -> str:
         "`time_ms` the median CPU time; `cert_tight_pct` the % of sets relax's certificate "
         "called tight, n/a where relax has none for the chain):\n\n"
         + _md(at1.rename(columns={"cert_tight_pct": "cert tight %"}))
+        + "\n\n"
+        + _opencv_note(s[s["noise"] == 1.0])
         + "\n\nOurs across the noise levels:\n\n"
         + _md(ours.rename(columns=names))
     )
+
+
+def _opencv_note(s) -> str:
+    """Ours against the best OpenCV method per unknown and part (MSE and RMS-error ratios)."""
+    out = []
+    for chain in ("A X B = Y", "A X = Y B"):
+        g = s[s["chain"] == chain].set_index("method")
+        cv = g[g.index.str.startswith("opencv-")]
+        for mine in ("ours", "ours-known-noise"):
+            if mine not in g.index:
+                continue
+            parts = []
+            for col in [c for c in g.columns if c.endswith("_ratio") and c[:1] in UNKNOWNS]:
+                vals = cv[col].dropna()
+                if vals.empty or not np.isfinite(g.loc[mine, col]):
+                    continue
+                r = g.loc[mine, col] / vals.min()
+                part = col[:-6].replace("_", " ")
+                parts.append(f"{part} {r:.2f} (RMS {np.sqrt(r):.2f}; best {vals.idxmin()[7:]})")
+            if parts:
+                out.append(
+                    f"`{chain}`, {mine}: MSE over the best OpenCV method's, " + "; ".join(parts)
+                )
+    return ". ".join(out) + "." if out else ""
 
 
 def _plot(summary, path, command):
@@ -279,7 +309,9 @@ def _plot(summary, path, command):
         width = 0.8 / max(len(g), 1)
         for j, row in enumerate(g.itertuples(index=False)):
             vals = [getattr(row, col) for col in cols]
-            ax.bar(x + j * width, vals, width, label=row.method)
+            # one colour per method in every panel (the legend is the figure's)
+            colour = plt.cm.tab10(METHODS.index(row.method) % 10)
+            ax.bar(x + j * width, vals, width, label=row.method, color=colour)
         ax.axhline(1.0, color="k", lw=0.8, ls=":")
         ax.set_yscale("log")
         ax.set_xticks(x + 0.4 - width / 2, [col[:-6].replace("_", " ") for col in cols])
@@ -287,8 +319,13 @@ def _plot(summary, path, command):
         ax.set_title(c, fontsize=9)
         ax.grid(alpha=0.3, axis="y")
     axes[0, 0].set_ylabel("MSE / Cramér–Rao bound (noise ×1)")
-    axes[0, -1].legend(fontsize=6, loc="upper right")
-    fig.tight_layout(rect=(0, 0.04, 1, 1))
+    handles = {}
+    for ax in axes[0]:
+        for h, label in zip(*ax.get_legend_handles_labels()):
+            handles.setdefault(label, h)
+    order = [m for m in METHODS if m in handles]
+    fig.legend([handles[m] for m in order], order, fontsize=7, loc="upper center", ncol=len(order))
+    fig.tight_layout(rect=(0, 0.04, 1, 0.92))
     return str(_plots.save(fig, path, command))
 
 
