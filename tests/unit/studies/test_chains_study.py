@@ -1,6 +1,8 @@
 """The chains study: its simulator and bound against independent code, OpenCV's mapping on
 noise-free data, a small run of the study, and (slow) the ML at the bound on every chain."""
 
+from pathlib import Path
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -156,3 +158,20 @@ def test_the_dual_robot_studies_list_only_that_chains_initializers():
     assert not any(m.startswith("linear") for m in _trials.methods())
     assert "linear" not in scramble.methods()
     assert "dual_robot_initializers" in inspect.getsource(efficiency.run)
+
+
+@pytest.mark.slow
+def test_a_dual_robot_study_regenerates_its_committed_table(tmp_path):
+    # the chain kernel now computes A X B = Y C Z's residuals: the paper-fig4-5 table (600 rows,
+    # ML and two-stage refinements) must come out as committed, bit for bit but for times
+    from studies.catalog import paper_fig4_5
+    from studies.runner import TIMING_COLUMNS
+
+    paper_fig4_5.run(tmp_path, progress=False)
+    ref = pd.read_csv(
+        Path(__file__).resolve().parents[3] / "studies/results/paper-fig4-5/table.csv"
+    )
+    new = pd.read_csv(tmp_path / "table.csv")
+    cols = [c for c in ref.columns if c not in TIMING_COLUMNS]
+    assert list(new.columns) == list(ref.columns) and len(new) == len(ref) == 600
+    pd.testing.assert_frame_equal(new[cols], ref[cols], check_exact=True)
