@@ -333,6 +333,12 @@ def study(quick=False, seed=0, methods=None, scenarios=None, grid=None, certify=
     """The :class:`~studies.runner.Study` of one grid (``grid``, default the first block of
     :data:`QUICK` or :data:`FULL`)."""
     g = dict(grid or (QUICK if quick else FULL)[0])
+    for key, given, known in (("methods", methods, METHODS), ("scenarios", scenarios, CHAINS)):
+        unknown = [v for v in (given or ()) if v not in known]
+        if unknown:
+            raise ValueError(
+                f"Expected `{key}` among {', '.join(known)}, got {', '.join(map(repr, unknown))}"
+            )
     return Study(
         name=NAME,
         trial=trial,

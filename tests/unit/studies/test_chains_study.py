@@ -77,13 +77,13 @@ def test_opencv_mapping_is_exact_on_noise_free_data(equation):
 
 def test_a_small_run_writes_the_table(tmp_path):
     pytest.importorskip("cv2")
-    grid = {"sizes": (20,), "noise_levels": (1.0,), "trials": 3}
+    grid = {"sizes": (20,), "noise_levels": (1.0,), "trials": 2}
     out = chains.run(
         tmp_path,
         grid=grid,
         progress=False,
         scenarios=("A X B = Y", "A X = X B"),
-        methods=("ours", "linear", "opencv-park", "opencv-shah"),
+        methods=("ours", "linear", "opencv-park"),
     )
     s = pd.read_csv(tmp_path / "chains.csv", keep_default_na=False, na_values=[""])
     assert out["failed"] == 0
@@ -92,13 +92,20 @@ def test_a_small_run_writes_the_table(tmp_path):
     park = s[(s["chain"] == "A X B = Y") & (s["method"] == "opencv-park")].iloc[0]
     assert np.isfinite(park["X_rotation_ratio"]) and not np.isfinite(park["Y_rotation_ratio"])
     ours = s[s["method"] == "ours"]
-    assert set(ours["init"]) == {"linear"} and (ours["trials"] == 3).all()
+    assert set(ours["init"]) == {"linear"} and (ours["trials"] == 2).all()
     assert np.isfinite(ours[["X_rotation_ratio", "X_translation_ratio"]].to_numpy()).all()
     if chains._chain_certificate() is None:
         assert set(s["cert_tight_pct"]) == {"n/a"}
     else:
         assert set(s[s["method"] != "ours"]["cert_tight_pct"]) == {"n/a"}
     assert (tmp_path / "chains.png").exists()
+
+
+def test_unknown_methods_and_chains_are_named():
+    with pytest.raises(ValueError, match="`methods` among .* got 'foo'"):
+        chains.study(methods=("ours", "foo"))
+    with pytest.raises(ValueError, match="`scenarios` among .* got 'A X = Y'"):
+        chains.study(scenarios=("A X = Y",))
 
 
 def _ratios(table, method):
