@@ -88,7 +88,7 @@ from functools import cache
 import numpy as np
 import scipy.sparse as sp
 
-from ..quaternion import matrix_from_quaternion
+from ..quaternion import matrix_from_quaternion, quaternion_left_matrix
 from .certificate import DEFAULT_TOL, improve_joint_certificate, joint_certificate, summarize
 from .lift import (
     DIM,
@@ -100,7 +100,7 @@ from .lift import (
 )
 from .solver import SOLVED, single_thread, smat, solve_conic, solve_conic_scs, svec_indices
 
-__all__ = ["solve_joint", "round_product", "maximize_product", "METHODS"]
+__all__ = ["solve_joint", "round_product", "maximize_product", "polish_product", "METHODS"]
 
 METHODS = ("certify", "scs", "clarabel")
 
@@ -173,9 +173,89 @@ def _solve_sdp(W, solver):
     return sol, U, complement_coordinates(S)
 
 
+def _product(f):
+    r""":math:`a \otimes b \otimes c` (64,) of three 4-vectors."""
+    return (np.multiply.outer(np.multiply.outer(f[0], f[1]), f[2])).ravel()
+
+
+_I4 = np.eye(4)
+#: Where each factor's 4 x 4 block of the (12, 12) Hessian lies.
+_BLOCKS = (slice(0, 4), slice(4, 8), slice(8, 12))
+
+
+def polish_product(W, factors, max_iter=100, tol=1e-15):
+    r"""Damped Riemannian Newton ascent of :math:`u^\top W u`, :math:`u = a\otimes b\otimes c`,
+    over unit a, b, c (the same local maximum as :func:`maximize_product`, quadratically).
+
+    The alternating 4 x 4 eigenproblems converge linearly, at a rate set by how strongly the
+    factors couple: on NAO halves without a hand-eye group (head rotations nearly about one
+    axis) 200 sweeps left the cost at 9 times the optimum and 5000 sweeps within 3e-6 (relative)
+    of it. Newton's step on the product of spheres (the tangent bases are the last three columns
+    of each factor's quaternion product matrix, orthonormal) reaches the optimum to rounding in
+    10-15 steps from the same start. A step is kept only where it increases the value; where the
+    Riemannian Hessian is not negative definite (far from a maximum) it is shifted until it is
+    (Levenberg-Marquardt on the 9 x 9 system), and the shift is quartered after each step.
+
+    Returns the factors and the number of Newton steps.
+    """
+    f = [np.asarray(x, float) / np.linalg.norm(x) for x in factors]
+    u = _product(f)
+    Wu = W @ u
+    val = float(u @ Wu)
+    shift = 0.0
+    for it in range(1, max_iter + 1):  # noqa: B007
+        a, b, c = f
+        T = Wu.reshape(4, 4, 4)
+        # u's Jacobian in (a, b, c): e_p (x) b (x) c, a (x) e_p (x) c, a (x) b (x) e_p
+        Ju = np.concatenate(
+            [
+                np.multiply.outer(_I4, np.multiply.outer(b, c)).transpose(1, 0, 2, 3),
+                np.multiply.outer(np.multiply.outer(a, _I4), c).transpose(1, 0, 2, 3),
+                np.multiply.outer(np.multiply.outer(a, b), _I4).transpose(3, 0, 1, 2),
+            ]
+        ).reshape(12, 64)
+        g = 2.0 * (Ju @ Wu)
+        H = 2.0 * (Ju @ W @ Ju.T)
+        # the second derivatives of u: e_p (x) e_q (x) c and its like, against W u
+        for (i, j), M in (
+            ((0, 1), T @ c),
+            ((0, 2), np.einsum("pjr,j->pr", T, b)),
+            ((1, 2), np.einsum("iqr,i->qr", T, a)),
+        ):
+            H[_BLOCKS[i], _BLOCKS[j]] += 2.0 * M
+            H[_BLOCKS[j], _BLOCKS[i]] += 2.0 * M.T
+        B = np.zeros((12, 9))
+        for k, x in enumerate(f):
+            B[_BLOCKS[k], 3 * k : 3 * k + 3] = quaternion_left_matrix(x)[:, 1:]
+        gr = B.T @ g
+        # a^T grad_a f = 2 f for each factor: the spheres' curvature term
+        Hr = B.T @ H @ B - 2.0 * val * np.eye(9)
+        ev = np.linalg.eigvalsh(Hr)
+        scale = max(abs(ev[0]), 1e-300)
+        if ev[-1] >= -1e-12 * scale:
+            shift = max(shift, ev[-1] + 1e-3 * scale)
+        for _ in range(40):
+            x = B @ np.linalg.solve(shift * np.eye(9) - Hr, gr)
+            new = [y / np.linalg.norm(y) for y in (f[k] + x[_BLOCKS[k]] for k in range(3))]
+            u_new = _product(new)
+            Wu_new = W @ u_new
+            value = float(u_new @ Wu_new)
+            if value >= val:
+                break
+            shift = 2.0 * shift + 1e-3 * scale
+        else:  # no ascent along any damped step: at a maximum to rounding
+            break
+        done = value - val <= tol * max(1.0, abs(value))
+        f, u, Wu, val = new, u_new, Wu_new, value
+        shift = shift / 4.0 if shift > 1e-12 * scale else 0.0
+        if done:
+            break
+    return f, it
+
+
 def _candidate(W, v):
-    factors, sweeps = maximize_product(W, round_product(v))
-    return np.kron(np.kron(*factors[:2]), factors[2]), factors, sweeps
+    factors, steps = polish_product(W, round_product(v))
+    return _product(factors), factors, steps
 
 
 def solve_joint(W, n, method="certify", tol=DEFAULT_TOL, escapes=3):
@@ -211,7 +291,7 @@ def _solve_joint(W, n, method, tol, escapes):
     def consider(v, mu0=None, source=""):
         factors0 = round_product(v)
         u0 = np.kron(np.kron(*factors0[:2]), factors0[2])
-        u, factors, sweeps = _candidate(W, v)
+        u, factors, steps = _candidate(W, v)
         certs = [joint_certificate(W, u, n)]
         if (
             mu0 is not None
@@ -229,7 +309,7 @@ def _solve_joint(W, n, method, tol, escapes):
                 "rounded_cost": rounded,
                 "cost": cert["cost"],
                 "lower_bound": float(cert["lower_bound"]),
-                "sweeps": sweeps,
+                "newton_steps": steps,
                 "multiplier_search_iterations": cert.get("search", {}).get("iterations", 0),
             }
         )
