@@ -21,6 +21,7 @@ posterior's likelihood and the identifiability check use them all.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -207,7 +208,12 @@ class CalibrationData:
         extra = self._extra_rows()
         if extra is None:
             return self.A, self.B, self.C
-        return tuple(np.concatenate([getattr(self, m), extra[m]]) for m in "ABC")
+        if "_rows" not in self.__dict__:  # read-only, formed once
+            rows = tuple(
+                _frozen_in_place(np.concatenate([getattr(self, m), extra[m]])) for m in "ABC"
+            )
+            object.__setattr__(self, "_rows", rows)
+        return self.__dict__["_rows"]
 
     @property
     def n_measurements(self) -> int:
@@ -243,12 +249,25 @@ class CalibrationData:
         are computed from."""
         if self._extra_rows() is None:
             return self
-        A, B, C = self.measurements()
-        return CalibrationData(A, B, C, name=self.name, metadata=dict(self.metadata))
+        # Rows of validated arrays: validating them again would change no bit (1.5-4 ms at
+        # n = 120-150, twice a calibrate() call).
+        rows = dict(zip("ABC", self.measurements()))
+        fields = {f.name: f.default for f in dataclasses.fields(self)}
+        fields.update(rows, name=self.name, metadata=dict(self.metadata))
+        out = object.__new__(CalibrationData)
+        for key, value in fields.items():
+            object.__setattr__(out, key, value)
+        return out
 
     def _extra_rows(self):
         """The paired held-still rows, ``{"A": (k, 4, 4), "B": ..., "C": ...}``, or None where
-        there are none or they repeat joint rows (:meth:`measurements`)."""
+        there are none or they repeat joint rows (:meth:`measurements`); found once (the arrays
+        are read-only)."""
+        if "_extra" not in self.__dict__:
+            object.__setattr__(self, "_extra", self._find_extra_rows())
+        return self.__dict__["_extra"]
+
+    def _find_extra_rows(self):
         if not self.held_still_paired:
             return None
         parts = [
@@ -308,5 +327,10 @@ def _row_in(rows, pool):
 
 def _frozen(a):
     a = np.array(a)
+    a.setflags(write=False)
+    return a
+
+
+def _frozen_in_place(a):
     a.setflags(write=False)
     return a

@@ -7,6 +7,9 @@ where :math:`X \mapsto X\exp(\delta_X^\wedge)` and likewise for Y and Z
 
 from __future__ import annotations
 
+import weakref
+from collections import OrderedDict
+
 import numpy as np
 
 from .chain.kernel import ChainKernel
@@ -56,13 +59,59 @@ def tangent_residuals(A, B, C, X, Y, Z, jacobian=True):
 
 def _TangentData(A, B, C):
     """What the residuals need of A, B, C, formed once per data set: the kernel of the chain
-    ``"A X B = Y C Z"`` (:class:`relax.chain.ChainKernel`, the one kernel of every chain)."""
-    return ChainKernel(_DEFAULT, {"A": A, "B": B, "C": C})
+    ``"A X B = Y C Z"`` (:class:`relax.chain.ChainKernel`, the one kernel of every chain).
+
+    For read-only arrays (a :class:`~relax.data.CalibrationData`'s) the kernel is formed once and
+    shared (:data:`_KERNELS`, by identity): ``calibrate()`` evaluates the same data in its
+    initializer check, the refiner and its diagnostics.
+    """
+    arrays = (A, B, C)
+    if not all(isinstance(T, np.ndarray) and not T.flags.writeable for T in arrays):
+        return ChainKernel(_DEFAULT, {"A": A, "B": B, "C": C})
+    key = tuple(id(T) for T in arrays)
+    entry = _KERNELS.get(key)
+    if entry is not None and all(ref() is T for ref, T in zip(entry[0], arrays)):
+        _KERNELS.move_to_end(key)
+        return entry[1]
+    kernel = ChainKernel(_DEFAULT, {"A": A, "B": B, "C": C})
+    kernel.memo = OrderedDict()
+    _KERNELS[key] = (tuple(weakref.ref(T) for T in arrays), kernel)
+    while len(_KERNELS) > _KEPT:
+        _KERNELS.popitem(last=False)
+    return kernel
+
+
+#: Kernels of read-only data arrays, by the arrays' identity (checked by weak references, so an id
+#: reused after its array is freed is not mistaken for it); the last _KEPT data sets.
+_KERNELS: OrderedDict = OrderedDict()
+_KEPT = 8
+#: Evaluations kept per shared kernel (by the exact bytes of X, Y, Z): the diagnostics' estimates
+#: are the refiner's first and last iterates.
+_EVALUATIONS = 4
 
 
 def _tangent_residuals(data, X, Y, Z, jacobian=True):
-    """:func:`tangent_residuals` from a :func:`_TangentData`."""
-    return data.evaluate((X, Y, Z), jacobian)
+    """:func:`tangent_residuals` from a :func:`_TangentData`.
+
+    On a shared kernel the result is kept and returned read-only (the same arrays to every
+    caller at the same X, Y, Z: bit-identical to evaluating again).
+    """
+    memo = getattr(data, "memo", None)
+    if memo is None:
+        return data.evaluate((X, Y, Z), jacobian)
+    key = b"".join(np.ascontiguousarray(T, dtype=float).tobytes() for T in (X, Y, Z))
+    out = memo.get(key)
+    if out is not None and (out[1] is not None or not jacobian):
+        memo.move_to_end(key)
+        return out
+    out = data.evaluate((X, Y, Z), jacobian)
+    for a in out:
+        if a is not None:
+            a.setflags(write=False)
+    memo[key] = out
+    while len(memo) > _EVALUATIONS:
+        memo.popitem(last=False)
+    return out
 
 
 def frobenius_residuals(A, B, C, X, Y, Z, length_scale=1.0, rotation_only=False):
