@@ -217,9 +217,10 @@ class VarianceFit:
         self._information(t, J)
         self.terms = t
         Ur = (r[:, None, :] @ t.U)[:, 0]
-        F, q, second = self._sums(t, r, J)
+        X = t.U.swapaxes(1, 2) @ J  # U^T J (n, 12, 18): both the sums and the gradient terms
+        F, q, second = self._sums(t, Ur, X)
         score, Hs = q - F @ s, second - F
-        A, c = self._gradient_terms(t, J, Ur)
+        A, c = self._gradient_terms(X, Ur)
         B = A @ t.Hinv
         traces = (
             0.5 * B.reshape(4, -1) @ B.swapaxes(1, 2).reshape(4, -1).T
@@ -232,19 +233,23 @@ class VarianceFit:
         return VarianceStep(new - s, A, c, Ur)
 
     @staticmethod
-    def _sums(t, r, J):
-        """F, q and the second-order sums of :meth:`_ComponentTerms.sums` at r r^T + D."""
-        U = t.U
-        D = absorbed(J, t.Hinv)
-        D += r[:, :, None] * r[:, None, :]
-        return t.sums(U.swapaxes(1, 2) @ (D @ U))
+    def _sums(t, Ur, X):
+        """F, q and the second-order sums of :meth:`_ComponentTerms.sums` at r r^T + D.
 
-    def _gradient_terms(self, t, J, Ur):
+        :math:`U^\top(rr^\top + JH^{-1}J^\top)U = (U^\top r)(U^\top r)^\top + XH^{-1}X^\top`
+        with :math:`X = U^\top J` (n, 12, 18), formed once for these and the gradient terms.
+        """
+        n = len(X)
+        N = (X.reshape(-1, 18) @ t.Hinv).reshape(n, 12, 18) @ X.swapaxes(1, 2)
+        N += Ur[:, :, None] * Ur[:, None, :]
+        return t.sums(N)
+
+    def _gradient_terms(self, X, Ur):
         r""":math:`A_k = \sum_i w_i X_k^\top X_k` (4, 18, 18) and :math:`c_k = \sum_i w_i X_k^\top
-        (U_k^\top r)` (18, 4), with :math:`X_k = U_k^\top J`."""
-        n = len(J)
-        Xk = t.U.reshape(n, 6, 4, 3).transpose(2, 0, 3, 1) @ J
-        Xk = Xk.reshape(4, -1, 18)
+        (U_k^\top r)` (18, 4), with :math:`X_k = U_k^\top J` (``X`` (n, 12, 18): the four side
+        by side)."""
+        n = len(X)
+        Xk = X.reshape(n, 4, 3, 18).transpose(1, 0, 2, 3).reshape(4, -1, 18)
         Xwk = Xk if self.w is None else (Xk.reshape(4, n, -1) * self.w[:, None]).reshape(4, -1, 18)
         A = Xwk.swapaxes(1, 2) @ Xk
         c = (Xwk.swapaxes(1, 2) @ Ur.reshape(n, 4, 3).transpose(1, 0, 2).reshape(4, -1, 1))[
