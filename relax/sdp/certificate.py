@@ -130,7 +130,7 @@ def improve_joint_certificate(W, u, n, mu0, margin=1e-7, max_iter=300):
 
     lam = float(u @ W @ u)
     J = complement_times(u)
-    G = (J @ J.T).toarray()
+    G = J @ J.T
     w, V = np.linalg.eigh(G)
     inv = np.where(w > 1e-12 * w[-1], 1.0 / np.where(w > 0, w, 1.0), 0.0)
 

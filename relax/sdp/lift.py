@@ -27,7 +27,6 @@ from __future__ import annotations
 from functools import cache
 
 import numpy as np
-import scipy.sparse as sp
 
 from ..quaternion import (
     quaternion_from_matrix,
@@ -140,8 +139,8 @@ def _runs(sorted_labels):
 def complement_matrix(mu):
     """The symmetric (64, 64) matrix ``sum_k mu_k E_k`` of the complement."""
     k, p, q, c = complement_basis()
-    N = np.zeros((DIM, DIM))
-    np.add.at(N, (p, q), mu[k] * c)
+    # bincount: the same sums as np.add.at, in the same order, without its per-entry overhead
+    N = np.bincount(p * DIM + q, weights=mu[k] * c, minlength=DIM * DIM).reshape(DIM, DIM)
     return N + N.T
 
 
@@ -152,12 +151,13 @@ def complement_coordinates(M):
 
 
 def complement_times(u):
-    """Sparse (64, 1080) matrix ``J`` with ``J mu = N(mu) u``."""
+    """The (64, 1080) matrix ``J`` with ``J mu = N(mu) u`` (dense: 0.5 MB, and its products cost
+    less than scipy.sparse's construction did, 5 of 13 ms of the ``sdp`` initializer at n = 120)."""
     k, p, q, c = complement_basis()
-    rows = np.r_[p, q]
-    cols = np.r_[k, k]
+    m = int(k.max()) + 1
+    index = np.r_[p * m + k, q * m + k]
     vals = np.r_[c * u[q], c * u[p]]
-    return sp.csr_matrix((vals, (rows, cols)), shape=(DIM, int(k.max()) + 1))
+    return np.bincount(index, weights=vals, minlength=DIM * m).reshape(DIM, m)
 
 
 def product_vector(RX, RY, RZ):
