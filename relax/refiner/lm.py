@@ -28,6 +28,8 @@ __all__ = ["StopReason", "SolverResult", "manifold_lm"]
 
 #: Stop when the remaining Gauss–Newton step is below this many standard errors.
 _STEP_SIGMAS = 1e-5
+#: Relative distance below which a damped step counts as the rejected one it follows.
+_SAME_STEP = 0.1
 
 
 class StopReason(enum.IntEnum):
@@ -113,6 +115,7 @@ def manifold_lm(problem, T0, max_nfev, raw0=None):
     initial_cost = eq.cost
     dof = max(len(raw[0]) * raw[0].shape[1] - int(free.sum()), 1)
     status = StopReason.MAX_EVALUATIONS
+    rejected = None  # the last trial step, where it raised the cost
     while True:
         H, g, cost = eq.H, eq.g, eq.cost
         step, _ = newton_step(H, g)
@@ -127,6 +130,20 @@ def manifold_lm(problem, T0, max_nfev, raw0=None):
             status = StopReason.LEFT_EARLY
             break
         step = _damped_step(H, g, eq.K, ix, lam)
+        # A step within 10% of one that just raised the cost is taken as rejected too, without
+        # its evaluation (Nielsen's damping grows from 1e-6 by 2, 4, 8, ...: its first increases
+        # barely change the step; a NAO half started 5 degrees off tried the same step 3 times).
+        while rejected is not None and np.linalg.norm(
+            step - rejected
+        ) < _SAME_STEP * np.linalg.norm(rejected):
+            lam *= nu
+            nu *= 2.0
+            if lam > 1e12:
+                break
+            step = _damped_step(H, g, eq.K, ix, lam)
+        if lam > 1e12:
+            status = StopReason.DAMPING_EXHAUSTED
+            break
         if np.max(np.abs(step)) <= 1e-15:
             status = StopReason.ROUNDING_STEP
             break
@@ -141,6 +158,7 @@ def manifold_lm(problem, T0, max_nfev, raw0=None):
         # Below the rounding of the cost a comparison of costs says nothing; the step is still
         # the Gauss-Newton one from the gradient, so it is taken, and the iteration ends.
         at_rounding = predicted <= 1e3 * np.finfo(float).eps * max(cost, 1e-300)
+        rejected = step if actual < 0 and not at_rounding else None
         if rho > 0 or at_rounding:
             Ts, raw, iterations = trial, raw_t, iterations + 1
             problem.reweight(Ts, raw)  # new scales / covariances at the accepted point

@@ -16,8 +16,9 @@ Three ways to solve it, all ending in a bound checked by
 
 ``method="certify"`` (default, milliseconds)
     A rank-one primal point :math:`u u^\top` from rounding the top
-    eigenvector of W (then alternating 4 x 4 eigenproblems, which never
-    decrease :math:`u^\top W u`), and dual multipliers at u: the minimum-norm
+    eigenvector of W (then damped Riemannian Newton steps over the three unit
+    quaternions, :func:`polish_product`, which never decrease :math:`u^\top W u`),
+    and dual multipliers at u: the minimum-norm
     solution of stationarity, else a short convex search over the multipliers
     that keep stationarity (:func:`relax.sdp.certificate.improve_joint_certificate`).
     When :math:`\lambda_{\max}(W - N) = u^\top W u` the pair is primal and dual
@@ -56,6 +57,14 @@ loaded, so wall times were 1.5-3x larger):
   Without the multiplier search, the minimum-norm multipliers alone failed at
   n = 10-12 although the candidate was the global optimum; the search (3-5
   L-BFGS iterations, about 10 ms) certified it.
+- Alternating 4 x 4 eigenproblems (:func:`maximize_product`, 200 sweeps) as the
+  candidates' local step: on a NAO half without its hand-eye groups (head
+  rotations nearly about one axis) they left every candidate uncertified (the
+  first at 9 times the optimum; 5000 sweeps reach it), so the SCS fall-back ran
+  (600 iterations, 0.37 s; Clarabel solves it in 9 iterations but 5.05 s CPU,
+  the dense KKT block of the 64 x 64 cone): 0.75 s for the initializer. Newton
+  steps (:func:`polish_product`, 14 there) certify the first candidate: 43 ms
+  CPU, of which the multiplier search is about 25 (issue 24).
 - Symmetry reduction: the sign symmetries :math:`q \mapsto -q` act trivially on
   U (U is already the quotient), and the data break every other signed
   permutation, so the cone does not block-diagonalise; what helps is the
