@@ -68,6 +68,8 @@ def _TangentData(A, B, C):
     arrays = (A, B, C)
     if not all(isinstance(T, np.ndarray) and not T.flags.writeable for T in arrays):
         return ChainKernel(_DEFAULT, {"A": A, "B": B, "C": C})
+    for stale in [k for k, (refs, _) in _KERNELS.items() if any(ref() is None for ref in refs)]:
+        del _KERNELS[stale]  # a data set freed: its kernel goes too
     key = tuple(id(T) for T in arrays)
     entry = _KERNELS.get(key)
     if entry is not None and all(ref() is T for ref, T in zip(entry[0], arrays)):
@@ -82,12 +84,14 @@ def _TangentData(A, B, C):
 
 
 #: Kernels of read-only data arrays, by the arrays' identity (checked by weak references, so an id
-#: reused after its array is freed is not mistaken for it); the last _KEPT data sets.
+#: reused after its array is freed is not mistaken for it); the last _KEPT data sets still alive.
 _KERNELS: OrderedDict = OrderedDict()
-_KEPT = 8
+_KEPT = 4
 #: Evaluations kept per shared kernel (by the exact bytes of X, Y, Z): the diagnostics' estimates
-#: are the refiner's first and last iterates.
+#: are the refiner's first and last iterates. At most _MEMO_BYTES of them (J is 864 n bytes: at
+#: n = 10^4 three are kept; far larger data sets are evaluated again).
 _EVALUATIONS = 4
+_MEMO_BYTES = 32 * 2**20
 
 
 def _tangent_residuals(data, X, Y, Z, jacobian=True):
@@ -105,13 +109,19 @@ def _tangent_residuals(data, X, Y, Z, jacobian=True):
         memo.move_to_end(key)
         return out
     out = data.evaluate((X, Y, Z), jacobian)
+    if _nbytes(out) > _MEMO_BYTES:
+        return out
     for a in out:
         if a is not None:
             a.setflags(write=False)
     memo[key] = out
-    while len(memo) > _EVALUATIONS:
+    while len(memo) > _EVALUATIONS or sum(_nbytes(v) for v in memo.values()) > _MEMO_BYTES:
         memo.popitem(last=False)
     return out
+
+
+def _nbytes(out):
+    return sum(a.nbytes for a in out if a is not None)
 
 
 def frobenius_residuals(A, B, C, X, Y, Z, length_scale=1.0, rotation_only=False):

@@ -119,3 +119,25 @@ def test_as_measurements_equals_the_validated_data_set(sim):
     assert not m.has_hand_eye and m.held_still_paired and m.name == d.name
     assert m.measurements()[0] is m.A
     assert d.measurements()[0] is d.measurements()[0]  # formed once
+
+
+def test_kept_evaluations_are_bounded_and_freed_data_dropped(sim, monkeypatch):
+    import gc
+
+    from relax import residuals
+
+    d = sim.data
+    Ts = np.stack(sim.truth)
+    Ts[1, 1, 3] += 2e-3  # a point no other test evaluated
+    monkeypatch.setattr(residuals, "_MEMO_BYTES", 1000)  # below one evaluation of these data
+    r, J, _ = tangent_residuals(d.A, d.B, d.C, *Ts)
+    assert r.flags.writeable and J.flags.writeable  # not kept: evaluated anew every time
+    assert tangent_residuals(d.A, d.B, d.C, *Ts)[0] is not r
+    other = CalibrationData(d.A.copy(), d.B.copy(), d.C.copy())
+    tangent_residuals(other.A, other.B, other.C, *Ts)
+    ids = (id(other.A), id(other.B), id(other.C))
+    assert ids in residuals._KERNELS
+    del other
+    gc.collect()
+    tangent_residuals(d.A, d.B, d.C, *Ts)
+    assert ids not in residuals._KERNELS
