@@ -14,11 +14,13 @@ from __future__ import annotations
 
 import csv
 import os
+import re
 import warnings
 from pathlib import Path
 
 import numpy as np
 
+from .chain.data import ChainData
 from .data import HELD_STILL, CalibrationData
 from .errors import ReorthonormalisedWarning
 from .quaternion import matrix_from_quaternion, quaternion_from_matrix
@@ -34,6 +36,9 @@ __all__ = [
     "save_npz",
     "load_nao",
     "read_csv_table",
+    "load_streams",
+    "save_streams",
+    "stream_names",
 ]
 
 _Q_FIELDS = ("tx", "ty", "tz", "qw", "qx", "qy", "qz")
@@ -105,6 +110,66 @@ def read_csv_table(path):
     return header, rows
 
 
+def _read_cells(rows, header, col, names, path, finite=False):
+    """The numbers of columns ``names`` (n, len(names)), and per stream (the column's prefix) the
+    most significant digits any of its rotation-matrix cells was printed with."""
+    values = np.empty((len(rows), len(names)))
+    rotation_cells = {
+        name: name.rsplit("_", 1)[0]
+        for name in names
+        if re.fullmatch(r".+_r[0-2]c[0-2]", name) is not None
+    }
+    digits = dict.fromkeys((n.rsplit("_", 1)[0] for n in names), 0)
+    for r, row in enumerate(rows, start=2):
+        if len(row) != len(header):
+            raise ValueError(
+                f"Expected {len(header)} fields in row {r} of {path.name!r}, got {len(row)}"
+            )
+        for k, name in enumerate(names):
+            cell = row[col[name]].strip()
+            try:
+                values[r - 2, k] = float(cell)
+            except ValueError:
+                raise ValueError(
+                    f"Expected a number for `{name}` in row {r} of {path.name!r}, got {cell!r}"
+                ) from None
+            if finite and not np.isfinite(values[r - 2, k]):
+                raise ValueError(
+                    f"Expected a finite number for `{name}` in row {r} of {path.name!r}, "
+                    f"got {cell!r}"
+                )
+            if name in rotation_cells:
+                m = rotation_cells[name]
+                digits[m] = max(digits[m], significant_digits(cell))
+    return values, digits
+
+
+def _cell_transforms(v, layout, m, digits, path):
+    """Stream ``m``'s transforms (n, 4, 4) from its cells ``v`` (n, 7) or (n, 12)."""
+    if layout == "quaternion":
+        q = v[:, 3:7]
+        qn = np.linalg.norm(q, axis=1)
+        bad = ~np.isfinite(qn) | (np.abs(qn - 1) > 1e-3)
+        if bad.any():
+            i = int(np.argmax(bad))
+            raise ValueError(
+                f"Expected unit quaternions in `{m}_q*`, got norm {qn[i]:.6g} "
+                f"in row {i + 2} of {path.name!r}"
+            )
+        return make_transform(matrix_from_quaternion(q), v[:, :3])
+    top = v.reshape(-1, 3, 4)
+    T = np.concatenate([top, np.broadcast_to([0.0, 0, 0, 1], (len(v), 1, 4))], axis=1)
+    # Rounding to the printed digits is no finding: project silently up to what it explains,
+    # once here for all rows, so that no later step (subsets, refits) sees it again.
+    return reorthonormalise(
+        T,
+        m,
+        precision_tolerance(digits=digits),
+        f", what {digits} printed significant digits explain",
+        stacklevel=4,
+    )
+
+
 def load_csv(path) -> CalibrationData:
     """Read the CSV format described in this module's docstring."""
     path = Path(path)
@@ -126,27 +191,9 @@ def load_csv(path) -> CalibrationData:
             f"missing e.g. {', '.join(missing[:4])}"
         )
     fields = _Q_FIELDS if layout == "quaternion" else _M_FIELDS
-    names = [f"{m}_{f}" for m in "ABC" for f in fields]
-    values = np.empty((len(rows), len(names)))
-    # The most digits any rotation entry of each of A, B, C was printed with (matrix layout).
-    digits = dict.fromkeys("ABC", 0)
-    rotation_cells = {f"{m}_r{i}c{j}": m for m in "ABC" for i in range(3) for j in range(3)}
-    for r, row in enumerate(rows, start=2):
-        if len(row) != len(header):
-            raise ValueError(
-                f"Expected {len(header)} fields in row {r} of {path.name!r}, got {len(row)}"
-            )
-        for k, name in enumerate(names):
-            cell = row[col[name]].strip()
-            try:
-                values[r - 2, k] = float(cell)
-            except ValueError:
-                raise ValueError(
-                    f"Expected a number for `{name}` in row {r} of {path.name!r}, got {cell!r}"
-                ) from None
-            if name in rotation_cells:
-                m = rotation_cells[name]
-                digits[m] = max(digits[m], significant_digits(cell))
+    values, digits = _read_cells(
+        rows, header, col, [f"{m}_{f}" for m in "ABC" for f in fields], path
+    )
     parsed = [
         _parse_group(row[col["group"]] if "group" in col else "", r)
         for r, row in enumerate(rows, 2)
@@ -154,32 +201,10 @@ def load_csv(path) -> CalibrationData:
     kinds = np.array([k or "" for k, _ in parsed])
     groups = np.array([g for _, g in parsed], dtype=int)
     per = len(fields)
-    mats = {}
-    for j, m in enumerate("ABC"):
-        v = values[:, j * per : (j + 1) * per]
-        if layout == "quaternion":
-            q = v[:, 3:7]
-            qn = np.linalg.norm(q, axis=1)
-            bad = ~np.isfinite(qn) | (np.abs(qn - 1) > 1e-3)
-            if bad.any():
-                i = int(np.argmax(bad))
-                raise ValueError(
-                    f"Expected unit quaternions in `{m}_q*`, got norm {qn[i]:.6g} "
-                    f"in row {i + 2} of {path.name!r}"
-                )
-            mats[m] = make_transform(matrix_from_quaternion(q), v[:, :3])
-        else:
-            top = v.reshape(-1, 3, 4)
-            mats[m] = np.concatenate([top, np.broadcast_to([0.0, 0, 0, 1], (len(v), 1, 4))], axis=1)
-            # Rounding to the printed digits is no finding: project silently up to what it explains,
-            # once here for all rows, so that no later step (subsets, refits) sees it again.
-            mats[m] = reorthonormalise(
-                mats[m],
-                m,
-                precision_tolerance(digits=digits[m]),
-                f", what {digits[m]} printed significant digits explain",
-                stacklevel=3,
-            )
+    mats = {
+        m: _cell_transforms(values[:, j * per : (j + 1) * per], layout, m, digits[m], path)
+        for j, m in enumerate("ABC")
+    }
     joint = kinds == ""
     if not joint.any():
         raise ValueError(
@@ -247,26 +272,12 @@ def load_npz(path) -> CalibrationData:
     ``C_fb``, ``fb_group`` (the ``*_group`` arrays optional).
     """
     path = Path(path)
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            arrays = {k: z[k] for k in z.files}
-    except Exception as exc:  # zipfile / format errors: report them as a bad file
-        raise ValueError(f"Expected a readable .npz file at {str(path)!r}: {exc}") from None
+    arrays = _read_npz(path)
     missing = [k for k in "ABC" if k not in arrays]
     if missing:
         raise ValueError(f"Expected arrays A, B, C in {path.name!r}, missing {', '.join(missing)}")
     keys = [f"{m}_{sfx}" for sfx, _ in HELD_STILL.values() for m in "ABC"]
-    for k in ["A", "B", "C"] + keys:
-        a = arrays.get(k)
-        if a is not None and a.ndim == 3 and a.shape[1:] == (4, 4) and np.isfinite(a).all():
-            # Stored as float32 (or from a single-precision tool): silent up to what that explains.
-            arrays[k] = reorthonormalise(
-                np.array(a, dtype=float),
-                k,
-                precision_tolerance(dtype=a.dtype),
-                f", what {a.dtype} storage explains" if a.dtype != np.float64 else "",
-                stacklevel=3,
-            )
+    _npz_precision(arrays, ["A", "B", "C"] + keys)
     keys += [f"{sfx}_group" for sfx, _ in HELD_STILL.values()]
     paired = arrays.get("held_still_paired", np.array(True))
     if paired.shape != () or paired.dtype != bool:
@@ -284,6 +295,33 @@ def load_npz(path) -> CalibrationData:
     )
 
 
+def _read_npz(path):
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            return {k: z[k] for k in z.files}
+    except Exception as exc:  # zipfile / format errors: report them as a bad file
+        raise ValueError(f"Expected a readable .npz file at {str(path)!r}: {exc}") from None
+
+
+def _is_transforms(a):
+    return a is not None and a.ndim == 3 and a.shape[1:] == (4, 4)
+
+
+def _npz_precision(arrays, keys):
+    """Project the transforms ``keys`` of ``arrays`` onto SE(3) in place, silently up to what
+    their storage's precision explains (float32, a single-precision tool)."""
+    for k in keys:
+        a = arrays.get(k)
+        if _is_transforms(a) and np.isfinite(a).all():
+            arrays[k] = reorthonormalise(
+                np.array(a, dtype=float),
+                k,
+                precision_tolerance(dtype=a.dtype),
+                f", what {a.dtype} storage explains" if a.dtype != np.float64 else "",
+                stacklevel=4,
+            )
+
+
 def save_npz(data: CalibrationData, path):
     arrays = dict(A=data.A, B=data.B, C=data.C)
     for kind, (sfx, _) in HELD_STILL.items():
@@ -294,6 +332,168 @@ def save_npz(data: CalibrationData, path):
     if not data.held_still_paired:  # the default (paired) is not written
         arrays["held_still_paired"] = np.array(False)
     np.savez(path, **arrays)
+
+
+# --- streams of any chain ------------------------------------------------------------------
+
+#: A stream's column: its name (a chain's factor name), then one of the fields of either layout.
+_STREAM_COLUMN = re.compile(r"^([A-Za-z][A-Za-z0-9_]*)_(t[xyz]|q[wxyz]|r[0-2]c[0-3])$")
+_STREAM_NAME = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
+
+
+def _csv_stream_layouts(header, path):
+    """``{stream: layout}`` of a header, in order of first appearance; a ValueError names a
+    stream whose columns are incomplete in both layouts."""
+    found = {}
+    for h in header:
+        m = _STREAM_COLUMN.match(h)
+        if m is not None:
+            found.setdefault(m.group(1), set()).add(m.group(2))
+    out = {}
+    for name, fields in found.items():
+        if fields.issuperset(_Q_FIELDS):
+            out[name] = "quaternion"
+        elif fields.issuperset(_M_FIELDS):
+            out[name] = "matrix"
+        else:
+            layout = _Q_FIELDS if fields & {"tx", "ty", "tz", "qw", "qx", "qy", "qz"} else _M_FIELDS
+            missing = [f"{name}_{f}" for f in layout if f not in fields]
+            raise ValueError(
+                f"Expected columns {name}_{{tx,ty,tz,qw,qx,qy,qz}} or {name}_r{{0..2}}c{{0..3}} "
+                f"for stream {name!r} in {path.name!r}, missing {', '.join(missing)}"
+            )
+    return out
+
+
+def stream_names(path) -> tuple:
+    """The streams a file holds (CSV ``S_*`` columns, ``.npz`` arrays of shape (n, 4, 4)),
+    without reading the measurements; in the file's order."""
+    path = _existing(path)
+    if path.suffix.lower() == ".csv":
+        return tuple(_csv_stream_layouts(read_csv_table(path)[0], path))
+    return tuple(k for k, a in _read_npz(path).items() if _is_transforms(a))
+
+
+def _select(available, streams, path):
+    """The streams asked for (all where None), or a ValueError naming those missing."""
+    if streams is None:
+        return list(available)
+    missing = [s for s in streams if s not in available]
+    if missing:
+        raise ValueError(
+            f"Expected stream{'s' if len(missing) > 1 else ''} {', '.join(missing)} in "
+            f"{path.name!r} (CSV columns {missing[0]}_tx ... {missing[0]}_qz or .npz array "
+            f"{missing[0]!r}), got {', '.join(available) or 'none'}"
+        )
+    return list(dict.fromkeys(streams))
+
+
+def _existing(path):
+    path = Path(path)
+    if not path.exists():
+        raise ValueError(f"Expected `path` to be an existing file, got {str(path)!r}")
+    if path.suffix.lower() not in (".csv", ".npz"):
+        raise ValueError(f"Expected `path` to end in .csv or .npz, got {path.name!r}")
+    return path
+
+
+def load_streams(path, streams=None):
+    """The named streams of a chain's data set (:class:`relax.chain.ChainData`).
+
+    CSV: one row per measurement, for each stream S the columns ``S_tx, S_ty, S_tz, S_qw, S_qx,
+    S_qy, S_qz`` (metres, unit quaternion scalar first) or ``S_r{0..2}c{0..3}`` (the top three
+    rows of the 4x4, row-major); other columns are ignored, a ``group`` column is checked as in
+    :func:`load_csv` and its held-still rows are read as measurements like the others.
+    ``.npz``: every array of shape (n, 4, 4) is a stream of that name.
+
+    Parameters
+    ----------
+    path : str or Path
+    streams : sequence of str, optional
+        The streams to read (a chain's :attr:`~relax.chain.Chain.streams`); default all.
+
+    Returns
+    -------
+    relax.chain.ChainData
+
+    Raises
+    ------
+    ValueError
+        Naming the file, and the column and row or the stream: a stream asked for and absent,
+        incomplete columns, a cell that is not a finite number, a quaternion that is not of unit
+        norm, streams of different lengths, a transform that is not one.
+    """
+
+    path = _existing(path)
+    if path.suffix.lower() == ".npz":
+        arrays = _read_npz(path)
+        names = _select([k for k, a in arrays.items() if _is_transforms(a)], streams, path)
+        for k in names:
+            if arrays[k].shape[0] == 0:
+                raise ValueError(f"Expected at least one measurement in `{k}` of {path.name!r}")
+        _npz_precision(arrays, names)
+        return ChainData({k: arrays[k] for k in names}, name=path.stem)
+    header, rows = read_csv_table(path)
+    if not rows:
+        raise ValueError(f"Expected at least one measurement row in {path.name!r}, got none")
+    layouts = _csv_stream_layouts(header, path)
+    if not layouts:
+        raise ValueError(
+            f"Expected columns S_tx, S_ty, S_tz, S_qw, S_qx, S_qy, S_qz (or S_r{{0..2}}c{{0..3}}) "
+            f"for each stream S in {path.name!r}, got none (columns: {', '.join(header[:8])})"
+        )
+    names = _select(layouts, streams, path)
+    col = {h: k for k, h in enumerate(header)}
+    if "group" in col:
+        for r, row in enumerate(rows, 2):
+            if len(row) == len(header):
+                _parse_group(row[col["group"]], r)
+    fields = {s: _Q_FIELDS if layouts[s] == "quaternion" else _M_FIELDS for s in names}
+    cells = [f"{s}_{f}" for s in names for f in fields[s]]
+    values, digits = _read_cells(rows, header, col, cells, path, finite=True)
+    out, start = {}, 0
+    for s in names:
+        stop = start + len(fields[s])
+        out[s] = _cell_transforms(values[:, start:stop], layouts[s], s, digits[s], path)
+        start = stop
+    return ChainData(out, name=path.stem, metadata={"layouts": {s: layouts[s] for s in names}})
+
+
+def save_streams(data, path, layout="quaternion", overwrite=False) -> Path:
+    """Write a :class:`relax.chain.ChainData` as CSV (``S_*`` columns, ``layout`` 'quaternion'
+    or 'matrix', at full precision) or ``.npz`` (one array per stream), by the suffix of
+    ``path``; refuses to overwrite an existing file unless ``overwrite``. :func:`load_streams`
+    reads it back (CSV: to rounding of the quaternions, about 1e-16)."""
+    path = Path(path)
+    if path.exists() and not overwrite:
+        raise ValueError(f"Refusing to overwrite existing file {str(path)!r} (pass overwrite=True)")
+    suffix = path.suffix.lower()
+    if suffix not in (".csv", ".npz"):
+        raise ValueError(f"Expected `path` to end in .csv or .npz, got {path.name!r}")
+    if layout not in ("quaternion", "matrix"):
+        raise ValueError(f"Expected `layout` to be 'quaternion' or 'matrix', got {layout!r}")
+    bad = [s for s in data.streams if _STREAM_NAME.match(s) is None]
+    if bad:
+        raise ValueError(
+            f"Expected stream names of a letter then letters, digits or '_', got {bad[0]!r}"
+        )
+    if suffix == ".npz":
+        np.savez(path, **data.streams)
+        return path
+    fields = _Q_FIELDS if layout == "quaternion" else _M_FIELDS
+    parts = []
+    for T in data.streams.values():
+        if layout == "quaternion":
+            parts += [T[:, :3, 3], quaternion_from_matrix(T[:, :3, :3])]
+        else:
+            parts.append(T[:, :3, :].reshape(len(T), 12))
+    table = np.concatenate(parts, axis=1)
+    with open(path, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow([f"{s}_{f}" for s in data.streams for f in fields])
+        for row in table:
+            w.writerow([repr(float(x)) for x in row])
+    return path
 
 
 # --- NAO (Ma et al. 2018) ---------------------------------------------------------------
