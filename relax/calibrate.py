@@ -103,7 +103,14 @@ def calibrate(
     if chain is not None and not Chain.parse(chain).is_default:
         options = {k: v for k, v in refine_options.items() if k == "max_nfev"}
         return calibrate_chain(
-            data, chain, init=init, refine=refine, noise=noise, init_options=init_options, **options
+            data,
+            chain,
+            init=init,
+            refine=refine,
+            noise=noise,
+            init_options=init_options,
+            robust=robust,
+            **options,
         )
     if not isinstance(data, CalibrationData):
         raise ValueError(f"Expected `data` to be a CalibrationData, got {type(data).__name__}")

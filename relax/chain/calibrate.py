@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import time
+import warnings
 
 import numpy as np
 
 from .._lapack import newton_step
-from ..errors import DegenerateMotionError
+from ..errors import DegenerateMotionError, InconsistentDataWarning
 from ..refiner.lm import manifold_lm
 from ..registry import AUTO, Initializer, Requirements, auto_plan, get_initializer
 from .data import ChainData
@@ -134,7 +135,9 @@ def _run(spec, data, chain, options):
     return spec(data, chain=chain, **options)
 
 
-def calibrate_chain(data, chain, init=AUTO, refine=True, noise=None, init_options=None, **options):
+def calibrate_chain(
+    data, chain, init=AUTO, refine=True, noise=None, init_options=None, robust=None, **options
+):
     """Calibrate the unknowns of any chain: an initializer, then the ML refiner.
 
     Parameters
@@ -150,13 +153,21 @@ def calibrate_chain(data, chain, init=AUTO, refine=True, noise=None, init_option
     noise : mapping of str to (float, float), optional
         Per-stream scales (rad, m); default: the measured stream's profiled, the others exact.
     init_options : dict, optional
+    robust : {None, "huber", "cauchy", "consensus", "consensus+huber", "consensus+cauchy"}
+        Robust estimation after the initializer (:mod:`relax.chain.robust`); the flags (n,) in
+        ``diagnostics["inliers"]``.
     **options
         ``max_nfev`` for the refiner.
 
     Returns
     -------
     ChainEstimate
+        ``diagnostics["consistency"]`` whether the residuals are within plausible (or the given)
+        noise (:func:`relax.chain.quality.chain_consistency`, an
+        :class:`~relax.errors.InconsistentDataWarning` when not).
     """
+    if robust is not None and not refine:
+        raise ValueError(f"Expected `robust` with refine=True, got refine=False and {robust!r}")
     data = chain_data(data)
     chain = Chain.parse(chain, streams=data.streams)
     data.require(chain)
@@ -191,8 +202,44 @@ def calibrate_chain(data, chain, init=AUTO, refine=True, noise=None, init_option
         )
     choice = {"requested": init, "used": spec.name, "skipped": skipped, "failed": failed}
     if not refine:
-        return est.with_(diagnostics={**est.diagnostics, "init_choice": choice})
-    out = refine_chain(data, chain, est, noise=noise, max_nfev=options.get("max_nfev", 100))
+        return est.with_(
+            diagnostics={
+                **est.diagnostics,
+                "init_choice": choice,
+                "consistency": _consistency(data, chain, est, noise),
+            }
+        )
+    inliers = None
+    if robust is not None:
+        from .robust import robust_chain  # relax.robust, which it reuses, needs this package
+
+        out = robust_chain(
+            data,
+            chain,
+            est,
+            robust,
+            init=spec.name,
+            init_options=init_options,
+            noise=noise,
+            max_nfev=options.get("max_nfev", 200),
+        )
+        inliers = out.diagnostics["inliers"]
+    else:
+        out = refine_chain(data, chain, est, noise=noise, max_nfev=options.get("max_nfev", 100))
     return out.with_(
-        diagnostics={**out.diagnostics, "init": est.diagnostics, "init_choice": choice}
+        diagnostics={
+            **out.diagnostics,
+            "init": est.diagnostics,
+            "init_choice": choice,
+            "consistency": _consistency(data, chain, out, noise, inliers),
+        }
     )
+
+
+def _consistency(data, chain, est, noise, inliers=None):
+    from .quality import chain_consistency
+
+    record = chain_consistency(data, chain, est, noise, inliers)
+    if not record["consistent"]:
+        warnings.warn(record["message"], InconsistentDataWarning, stacklevel=3)
+    return record

@@ -34,7 +34,7 @@ from ..errors import DegenerateMotionError
 from ..se3 import make_transform
 from ..so3 import project_so3
 
-__all__ = ["linear_closed_form"]
+__all__ = ["linear_closed_form", "minimum_measurements"]
 
 _LETTERS = "abcdefgh"
 
@@ -68,6 +68,18 @@ def _side_terms(side, streams, n):
             f"got {p} ({', '.join(s for s, _ in slots)}); use the SDP initializer"
         )
     return coef, tuple(slots)
+
+
+def minimum_measurements(chain) -> int:
+    """The fewest measurements the rotation lift of ``chain`` can determine (nine equations
+    each; the count :func:`linear_closed_form` refuses below)."""
+    keys = [
+        tuple((f.name, f.inverted) for f in side if not f.known)
+        for side in (chain.left, chain.right)
+    ]
+    entries = sum(9 ** len(k) for k in dict.fromkeys(k for k in keys if k))
+    homogeneous = all(keys)
+    return -(-(entries - homogeneous) // 9)
 
 
 def _rotation_solve(chain, streams, n):

@@ -26,6 +26,7 @@ from .findings import Finding
 
 __all__ = [
     "check_consistency",
+    "residual_consistency",
     "check_magnitudes",
     "check_units",
     "check_conventions",
@@ -122,6 +123,48 @@ def check_consistency(
         r, _, P = tangent_residuals(A, B, C, *Ts, jacobian=False)
     else:
         r, rows = np.asarray(residuals[0]), residuals[1]
+    e = None
+    if noise is not None:
+        # Each residual whitened by its own propagated covariance: e^2 ~ chi^2_6 under the model.
+        L = noise.whitening(A, Ts[0], Ts[2], P)
+        e = np.linalg.norm(np.einsum("nij,nj->ni", L, r), axis=1)
+    return residual_consistency(r, rows, inliers, e, plausible, factor)
+
+
+def residual_consistency(
+    r,
+    rows,
+    inliers=None,
+    whitened=None,
+    plausible=PLAUSIBLE_NOISE,
+    factor=CONSISTENCY_FACTOR,
+    unknowns="X, Y, Z",
+    advice="check frame conventions and units with `axbycz check`, and row correspondence",
+) -> dict:
+    """The judgement of :func:`check_consistency` on residuals of any chain.
+
+    Parameters
+    ----------
+    r : ndarray, shape (N, 6)
+        Tangent residuals (rotation first, rad and m).
+    rows : dict
+        What the N rows are (reported as given; :func:`rows_text` words it).
+    inliers : ndarray of bool, shape (N,), optional
+    whitened : ndarray, shape (N,), optional
+        Each residual's whitened norm under a given noise model; None: judge against
+        ``plausible``.
+    plausible, factor
+        As in :func:`check_consistency`.
+    unknowns : str
+        Named in the reason ("no X, Y, Z fits these data").
+    advice : str
+        Appended to the message.
+
+    Returns
+    -------
+    dict
+        The record of :func:`check_consistency`.
+    """
     N = len(r)
     rot, tr = np.linalg.norm(r[:, :3], axis=1), np.linalg.norm(r[:, 3:], axis=1)
     use = np.ones(N, bool) if inliers is None else np.asarray(inliers, bool)
@@ -141,15 +184,13 @@ def check_consistency(
         "rms_translation_mm": float(m_to_mm(np.sqrt(np.mean(tr**2)))),
         "inlier_fraction": frac,
         "rows": rows,
-        "noise": "given" if noise is not None else "plausible default",
+        "noise": "given" if whitened is not None else "plausible default",
     }
     why = []
     if frac < 0.5:
         why.append(f"only {100 * frac:.0f}% of the measurements are inliers")
-    if noise is not None:
-        # Each residual whitened by its own propagated covariance: e^2 ~ chi^2_6 under the model.
-        L = noise.whitening(A, Ts[0], Ts[2], P)
-        e = np.linalg.norm(np.einsum("nij,nj->ni", L, r), axis=1)
+    if whitened is not None:
+        e = np.asarray(whitened, dtype=float)
         med_e = float(np.median(e[use]))
         lim_e = factor * _MEDIAN_NORM6
         out.update(median_whitened=med_e, limit_whitened=lim_e)
@@ -177,11 +218,8 @@ def check_consistency(
     if ok:
         out["message"] = out["reason"] = "residuals within plausible noise"
     else:
-        out["reason"] = "no X, Y, Z fits these data: " + "; ".join(why)
-        out["message"] = (
-            out["reason"]
-            + " (check frame conventions and units with `axbycz check`, and row correspondence)"
-        )
+        out["reason"] = f"no {unknowns} fits these data: " + "; ".join(why)
+        out["message"] = out["reason"] + f" ({advice})"
     return out
 
 
@@ -238,7 +276,8 @@ def check_units(data, limit=MM_SUSPECT) -> list:
 
     Parameters
     ----------
-    data : CalibrationData
+    data : CalibrationData or relax.chain.ChainData
+        (A chain's data: every stream.)
     limit : float
         Median translation norm, in the data's units, implausible in metres.
 
@@ -248,8 +287,9 @@ def check_units(data, limit=MM_SUSPECT) -> list:
         One ``"error"`` finding (``what="units"``) per suspect array; empty when plausible.
     """
     out = []
-    for key in ("A", "B", "C"):
-        med = float(np.median(np.linalg.norm(getattr(data, key)[:, :3, 3], axis=1)))
+    streams = getattr(data, "streams", None) or {k: getattr(data, k) for k in "ABC"}
+    for key, T in streams.items():
+        med = float(np.median(np.linalg.norm(T[:, :3, 3], axis=1)))
         if med > limit:
             out.append(
                 Finding(
