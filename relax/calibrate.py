@@ -102,7 +102,7 @@ def calibrate(
     """
     if chain is not None and not Chain.parse(chain).is_default:
         options = {k: v for k, v in refine_options.items() if k == "max_nfev"}
-        return calibrate_chain(
+        est = calibrate_chain(
             data,
             chain,
             init=init,
@@ -112,6 +112,11 @@ def calibrate(
             robust=robust,
             **options,
         )
+        choice = est.diagnostics["init_choice"]
+        if choice["requested"] != choice["used"]:  # why "auto" chose it, as for X, Y, Z
+            spec = get_initializer(choice["used"])
+            choice["reason"] = _auto_reason(spec, choice["skipped"], choice["failed"])
+        return est
     if not isinstance(data, CalibrationData):
         raise ValueError(f"Expected `data` to be a CalibrationData, got {type(data).__name__}")
     if robust is not None and (not refine or objective != "ml"):

@@ -181,7 +181,7 @@ def calibrate_chain(
                 f"serves {', '.join(spec.requirements.chains)}"
             )
         eligible, skipped = [spec], []
-    failed, est = [], None
+    failed, est, degenerate = [], None, []
     for spec in eligible:
         try:
             est = _run(spec, data, chain, dict(init_options or {}))
@@ -190,12 +190,10 @@ def calibrate_chain(
             if init != AUTO:
                 raise
             failed.append({"name": spec.name, "reason": str(exc).splitlines()[0]})
+            # too few or degenerate motions: the verdict "undetermined", not bad input
+            degenerate.append(isinstance(exc, DegenerateMotionError))
     if est is None:
-        kind = (
-            DegenerateMotionError
-            if failed and all("undetermined" in f["reason"] for f in failed)
-            else ValueError
-        )
+        kind = DegenerateMotionError if failed and all(degenerate) else ValueError
         raise kind(
             f"init 'auto' for {chain.equation!r}: every initializer failed: "
             + "; ".join(f"{f['name']}: {f['reason']}" for f in failed)

@@ -12,6 +12,7 @@ from relax.metrics import b_errors, summarize_b_errors
 from relax.quality import estimate_findings, judge
 from relax.refiner import OBJECTIVES
 
+from ._chain import add_chain_argument, calibrate_chain_command, other_chain
 from ._common import (
     add_accept_argument,
     add_data_argument,
@@ -34,6 +35,7 @@ ORDER = 10
 
 def add_arguments(p):
     add_data_argument(p)
+    add_chain_argument(p)
     add_init_argument(p)
     p.add_argument(
         "--no-refine",
@@ -117,6 +119,9 @@ def _certificate_line(c):
 
 
 def run(args):
+    chain = other_chain(args)
+    if chain is not None:
+        return calibrate_chain_command(args, chain)
     exports = export_targets(args)
     problem = _certify_error(args)
     if problem:

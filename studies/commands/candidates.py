@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from relax.units import m_to_mm
 
+from ._chain import add_chain_argument, refuse_chain
 from ._common import check_writable
 
 NAME = "candidates"
@@ -12,6 +13,7 @@ ORDER = 34
 
 
 def add_arguments(p):
+    add_chain_argument(p, served=False)
     src = p.add_mutually_exclusive_group(required=True)
     src.add_argument("--robots", help="built-in navigation,operation robots: puma560, panda, ur5")
     src.add_argument("--urdf", help="navigation,operation robots as URDF files: A.urdf,C.urdf")
@@ -34,6 +36,12 @@ def _pair(text, what):
 
 
 def run(args):
+    refuse_chain(
+        args,
+        NAME,
+        "generating candidate poses (two robots, the marker in view)",
+        hint="relax.io.save_streams writes any chain's streams (CSV columns S_tx..S_qz, npz)",
+    )
     from studies import pools
     from uncertainty.candidates import save_candidates
 

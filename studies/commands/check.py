@@ -18,6 +18,7 @@ from relax.quality import CHECK_STEPS, Verdict, check_data
 from relax.repair import repair_data
 from relax.units import m_to_mm, rad_to_deg
 
+from ._chain import add_chain_argument, refuse_chain
 from ._common import (
     add_data_argument,
     add_init_argument,
@@ -40,6 +41,7 @@ ORDER = 15
 
 
 def add_arguments(p):
+    add_chain_argument(p, served=False)
     add_data_argument(p)
     add_init_argument(p)
     add_noise_arguments(
@@ -77,6 +79,11 @@ def _repair(data, report):
 
 
 def run(args):
+    refuse_chain(
+        args,
+        NAME,
+        "the data-quality report (motion spreads, convention and outlier screens of A, B, C)",
+    )
     data = load_data(args.file)
     noise = noise_from_args(args)
     with progress_bar(CHECK_STEPS, "check") as bar:

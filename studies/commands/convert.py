@@ -24,6 +24,7 @@ from relax.formats import QUAT_ORDERS, UNITS, add_measurements, parse_group, rea
 from relax.io import load, save
 from relax.repair import repair_data
 
+from ._chain import add_chain_argument, refuse_chain
 from .repair import add_repair_options, print_report, repair_options, report, write_repaired
 
 NAME = "convert"
@@ -32,6 +33,7 @@ ORDER = 5
 
 
 def add_arguments(p):
+    add_chain_argument(p, served=False)
     what = {
         "A": "navigation robot base -> flange",
         "B": "tracker -> tool",
@@ -181,6 +183,12 @@ def _quaternion_orders(paths, args, base, stacks):
 
 
 def run(args):
+    refuse_chain(
+        args,
+        NAME,
+        "converting per-stream files (its --A, --B, --C)",
+        hint="relax.io.save_streams writes any chain's streams (CSV columns S_tx..S_qz, npz)",
+    )
     paths = {m: getattr(args, m) for m in "ABC"}
     parse_group(args.group)  # a bad label fails before any file is read
     out = _check_out(args, paths.values())

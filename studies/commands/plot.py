@@ -8,6 +8,7 @@ import numpy as np
 
 from relax.units import MM_PER_M, m_to_mm
 
+from ._chain import add_chain_argument, refuse_chain
 from ._common import check_writable, load_data, noise_from_args
 from ._target_args import parse_target as _target
 from .posterior import add_sampler_arguments, judged_estimate, sample
@@ -24,6 +25,7 @@ SUFFIXES = (".png", ".svg", ".pdf")
 
 
 def add_arguments(p):
+    add_chain_argument(p, served=False)
     from uncertainty.budget import FRAMES
 
     add_sampler_arguments(p)
@@ -86,6 +88,7 @@ def _describe(frames, i):
 
 
 def run(args):
+    refuse_chain(args, NAME, "the plot of the cell (frames named for X, Y, Z)")
     from uncertainty.budget import accuracy_budget
     from uncertainty.cell import cell_figure, cell_frames, ellipsoid_axes, target_cloud
 

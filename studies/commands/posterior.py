@@ -6,6 +6,7 @@ import warnings
 
 import numpy as np
 
+from ._chain import add_chain_argument, refuse_chain
 from ._common import (
     INCONSISTENT_MARK,
     add_accept_argument,
@@ -70,6 +71,7 @@ def add_sampler_arguments(p):
 
 
 def add_arguments(p):
+    add_chain_argument(p, served=False)
     add_sampler_arguments(p)
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument(
@@ -149,6 +151,7 @@ def noise_line(post):
 
 
 def run(args):
+    refuse_chain(args, NAME, "the emcee posterior over the unknowns")
     if args.samples is not None:
         if not str(args.samples).endswith(".npz"):
             raise ValueError(f"Expected `--samples` to name a .npz file, got {args.samples!r}")

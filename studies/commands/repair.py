@@ -23,6 +23,7 @@ from relax.jsonio import dump
 from relax.repair import repair_data
 from relax.units import m_to_mm, rad_to_deg
 
+from ._chain import add_chain_argument, refuse_chain
 from ._common import add_data_argument, load_data, print_json, rotation_translation
 
 NAME = "repair"
@@ -90,6 +91,7 @@ def repair_options(args) -> dict:
 
 
 def add_arguments(p):
+    add_chain_argument(p, served=False)
     add_data_argument(p)
     p.add_argument(
         "--out", required=True, metavar="FILE", help="the repaired data set (.csv or .npz)"
@@ -173,6 +175,11 @@ def print_report(rep):
 
 
 def run(args):
+    refuse_chain(
+        args,
+        NAME,
+        "the repair search (inverted streams, exchanged robots, mis-paired rows, B's scale)",
+    )
     data = load_data(args.file)
     out = check_out(args.out, args.file, args.force)
     repaired, changes, ranking, runs = repair_data(data, **repair_options(args))

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ._chain import add_chain_argument, refuse_chain
 from ._common import init_line, print_json
 from ._target_args import add_location_arguments, check_location
 from .posterior import add_sampler_arguments, sample
@@ -22,6 +23,7 @@ ORDER = 31
 
 
 def add_arguments(p):
+    add_chain_argument(p, served=False)
     add_sampler_arguments(p)
     p.add_argument(
         "--target", required=True, metavar="X,Y,Z", help="target point in FRAME, millimetres"
@@ -47,6 +49,7 @@ def add_arguments(p):
 
 
 def run(args):
+    refuse_chain(args, NAME, "the HTML report (posterior, accuracy budget of a target point)")
     from uncertainty.budget import accuracy_budget
     from uncertainty.report import write_report
 

@@ -6,6 +6,7 @@ from relax.io import save
 from relax.jsonio import dump
 
 from ..simulate import TABLE2, simulate
+from ._chain import add_chain_argument, refuse_chain
 from ._common import check_writable
 
 NAME = "simulate"
@@ -14,6 +15,7 @@ ORDER = 30
 
 
 def add_arguments(p):
+    add_chain_argument(p, served=False)
     p.add_argument("--out", required=True, help="output file (.csv or .npz)")
     p.add_argument("--n", type=int, default=120, help="joint measurements (default 120)")
     p.add_argument(
@@ -39,6 +41,12 @@ def add_arguments(p):
 
 
 def run(args):
+    refuse_chain(
+        args,
+        NAME,
+        "simulating (two Puma560 robots, A X B = Y C Z)",
+        hint="relax.io.save_streams writes any chain's streams (CSV columns S_tx..S_qz, npz)",
+    )
     if args.n < 1 or args.m < 0:
         raise ValueError(f"Expected --n >= 1 and --m >= 0, got {args.n} and {args.m}")
     if not str(args.out).lower().endswith((".csv", ".npz")):

@@ -15,6 +15,7 @@ import time
 
 import numpy as np
 
+from ._chain import add_chain_argument, refuse_chain
 from ._common import (
     INCONSISTENT_MARK,
     add_accept_argument,
@@ -35,6 +36,7 @@ ORDER = 32
 
 
 def add_arguments(p):
+    add_chain_argument(p, served=False)
     add_data_argument(p)
     p.add_argument(
         "--splits",
@@ -77,6 +79,9 @@ def _row(label, a, p, cov, ci, c):
 
 
 def run(args):
+    refuse_chain(
+        args, NAME, "the coverage validation of the uncertainty (simulated sets at the estimate)"
+    )
     from uncertainty.validate import PARTS, RESIDUALS_NOTE, validate
 
     if args.splits is None or args.splits < 1:
