@@ -126,7 +126,7 @@ class Criterion:
         return -np.einsum("nij,ij->n", contributions, G)
 
 
-def make_criterion(name, prior=None, use=None, target=None, frame="T") -> Criterion:
+def make_criterion(name, prior=None, use=None, target=None, frame="T", n_params=18) -> Criterion:
     """The criterion ``name`` (see :data:`CRITERIA`).
 
     Parameters
@@ -136,13 +136,15 @@ def make_criterion(name, prior=None, use=None, target=None, frame="T") -> Criter
     use : (A, C) stacks (u, 4, 4), required for 'target': the use configurations
     target : (3,) metres, the point in ``frame`` (required for 'target')
     frame : str, one of :data:`uncertainty.budget.FRAMES`
+    n_params : int
+        The parameters of 'a' (18 for X, Y, Z; 6 per unknown of another chain).
     """
     if name not in CRITERIA:
         raise ValueError(f"Expected `criterion` to be one of {tuple(CRITERIA)}, got {name!r}")
     if name == "d":
         return Criterion("d")
     if name == "a":
-        return Criterion("a", F=np.eye(18))
+        return Criterion("a", F=np.eye(n_params))
     if frame not in FRAMES:
         raise ValueError(f"Expected `frame` to be one of {tuple(FRAMES)}, got {frame!r}")
     if target is None or use is None or prior is None:
@@ -155,17 +157,18 @@ def make_criterion(name, prior=None, use=None, target=None, frame="T") -> Criter
     return Criterion("target", F=F, use_jacobians=G)
 
 
-def check_determined(info, what="the candidates"):
-    """Raise a ValueError naming the undetermined coordinates if ``info`` (18, 18) is singular."""
+def check_determined(info, what="the candidates", names=PARAMETER_NAMES, unknowns="X, Y, Z"):
+    """Raise a ValueError naming the undetermined coordinates if ``info`` (p, p) is singular
+    (``names`` of its p coordinates, ``unknowns`` named in the message)."""
     lam, V = np.linalg.eigh(info)
     null = lam <= _RANK_TOL * max(lam[-1], 1e-300)
     if not null.any():
         return
     weight = np.sum(V[:, null] ** 2, axis=1)
-    names = [PARAMETER_NAMES[k] for k in np.argsort(weight)[::-1][:4] if weight[k] > 1e-3]
+    names = [names[k] for k in np.argsort(weight)[::-1][:4] if weight[k] > 1e-3]
     raise ValueError(
-        f"Expected {what} to determine X, Y, Z, got {int(null.sum())} undetermined direction(s), "
-        f"mostly {', '.join(names)} (rotation w*, translation v*)"
+        f"Expected {what} to determine {unknowns}, got {int(null.sum())} undetermined "
+        f"direction(s), mostly {', '.join(names)} (rotation w*, translation v*)"
     )
 
 
@@ -319,7 +322,8 @@ def _greedy(contributions, I0, criterion, N, among=None, ridge=None):
     """Add, one at a time, the candidate that lowers the criterion most; returns the order."""
     among = np.arange(len(contributions)) if among is None else np.asarray(among)
     if ridge is None:  # a vanishing ridge lets the first picks be ranked before I is regular
-        ridge = 1e-9 * np.trace(contributions.sum(0)) / 18 * np.eye(18)
+        p = contributions.shape[-1]
+        ridge = 1e-9 * np.trace(contributions.sum(0)) / p * np.eye(p)
     info = I0 + ridge
     chosen, free = [], list(among)
     for _ in range(N):
@@ -359,7 +363,7 @@ def _exchange(contributions, I0, criterion, selected, max_passes=30, shortlist=1
     return np.flatnonzero(chosen), info, value
 
 
-def plan(contributions, N, criterion: Criterion, I0=None, relax=True) -> Design:
+def plan(contributions, N, criterion: Criterion, I0=None, relax=True, names=None) -> Design:
     """Choose N candidates minimising ``criterion``.
 
     Parameters
@@ -373,6 +377,8 @@ def plan(contributions, N, criterion: Criterion, I0=None, relax=True) -> Design:
         Information of the data already measured (sequential design); default none.
     relax : bool
         Solve the convex relaxation first (else greedy only).
+    names : (list of str, str), optional
+        Another chain's coordinate names and unknowns, for :func:`check_determined`.
 
     Returns
     -------
@@ -383,8 +389,9 @@ def plan(contributions, N, criterion: Criterion, I0=None, relax=True) -> Design:
     if not 1 <= int(N) <= n:
         raise ValueError(f"Expected `n` between 1 and the {n} candidates, got {N}")
     N = int(N)
-    I0 = np.zeros((18, 18)) if I0 is None else np.asarray(I0, dtype=float)
-    check_determined(I0 + contributions.sum(0))
+    p = contributions.shape[-1]  # 18 for X, Y, Z; 6 per unknown of another chain
+    I0 = np.zeros((p, p)) if I0 is None else np.asarray(I0, dtype=float)
+    check_determined(I0 + contributions.sum(0), *(("the candidates", *names) if names else ()))
     weights, bound, method = None, -np.inf, "greedy+exchange"
     if relax:
         try:
@@ -412,7 +419,7 @@ def random_figures(
     from tqdm import tqdm
 
     rng = np.random.default_rng(rng)
-    I0 = np.zeros((18, 18)) if I0 is None else I0
+    I0 = np.zeros(contributions.shape[1:]) if I0 is None else I0
     rows = []
     for _ in tqdm(range(subsets), desc="random subsets", disable=not progress, leave=False):
         pick = rng.choice(len(contributions), size=N, replace=False)
