@@ -113,8 +113,9 @@ def save_candidates(path, A, C, columns=None):
             w.writerow([repr(float(x)) for x in row])
 
 
-def load_prior(path):
-    """X, Y, Z (metres) from a JSON file with keys ``X``, ``Y``, ``Z`` (as ``calibrate --json``).
+def load_prior(path, keys="XYZ"):
+    """X, Y, Z (metres) from a JSON file with keys ``X``, ``Y``, ``Z`` (as ``calibrate --json``);
+    another chain's unknowns with ``keys`` (``calibrate --chain --json``: one key per unknown).
 
     Each must be a rigid transform: shape (4, 4), rotation orthonormal to 1e-6 with det +1,
     bottom row (0, 0, 0, 1).
@@ -123,11 +124,11 @@ def load_prior(path):
         record = json.loads(Path(path).read_text())
     except json.JSONDecodeError as exc:
         raise ValueError(f"Expected `--prior` {str(path)!r} to be JSON, got: {exc}") from None
-    if not isinstance(record, dict) or any(k not in record for k in "XYZ"):
-        keys = sorted(record) if isinstance(record, dict) else type(record).__name__
-        raise ValueError(f"Expected `--prior` to have the keys X, Y, Z, got {keys}")
+    if not isinstance(record, dict) or any(k not in record for k in keys):
+        got = sorted(record) if isinstance(record, dict) else type(record).__name__
+        raise ValueError(f"Expected `--prior` to have the keys {', '.join(keys)}, got {got}")
     out = []
-    for k in "XYZ":
+    for k in keys:
         try:
             T = np.asarray(record[k], dtype=float)
         except (TypeError, ValueError):

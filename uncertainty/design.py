@@ -290,7 +290,8 @@ def _relax_on(contributions, I0, criterion: Criterion, N):
     D = _scaling(contributions, I0)
     S = contributions * np.outer(D, D)
     w = cp.Variable(n)
-    info = I0 * np.outer(D, D) + cp.reshape(S.reshape(n, -1).T @ w, (18, 18), order="C")
+    p = len(D)
+    info = I0 * np.outer(D, D) + cp.reshape(S.reshape(n, -1).T @ w, (p, p), order="C")
     info = (info + info.T) / 2
     if criterion.F is None:
         objective = cp.Minimize(-cp.log_det(info))

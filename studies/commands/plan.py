@@ -20,6 +20,7 @@ import numpy as np
 
 from relax.units import mm_to_m
 
+from ._chain import add_chain_argument, other_chain
 from ._common import (
     INCONSISTENT_MARK,
     add_accept_argument,
@@ -50,6 +51,7 @@ ORDER = 35
 
 def add_arguments(p):
     p.add_argument("candidates", metavar="CANDIDATES", help="candidates CSV (A_* and C_*, no B)")
+    add_chain_argument(p)
     p.add_argument(
         "--prior",
         default=None,
@@ -139,6 +141,11 @@ def _inputs(args):
 
 
 def run(args):
+    chain = other_chain(args)
+    if chain is not None:  # CANDIDATES: the chain's streams but the measured one
+        from ._plan_chain import plan_chain_command
+
+        return plan_chain_command(args, chain)
     from uncertainty import design
 
     t0 = time.perf_counter()

@@ -157,8 +157,8 @@ def test_commands_that_serve_the_default_chain_refuse_another(tmp_path, capsys, 
 
 
 def test_dual_robot_file_through_the_engine_as_the_default_path(tmp_path, capsys):
-    # a second route: A X B Z^-1 = Y C (the same chain, written with an inverse) on the engine, from the same
-    # CSV read as streams, against the default pipeline, both at the given B noise (one objective)
+    # a second route: A X B Z^-1 = Y C (the same chain, written with an inverse) on the engine,
+    # from the same CSV read as streams, against the default pipeline, both at the given B noise
     sim = simulate(n=30, m=10, noise=B_ONLY, rng=6)
     path = save(sim.data, tmp_path / "d.csv")
     noise = ["--noise-B", "0.2,0.5"]
@@ -183,3 +183,34 @@ def test_default_chain_output_unchanged(tmp_path, capsys):
     js = [_json(capsys, path, *extra) for extra in ([], ["--chain", "A X B = Y C Z"])]
     for k in ("X", "Y", "Z", "verdict", "residuals"):
         assert js[0][k] == js[1][k]
+
+
+def test_plan_for_a_chain_predicts_the_calibration_it_plans(tmp_path, capsys):
+    # the planned design's standard errors against those calibrate --chain reports on data
+    # measured at the chosen poses (the refiner's own information at the estimate: a second
+    # route), the certified bound below the design, the design better than random subsets
+    rng = np.random.default_rng(7)
+    chain, U, streams = simulate_chain("A X B = Y", 80, rng)
+    save_streams(ChainData({"A": streams["A"]}), tmp_path / "pool.csv")
+    prior = {"X": U[0].tolist(), "Y": U[1].tolist()}
+    (tmp_path / "prior.json").write_text(json.dumps(prior))
+    argv = ["plan", str(tmp_path / "pool.csv"), "--chain", "A X B = Y", "--n", "12"]
+    argv += ["--prior", str(tmp_path / "prior.json"), "--noise-B", "0.1,0.5", "--criterion", "a"]
+    assert main([*argv, "--json", "--out", str(tmp_path / "chosen.csv"), "--random", "30"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    p = out["predicted"]
+    assert p["bound"] <= p["criterion"] * (1 + 1e-9) and p["criterion"] < out["random"]["criterion"]
+    chosen = load_streams(tmp_path / "chosen.csv")
+    np.testing.assert_allclose(chosen["A"], streams["A"][out["selected"]], atol=1e-14)
+    B = streams["B"][out["selected"]]  # noise-free, at the prior
+    save_streams(ChainData({"A": chosen["A"], "B": B}), tmp_path / "measured.npz")
+    est = _json(capsys, tmp_path / "measured.npz", "--chain", "A X B = Y", "--noise-B", "0.1,0.5")
+    for u in "XY":
+        for part in ("rotation_deg", "translation_mm"):
+            assert p["standard_errors"][u][part] == pytest.approx(
+                est["standard_errors"][u][part], rel=1e-6
+            )
+    assert main([*argv[:-2], "--criterion", "target"]) == 2
+    assert "target criterion" in capsys.readouterr().err
+    assert main(argv[:8] + ["--criterion", "a"]) == 2  # --prior without the measured noise
+    assert "--noise-B" in capsys.readouterr().err
