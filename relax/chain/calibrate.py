@@ -1,4 +1,5 @@
-"""Calibrating any chain: an initializer that serves it, then the shared ML refiner."""
+"""Calibrating any chain: an initializer that serves it, then the shared ML refiner
+(:mod:`relax.chain.refine`), robust where asked (:mod:`relax.chain.robust`)."""
 
 from __future__ import annotations
 
@@ -7,21 +8,17 @@ import warnings
 
 import numpy as np
 
-from .._lapack import newton_step
 from ..errors import DegenerateMotionError, InconsistentDataWarning
-from ..refiner.lm import manifold_lm
 from ..registry import AUTO, Initializer, Requirements, auto_plan, get_initializer
 from .data import ChainData
 from .estimate import ChainEstimate
-from .kernel import ChainKernel
 from .linear import linear_closed_form
 from .model import Chain
-from .problem import ChainProblem
+from .quality import chain_consistency
+from .refine import refine_chain
+from .robust import robust_chain
 
 __all__ = ["calibrate_chain", "chain_data", "refine_chain", "LINEAR"]
-
-#: Relative eigenvalue of the information below which a direction counts as undetermined.
-_UNDETERMINED = 1e-10
 
 
 def chain_data(data):
@@ -61,73 +58,6 @@ LINEAR = Initializer(
     requirements=Requirements(min_measurements=3, chains=("*",)),
     auto_rank=90,
 )
-
-
-def _information(problem, raw):
-    return problem.normal_equations(raw)[0]
-
-
-def _check_determined(chain, H):
-    """Raise where the information leaves a direction of the unknowns undetermined."""
-    w, V = np.linalg.eigh(H)
-    if w[-1] <= 0 or w[0] > _UNDETERMINED * w[-1]:
-        return
-    v = V[:, 0].reshape(-1, 2, 3)
-    k = int(np.argmax(np.linalg.norm(v, axis=(1, 2))))
-    part = "rotation" if np.linalg.norm(v[k, 0]) >= np.linalg.norm(v[k, 1]) else "translation"
-    raise DegenerateMotionError(
-        f"The motions leave the {part} of {chain.unknowns[k]} undetermined in {chain.equation!r} "
-        f"(information eigenvalue {w[0] / w[-1]:.1e} of the largest); vary the rotation axes "
-        f"of the poses"
-    )
-
-
-def refine_chain(data, chain, start, noise=None, max_nfev=100, sw=None):
-    """The ML refinement of ``start`` (a ChainEstimate) on the chain's residuals.
-
-    Parameters
-    ----------
-    data : ChainData
-    chain : Chain
-    start : ChainEstimate
-    noise : mapping of str to (float, float), optional
-        Per-stream scales (rad, m); the measured stream's is profiled where not given.
-    max_nfev : int
-    sw : ndarray, shape (n,), optional
-
-    Returns
-    -------
-    ChainEstimate
-        ``covariance`` the inverse information at the estimate under its noise scales.
-    """
-    t0 = time.perf_counter()
-    streams = data.require(chain)
-    kernel = ChainKernel(chain, streams)
-    problem = ChainProblem(kernel, streams, noise, sw)
-    result = manifold_lm(problem, start.transforms, max_nfev)
-    raw = kernel.evaluate(result.Ts)
-    problem.reweight(result.Ts, raw)
-    H = _information(problem, raw)
-    _check_determined(chain, H)
-    cov = newton_step(H, np.zeros(len(H)))[1]
-    r = raw[0]
-    return ChainEstimate(
-        chain.equation,
-        dict(zip(chain.unknowns, result.Ts, strict=True)),
-        f"{start.method}+ml",
-        covariance=cov,
-        wall_time=time.perf_counter() - t0,
-        diagnostics={
-            **result.info,
-            **problem.diagnostics(),
-            "residual_rms": {
-                "rotation_deg": float(np.degrees(np.sqrt(np.mean(r[:, :3] ** 2)))),
-                "translation_mm": float(1e3 * np.sqrt(np.mean(r[:, 3:] ** 2))),
-            },
-            "n": int(kernel.n),
-        },
-        initial=start,
-    )
 
 
 def _run(spec, data, chain, options):
@@ -209,8 +139,6 @@ def calibrate_chain(
         )
     inliers = None
     if robust is not None:
-        from .robust import robust_chain  # relax.robust, which it reuses, needs this package
-
         out = robust_chain(
             data,
             chain,
@@ -235,8 +163,6 @@ def calibrate_chain(
 
 
 def _consistency(data, chain, est, noise, inliers=None):
-    from .quality import chain_consistency
-
     record = chain_consistency(data, chain, est, noise, inliers)
     if not record["consistent"]:
         warnings.warn(record["message"], InconsistentDataWarning, stacklevel=3)

@@ -34,10 +34,10 @@ from ..robust import (
     robust_scales,
     whitened_norms,
 )
-from .calibrate import refine_chain
 from .kernel import ChainKernel
 from .linear import minimum_measurements
 from .problem import stream_covariances
+from .refine import refine_chain
 
 __all__ = ["chain_whitened_norms", "irls_chain", "consensus_chain", "robust_chain"]
 
