@@ -214,3 +214,15 @@ def test_plan_for_a_chain_predicts_the_calibration_it_plans(tmp_path, capsys):
     assert "target criterion" in capsys.readouterr().err
     assert main(argv[:8] + ["--criterion", "a"]) == 2  # --prior without the measured noise
     assert "--noise-B" in capsys.readouterr().err
+
+
+def test_methods_per_chain_and_no_refine(tmp_path, capsys):
+    assert main(["methods", "--chain", "A X = Y B"]) == 0
+    names = [ln.split()[0] for ln in capsys.readouterr().out.splitlines() if not ln[0].isspace()]
+    assert "linear" in names and "dq" not in names
+    assert main(["methods"]) == 0  # every initializer, as before --chain
+    assert {"linear", "dq"} <= {ln.split()[0] for ln in capsys.readouterr().out.splitlines()}
+    chain, U, path = _write(tmp_path, "A X = Y B", noise=False)
+    out = _json(capsys, path, "--chain", "A X = Y B", "--no-refine")
+    assert out["method"] == "linear" and out["covariance"] is None and out["verdict"] == "ok"
+    assert np.abs(np.array(out["X"]) - U[0]).max() <= 1e-9
