@@ -91,11 +91,41 @@ def load_chain(file, equation):
     return chain, (data if data is not None else load_streams(file, chain.streams))
 
 
+def add_stream_noise_argument(parser):
+    """``--noise S=ROT_DEG,TRANS_MM`` (repeatable): any stream's noise for another chain."""
+    parser.add_argument(
+        "--noise",
+        action="append",
+        default=None,
+        metavar="S=ROT_DEG,TRANS_MM",
+        help="with --chain: the noise of stream S (per-axis standard deviations), for any "
+        "stream (D of 'A X B Y = Z C W D'); repeatable; --noise-A/B/C say the same of A, B, C",
+    )
+
+
+def refuse_stream_noise(args):
+    """``--noise S=...`` belongs to another chain: refuse it on the default chain's path."""
+    if getattr(args, "noise", None):
+        raise ValueError(
+            f"Expected `--noise S=ROT_DEG,TRANS_MM` only with another `--chain`, got "
+            f"{args.noise[0]!r} for '{DEFAULT}': use --noise-A, --noise-B, --noise-C"
+        )
+
+
 def chain_noise(args, chain):
-    """``--noise-S`` (ROT_DEG,TRANS_MM) per stream of the chain, in rad and m; None if none."""
+    """``--noise-S`` and ``--noise S=...`` (ROT_DEG,TRANS_MM) per stream of the chain, in rad
+    and m; None if none."""
     from ._common import rotation_translation
 
     out = {}
+    for item in getattr(args, "noise", None) or ():
+        name, sep, text = item.partition("=")
+        if not sep or name.strip() not in chain.streams:
+            raise ValueError(
+                f"Expected `--noise` as S=ROT_DEG,TRANS_MM with S a stream of {chain.equation!r} "
+                f"({', '.join(chain.streams)}), got {item!r}"
+            )
+        out[name.strip()] = rotation_translation(text, f"--noise {name.strip()}")
     for src in "ABC":
         text = getattr(args, f"noise_{src}", None)
         if text is None:

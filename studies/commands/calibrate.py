@@ -12,7 +12,13 @@ from relax.metrics import b_errors, summarize_b_errors
 from relax.quality import estimate_findings, judge
 from relax.refiner import OBJECTIVES
 
-from ._chain import add_chain_argument, calibrate_chain_command, other_chain
+from ._chain import (
+    add_chain_argument,
+    add_stream_noise_argument,
+    calibrate_chain_command,
+    other_chain,
+    refuse_stream_noise,
+)
 from ._common import (
     add_accept_argument,
     add_data_argument,
@@ -36,6 +42,7 @@ ORDER = 10
 def add_arguments(p):
     add_data_argument(p)
     add_chain_argument(p)
+    add_stream_noise_argument(p)
     add_init_argument(p)
     p.add_argument(
         "--no-refine",
@@ -122,6 +129,7 @@ def run(args):
     chain = other_chain(args)
     if chain is not None:
         return calibrate_chain_command(args, chain)
+    refuse_stream_noise(args)
     exports = export_targets(args)
     problem = _certify_error(args)
     if problem:

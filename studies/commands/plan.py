@@ -20,7 +20,7 @@ import numpy as np
 
 from relax.units import mm_to_m
 
-from ._chain import add_chain_argument, other_chain
+from ._chain import add_chain_argument, add_stream_noise_argument, other_chain, refuse_stream_noise
 from ._common import (
     INCONSISTENT_MARK,
     add_accept_argument,
@@ -52,6 +52,7 @@ ORDER = 35
 def add_arguments(p):
     p.add_argument("candidates", metavar="CANDIDATES", help="candidates CSV (A_* and C_*, no B)")
     add_chain_argument(p)
+    add_stream_noise_argument(p)
     p.add_argument(
         "--prior",
         default=None,
@@ -146,6 +147,7 @@ def run(args):
         from ._plan_chain import plan_chain_command
 
         return plan_chain_command(args, chain)
+    refuse_stream_noise(args)
     from uncertainty import design
 
     t0 = time.perf_counter()

@@ -226,3 +226,27 @@ def test_methods_per_chain_and_no_refine(tmp_path, capsys):
     out = _json(capsys, path, "--chain", "A X = Y B", "--no-refine")
     assert out["method"] == "linear" and out["covariance"] is None and out["verdict"] == "ok"
     assert np.abs(np.array(out["X"]) - U[0]).max() <= 1e-9
+
+
+def test_given_noise_of_any_stream(tmp_path, capsys):
+    chain, U, path = _write(tmp_path, "A X B Y = Z C W D", n=40)
+    # at the simulated B noise (1e-3 rad, 0.5 mm per axis) the whitened residuals are chi_6's
+    out = _json(
+        capsys,
+        path,
+        "--chain",
+        "A X B Y = Z C W D",
+        "--noise",
+        "B=0.0572958,0.5",
+        "--noise",
+        "D=0.001,0.001",
+    )
+    noise = out["diagnostics"]["noise"]
+    assert noise["estimated"] == [] and noise["scales"]["D"] == pytest.approx(
+        [1.745e-5, 1e-6], rel=1e-3
+    )
+    assert 1.8 < out["diagnostics"]["consistency"]["median_whitened"] < 2.9
+    assert main(["calibrate", str(path), "--chain", "A X B = Y", "--noise", "D=1,1"]) == 2
+    assert "a stream of 'A X B = Y'" in capsys.readouterr().err
+    assert main(["calibrate", str(path), "--noise", "B=1,1"]) == 2  # the default chain's path
+    assert "only with another `--chain`" in capsys.readouterr().err
