@@ -1,5 +1,7 @@
 """``axbycz convert --A FILE --B FILE --C FILE --out DATA.csv``: public formats to a data set.
 
+With ``--chain`` another chain's streams (``--stream S=FILE``), :mod:`._convert_chain`.
+
 Reads the three measured transforms from the formats the field's data comes in (stacked 4x4
 text, MATLAB ``.mat`` arrays or cells, pose CSVs with quaternions; see :mod:`relax.formats`),
 converts units and frame conventions, and writes the canonical CSV or ``.npz`` of
@@ -24,7 +26,8 @@ from relax.formats import QUAT_ORDERS, UNITS, add_measurements, parse_group, rea
 from relax.io import load, save
 from relax.repair import repair_data
 
-from ._chain import add_chain_argument, refuse_chain
+from ._chain import add_chain_argument, other_chain
+from ._convert_chain import add_stream_files_argument, convert_chain_command
 from .repair import add_repair_options, print_report, repair_options, report, write_repaired
 
 NAME = "convert"
@@ -33,7 +36,8 @@ ORDER = 5
 
 
 def add_arguments(p):
-    add_chain_argument(p, served=False)
+    add_chain_argument(p)
+    add_stream_files_argument(p)
     what = {
         "A": "navigation robot base -> flange",
         "B": "tracker -> tool",
@@ -42,7 +46,7 @@ def add_arguments(p):
     for m in "ABC":
         p.add_argument(
             f"--{m}",
-            required=True,
+            default=None,
             metavar="FILE",
             help=f"{m} ({what[m]}): stacked 4x4 text, .mat, or poses (x y z + quaternion)",
         )
@@ -183,12 +187,15 @@ def _quaternion_orders(paths, args, base, stacks):
 
 
 def run(args):
-    refuse_chain(
-        args,
-        NAME,
-        "converting per-stream files (its --A, --B, --C)",
-        hint="relax.io.save_streams writes any chain's streams (CSV columns S_tx..S_qz, npz)",
-    )
+    chain = other_chain(args)
+    if chain is not None:
+        return convert_chain_command(args, chain, _check_out)
+    missing = [f"--{m}" for m in "ABC" if getattr(args, m) is None]
+    if missing or args.stream:
+        raise ValueError(
+            "Expected --A, --B and --C (the files of A X B = Y C Z's streams), "
+            + (f"missing {', '.join(missing)}" if missing else "got --stream (for --chain)")
+        )
     paths = {m: getattr(args, m) for m in "ABC"}
     parse_group(args.group)  # a bad label fails before any file is read
     out = _check_out(args, paths.values())

@@ -250,3 +250,32 @@ def test_given_noise_of_any_stream(tmp_path, capsys):
     assert "a stream of 'A X B = Y'" in capsys.readouterr().err
     assert main(["calibrate", str(path), "--noise", "B=1,1"]) == 2  # the default chain's path
     assert "only with another `--chain`" in capsys.readouterr().err
+
+
+def test_convert_a_chain_from_per_stream_files(tmp_path, capsys):
+    # A as stacked 4x4 text, B inverted as poses (x y z qx qy qz qw), both in millimetres
+    # (--units is every file's): converted back to the streams written
+    from scipy.spatial.transform import Rotation
+
+    chain, U, path = _write(tmp_path, "A X B = Y")
+    data = load_streams(path)
+    A = data["A"].copy()
+    A[:, :3, 3] *= 1e3
+    np.savetxt(tmp_path / "A.txt", A.reshape(-1, 4), fmt="%.17g")
+    Bi = np.linalg.inv(data["B"])
+    q = Rotation.from_matrix(Bi[:, :3, :3]).as_quat()  # scalar last
+    np.savetxt(tmp_path / "B.txt", np.hstack([1e3 * Bi[:, :3, 3], q]), fmt="%.17g")
+    out = tmp_path / "conv.npz"
+    argv = ["convert", "--chain", "A X B = Y", "--A", str(tmp_path / "A.txt")]
+    argv += ["--stream", f"B={tmp_path / 'B.txt'}", "--invert", "B", "--units", "mm"]
+    assert main([*argv, "--out", str(out)]) == 0
+    assert "30 measurements of A, B" in capsys.readouterr().out
+    back = load_streams(out)
+    for s in "AB":
+        np.testing.assert_allclose(back[s], data[s], atol=1e-12)
+    assert main([*argv, "--out", str(out)]) == 2  # nothing overwritten without --force
+    assert "Refusing to overwrite" in capsys.readouterr().err
+    assert main(argv[:5] + ["--out", str(tmp_path / "x.csv")]) == 2
+    assert "missing B" in capsys.readouterr().err
+    assert main([*argv, "--group", "hand_eye", "--out", str(tmp_path / "y.csv")]) == 2
+    assert not (tmp_path / "x.csv").exists() and not (tmp_path / "y.csv").exists()
