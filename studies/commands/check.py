@@ -18,7 +18,7 @@ from relax.quality import CHECK_STEPS, Verdict, check_data
 from relax.repair import repair_data
 from relax.units import m_to_mm, rad_to_deg
 
-from ._chain import add_chain_argument, refuse_chain
+from ._chain import add_chain_argument, other_chain
 from ._common import (
     add_data_argument,
     add_init_argument,
@@ -41,7 +41,7 @@ ORDER = 15
 
 
 def add_arguments(p):
-    add_chain_argument(p, served=False)
+    add_chain_argument(p)
     add_data_argument(p)
     add_init_argument(p)
     add_noise_arguments(
@@ -79,11 +79,11 @@ def _repair(data, report):
 
 
 def run(args):
-    refuse_chain(
-        args,
-        NAME,
-        "the data-quality report (motion spreads, convention and outlier screens of A, B, C)",
-    )
+    chain = other_chain(args)
+    if chain is not None:
+        from ._check_chain import check_chain_command
+
+        return check_chain_command(args, chain)
     data = load_data(args.file)
     noise = noise_from_args(args)
     with progress_bar(CHECK_STEPS, "check") as bar:

@@ -141,7 +141,8 @@ def test_too_few_measurements_undetermined(tmp_path, capsys):
 @pytest.mark.parametrize(
     "argv, what",
     [
-        (["check", "nao"], "data-quality report"),
+        (["report", "nao", "--target", "0,0,100", "--out", "{tmp}/rep"], "HTML report"),
+        (["plot", "nao", "--out", "{tmp}/p.png"], "plot of the cell"),
         (["repair", "nao", "--out", "{tmp}/r.csv"], "repair search"),
         (["posterior", "nao"], "posterior"),
         (["validate", "nao"], "coverage validation"),
@@ -279,3 +280,19 @@ def test_convert_a_chain_from_per_stream_files(tmp_path, capsys):
     assert "missing B" in capsys.readouterr().err
     assert main([*argv, "--group", "hand_eye", "--out", str(tmp_path / "y.csv")]) == 2
     assert not (tmp_path / "x.csv").exists() and not (tmp_path / "y.csv").exists()
+
+
+def test_check_a_chain_finds_an_inverted_stream(tmp_path, capsys):
+    chain, U, path = _write(tmp_path, "A X = Y B", seed=8)
+    assert main(["check", str(path), "--chain", "A X = Y B", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["verdict"] == "ok" and len(out["conventions"]) == 3  # A, B, both inverted
+    data = load_streams(path)
+    flipped = save_streams(
+        ChainData({"A": np.linalg.inv(data["A"]), "B": data["B"]}), tmp_path / "flipped.npz"
+    )
+    assert main(["check", str(flipped), "--chain", "A X = Y B"]) == 3
+    text = capsys.readouterr().out
+    assert "much better with inverted A" in text and "verdict: inconsistent" in text
+    # calibrate agrees on the verdict (the same fit)
+    assert main(["calibrate", str(flipped), "--chain", "A X = Y B"]) == 3
