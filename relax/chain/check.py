@@ -70,7 +70,9 @@ def chain_conventions(data, chain, base, noise=None, better=BETTER):
         ``median_translation_mm`` of the closed form (``refined`` True on the one row fitted
         again by the ML refiner), or ``error`` where that inversion does not solve.
     best : dict or None
-        The likeliest row, refined, when its medians are both below ``better`` times ``base``.
+        The likeliest row, refined, when its medians are both below ``better`` times ``base``;
+        its ``alike`` lists the other rows that are (the chain's symmetries: ``"A X B = Y"`` with
+        A and B inverted is itself with X and Y exchanged).
     """
     streams = data.require(chain)
     rough = partial(calibrate_chain, chain=chain, noise=noise, refine=False)
@@ -105,12 +107,19 @@ def chain_conventions(data, chain, base, noise=None, better=BETTER):
             rows[rows.index(cand)] = cand = {**refit, "refined": True}
     for r in rows:
         r.pop("which", None)
-    if (
-        cand is not None
-        and cand["median_rotation_deg"] < better * base[0]
-        and cand["median_translation_mm"] < better * base[1]
-    ):
-        return rows, cand
+
+    def much(r):
+        return (
+            "error" not in r
+            and r["median_rotation_deg"] < better * base[0]
+            and r["median_translation_mm"] < better * base[1]
+        )
+
+    if cand is not None and much(cand):
+        # another inversion explaining the data as well (A X B = Y: inverting A and B swaps the
+        # roles of X and Y): the residuals alone cannot tell them apart
+        alike = [r["convention"] for r in rows if r is not cand and much(r)]
+        return rows, {**cand, "alike": alike}
     return rows, None
 
 
@@ -166,7 +175,13 @@ def check_chain(data, chain, init="auto", noise=None, robust=None, conventions=T
                     f"the fit is much better with {best['convention']} (median residuals "
                     f"{best['median_rotation_deg']:.3g} deg, {best['median_translation_mm']:.3g} "
                     f"mm): the file may hold the inverse transforms of "
-                    f"{best['convention'].removeprefix('inverted ')}",
+                    f"{best['convention'].removeprefix('inverted ')}"
+                    + (
+                        f" ({'; '.join(best['alike'])} fits as well: the residuals cannot tell "
+                        f"them apart)"
+                        if best["alike"]
+                        else ""
+                    ),
                 )
             )
     return {**out, "estimate": est, "findings": findings, "verdict": judge(findings, est)}

@@ -179,6 +179,7 @@ def run(args):
         args,
         NAME,
         "the repair search (inverted streams, exchanged robots, mis-paired rows, B's scale)",
+        hint="`axbycz check --chain` screens its streams for inverted transforms",
     )
     data = load_data(args.file)
     out = check_out(args.out, args.file, args.force)

@@ -294,5 +294,7 @@ def test_check_a_chain_finds_an_inverted_stream(tmp_path, capsys):
     assert main(["check", str(flipped), "--chain", "A X = Y B"]) == 3
     text = capsys.readouterr().out
     assert "much better with inverted A" in text and "verdict: inconsistent" in text
+    # A^-1 X' = Y' B^-1 is A X = Y B with X and Y exchanged: said, not decided
+    assert "(inverted B fits as well" in text
     # calibrate agrees on the verdict (the same fit)
     assert main(["calibrate", str(flipped), "--chain", "A X = Y B"]) == 3
