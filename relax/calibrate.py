@@ -9,7 +9,7 @@ import warnings
 import numpy as np
 
 from .chain.calibrate import calibrate_chain
-from .chain.model import Chain
+from .chain.model import DEFAULT_CHAIN, Chain
 from .data import CalibrationData
 from .diagnostics import analyze_motions, check_consistency, check_motions, predicted_precision
 from .errors import (
@@ -227,6 +227,11 @@ def _initialize(data, init, options):
     """
     if init != AUTO:
         spec = get_initializer(init)
+        if not spec.requirements.serves(Chain.parse(DEFAULT_CHAIN)):
+            raise ValueError(
+                f"Expected `init` to be an initializer of {DEFAULT_CHAIN!r}, got {init!r}, which "
+                f"serves other chains ({', '.join(spec.requirements.chains)}): pass `chain=`"
+            )
         est = _run_initializer(spec, data, options)
         choice = {"requested": init, "used": init, "reason": "named by the caller"}
         return spec, est, {**choice, "skipped": [], "failed": [], "options_ignored": []}, options

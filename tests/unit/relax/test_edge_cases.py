@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from relax import CalibrationData, DegenerateMotionError, calibrate, pose_errors
+from relax.chain import DEFAULT_CHAIN, Chain
 from relax.diagnostics import linearised, motion_spread
 from relax.errors import DegeneracyWarning
 from relax.noise import NoiseModel
@@ -24,6 +25,7 @@ INITS = sorted(
     for n, s in initializers().items()
     if set(s.requirements.held_still) <= {"A"}
     and "rng" not in inspect.signature(s.function).parameters
+    and s.requirements.serves(Chain.parse(DEFAULT_CHAIN))  # not another chain's ('linear')
 )
 TOL = 1e-6  # closed forms on noise-free data (as in test_properties)
 
