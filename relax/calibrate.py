@@ -9,7 +9,7 @@ import warnings
 import numpy as np
 
 from .chain.calibrate import calibrate_chain
-from .chain.model import Chain
+from .chain.model import DEFAULT_CHAIN, Chain
 from .data import CalibrationData
 from .diagnostics import analyze_motions, check_consistency, check_motions, predicted_precision
 from .errors import (
@@ -102,9 +102,21 @@ def calibrate(
     """
     if chain is not None and not Chain.parse(chain).is_default:
         options = {k: v for k, v in refine_options.items() if k == "max_nfev"}
-        return calibrate_chain(
-            data, chain, init=init, refine=refine, noise=noise, init_options=init_options, **options
+        est = calibrate_chain(
+            data,
+            chain,
+            init=init,
+            refine=refine,
+            noise=noise,
+            init_options=init_options,
+            robust=robust,
+            **options,
         )
+        choice = est.diagnostics["init_choice"]
+        if choice["requested"] != choice["used"]:  # why "auto" chose it, as for X, Y, Z
+            spec = get_initializer(choice["used"])
+            choice["reason"] = _auto_reason(spec, choice["skipped"], choice["failed"])
+        return est
     if not isinstance(data, CalibrationData):
         raise ValueError(f"Expected `data` to be a CalibrationData, got {type(data).__name__}")
     if robust is not None and (not refine or objective != "ml"):
@@ -215,6 +227,11 @@ def _initialize(data, init, options):
     """
     if init != AUTO:
         spec = get_initializer(init)
+        if not spec.requirements.serves(Chain.parse(DEFAULT_CHAIN)):
+            raise ValueError(
+                f"Expected `init` to be an initializer of {DEFAULT_CHAIN!r}, got {init!r}, which "
+                f"serves other chains ({', '.join(spec.requirements.chains)}): pass `chain=`"
+            )
         est = _run_initializer(spec, data, options)
         choice = {"requested": init, "used": init, "reason": "named by the caller"}
         return spec, est, {**choice, "skipped": [], "failed": [], "options_ignored": []}, options
