@@ -27,7 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from relax.chain import Chain, ChainKernel
-from relax.chain.problem import stream_covariances
+from relax.chain.information import measurement_information
 from relax.se3 import inverse_transform
 from relax.so3 import rotation_angle
 from relax.units import deg_to_rad, mm_to_m
@@ -127,11 +127,7 @@ def chain_bound(chain, truth, clean, scales) -> np.ndarray:
         Every noisy stream's (rad, m).
     """
     chain = Chain.parse(chain)
-    kernel = ChainKernel(chain, clean)
-    _, J, _ = kernel.evaluate(truth)
-    W = np.linalg.inv(stream_covariances(kernel, truth, clean, scales))
-    F = np.einsum("nip,nij,njq->pq", J, W, J)
-    return np.linalg.inv(F)
+    return np.linalg.inv(measurement_information(chain, clean, truth, scales).sum(axis=0))
 
 
 def squared_errors(estimate, truth, names) -> dict:
