@@ -11,7 +11,13 @@ import numpy as np
 from .chain.calibrate import calibrate_chain
 from .chain.model import Chain
 from .data import CalibrationData
-from .diagnostics import analyze_motions, check_consistency, check_motions, predicted_precision
+from .diagnostics import (
+    AXIS_TOL_DEG,
+    analyze_motions,
+    check_consistency,
+    check_motions,
+    predicted_precision,
+)
 from .errors import (
     DegeneracyWarning,
     DegenerateMotionError,
@@ -112,6 +118,7 @@ def calibrate(
             f"Expected `robust` with refine=True and objective='ml', got refine={refine}, "
             f"objective={objective!r}"
         )
+    _check_rotating(data)
     spec, est, choice, options = _initialize(data, init, init_options or {})
     groups = spec.requirements.motion_groups
     # The checks need a noise model; what the refiner is asked to estimate ("auto", ...) is not one.
@@ -169,6 +176,18 @@ def calibrate(
             "identifiability": ident.to_dict(),
         }
     )
+
+
+def _check_rotating(data):
+    """Raise up front when robot A or C does not rotate over the measurement rows: no initializer
+    can then determine X's (Z's) translation, and some take seconds to find out (the SDP took 6.8
+    s CPU on n = 40 with A's rotation held, against 0.9 s with C's)."""
+    rep = analyze_motions(data)
+    for key in ("A", "C"):
+        if rep.spreads[key].rotation_deg[0] < AXIS_TOL_DEG:
+            what = f"{'X' if key == 'A' else 'Z'}.translation"
+            found = [f.message for f in rep.findings if f.what == what and f.group is None]
+            raise DegenerateMotionError("; ".join(found))
 
 
 def _run_initializer(spec, data, options):

@@ -44,6 +44,7 @@ from .diagnostics import (
     median_residuals,
 )
 from .diagnostics.consistency import CONVENTION_STEPS
+from .diagnostics.rotation_screen import RotationScreen
 from .errors import (
     ConvergenceWarning,
     DegeneracyWarning,
@@ -200,6 +201,11 @@ class DataReport:
     verdict : Verdict
     repair : object or None
         What a repair step proposed (the ``repair`` argument of :func:`check_data`), or None.
+    estimate : Estimate or None
+        The calibration's (not in :meth:`to_dict`).
+    rotations : RotationScreen or None
+        The rotation screen of the data (:mod:`relax.diagnostics.rotation_screen`), for a
+        repair step to reuse (not in :meth:`to_dict`).
     """
 
     init: str
@@ -213,6 +219,8 @@ class DataReport:
     init_choice: dict | None = None
     verdict: Verdict = field(default_factory=lambda: Verdict("undetermined", ("not checked",)))
     repair: object = None
+    estimate: object = field(default=None, repr=False)
+    rotations: object = field(default=None, repr=False)
 
     @property
     def problems(self):
@@ -453,7 +461,12 @@ def check_data(data, init, noise=None, robust=None, progress=None, repair=None) 
         base = (cons["median_rotation_deg"], cons["median_translation_mm"])
     solve = partial(calibrate, init=init, noise=noise)
     fit = lift_hypothesis if data.n >= 5 else solve
-    rep.conventions, better = check_conventions(data, solve, base, fit=fit, progress=step)
+    # The seven inversions' table from one rotation screen (a repair step reuses it).
+    rep.estimate, rep.rotations = est, RotationScreen(data) if data.n >= 5 else None
+    fits = rep.rotations.inversions() if rep.rotations is not None else None
+    rep.conventions, better = check_conventions(
+        data, solve, base, fit=fit, progress=step, fits=fits
+    )
     if better is not None:
         findings.append(_convention_finding(better, base, est is not None, consistent))
     # Outliers are the other common cause; a convention that explains the data rules them out.

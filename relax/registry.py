@@ -259,7 +259,13 @@ def auto_plan(data, chain=None):
         (
             s
             for s in _registry().values()
-            if s.auto_rank is not None and (chain is None or s.requirements.serves(chain))
+            if s.auto_rank is not None
+            and (
+                # No chain: the default one (the chain engine's "*" initializers do not serve it).
+                DEFAULT_CHAIN in s.requirements.chains
+                if chain is None
+                else s.requirements.serves(chain)
+            )
         ),
         key=lambda s: (s.auto_rank, s.name),
     )

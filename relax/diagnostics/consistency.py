@@ -320,7 +320,7 @@ def attempt(solve, data):
 CONVENTION_STEPS = 8
 
 
-def check_conventions(data, solve, base, better=BETTER, fit=None, progress=None):
+def check_conventions(data, solve, base, better=BETTER, fit=None, progress=None, fits=None):
     """Median residuals for every inversion of A, B, C, and the best one if it fits much better.
 
     Parameters
@@ -344,6 +344,10 @@ def check_conventions(data, solve, base, better=BETTER, fit=None, progress=None)
     progress : callable, optional
         Called with a short description :data:`CONVENTION_STEPS` times, after each inversion
         and after the refit (skipped or not).
+    fits : dict, optional
+        ``{which: Estimate}``, the inversion ``which`` (a tuple of ``"A"``, ``"B"``, ``"C"``)
+        already fitted cheaply (all at once, :mod:`relax.diagnostics.rotation_screen`), in place of
+        ``fit`` for the table.
 
     Returns
     -------
@@ -359,7 +363,9 @@ def check_conventions(data, solve, base, better=BETTER, fit=None, progress=None)
     rows = []
     for k in range(1, 4):
         for which in itertools.combinations("ABC", k):
-            rows.append(_convention_row(data, which, fit))
+            known = (fits or {}).get(which)
+            how = fit if known is None else lambda d, e=known: e
+            rows.append(_convention_row(data, which, how))
             step(rows[-1]["convention"])
     fits = [r for r in rows if "error" not in r]
     if not fits:

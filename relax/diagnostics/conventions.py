@@ -13,16 +13,21 @@ estimated scale costs :math:`\tfrac12\log n` more (one parameter, BIC). Differen
 ``robust=True`` estimates the two noise scales from the residuals' median instead of their mean,
 so that a few outliers do not decide.
 
-**Search.** Fast and vectorised over rows: a closed-form start per hypothesis (``kron`` from the
-registry, ``wu`` where it warns of a poorly separated null vector, as on the NAO data; any other
-registered initializer when neither applies), translations and B's scale by one linear least
-squares (:func:`relax.translation.solve_translations_and_scale`: the rotations do not depend on
-the scale, so the scale is estimated, never enumerated), then the score. First the eight
-convention classes without lag; then the lags for the two best classes, or for all eight when
-none of them fits (a lag spoils every convention alike); then a capped refinement
-(``max_nfev``) of the best few and of the file as given, each with its partner (started from the
-relabelled estimate). Inside a class the member naming fewer mistakes is kept unless the other is
-likelier by ``margin``; with as many, the likelier.
+**Search.** Fast and vectorised over rows, in two tiers. First the rotations alone of every
+hypothesis (:class:`relax.diagnostics.rotation_screen.RotationScreen`: one 64 x 64 moment matrix
+per row pairing serves the eight inversions; the lift's rounded eigenvector, improved by
+alternating 4 x 4 eigenproblems): the eight convention classes without lag, then the lags of the
+file as given and of the two best classes, each started from its unlagged rotations, when a
+class fits rotations within plausible noise, else the lags of the file as given from scratch and,
+when none of them fits either, those of every class (a lag spoils every convention alike). Then
+the full closed form only for the file as given and the :data:`FULL_TOP` hypotheses whose
+rotations fit within :data:`ROTATION_MARGIN` nats of the best's: translations and B's scale by one
+linear least squares (:func:`relax.translation.solve_translations_and_scale`: the rotations do
+not depend on the scale, so the scale is estimated, never enumerated), then the score, for the
+hypothesis and its partner. Last a capped refinement (``max_nfev``) of the best few and of the
+file as given, each with its partner (started from the relabelled estimate). Inside a class the
+member naming fewer mistakes is kept unless the other is likelier by ``margin``; with as many,
+the likelier.
 
 **Verdict.** ``"nothing to repair"`` when the file as given ranks first, or fits and no other
 hypothesis beats it by ``margin``; ``"repair"`` when the best fits (residuals within plausible
@@ -38,14 +43,13 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from ..errors import DegeneracyWarning, DegenerateMotionError
+from ..errors import DegeneracyWarning
 from ..estimate import Estimate
 from ..refiner import refine
-from ..registry import auto_plan, get_initializer, initializers
 from ..residuals import tangent_residuals
 from ..translation import solve_translations, solve_translations_and_scale
 from ..units import m_to_mm, rad_to_deg
-from .consistency import check_consistency, fitted_rows
+from .consistency import CONSISTENCY_FACTOR, PLAUSIBLE_NOISE, check_consistency, fitted_rows
 from .hypotheses import (
     Hypothesis,
     apply_hypothesis,
@@ -53,6 +57,7 @@ from .hypotheses import (
     partner_estimate,
     stream_inverses,
 )
+from .rotation_screen import RotationScreen
 
 __all__ = [
     "Scored",
@@ -96,9 +101,16 @@ MAX_NFEV = 30
 _SCALE_FLOOR = 1e-9
 #: Median of a chi-square with 3 degrees of freedom (robust scale of a 3-vector's squared norm).
 _CHI2_3_MEDIAN = 2.365973884375338
-_STARTS = ("kron", "wu")
-#: Options of the starts: Wu's iteration capped (its closed form alone is poor on NAO).
-_START_OPTIONS = {"wu": {"max_iterations": 3}}
+#: Hypotheses given the full closed form besides the file as given: the best by their rotations.
+FULL_TOP = 4
+#: ... and only those whose rotations alone score within this many nats of the best's. Rotations
+#: and translations add up in the score; the rotations of a wrong convention or pairing are off
+#: by far more (on the bundled NAO data the classes beyond 29 nats of the best end >= 1160 nats
+#: behind once fitted in full; on simulated sets the wrong ones are >= 1000 nats off).
+ROTATION_MARGIN = 10 * DECISIVE
+#: A class fits rotations within plausible noise below this mean cost per row (squared Frobenius
+#: distance, about 6 sigma^2 per row for a per-axis rotation noise sigma).
+ROTATION_FIT = 6.0 * (CONSISTENCY_FACTOR * PLAUSIBLE_NOISE[0]) ** 2
 #: Starts further than this (median rotation residual, degrees) are not refined: far from any
 #: fit, they would take the refiner's far-start routes for nothing.
 _REFINE_DEG = 30.0
@@ -125,8 +137,6 @@ class Scored:
     estimate : Estimate
     partner_score : float or None
         The score of the class's other member, when it was refined too.
-    degenerate : bool
-        Its closed-form start warned of a poorly separated null vector.
     scale_fit : float or None
         B's least-squares translation scale at this fit (relative to ``hypothesis.scale``).
     """
@@ -140,7 +150,6 @@ class Scored:
     consistent: bool
     estimate: Estimate = field(repr=False)
     partner_score: float | None = None
-    degenerate: bool = False
     scale_fit: float | None = None
 
     def row(self, best) -> dict:
@@ -182,6 +191,10 @@ class Ranking:
         The file as given.
     seconds : float
         CPU time of the ranking.
+    screened : (int, int)
+        Hypotheses fitted in full, of those whose rotations were screened (the others' rotations
+        fit more than :data:`ROTATION_MARGIN` nats worse than the best's, and they are not in
+        ``entries``).
     """
 
     entries: list
@@ -190,6 +203,7 @@ class Ranking:
     decisive: float
     given: Scored
     seconds: float
+    screened: tuple = (0, 0)
 
     @property
     def best(self) -> Scored:
@@ -243,6 +257,7 @@ class Ranking:
             "margin": self.margin,
             "decisive": self.decisive,
             "seconds": self.seconds,
+            "screened": {"fitted": self.screened[0], "rotations": self.screened[1]},
             "table": [e.row(best) for e in self.entries],
         }
 
@@ -258,36 +273,6 @@ def _quiet(fn, *args, **kwargs):
     return out, any(issubclass(w.category, DegeneracyWarning) for w in caught)
 
 
-def _closed_form(data, fallback=False):
-    """A start for ``data`` from the registry, and whether it is trustworthy.
-
-    ``kron`` (a few milliseconds); with ``fallback``, where it warns of a poorly separated null
-    vector (rotations that barely vary, as on the NAO data), ``wu`` with three iterations; where
-    neither is registered, what ``init="auto"`` would try.
-    """
-    names = [s for s in _STARTS if s in initializers()]
-    if not names:  # neither installed: what auto would run (slower: sdp takes seconds)
-        try:
-            names = [s.name for s in auto_plan(data)[0]]
-        except DegenerateMotionError:
-            pass
-    kept = None
-    for name in names:
-        spec = get_initializer(name)
-        if spec.requirements.unmet(data, name):
-            continue
-        opts = _START_OPTIONS.get(name, {})
-        est, degenerate = _quiet(spec, data, **opts)
-        if est is None:
-            continue
-        if not degenerate:
-            return est, False
-        kept = kept or est
-        if not fallback:
-            break
-    return kept, kept is not None
-
-
 def _per_row(r, robust):
     """Profiled Gaussian negative log-likelihood per row of residuals r (m, 6); the scales."""
     sq = np.stack([np.sum(r[:, :3] ** 2, axis=1), np.sum(r[:, 3:] ** 2, axis=1)])
@@ -300,11 +285,12 @@ def _per_row(r, robust):
 class _Scorer:
     """Scores hypotheses on one file with shared options."""
 
-    def __init__(self, data, robust, scale, max_nfev):
+    def __init__(self, data, robust, scale, max_nfev, rotations=None):
         self.data, self.robust, self.scale, self.max_nfev = data, robust, scale, max_nfev
         self.n = data.n
         self.penalty = 0.5 * np.log(self.n)
         self.inverses = stream_inverses(data)
+        self.rotations = RotationScreen(data) if rotations is None else rotations
 
     def apply(self, h):
         """``data`` with ``h`` undone, from the shared inverses and without re-validation (the
@@ -341,26 +327,21 @@ class _Scorer:
         fit, _ = _quiet(solve_translations_and_scale, d.A, d.B, d.C, *R)
         return float(fit[3]) if fit is not None and fit[3] > 0 else None
 
-    def screen(self, h, fallback=False):
-        """``h`` and its partner at a closed-form start, at scale 1 and at B's LS scale.
+    def screen(self, h, fit):
+        """``h`` and its partner at the rotations ``fit`` (of ``h``, a
+        :class:`relax.diagnostics.rotation_screen.RotationFit`), at scale 1 and at B's LS scale.
 
         The scaled variant is kept where the LS scale is more than :data:`SCALE_TOL` from 1; the
         LS scale is recorded either way (``scale_fit``).
         """
         d = self.apply(h)
-        est, degenerate = _closed_form(d, fallback)
-        if est is None:
-            return []
-        R = [T[:3, :3] for T in est.transforms]
+        R = fit.rotations
         variants = []
-        if est.method == "kron":  # its translations are this very least squares
-            Ts = est.transforms
-        else:
-            Ts, _ = _quiet(solve_translations, d.A, d.B, d.C, *R)
+        Ts, _ = _quiet(solve_translations, d.A, d.B, d.C, *R)
         s_fit = self.scale_fit(d, R)
         if Ts is not None:
             variants.append((h, d, Ts))
-        s_new = _snapped(h.scale * s_fit) if s_fit is not None and not degenerate else 1.0
+        s_new = _snapped(h.scale * s_fit) if s_fit is not None else 1.0
         if s_new != 1.0:
             hs = replace(h, scale=s_new)
             ds = self.apply(hs)
@@ -373,7 +354,6 @@ class _Scorer:
                 dp = self.apply(hp) if dp is None else dp
                 sc = self.scored(hp, dp, Tp, False)
                 if sc is not None:
-                    sc.degenerate = degenerate
                     sc.scale_fit = s_fit if hv is h else 1.0
                     out.append(sc)
         return out
@@ -409,47 +389,51 @@ class _Scorer:
         return out
 
 
+def _rotation_score(fit, cost_best, n):
+    """Nats by which the rotations of ``fit`` score behind those costing ``cost_best`` (per row),
+    scaled to the file's n rows as the score is."""
+    floor = 6.0 * _SCALE_FLOOR**2  # exact data do not rank on round-off
+    return 1.5 * n * np.log(max(fit.cost, floor) / max(cost_best, floor))
+
+
 def _search(sc, n, max_lag):
-    """Screened hypotheses: conventions without lag, then lags (see the module's docstring)."""
-
+    """Screened hypotheses: rotations of every convention and pairing, then the full closed form
+    of the few that fit them best (see the module's docstring)."""
+    rs = sc.rotations
     given = Hypothesis()
+    reps = conventions()  # one per class, the robots not exchanged: the partner's rotations agree
+    fits = dict(zip(reps, rs.fits([(h.inverted, "", 0) for h in reps])))
+    lags = _lags(n, max_lag)
 
-    def fits(out):
-        return any(s.consistent and not s.degenerate for s in out)
+    def lagged(classes, warm):
+        hyps = [replace(h, lag_stream=m, lag=k) for h in classes for m, k in lags]
+        keys = [(h.inverted, h.lag_stream, h.lag) for h in hyps]
+        starts = [fits[replace(h, lag_stream="", lag=0)] for h in hyps] if warm else None
+        return dict(zip(hyps, rs.fits(keys, starts)))
 
-    def lagged(classes, fallback):
-        return [
-            s
-            for h in classes
-            for m, k in _lags(n, max_lag)
-            for s in sc.screen(replace(h, lag_stream=m, lag=k), fallback)
-        ]
+    def any_fits(found):
+        return min(f.cost for f in found.values()) <= ROTATION_FIT
 
-    def stage(fallback):
-        # Wu's closed form is not symmetric under the exchange: from the wu stage on, each member
-        # of a class gets its own start.
-        reps = conventions() + ([h.partner() for h in conventions()] if fallback else [])
-        out = [s for h in reps for s in sc.screen(h, fallback)]
-        classes = []
-        for s in _best_per_key(out):
-            rep = replace(s.hypothesis, scale=1.0)
-            if rep not in classes and rep.partner() not in classes:
-                classes.append(rep)
-        others = [c for c in classes if c.class_key() != given.class_key()]
-        if fits(out):  # a convention fits: lags of the file as given and of the two best
-            return out + lagged([given] + others[:2], fallback)
+    others = sorted((h for h in reps if h != given), key=lambda h: fits[h].cost)
+    if lags and any_fits(fits):
+        # A class fits: a lag can hide only where consecutive rows are alike, and there the
+        # unlagged rotations are a nearby start.
+        fits.update(lagged([given] + others[:2], warm=True))
+    elif lags:
         # Nothing fits without a lag, and a lag spoils every convention alike: the file's own
         # first (a lag alone is the likelier mistake), then every other class.
-        out += lagged([given], fallback)
-        if fits(out) or (not fallback and all(s.degenerate for s in out)):
-            return out
-        # With wu's slower starts, a lag and a convention together only for the two best.
-        return out + lagged(others[:2] if fallback else others, fallback)
-
-    screened = stage(False)
-    if not fits(screened):  # kron may be what fails (rotations that barely vary): wu next
-        screened += stage(True)
-    return screened
+        found = lagged([given], warm=False)
+        fits.update(found)
+        if not any_fits(found):
+            fits.update(lagged(others, warm=False))
+    best = min(f.cost for f in fits.values())
+    ranked = sorted(
+        (h for h in fits if h != given and _rotation_score(fits[h], best, n) <= ROTATION_MARGIN),
+        key=lambda h: fits[h].cost,
+    )
+    chosen = [given] + ranked[:FULL_TOP]
+    sc.screened = (len(chosen), len(fits))
+    return [s for h in chosen for s in sc.screen(h, fits[h])]
 
 
 def _lags(n, max_lag):
@@ -490,6 +474,8 @@ def rank_hypotheses(
     margin=DECISIVE,
     refine_top=REFINE_TOP,
     max_nfev=MAX_NFEV,
+    rotations=None,
+    start=None,
 ) -> Ranking:
     """Rank the hypotheses of what is wrong with ``data`` by one score (see the module).
 
@@ -509,6 +495,12 @@ def rank_hypotheses(
         Hypotheses refined besides the file as given.
     max_nfev : int
         Cap on the refiner's evaluations per hypothesis.
+    rotations : RotationScreen, optional
+        A :class:`relax.diagnostics.rotation_screen.RotationScreen` of ``data`` whose fits are
+        reused (``axbycz check`` screens the inversions for its own table first).
+    start : Estimate, optional
+        X, Y, Z of ``data`` as given (a :func:`relax.calibrate` of it): the file as given is
+        refined from it rather than from its closed form.
 
     Returns
     -------
@@ -528,7 +520,7 @@ def rank_hypotheses(
         raise ValueError(f"Expected `max_lag` in 0..10, got {max_lag}")
     if margin < 0:
         raise ValueError(f"Expected `margin` >= 0, got {margin}")
-    sc = _Scorer(data, robust, scale, int(max_nfev))
+    sc = _Scorer(data, robust, scale, int(max_nfev), rotations)
     screened = _search(sc, data.n, int(max_lag))
     by_key = _best_per_key(screened)
     given_h = Hypothesis()
@@ -541,7 +533,7 @@ def rank_hypotheses(
         if s is not start_given and s.median_rotation_deg > _REFINE_DEG:
             continue
         h = s.hypothesis
-        a = sc.refined(h, s.estimate) or s
+        a = sc.refined(h, start if s is start_given and start is not None else s.estimate) or s
         b = None
         if a.refined:
             b = sc.refined(
@@ -567,14 +559,16 @@ def rank_hypotheses(
         verdict = "nothing to repair"
     else:
         verdict = "ambiguous" if best.consistent else "no fit"
-    return Ranking(entries, verdict, gap, float(margin), given, time.process_time() - t0)
+    return Ranking(
+        entries, verdict, gap, float(margin), given, time.process_time() - t0, sc.screened
+    )
 
 
 def screen_score(data, margin=DECISIVE) -> float:
-    """The best closed-form score of the conventions without lag (kron, then wu): cheap, to
-    compare readings of the same files (a quaternion order) before ranking one of them."""
+    """The best closed-form score of the conventions without lag: cheap, to compare readings of
+    the same files (a quaternion order) before ranking one of them."""
     sc = _Scorer(data, False, True, MAX_NFEV)
-    out = [s for h in conventions() for s in sc.screen(h)]
-    if not out or min(out, key=lambda s: s.score).degenerate:
-        out += [s for h in conventions() for s in sc.screen(h, True)]
+    reps = conventions()
+    fits = sc.rotations.fits([(h.inverted, "", 0) for h in reps])
+    out = [s for h, f in zip(reps, fits) for s in sc.screen(h, f)]
     return min((s.score for s in out), default=float("inf"))

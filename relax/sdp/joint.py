@@ -100,7 +100,14 @@ from .lift import (
 )
 from .solver import SOLVED, single_thread, smat, solve_conic, solve_conic_scs, svec_indices
 
-__all__ = ["solve_joint", "round_product", "maximize_product", "METHODS"]
+__all__ = [
+    "solve_joint",
+    "round_product",
+    "round_products",
+    "maximize_product",
+    "maximize_products",
+    "METHODS",
+]
 
 METHODS = ("certify", "scs", "clarabel")
 
@@ -110,18 +117,77 @@ def round_product(v):
 
     The factors are the leading singular vectors of the unfoldings.
     """
-    T = v.reshape(4, 4, 4)
-    factors = []
+    return list(round_products(np.asarray(v)[None])[0])
+
+
+def round_products(V):
+    """:func:`round_product` of each row of ``V`` (h, 64): the factors, shape (h, 3, 4)."""
+    T = np.asarray(V, float).reshape(-1, 4, 4, 4)
+    out = np.empty((T.shape[0], 3, 4))
     for axis in range(3):
-        M = np.moveaxis(T, axis, 0).reshape(4, 16)
-        factors.append(np.linalg.svd(M)[0][:, 0])
-    return factors
+        M = np.moveaxis(T, axis + 1, 1).reshape(-1, 4, 16)
+        out[:, axis] = np.linalg.svd(M)[0][:, :, 0]
+    return out
 
 
 @cache
 def _unfoldings():
     """Index permutations of W (as a 6-way tensor) that put factor k's two indices first."""
     return [(0, 3, 1, 2, 4, 5), (1, 4, 0, 2, 3, 5), (2, 5, 0, 1, 3, 4)]
+
+
+def maximize_products(W, factors, max_iter=200, tol=1e-15):
+    r"""Alternating maximisation of :math:`u^\top W u` over unit a, b, c, for a stack of
+    problems at once, each stopping on its own.
+
+    Each step is a 4 x 4 eigenproblem per problem and never decreases its :math:`u^\top W u`;
+    a problem stops when a sweep raises it by at most ``tol`` (relative).
+
+    Parameters
+    ----------
+    W : ndarray, shape (h, 64, 64)
+    factors : ndarray, shape (h, 3, 4)
+        Starts (normalised here).
+    max_iter : int
+        Cap on the sweeps per problem.
+    tol : float
+
+    Returns
+    -------
+    factors : ndarray, shape (h, 3, 4)
+    sweeps : ndarray of int, shape (h,)
+    """
+    W = np.asarray(W, float)
+    h = W.shape[0]
+    W7 = W.reshape(h, 4, 4, 4, 4, 4, 4)
+    # Factor k's two indices first, the other factors' four last, as (h, 16 x 16, 16) stacks:
+    # the quadratic form in the other two factors is then two batched matrix-vector products.
+    views = [
+        np.ascontiguousarray(W7.transpose(0, *(1 + np.array(p)))).reshape(h, 256, 16)
+        for p in _unfoldings()
+    ]
+    f = np.array(factors, float)
+    f /= np.linalg.norm(f, axis=2, keepdims=True)
+    prev = np.full(h, -np.inf)
+    sweeps = np.zeros(h, int)
+    live = np.arange(h)  # the problems still improving
+    for _ in range(max_iter):
+        sweeps[live] += 1
+        every = live.size == h
+        for k in range(3):
+            a, b = (j for j in range(3) if j != k)
+            w = (f[live, a, :, None] * f[live, b, None, :]).reshape(live.size, 16, 1)
+            V = views[k] if every else views[k][live]
+            Q = ((V @ w).reshape(live.size, 16, 16) @ w).reshape(live.size, 4, 4)
+            lam, E = np.linalg.eigh(Q)
+            f[live, k] = E[:, :, -1]
+        top = lam[:, -1]
+        done = top - prev[live] <= tol * np.maximum(1.0, np.abs(top))
+        prev[live] = top
+        live = live[~done]
+        if not live.size:
+            break
+    return f, sweeps
 
 
 def maximize_product(W, factors, max_iter=200, tol=1e-15):
@@ -131,22 +197,8 @@ def maximize_product(W, factors, max_iter=200, tol=1e-15):
 
     Returns the factors and the number of sweeps; every step is monotone.
     """
-    W6 = W.reshape(4, 4, 4, 4, 4, 4)
-    views = [W6.transpose(p).reshape(4, 4, 16, 16) for p in _unfoldings()]
-    f = [np.asarray(x, float) / np.linalg.norm(x) for x in factors]
-    prev = -np.inf
-    # The count survives the loop: it is returned as the number of sweeps.
-    for sweep in range(1, max_iter + 1):  # noqa: B007
-        for k in range(3):
-            others = [f[j] for j in range(3) if j != k]
-            w = np.outer(*others).ravel()  # = np.kron of two vectors, without its overhead
-            Q = np.einsum("ijpq,p,q->ij", views[k], w, w)
-            lam, V = np.linalg.eigh(Q)
-            f[k] = V[:, -1]
-        if lam[-1] - prev <= tol * max(1.0, abs(lam[-1])):
-            break
-        prev = lam[-1]
-    return f, sweep
+    f, sweeps = maximize_products(np.asarray(W)[None], np.stack(factors)[None], max_iter, tol)
+    return list(f[0]), int(sweeps[0])
 
 
 @cache

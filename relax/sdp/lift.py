@@ -38,6 +38,7 @@ from ..quaternion import (
 
 __all__ = [
     "measurement_vectors",
+    "quaternion_vectors",
     "cost_matrix",
     "moment_classes",
     "complement_basis",
@@ -59,7 +60,11 @@ def measurement_vectors(A, B, C):
     They satisfy
     :math:`m_i^\top(q_X\otimes q_Y\otimes q_Z) = \langle q_A q_X q_B, q_Y q_C q_Z\rangle`.
     """
-    qA, qB, qC = (quaternion_from_matrix(T[:, :3, :3]) for T in (A, B, C))
+    return quaternion_vectors(*(quaternion_from_matrix(T[:, :3, :3]) for T in (A, B, C)))
+
+
+def quaternion_vectors(qA, qB, qC):
+    """:func:`measurement_vectors` from the unit quaternions (n, 4) of A, B and C."""
     P = quaternion_left_matrix(qA) @ quaternion_right_matrix(qB)  # q_A a q_B = P a
     E = np.eye(4)
     G = quaternion_multiply(
@@ -87,14 +92,19 @@ def moment_classes():
 
 
 def project_L(M):
-    """Orthogonal projection of a symmetric (64, 64) matrix onto the structured subspace.
+    """Orthogonal projection of a symmetric (64, 64) matrix, or of a stack (..., 64, 64), onto
+    the structured subspace.
 
     Each entry becomes the mean of its moment class.
     """
-    mom = moment_classes()
-    sums = np.bincount(mom.ravel(), weights=M.ravel(), minlength=N_MOMENTS)
-    counts = np.bincount(mom.ravel(), minlength=N_MOMENTS)
-    return (sums / counts)[mom]
+    mom = moment_classes().ravel()
+    M = np.asarray(M, float)
+    flat = M.reshape(-1, DIM * DIM)
+    h = flat.shape[0]
+    index = (mom[None] + N_MOMENTS * np.arange(h)[:, None]).ravel()
+    sums = np.bincount(index, weights=flat.ravel(), minlength=N_MOMENTS * h)
+    counts = np.bincount(mom, minlength=N_MOMENTS)
+    return (sums.reshape(h, N_MOMENTS) / counts)[:, moment_classes()].reshape(M.shape)
 
 
 @cache

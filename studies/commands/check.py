@@ -58,7 +58,9 @@ def _repair(data, report):
     from .repair import verdict_of
 
     try:
-        _, changes, ranking, runs = repair_data(data)
+        _, changes, ranking, runs = repair_data(
+            data, rotations=report.rotations, start=report.estimate
+        )
     except ValueError as exc:  # fewer than 10 joint measurements
         return {"verdict": "not ranked", "changes": [], "message": str(exc)}
     if changes:
