@@ -44,6 +44,7 @@ from .diagnostics import (
     median_residuals,
 )
 from .diagnostics.consistency import CONVENTION_STEPS
+from .diagnostics.quick_screen import screen_findings
 from .diagnostics.rotation_screen import RotationScreen
 from .errors import (
     ConvergenceWarning,
@@ -149,12 +150,15 @@ def judge(findings=(), estimate=None, error=None) -> Verdict:
     return Verdict("warning", worth) if worth else Verdict("ok")
 
 
-def estimate_findings(data, estimate) -> list:
-    """What :func:`relax.calibrate` found at ``estimate``, as findings, plus the units check.
+def estimate_findings(data, estimate, rotations=None) -> list:
+    """What :func:`relax.calibrate` found at ``estimate``, as findings, plus the units check and
+    the hypotheses screen.
 
     The consistency record (``"error"`` when inconsistent), the identifiability findings at the
-    estimate, a refiner that stopped before converging, and :func:`check_units` (millimetres
-    suspected) -- all cheap, so every command judges with them.
+    estimate, a refiner that stopped before converging, :func:`check_units` (millimetres
+    suspected) and :func:`relax.diagnostics.quick_screen.screen_findings` (another convention or
+    a named scale of B's translations fits decisively better) -- all cheap, so every command
+    judges with them. ``rotations``: a rotation screen of ``data`` to reuse.
     """
     d = estimate.diagnostics
     out = []
@@ -171,6 +175,8 @@ def estimate_findings(data, estimate) -> list:
                 "the refiner stopped before converging: the estimate may not be the optimum",
             )
         )
+    if cons.get("consistent", True):  # an inconsistent fit is refused whatever else fits
+        out += screen_findings(data, estimate, rotations)
     return out + check_units(data)
 
 
@@ -445,12 +451,14 @@ def check_data(data, init, noise=None, robust=None, progress=None, repair=None) 
     )
     base = (np.inf, np.inf)
     consistent = est is not None and est.diagnostics["consistency"]["consistent"]
+    # One rotation screen for the hypotheses' finding, the seven inversions' table and a repair.
+    rep.estimate, rep.rotations = est, RotationScreen(data) if data.n >= 5 else None
     if est is None:
         findings = motions.relevant(groups) + units
         rep.calibration = {"error": str(err).splitlines()[0]}
         findings.append(Finding("error", "calibration", f"calibration failed: {err}"))
     else:
-        findings = estimate_findings(data, est)
+        findings = estimate_findings(data, est, rep.rotations)
         findings += [
             f for f in motions.relevant(groups) if f.message not in {g.message for g in findings}
         ]
@@ -461,8 +469,6 @@ def check_data(data, init, noise=None, robust=None, progress=None, repair=None) 
         base = (cons["median_rotation_deg"], cons["median_translation_mm"])
     solve = partial(calibrate, init=init, noise=noise)
     fit = lift_hypothesis if data.n >= 5 else solve
-    # The seven inversions' table from one rotation screen (a repair step reuses it).
-    rep.estimate, rep.rotations = est, RotationScreen(data) if data.n >= 5 else None
     fits = rep.rotations.inversions() if rep.rotations is not None else None
     rep.conventions, better = check_conventions(
         data, solve, base, fit=fit, progress=step, fits=fits

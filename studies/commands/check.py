@@ -14,7 +14,7 @@ this command formats its report and exits with the verdict's code
 from __future__ import annotations
 
 from relax.diagnostics.findings import Finding
-from relax.quality import CHECK_STEPS, Verdict, check_data
+from relax.quality import CHECK_STEPS, check_data, judge
 from relax.repair import repair_data
 from relax.units import m_to_mm, rad_to_deg
 
@@ -54,7 +54,7 @@ def add_arguments(p):
 
 def _repair(data, report):
     """``axbycz repair``'s proposal, as ``check --json``'s ``repair``; one that changes something
-    is a warning finding (it turns ``ok`` into ``warning``, as :func:`relax.quality.judge`)."""
+    is a warning finding, and the verdict is judged again with it (:func:`relax.quality.judge`)."""
     from .repair import verdict_of
 
     try:
@@ -66,8 +66,7 @@ def _repair(data, report):
     if changes:
         msg = "`axbycz repair` would change: " + "; ".join(changes)
         report.findings.append(Finding("warning", "repair", msg))
-        if report.verdict.verdict == "ok":
-            report.verdict = Verdict("warning", (msg,))
+        report.verdict = judge(report.findings, report.estimate, report.calibration.get("error"))
     d = ranking.to_dict()
     return {
         **{k: d[k] for k in ("message", "notes", "margin")},
