@@ -16,7 +16,13 @@ import warnings
 import numpy as np
 
 from .diagnostics.conventions import rank_hypotheses
-from .diagnostics.held_still import MIN_ROWS, REPEATABILITY, detect_held_still, tag_held_still
+from .diagnostics.held_still import (
+    MIN_ROWS,
+    REPEATABILITY,
+    detect_held_still,
+    rigidity,
+    tag_held_still,
+)
 from .diagnostics.hypotheses import apply_hypothesis
 
 __all__ = ["repair_data"]
@@ -52,7 +58,8 @@ def repair_data(
         What was changed, in words; empty when nothing was.
     ranking : Ranking
     runs : list of dict
-        The held-still runs found (:meth:`StillRun.to_dict`, with ``label`` when tagged).
+        The held-still runs found (:meth:`StillRun.to_dict`, with ``label`` when tagged and
+        ``rigidity``, :func:`relax.diagnostics.held_still.rigidity`).
     """
     ranking = rank_hypotheses(data, **options) if ranking is None else ranking
     h = ranking.chosen
@@ -63,10 +70,11 @@ def repair_data(
     runs = []
     if held_still:
         found = detect_held_still(out, repeatability, min_rows)
+        rigid = {id(r): rigidity(out, r) for r in found}  # the rows as found, before tagging
         out, tagged = tag_held_still(out, found)
         labels = {id(r): lab for r, lab in tagged}
         for r in found:
-            runs.append({**r.to_dict(), "label": labels.get(id(r))})
+            runs.append({**r.to_dict(), "label": labels.get(id(r)), "rigidity": rigid[id(r)]})
         changes += [r.describe(lab) for r, lab in tagged]
         # No hypothesis fits the rows as joint rows, but tagged as held-still groups they may:
         # the initializers that solve a hand-eye problem from a group then apply.

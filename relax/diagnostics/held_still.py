@@ -30,6 +30,9 @@ __all__ = [
     "REPEATABILITY",
     "MIN_ROWS",
     "MIN_JOINT",
+    "rigidity",
+    "rigidity_sentence",
+    "RIGID_DEG",
 ]
 
 #: Default repeatability (rotation rad, translation m) within which a held-still pose stays:
@@ -41,6 +44,12 @@ MIN_ROWS = 5
 MIN_JOINT = 10
 #: A run's poses may spread this many repeatabilities from its first (slow drift is motion).
 _SPREAD = 2.0
+#: A held-still run's two moving streams are one rigid chain when the angles between their rows
+#: differ by at most this much (median, degrees): three times the plausible rotation noise of
+#: :data:`relax.diagnostics.PLAUSIBLE_NOISE` (1 deg per axis).
+RIGID_DEG = 3.0
+#: The two streams that move while one is held still, and which robot each is, in words.
+_MOVING = {"A": ("C", "B"), "C": ("A", "B"), "B": ("A", "C")}
 #: Who is held still, in words.
 _WHO = {"A": "robot 1 (A)", "C": "robot 2 (C)", "B": "the tool in the tracker (B)"}
 
@@ -189,3 +198,68 @@ def tag_held_still(
     if np.count_nonzero(~moved) >= min_joint:
         fields.update({m: getattr(data, m)[~moved] for m in "ABC"})
     return replace(data, metadata=dict(data.metadata), **fields), tagged
+
+
+def rigidity(data, run, max_lag=3) -> dict:
+    r"""How far a held-still run's two moving streams are from one rigid chain.
+
+    With A held still, :math:`C_j^{-1} C_i = Z\,(B_j^{-1} B_i)\,Z^{-1}`; with C held still,
+    :math:`A_i^{-1} A_j = X\,(B_i B_j^{-1})\,X^{-1}`; with B held still, the motions of A and C
+    are conjugate likewise. So the rotation angle between two rows of one moving stream equals
+    the other's, whatever X, Y, Z are, with any stream inverted, the robots exchanged or B at any
+    scale: only the pairing of rows changes it. The angles of every pair of rows are compared,
+    with the second stream paired up to ``max_lag`` rows late or early, the best lag kept.
+
+    Parameters
+    ----------
+    data : CalibrationData
+    run : StillRun
+    max_lag : int
+
+    Returns
+    -------
+    dict
+        ``moving`` (the two streams), ``motion_deg`` (median angle between two rows of the
+        first), ``mismatch_deg`` (median absolute difference of the two streams' angles),
+        ``largest_deg`` (its largest), ``lag`` (at which the smallest median came) and ``rigid``
+        (``mismatch_deg <= RIGID_DEG``).
+    """
+    p_name, q_name = _MOVING[run.kind]
+    P, Q = (getattr(data, m)[run.start : run.stop, :3, :3] for m in (p_name, q_name))
+    m, best = len(P), None
+    for k in range(-int(max_lag), int(max_lag) + 1):
+        p, q = (P[: m - k], Q[k:]) if k >= 0 else (P[-k:], Q[: m + k])
+        if len(p) < 3:
+            continue
+        i, j = np.triu_indices(len(p), 1)
+        a = rad_to_deg(_angles(p[i], p[j]))
+        d = np.abs(a - rad_to_deg(_angles(q[i], q[j])))
+        here = (float(np.median(d)), k, float(np.median(a)), float(d.max()))
+        if best is None or here[0] < best[0]:
+            best = here
+    if best is None:
+        return {"moving": p_name + q_name, "rigid": True}
+    mis, lag, motion, largest = best
+    return {
+        "moving": p_name + q_name,
+        "motion_deg": motion,
+        "mismatch_deg": mis,
+        "largest_deg": largest,
+        "lag": lag,
+        "rigid": mis <= RIGID_DEG,
+    }
+
+
+def rigidity_sentence(run) -> str:
+    """What a run that is not one rigid chain leaves unexplained, in words: ``run`` a
+    :meth:`StillRun.to_dict` with its :func:`rigidity` under ``"rigidity"``."""
+    rec = run["rigidity"]
+    p, q = rec["moving"]
+    return (
+        f"rows {run['start']}-{run['stop'] - 1} ({_WHO[run['kind']]} held still): the angles "
+        f"between rows of {p} (median {rec['motion_deg']:.3g} deg) and of {q} differ by "
+        f"{rec['mismatch_deg']:.3g} deg median (up to {rec['largest_deg']:.3g} deg); no "
+        "convention, exchange or scale changes these angles and no lag up to 3 rows removes it, "
+        f"so {p} and {q} are not one rigid chain there (a marker not rigid with the flange the "
+        "robot reports, the wrong link or tool frame, or rows out of order)"
+    )

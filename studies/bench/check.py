@@ -9,7 +9,9 @@ Puma560, Table 2 noise) of three kinds:
 - ``hand-eye``: the same with 30 hand-eye measurements (``auto`` takes ``dq``);
 - ``outliers``: ``joint`` with 30 % of the tracker poses paired with the wrong robot poses, which
   no X, Y, Z fits: ``calibrate`` refuses, and ``check`` also tries ``--robust`` to say whether
-  outliers explain it.
+  outliers explain it;
+- ``nao``, ``nao-exchanged``: the bundled NAO data (298 rows, every size alike; one row is
+  enough), as given and with the robots exchanged (:func:`studies.planted.plant`).
 
 The clock is the process's CPU time with one BLAS thread (median of repeated calls after a warm-up,
 :func:`studies.bench.methods.cpu_time`), so other load on a shared machine inflates it less than
@@ -46,7 +48,7 @@ import warnings  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-KINDS = ("joint", "hand-eye", "outliers")
+KINDS = ("joint", "hand-eye", "outliers", "nao", "nao-exchanged")
 SIZES = (10, 40, 120, 150)
 ROBUST = "consensus+huber"
 #: Fraction of the joint rows re-paired in the ``outliers`` kind.
@@ -54,8 +56,16 @@ OUTLIER_FRACTION = 0.3
 
 
 def data_set(kind, n, seed=0):
-    """A simulated data set of ``kind`` (see the module docstring) with ``n`` joint rows."""
+    """A data set of ``kind`` (see the module docstring) with ``n`` joint rows (the NAO kinds:
+    all of its rows, whatever ``n``)."""
     from relax import CalibrationData
+
+    if kind.startswith("nao"):
+        from relax.io import load_nao
+
+        from ..planted import plant
+
+        return plant(load_nao(), "robots exchanged" if kind == "nao-exchanged" else "clean")
 
     from ..simulate import simulate
 
@@ -126,17 +136,17 @@ def main(argv=None):
         parser.error(f"argument --kinds: expected some of {', '.join(KINDS)}, got {unknown}")
     warnings.simplefilter("ignore")  # refused and uncertified cases are rows, not warnings
     print(
-        f"{'kind':>9} {'n':>4} {'calibrate':>10} {'check':>8} {'ratio':>6} "
+        f"{'kind':>13} {'n':>4} {'calibrate':>10} {'check':>8} {'ratio':>6} "
         f"{'check+R':>8} {'ratio':>6} {'repair':>8} {'ratio':>6} "
         f"{'cal -r':>8} {'check -r':>9} {'ratio':>6} {'/cal':>6}   (CPU ms, one BLAS thread)"
     )
     for kind in kinds:
-        for n in (int(x) for x in args.sizes.split(",") if x):
-            c, k, kR, rep, cr, kr = (
-                1e3 * t for t in measure(data_set(kind, n), args.quick, not args.no_robust)
-            )
+        sizes = [int(x) for x in args.sizes.split(",") if x]
+        for n in sizes[:1] if kind.startswith("nao") else sizes:
+            d = data_set(kind, n)
+            c, k, kR, rep, cr, kr = (1e3 * t for t in measure(d, args.quick, not args.no_robust))
             print(
-                f"{kind:>9} {n:4d} {c:10.1f} {k:8.1f} {k / c:6.2f} "
+                f"{kind:>13} {d.n:4d} {c:10.1f} {k:8.1f} {k / c:6.2f} "
                 f"{kR:8.1f} {kR / c:6.2f} {rep:8.1f} {rep / c:6.2f} "
                 f"{cr:8.1f} {kr:9.1f} {kr / cr:6.2f} {kr / c:6.2f}"
             )

@@ -14,6 +14,7 @@ this command formats its report and exits with the verdict's code
 from __future__ import annotations
 
 from relax.diagnostics.findings import Finding
+from relax.diagnostics.held_still import rigidity_sentence
 from relax.quality import CHECK_STEPS, check_data, judge
 from relax.repair import repair_data
 from relax.units import m_to_mm, rad_to_deg
@@ -63,9 +64,12 @@ def _repair(data, report):
         )
     except ValueError as exc:  # fewer than 10 joint measurements
         return {"verdict": "not ranked", "changes": [], "message": str(exc)}
+    loose = [rigidity_sentence(r) for r in runs if not r["rigidity"]["rigid"]]
+    report.findings += [Finding("warning", "rigidity", m) for m in loose]
     if changes:
         msg = "`axbycz repair` would change: " + "; ".join(changes)
         report.findings.append(Finding("warning", "repair", msg))
+    if changes or loose:
         report.verdict = judge(report.findings, report.estimate, report.calibration.get("error"))
     d = ranking.to_dict()
     return {

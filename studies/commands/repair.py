@@ -17,7 +17,7 @@ import os
 from pathlib import Path
 
 from relax.diagnostics.conventions import DECISIVE, MAX_LAG
-from relax.diagnostics.held_still import MIN_ROWS, REPEATABILITY
+from relax.diagnostics.held_still import MIN_ROWS, REPEATABILITY, rigidity_sentence
 from relax.io import save
 from relax.jsonio import dump
 from relax.repair import repair_data
@@ -161,6 +161,9 @@ def print_report(rep):
         print(f"  changed: {c}")
     for n in rep["notes"]:
         print(f"  note: {n}")
+    for r in rep["held_still"]:
+        if not r["rigidity"]["rigid"]:
+            print(f"  not explained: {rigidity_sentence(r)}")
     print("  hypotheses (score: profiled negative log-likelihood, nats above the best):")
     for row in rep["table"]:
         print(

@@ -145,3 +145,29 @@ def test_planted_rates():
     for mistake in MISTAKES:
         mine = [r for r in rows if r["mistake"] == mistake]
         assert np.mean([r["ok"] for r in mine]) >= 0.95, (mistake, mine)
+
+
+def test_rigidity_of_held_still_runs():
+    """A simulated held-still run is one rigid chain, with B inverted or scaled alike (the angle
+    invariant no convention changes); a marker that turns about a fixed flange axis with robot 2's
+    motion is not, and the sentence says where."""
+    from relax.diagnostics.held_still import StillRun, rigidity, rigidity_sentence
+    from relax.so3 import exp_so3
+    from studies.planted import held_still_set, untag
+
+    d = untag(held_still_set(3, n=40, m=20))
+    run = StillRun("A", 0, 20, 0.0, 0.0)
+    clean = rigidity(d, run)
+    assert clean["rigid"] and clean["moving"] == "CB" and clean["mismatch_deg"] < 1.0
+    for h in (Hypothesis(inverted="B"), Hypothesis(scale=0.01)):
+        again = rigidity(apply_hypothesis(d, h), run)
+        assert again["mismatch_deg"] == pytest.approx(clean["mismatch_deg"], abs=1e-9)
+    # The marker turns about a fixed axis in its own frame, by up to 69 deg over the run.
+    turn = np.array([np.eye(4)] * d.n)
+    angles = np.linspace(0.0, 1.2, 20)
+    turn[:20, :3, :3] = exp_so3(np.outer(angles, [0.0, 0.6, 0.8]))
+    bent = CalibrationData(d.A, d.B @ turn, d.C)
+    rec = rigidity(bent, run)
+    assert not rec["rigid"] and rec["mismatch_deg"] > 5.0
+    text = rigidity_sentence({**run.to_dict(), "rigidity": rec})
+    assert text.startswith("rows 0-19 (robot 1 (A) held still)") and "not one rigid chain" in text
