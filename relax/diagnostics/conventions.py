@@ -432,7 +432,7 @@ def _search(sc, n, max_lag):
         key=lambda h: fits[h].cost,
     )
     chosen = [given] + ranked[:FULL_TOP]
-    sc.screened = (len(chosen), len(fits))
+    sc.screened, sc.order = (len(chosen), len(fits)), chosen
     return [s for h in chosen for s in sc.screen(h, fits[h])]
 
 
@@ -450,6 +450,27 @@ def _best_per_key(scored):
         if key not in best or s.score < best[key].score:
             best[key] = s
     return sorted(best.values(), key=lambda s: s.score)
+
+
+def _to_refine(screened, order, top):
+    """The ``top`` starts to refine besides the file as given: its scaled variant first, then per
+    convention class in the order of their rotations' fit, the class's best closed form at any
+    scale. Scores at the closed form rank badly where rotations barely vary (NAO: the refinement
+    moves them by 700-2400 nats), the rotations' fit does not; the refinement re-estimates B's
+    scale, so one start per class suffices."""
+    given = Hypothesis().class_key()
+
+    def key(h):  # scales merged, but the file as given at another scale is a class of its own
+        k = h.class_key()
+        return "scaled" if h.scale != 1.0 and k[:3] == given[:3] else k[:3] + (False,)
+
+    best = {}
+    for s in screened:
+        k = key(s.hypothesis)
+        if k not in best or s.score < best[k].score:
+            best[k] = s
+    keys = ["scaled"] + [key(h) for h in order]
+    return [best[k] for k in dict.fromkeys(keys) if k in best and k != given][:top]
 
 
 def _member(a, b, margin):
@@ -524,7 +545,7 @@ def rank_hypotheses(
     screened = _search(sc, data.n, int(max_lag))
     by_key = _best_per_key(screened)
     given_h = Hypothesis()
-    chosen = [s for s in by_key if s.hypothesis.class_key() != given_h.class_key()][:refine_top]
+    chosen = _to_refine(screened, sc.order, refine_top)
     start_given = min(
         (s for s in screened if s.hypothesis == given_h), key=lambda s: s.score, default=None
     )
