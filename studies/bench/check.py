@@ -33,11 +33,11 @@ With the repair search (``check+R``, joint; the same machine, loaded, ``--quick`
 skipped re-validation; after: 5.2, 11.0, 11.9, 9.5x and 2.1, 6.9, 12.5, 8.6x (hand-eye, n = 10,
 40, 120: 4.9, 11.5, 10.7x and 1.6, 8.8, 9.4x, from 11.0, 22.9, 23.9x and 5.2, 17.3, 21.9x).
 After the two-tier screen (rotations alone first, :mod:`relax.diagnostics.rotation_screen`), the
-same machine and load, ``--quick --no-robust``: check+R 2.1, 3.1, 3.3, 2.9x (joint) and 2.8, 3.4,
-3.7, 3.5x (hand-eye), repair 0.8-1.5x, check 1.9-2.5x (before it, in the same session: 4.8, 12.1,
-13.5, 9.4x and 6.3, 13.7, 12.5, 11.4x; repair 2.1-11.7x; check 2.4-3.7x); NAO check+R 6.7x,
-repair 5.1x, nao-exchanged 6.1x and 3.3x; outliers check+R 3.6, 13.0, 15.3, 13.3x (check's
-``--robust`` attempt most of it).
+same machine and load, ``--no-robust``: check+R 2.5, 3.1, 3.4, 2.0x (joint) and 3.0, 3.4, 3.6,
+3.6x (hand-eye), repair 0.8-1.7x, check 1.9-2.4x (before it, in the same session, ``--quick``:
+4.8, 12.1, 13.5, 9.4x and 6.3, 13.7, 12.5, 11.4x; repair 2.1-11.7x; check 2.4-3.7x); NAO
+(``--quick``) check+R 6.1x, repair 4.2x, nao-exchanged 6.5x and 3.6x; outliers check+R 3.6,
+13.0, 15.3, 13.3x (check's ``--robust`` attempt most of it).
 Before the change this benchmark came with (issue 22), check_data took 9.5 s CPU on a joint set
 of n = 40 against 0.14 s for calibrate: an SDP per consensus subset and per convention.
 """
