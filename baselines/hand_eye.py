@@ -4,11 +4,12 @@ With the navigation robot held still, :math:`C_i Z B_i^{-1} = Y^{-1} A X` is the
 same for every i, so each pair (i, j) of one still group gives
 :math:`(C_j^{-1} C_i)\, Z = Z\, (B_j^{-1} B_i)` (paper section 2.2.1).
 
-Three published solvers are available by name (:data:`HAND_EYE_SOLVERS`):
-``"tsai"`` (Tsai–Lenz 1989), ``"park"`` (Park–Martin 1994) and
-``"daniilidis"`` (Daniilidis 1999). Each follows its paper as OpenCV's
-``cv2.calibrateHandEye`` does, so the test suite checks them against it on
-the same motions. One addition: the quaternion signs of every motion pair are
+Five published solvers are available by name (:data:`HAND_EYE_SOLVERS`):
+``"tsai"`` (Tsai–Lenz 1989), ``"park"`` (Park–Martin 1994), ``"horaud"``
+(Horaud–Dornaika 1995), ``"andreff"`` (Andreff–Horaud–Espiau 1999) and
+``"daniilidis"`` (Daniilidis 1999): OpenCV's five. Each follows its paper as
+OpenCV's ``cv2.calibrateHandEye`` does, so the test suite checks them against it
+on the same motions. One addition: the quaternion signs of every motion pair are
 aligned first (:func:`_aligned_quaternions`). That changes nothing for motions
 below 180 degrees, but near 180 degrees noise flips one sign of a pair, and such
 a pair then contradicts all the others (a 0.6 degree error of Tsai's Z0 in one
@@ -40,6 +41,8 @@ __all__ = [
     "solve_hand_eye",
     "tsai_lenz",
     "park_martin",
+    "horaud",
+    "andreff",
     "daniilidis",
     "HAND_EYE_SOLVERS",
 ]
@@ -208,6 +211,15 @@ def _robot_world_linear(RA, RB):
     return sign * RXY
 
 
+def _checked_quaternions(quaternions, p):
+    qm, qn = quaternions
+    if qm.shape != (p, 4) or qn.shape != (p, 4):
+        raise ValueError(
+            f"Expected `quaternions` of shape ({p}, 4) each, got {qm.shape} and {qn.shape}"
+        )
+    return qm, qn
+
+
 def _aligned_quaternions(M, N, quaternions=None):
     r"""Rotation quaternions of M and N with the signs that make :math:`q_M q_Z = q_Z q_N` hold.
 
@@ -235,11 +247,7 @@ def _aligned_quaternions(M, N, quaternions=None):
         q = quaternion_from_matrix(np.concatenate([RM, RN]))  # one conversion for both
         qm, qn = q[:p], q[p:]
     else:
-        qm, qn = quaternions
-        if qm.shape != (p, 4) or qn.shape != (p, 4):
-            raise ValueError(
-                f"Expected `quaternions` of shape ({p}, 4) each, got {qm.shape} and {qn.shape}"
-            )
+        qm, qn = _checked_quaternions(quaternions, p)
     # (q_M q_Z) . (q_Z q_N) = q_M^T W q_N with W = Q_R(q_Z)^T Q_L(q_Z): one 4x4 for all pairs.
     W = quaternion_right_matrix(qz).T @ quaternion_left_matrix(qz)
     agree = np.sum((qm @ W) * qn, axis=-1) >= 0
@@ -434,8 +442,107 @@ def daniilidis(M, N, *, quaternions=None):
     return matrix_from_dual_quaternion(z)
 
 
-#: Hand-eye solvers by name, each ``(M, N, *, quaternions=None) -> Z``.
-HAND_EYE_SOLVERS = {"tsai": tsai_lenz, "park": park_martin, "daniilidis": daniilidis}
+def horaud(M, N, *, quaternions=None):
+    r"""Horaud and Dornaika's quaternion solution of :math:`M Z = Z N`.
+
+    With sign-aligned quaternions (:func:`_aligned_quaternions`),
+    :math:`q_M q_Z = q_Z q_N` is :math:`(Q_L(q_M) - Q_R(q_N))\, q_Z = 0`; the unit
+    :math:`q_Z` minimising :math:`\sum_k |(Q_L(q_{M_k}) - Q_R(q_{N_k})) q_Z|^2` is the
+    eigenvector of the least eigenvalue of the 4x4 sum of :math:`D_k^\top D_k` (the paper's
+    closed form, section 4). Then the translation by linear least squares, as for
+    :func:`tsai_lenz`.
+
+    Parameters
+    ----------
+    M, N : ndarray, shape (p, 4, 4)
+    quaternions : (qm, qn), optional
+        As for :func:`tsai_lenz`.
+
+    Returns
+    -------
+    ndarray, shape (4, 4)
+
+    References
+    ----------
+    R. Horaud, F. Dornaika, "Hand-eye calibration", IJRR 14(3), 1995.
+    https://doi.org/10.1177/027836499501400301
+    """
+    _check_motions(M, N)
+    qm, qn = _aligned_quaternions(M, N, quaternions)
+    D = quaternion_left_matrix(qm) - quaternion_right_matrix(qn)
+    w, V = np.linalg.eigh(np.einsum("pki,pkj->ij", D, D))
+    if w[1] <= 1e-12 * max(w[-1], 1e-300):
+        raise DegenerateMotionError(
+            "Expected rotations about at least two distinct axes for hand-eye calibration"
+        )
+    RZ = matrix_from_quaternion(V[:, 0])
+    return make_transform(RZ, _translation(M, N, RZ))
+
+
+def andreff(M, N, *, quaternions=None):
+    r"""Andreff, Horaud and Espiau's linear solution of :math:`M Z = Z N`.
+
+    Rotation and translation in one linear least squares: with the row-major
+    :math:`\operatorname{vec}` (:math:`\operatorname{vec}(R_M R_Z R_N^\top) = (R_M \otimes
+    R_N)\operatorname{vec} R_Z`),
+
+    .. math::
+
+        \begin{bmatrix} I_9 - R_M \otimes R_N & 0 \\
+                        I_3 \otimes t_N^\top & I_3 - R_M \end{bmatrix}
+        \begin{bmatrix} \operatorname{vec} R_Z \\ t_Z \end{bmatrix} =
+        \begin{bmatrix} 0 \\ t_M \end{bmatrix}
+
+    stacked over the motions (the translation rows fix the scale of the rotation's
+    block); the rotation block is then scaled to unit determinant and projected onto SO(3),
+    the translation kept from the joint solve (the paper's eq. 15).
+
+    Parameters
+    ----------
+    M, N : ndarray, shape (p, 4, 4)
+    quaternions : (qm, qn), optional
+        Accepted for a common signature (shapes checked) and unused: the method reads the
+        matrices, no quaternion signs.
+
+    Returns
+    -------
+    ndarray, shape (4, 4)
+
+    References
+    ----------
+    N. Andreff, R. Horaud, B. Espiau, "On-line hand-eye calibration", 3DIM 1999.
+    https://doi.org/10.1109/IM.1999.805374
+    """
+    _check_motions(M, N)
+    p = M.shape[0]
+    if quaternions is not None:
+        _checked_quaternions(quaternions, p)
+    RM, RN, tM, tN = M[:, :3, :3], N[:, :3, :3], M[:, :3, 3], N[:, :3, 3]
+    L = np.zeros((p, 12, 12))
+    L[:, :9, :9] = np.eye(9) - np.einsum("pij,pkl->pikjl", RM, RN).reshape(p, 9, 9)
+    L[:, 9:, :9] = np.einsum("ij,pk->pijk", np.eye(3), tN).reshape(p, 3, 9)
+    L[:, 9:, 9:] = np.eye(3) - RM
+    r = np.zeros((p, 12))
+    r[:, 9:] = tM
+    L, r = L.reshape(-1, 12), r.reshape(-1)
+    x, rank = _least_squares(L.T @ L, r @ L, lambda: (L, r))
+    if rank < 12:
+        raise DegenerateMotionError(
+            "Expected rotations about at least two distinct axes for hand-eye calibration"
+        )
+    R = x[:9].reshape(3, 3)
+    RZ = project_so3(np.sign(np.linalg.det(R)) * R)
+    return make_transform(RZ, x[9:])
+
+
+#: Hand-eye solvers by name, each ``(M, N, *, quaternions=None) -> Z``: OpenCV's five.
+HAND_EYE_SOLVERS = {
+    "tsai": tsai_lenz,
+    "park": park_martin,
+    "horaud": horaud,
+    "andreff": andreff,
+    "daniilidis": daniilidis,
+}
 
 
 def solve_hand_eye(M, N, method="tsai", quaternions=None):
@@ -445,7 +552,7 @@ def solve_hand_eye(M, N, method="tsai", quaternions=None):
     ----------
     M, N : ndarray, shape (p, 4, 4)
         Relative motions, for example from :func:`hand_eye_motions`.
-    method : {"tsai", "park", "daniilidis"}
+    method : {"tsai", "park", "horaud", "andreff", "daniilidis"}
     quaternions : (qm, qn), optional
         Rotation quaternions of M and N with ``w >= 0``, when the caller has them
         (``hand_eye_motions(..., quaternions=True)``); converted from M and N otherwise.

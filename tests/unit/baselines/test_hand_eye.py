@@ -40,6 +40,8 @@ cv2 = pytest.importorskip("cv2")
 CV_METHODS = {
     "tsai": cv2.CALIB_HAND_EYE_TSAI,
     "park": cv2.CALIB_HAND_EYE_PARK,
+    "horaud": cv2.CALIB_HAND_EYE_HORAUD,
+    "andreff": cv2.CALIB_HAND_EYE_ANDREFF,
     "daniilidis": cv2.CALIB_HAND_EYE_DANIILIDIS,
 }
 
@@ -92,8 +94,8 @@ def test_noise_free_recovers_truth_and_matches_opencv(method):
 @pytest.mark.parametrize("method", sorted(CV_METHODS))
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_noisy_motions_match_opencv(method, seed):
-    # Same motions, same equations: Park-Martin and Daniilidis agree with OpenCV to
-    # rounding. OpenCV 5.1's Tsai does not: a re-implementation of the formulation
+    # Same motions, same equations: Park-Martin, Horaud, Andreff and Daniilidis agree with
+    # OpenCV to rounding. OpenCV 5.1's Tsai does not: a re-implementation of the formulation
     # in OpenCV's published source (calibrateHandEyeTsai) agrees with ours to 1e-15,
     # while the installed cv2 5.1.0 differs by up to 1.6e-4 rad / 3e-5 m on these
     # groups (both equally far from the truth, about 5 mrad at Table 2 noise), so
@@ -141,13 +143,13 @@ def test_degenerate_motions_raise(method):
 
 
 def test_solvers_are_selectable_by_name():
-    assert set(HAND_EYE_SOLVERS) == {"tsai", "park", "daniilidis"}
+    assert set(HAND_EYE_SOLVERS) == {"tsai", "park", "horaud", "andreff", "daniilidis"}
 
 
 def test_bad_input_and_unknown_method():
     M = np.tile(np.eye(4), (3, 1, 1))
     with pytest.raises(ValueError, match="hand_eye"):
-        solve_hand_eye(M, M, "horaud")
+        solve_hand_eye(M, M, "shiu")
     with pytest.raises(ValueError, match=r"`M` to have shape \(p, 4, 4\)"):
         solve_hand_eye(M[:, :3], M, "park")
     with pytest.raises(ValueError, match="same number"):
