@@ -172,7 +172,9 @@ def eye_in_hand(trials=200, n=30, seed=0, aim_deg=3.0, camera=CAMERA, robot=ROBO
     dict
         ``methods``: per method ``rotation_deg``, ``translation_mm`` (mean errors of X),
         ``rotation_vs_best_opencv``, ``translation_vs_best_opencv``, ``mse_over_crb_rotation``,
-        ``mse_over_crb_translation``; ``crb_sd``: the (mean) bound's X sd (deg, mm per axis);
+        ``mse_over_crb_translation``, ``whitened`` (the mean over trials of
+        :math:`e^\\top \\mathrm{CRB}^{-1} e / 6` of X's six parameters, each trial under its own
+        design's bound: 1 at the bound); ``crb_sd``: the (mean) bound's X sd (deg, mm per axis);
         ``opencv``: whether cv2 ran; the settings; ``cpu_s``.
     """
     if designs not in ("each", "one"):
@@ -180,7 +182,7 @@ def eye_in_hand(trials=200, n=30, seed=0, aim_deg=3.0, camera=CAMERA, robot=ROBO
     t0 = time.process_time()
     chain, truth = Chain.parse(CHAIN), np.stack([X_TRUE, Y_TRUE])
     scales = {"B": camera, "A": robot}
-    errors, opencv, crb, clean = {}, True, np.zeros((6, 6)), None
+    errors, opencv, crb, clean, whitened = {}, True, np.zeros((6, 6)), None, {}
     for t in range(trials):
         rng = np.random.default_rng([seed, t])
         if clean is None or designs == "each":
@@ -192,6 +194,7 @@ def eye_in_hand(trials=200, n=30, seed=0, aim_deg=3.0, camera=CAMERA, robot=ROBO
         opencv &= ran
         for m, v in e.items():
             errors.setdefault(m, []).append(v)
+            whitened[m] = whitened.get(m, 0.0) + v @ np.linalg.solve(bound, v) / (6 * trials)
     table = {}
     for m, e in errors.items():
         e = np.array(e)
@@ -201,6 +204,7 @@ def eye_in_hand(trials=200, n=30, seed=0, aim_deg=3.0, camera=CAMERA, robot=ROBO
             "translation_mm": float(1e3 * np.linalg.norm(e[:, 3:], axis=1).mean()),
             "mse_over_crb_rotation": float(np.trace(mse[:3, :3]) / np.trace(crb[:3, :3])),
             "mse_over_crb_translation": float(np.trace(mse[3:, 3:]) / np.trace(crb[3:, 3:])),
+            "whitened": float(whitened[m]),
         }
     for part in ("rotation_deg", "translation_mm"):
         best = min(table[m][part] for m in OPENCV_METHODS)
@@ -244,6 +248,7 @@ def run(out, quick=False, seed=0, jobs=1):
         "translation_vs_best_opencv",
         "mse_over_crb_rotation",
         "mse_over_crb_translation",
+        "whitened",
     )
     lines = ["aim_deg,method," + ",".join(cols)]
     for r in results:
