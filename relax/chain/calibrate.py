@@ -81,7 +81,7 @@ def _check_determined(chain, H):
     )
 
 
-def refine_chain(data, chain, start, noise=None, max_nfev=100, sw=None):
+def refine_chain(data, chain, start, noise=None, max_nfev=100, sw=None, estimate=()):
     """The ML refinement of ``start`` (a ChainEstimate) on the chain's residuals.
 
     Parameters
@@ -93,6 +93,9 @@ def refine_chain(data, chain, start, noise=None, max_nfev=100, sw=None):
         Per-stream scales (rad, m); the measured stream's is profiled where not given.
     max_nfev : int
     sw : ndarray, shape (n,), optional
+    estimate : iterable of str
+        Other streams whose rotation noise is estimated too (variance components,
+        :mod:`relax.chain.problem`).
 
     Returns
     -------
@@ -102,7 +105,7 @@ def refine_chain(data, chain, start, noise=None, max_nfev=100, sw=None):
     t0 = time.perf_counter()
     streams = data.require(chain)
     kernel = ChainKernel(chain, streams)
-    problem = ChainProblem(kernel, streams, noise, sw)
+    problem = ChainProblem(kernel, streams, noise, sw, estimate)
     result = manifold_lm(problem, start.transforms, max_nfev)
     raw = kernel.evaluate(result.Ts)
     problem.reweight(result.Ts, raw)
@@ -151,7 +154,8 @@ def calibrate_chain(data, chain, init=AUTO, refine=True, noise=None, init_option
         Per-stream scales (rad, m); default: the measured stream's profiled, the others exact.
     init_options : dict, optional
     **options
-        ``max_nfev`` for the refiner.
+        ``max_nfev`` and ``estimate`` (streams whose rotation noise is a variance component)
+        for the refiner.
 
     Returns
     -------
@@ -192,7 +196,14 @@ def calibrate_chain(data, chain, init=AUTO, refine=True, noise=None, init_option
     choice = {"requested": init, "used": spec.name, "skipped": skipped, "failed": failed}
     if not refine:
         return est.with_(diagnostics={**est.diagnostics, "init_choice": choice})
-    out = refine_chain(data, chain, est, noise=noise, max_nfev=options.get("max_nfev", 100))
+    out = refine_chain(
+        data,
+        chain,
+        est,
+        noise=noise,
+        max_nfev=options.get("max_nfev", 100),
+        estimate=options.get("estimate", ()),
+    )
     return out.with_(
         diagnostics={**out.diagnostics, "init": est.diagnostics, "init_choice": choice}
     )

@@ -15,7 +15,9 @@ per-axis standard deviations ``camera``) and on A (the robot, ``robot``), then
 - ours: Shah's closed form on every pose, then the ML refiner of the chain engine on every
   pose (not motion pairs), under two weightings: ``ml-profiled`` (B's scales profiled, A
   taken as exact: what ``relax.calibrate(data, chain="A X B = Y")`` does without a noise
-  model) and ``ml-true`` (both streams' true scales given).
+  model), ``ml-vce`` (variance components estimated with X and Y: B's rotation, the common
+  translation and A's rotation, :mod:`relax.chain.problem`) and ``ml-true`` (both streams'
+  true scales given).
 
 The bound: the Cramér–Rao bound of the design under the true noise model (camera and robot
 noise propagated through :func:`relax.chain.problem.stream_covariances`), the inverse Fisher
@@ -53,7 +55,7 @@ CHAIN = "A X B = Y"
 CAMERA = (np.radians(0.1), 0.5e-3)
 ROBOT = (np.radians(0.02), 0.1e-3)
 OPENCV_METHODS = ("tsai", "park", "horaud", "andreff", "daniilidis")
-OURS = ("shah", "ml-profiled", "ml-true")
+OURS = ("shah", "ml-profiled", "ml-vce", "ml-true")
 #: The truth: X camera->gripper, Y target->base.
 X_TRUE = make_transform(exp_so3(np.array([0.1, -0.2, 1.5])), [0.03, -0.05, 0.08])
 Y_TRUE = make_transform(exp_so3(np.array([0.0, 0.0, 0.4])), [0.7, 0.1, 0.0])
@@ -144,6 +146,7 @@ def trial(clean, rng, camera=CAMERA, robot=ROBOT):
     start = SHAH(data, chain=chain)
     found["shah"] = start["X"]
     found["ml-profiled"] = refine_chain(data, chain, start)["X"]
+    found["ml-vce"] = refine_chain(data, chain, start, estimate=("A",))["X"]
     found["ml-true"] = refine_chain(data, chain, start, noise={"B": camera, "A": robot})["X"]
     inv = inverse_transform(X_TRUE)
     return {m: log_se3(inv @ X) for m, X in found.items()}, opencv

@@ -44,7 +44,7 @@ def test_fast_ml_at_the_bound_and_beside_opencv():
 def test_run_writes_the_tables(tmp_path):
     summary = handeye.run(tmp_path, quick=True)
     rows = (tmp_path / "handeye.csv").read_text().splitlines()
-    assert rows[0].startswith("aim_deg,method,rotation_deg") and len(rows) == 1 + 8
+    assert rows[0].startswith("aim_deg,method,rotation_deg") and len(rows) == 1 + 9
     assert (tmp_path / "handeye.json").exists() and summary["files"][0] == "handeye.json"
 
 
