@@ -77,7 +77,9 @@ def calibrate(
     **refine_options
         Passed to :func:`relax.refine` (for example ``max_nfev``, the cap on residual
         evaluations, which a :class:`relax.errors.ConvergenceWarning` advises raising; with
-        ``robust``, only ``max_nfev`` applies, to every stage).
+        ``robust``, only ``max_nfev`` applies, to every stage). With ``chain``: ``max_nfev`` and
+        ``estimate`` (streams whose rotation noise is a variance component, see
+        :mod:`relax.chain.problem`).
 
     Returns
     -------
@@ -101,7 +103,7 @@ def calibrate(
         undetermined; the message says which (see :mod:`relax.diagnostics`).
     """
     if chain is not None and not Chain.parse(chain).is_default:
-        options = {k: v for k, v in refine_options.items() if k == "max_nfev"}
+        options = {k: v for k, v in refine_options.items() if k in ("max_nfev", "estimate")}
         return calibrate_chain(
             data, chain, init=init, refine=refine, noise=noise, init_options=init_options, **options
         )

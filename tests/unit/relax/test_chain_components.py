@@ -4,6 +4,7 @@ against the profiled scales, recovery of known components, bad input."""
 import numpy as np
 import pytest
 
+import relax
 from relax.chain import Chain, ChainData, ChainEstimate, ChainKernel
 from relax.chain.calibrate import refine_chain
 from relax.chain.problem import _component_update, variance_components
@@ -75,3 +76,19 @@ def test_estimate_names_a_stream_of_the_chain():
         refine_chain(ChainData(streams), chain, _start(U), estimate=("B",))
     with pytest.raises(ValueError, match="`estimate`"):
         refine_chain(ChainData(streams), chain, _start(U), estimate=("C",))
+
+
+def test_calibrate_passes_estimate_to_the_chain_refiner():
+    chain, U, streams = eye_in_hand(40, np.random.default_rng(2), (1e-3, 1e-3), (1e-3, 1e-4))
+    est = relax.calibrate(streams, chain="A X B = Y", init="linear", estimate=("A",))
+    assert set(est.diagnostics["noise"]["components"]) == {
+        "B_rotation",
+        "translation",
+        "A_rotation",
+    }
+    assert (
+        relax.calibrate(streams, chain="A X B = Y", init="linear").diagnostics["noise"][
+            "components"
+        ]
+        is None
+    )
