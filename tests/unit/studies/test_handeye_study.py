@@ -4,10 +4,12 @@ calibrateHandEye methods, and against the Cramér–Rao bound under the true noi
 import numpy as np
 import pytest
 
-from relax.chain import Chain, ChainKernel
+from baselines.hand_eye_chains import DANIILIDIS
+from relax.chain import Chain, ChainData, ChainKernel
+from relax.so3 import rotation_angle
 from studies.catalog import handeye
 
-pytest.importorskip("cv2")
+cv2 = pytest.importorskip("cv2")
 
 
 def test_design_closes_the_chain_and_the_bound_is_the_information_inverse():
@@ -39,6 +41,28 @@ def test_fast_ml_at_the_bound_and_beside_opencv():
     assert min(r["methods"][m]["whitened"] for m in handeye.OPENCV_METHODS) > 1.3 * ml["whitened"]
     assert ml["translation_vs_best_opencv"] < 0.95
     assert r["methods"]["ml-profiled"]["whitened"] < 1.6
+
+
+@pytest.mark.parametrize("t", [3, 20])
+def test_daniilidis_where_opencvs_quaternion_signs_flip(t):
+    # Motions near 180 deg (any camera roll): OpenCV's Daniilidis takes each motion's canonical
+    # quaternion sign and is ~1 deg off on these trials (measured 0.94, 1.00 deg); ours aligns
+    # the signs first (baselines.hand_eye) and is as accurate as the other methods (0.052, 0.043)
+    rng = np.random.default_rng([0, t])
+    clean = handeye.eye_in_hand_design(30, rng, 3.0)
+    A = handeye.perturb(clean["A"], handeye.ROBOT, "gaussian", rng)
+    B = handeye.perturb(clean["B"], handeye.CAMERA, "gaussian", rng)
+    R, _ = cv2.calibrateHandEye(
+        list(A[:, :3, :3]),
+        list(A[:, :3, 3:]),
+        list(B[:, :3, :3]),
+        list(B[:, :3, 3:]),
+        method=cv2.CALIB_HAND_EYE_DANIILIDIS,
+    )
+    ours = DANIILIDIS(ChainData({"A": A, "B": B}), chain=Chain.parse(handeye.CHAIN))["X"]
+    RX = handeye.X_TRUE[:3, :3]
+    assert np.degrees(rotation_angle(RX.T @ R)) > 0.5
+    assert np.degrees(rotation_angle(RX.T @ ours[:3, :3])) < 0.1
 
 
 def test_run_writes_the_tables(tmp_path):
