@@ -85,13 +85,17 @@ def full():
 @pytest.mark.slow
 @pytest.mark.parametrize("aim", [3.0, 10.0])
 def test_full_figure_translation_and_bound(full, aim):
-    # 200 trials (measured: aim 3: MSE/CRB 1.021 / 1.003, translation 0.668x OpenCV's best;
-    # aim 10: 1.087 / 1.015, 0.678x). Whitened: chi2(1200)/1200, within [0.87, 1.13] w.p. 0.999.
-    ml = full[aim]["methods"]["ml-true"]
+    # 200 trials (measured, ml-true: aim 3: MSE/CRB 1.021 / 1.003, translation 0.668x OpenCV's
+    # best; aim 10: 1.087 / 1.015, 0.678x). Whitened: chi2(1200)/1200 at the bound, within
+    # [0.87, 1.13] w.p. 0.999, for every weighting (measured 1.020-1.042).
+    methods = full[aim]["methods"]
+    ml = methods["ml-true"]
     assert ml["mse_over_crb_rotation"] <= 1.1 and ml["mse_over_crb_translation"] <= 1.1
-    assert ml["translation_vs_best_opencv"] <= 0.8
-    assert ml["rotation_vs_best_opencv"] < 1.0
-    assert 0.87 < ml["whitened"] < 1.13
+    for m in ("ml-true", "ml-vce", "ml-profiled"):
+        assert methods[m]["translation_vs_best_opencv"] <= 0.8
+        assert methods[m]["rotation_vs_best_opencv"] < 1.0
+        assert 0.87 < methods[m]["whitened"] < 1.13
+    assert min(methods[m]["whitened"] for m in handeye.OPENCV_METHODS) > 1.5
 
 
 @pytest.mark.slow
