@@ -1,6 +1,8 @@
 """The eye-in-hand study (issue 23's target): our ML on every pose against OpenCV's five
 calibrateHandEye methods, and against the Cramér–Rao bound under the true noise model."""
 
+import sys
+
 import numpy as np
 import pytest
 
@@ -63,6 +65,18 @@ def test_daniilidis_where_opencvs_quaternion_signs_flip(t):
     RX = handeye.X_TRUE[:3, :3]
     assert np.degrees(rotation_angle(RX.T @ R)) > 0.5
     assert np.degrees(rotation_angle(RX.T @ ours[:3, :3])) < 0.1
+
+
+def test_without_opencv_our_solvers_stand_in(monkeypatch):
+    rng = np.random.default_rng(1)
+    clean = handeye.eye_in_hand_design(30, rng, 3.0)
+    with_cv, ran = handeye._opencv(clean["A"], clean["B"])
+    monkeypatch.setitem(sys.modules, "cv2", None)  # import cv2 now raises ImportError
+    ours, ran_without = handeye._opencv(clean["A"], clean["B"])
+    assert ran and not ran_without and set(ours) == set(handeye.OPENCV_METHODS)
+    for m in handeye.OPENCV_METHODS:  # noise-free: both exact
+        assert np.abs(ours[m] - handeye.X_TRUE).max() < 1e-9
+        assert np.abs(with_cv[m] - handeye.X_TRUE).max() < 1e-9
 
 
 def test_run_writes_the_tables(tmp_path):
