@@ -25,9 +25,11 @@ B'_i`, as OpenCV does) and then Y as the SE(3) mean of :math:`A_i X B'_i{}^{-1}`
 
 from __future__ import annotations
 
+import functools
 import time
 
 from relax.chain import ChainEstimate
+from relax.errors import DegenerateMotionError
 from relax.registry import Initializer, Requirements
 from relax.se3 import inverse_transform
 from relax.se3_mean import se3_mean
@@ -87,9 +89,27 @@ def _estimate(chain, unknowns, method, t0, **diagnostics):
     )
 
 
+def _named(run):
+    """Degenerate motions reported as what they leave undetermined, in the chain's words (the
+    engine's ``auto`` reads "undetermined" as a property of the data, not of the method)."""
+
+    @functools.wraps(run)
+    def wrapped(data, chain, **options):
+        try:
+            return run(data, chain, **options)
+        except DegenerateMotionError as exc:
+            raise DegenerateMotionError(
+                f"The measurements leave {', '.join(chain.unknowns)} undetermined in "
+                f"{chain.equation!r}: {exc}"
+            ) from exc
+
+    return wrapped
+
+
 def _hand_eye(name):
     solver = HAND_EYE_SOLVERS[name]
 
+    @_named
     def run(data, chain, **options):
         t0 = time.perf_counter()
         streams = data.require(chain)
@@ -107,6 +127,7 @@ def _hand_eye(name):
 
 
 def _robot_world(name, solver):
+    @_named
     def run(data, chain, **options):
         t0 = time.perf_counter()
         X, Y = solver(*robot_world_streams(chain, data.require(chain)))

@@ -8,6 +8,7 @@ import relax
 from relax.chain import Chain, ChainData, ChainKernel
 from relax.chain.linear import linear_closed_form
 from relax.errors import DegenerateMotionError
+from relax.registry import auto_plan
 from relax.residuals import predict_B
 from relax.se3 import exp_se3, log_se3
 
@@ -108,9 +109,14 @@ def test_every_chain_exact_on_noise_free_data(equation):
     Ts, _ = linear_closed_form(chain, streams)
     assert np.abs(Ts - U).max() <= 1e-9
     if not chain.is_default:
+        # init "auto": the first initializer that serves the chain (linear, or a published
+        # solver of this chain ranked above it: baselines.hand_eye_chains)
+        first = auto_plan(ChainData(streams), chain)[0][0].name
         est = relax.calibrate(ChainData(streams), chain=equation)
-        assert est.method == "linear+ml"
+        assert est.method == f"{first}+ml"
         assert np.abs(est.transforms - U).max() <= 1e-9
+        est = relax.calibrate(ChainData(streams), chain=equation, init="linear")
+        assert est.method == "linear+ml" and np.abs(est.transforms - U).max() <= 1e-9
 
 
 @pytest.mark.parametrize("equation", ["A X B = Y", "A X = X B", "A X B Y = Z C W D"])

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from relax import CalibrationData, DegenerateMotionError, calibrate, pose_errors
+from relax.chain import DEFAULT_CHAIN, Chain
 from relax.diagnostics import linearised, motion_spread
 from relax.errors import DegeneracyWarning
 from relax.noise import NoiseModel
@@ -22,7 +23,8 @@ from studies.simulate import perturb
 INITS = sorted(
     n
     for n, s in initializers().items()
-    if set(s.requirements.held_still) <= {"A"}
+    if s.requirements.serves(Chain.parse(DEFAULT_CHAIN))  # not the other chains' (ChainData)
+    and set(s.requirements.held_still) <= {"A"}
     and "rng" not in inspect.signature(s.function).parameters
 )
 TOL = 1e-6  # closed forms on noise-free data (as in test_properties)

@@ -16,6 +16,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from relax import CalibrationData, calibrate, pose_errors
+from relax.chain import DEFAULT_CHAIN, Chain
 from relax.registry import get_initializer, initializers
 from relax.residuals import predict_B
 from relax.se3 import exp_se3, inverse_transform
@@ -23,9 +24,11 @@ from studies.simulate import perturb
 
 
 def _closed_form_on_hand_eye_data(spec):
-    """Needs no group but the hand-eye one, and is not a search from random (``rng``) starts."""
+    """Serves A X B = Y C Z, needs no group but the hand-eye one, and is not a search from random
+    (``rng``) starts (initializers of other chains, ``linear`` among them, take ChainData)."""
     random_starts = "rng" in inspect.signature(spec.function).parameters
-    return set(spec.requirements.held_still) <= {"A"} and not random_starts
+    dual = spec.requirements.serves(Chain.parse(DEFAULT_CHAIN))
+    return dual and set(spec.requirements.held_still) <= {"A"} and not random_starts
 
 
 INITS = sorted(n for n, s in initializers().items() if _closed_form_on_hand_eye_data(s))
