@@ -32,7 +32,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from importlib.metadata import entry_points
 
-from .chain.model import DEFAULT_CHAIN
+from .chain.model import DEFAULT_CHAIN, Chain
 from .errors import DegenerateMotionError
 
 __all__ = [
@@ -255,11 +255,12 @@ def auto_plan(data, chain=None):
         When no candidate is eligible (each one's reason named: a missing held-still group or
         its fewest joint measurements).
     """
+    chain = Chain.parse(DEFAULT_CHAIN) if chain is None else chain
     ranked = sorted(
         (
             s
             for s in _registry().values()
-            if s.auto_rank is not None and (chain is None or s.requirements.serves(chain))
+            if s.auto_rank is not None and s.requirements.serves(chain)
         ),
         key=lambda s: (s.auto_rank, s.name),
     )
