@@ -255,6 +255,7 @@ def auto_plan(data, chain=None):
         When no candidate is eligible (each one's reason named: a missing held-still group or
         its fewest joint measurements).
     """
+    # None is the default chain: the initializers of another chain ("*") are not its candidates
     chain = Chain.parse(DEFAULT_CHAIN) if chain is None else chain
     ranked = sorted(
         (

@@ -23,9 +23,9 @@ from studies.simulate import perturb
 INITS = sorted(
     n
     for n, s in initializers().items()
-    if s.requirements.serves(Chain.parse(DEFAULT_CHAIN))  # not the other chains' (ChainData)
-    and set(s.requirements.held_still) <= {"A"}
+    if set(s.requirements.held_still) <= {"A"}
     and "rng" not in inspect.signature(s.function).parameters
+    and s.requirements.serves(Chain.parse(DEFAULT_CHAIN))  # not another chain's ('linear')
 )
 TOL = 1e-6  # closed forms on noise-free data (as in test_properties)
 
