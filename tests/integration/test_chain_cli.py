@@ -57,10 +57,11 @@ def test_noisy_file_as_the_library_and_the_text_as_the_json(tmp_path, capsys, eq
     ref = relax.calibrate(load_streams(path), chain=equation)
     for name in chain.unknowns:
         np.testing.assert_allclose(np.array(out[name]), ref[name], atol=1e-12)
-    assert out["diagnostics"]["init_choice"]["used"] == "linear"
+    # auto's first initializer of the chain (shah on the robot-world chains, else linear)
+    assert out["diagnostics"]["init_choice"]["used"] == ref.diagnostics["init_choice"]["used"]
     assert main(["calibrate", str(path), "--chain", equation]) == 0
     text = capsys.readouterr().out
-    assert "verdict: ok" in text and "initializer linear" in text
+    assert "verdict: ok" in text and f"initializer {ref.diagnostics['init_choice']['used']}" in text
     assert f"{chain.measured} residuals: median" in text
     se = ref.standard_errors()
     for name in chain.unknowns:
@@ -97,7 +98,9 @@ def test_robust_on_the_command_line(tmp_path, capsys):
     path = save_streams(ChainData({**streams, "B": B}), tmp_path / "o.csv")
     out = _json(capsys, path, "--chain", "A X B = Y", "--robust")
     assert np.flatnonzero(~np.array(out["diagnostics"]["inliers"])).tolist() == [4, 9]
-    assert out["method"] == "consensus(linear)+ml[huber]"
+    # the consensus hypotheses come from auto's first initializer of the chain (shah, else linear)
+    first = relax.calibrate(load_streams(path), chain="A X B = Y", refine=False).method
+    assert out["method"] == f"consensus({first})+ml[huber]"
 
 
 def test_inconsistent_chain_data_refused_or_marked(tmp_path, capsys):
@@ -225,7 +228,8 @@ def test_methods_per_chain_and_no_refine(tmp_path, capsys):
     assert {"linear", "dq"} <= {ln.split()[0] for ln in capsys.readouterr().out.splitlines()}
     chain, U, path = _write(tmp_path, "A X = Y B", noise=False)
     out = _json(capsys, path, "--chain", "A X = Y B", "--no-refine")
-    assert out["method"] == "linear" and out["covariance"] is None and out["verdict"] == "ok"
+    first = relax.calibrate(load_streams(path), chain="A X = Y B", refine=False).method
+    assert out["method"] == first and out["covariance"] is None and out["verdict"] == "ok"
     assert np.abs(np.array(out["X"]) - U[0]).max() <= 1e-9
 
 
