@@ -8,7 +8,9 @@ import pandas as pd
 import pytest
 
 import relax
+from relax.chain import Chain, ChainData
 from relax.noise import NoiseModel
+from relax.registry import auto_plan
 from studies.catalog import chains
 from studies.chain_sim import (
     ROBOT,
@@ -92,7 +94,13 @@ def test_a_small_run_writes_the_table(tmp_path):
     park = s[(s["chain"] == "A X B = Y") & (s["method"] == "opencv-park")].iloc[0]
     assert np.isfinite(park["X_rotation_ratio"]) and not np.isfinite(park["Y_rotation_ratio"])
     ours = s[s["method"] == "ours"]
-    assert set(ours["init"]) == {"linear"} and (ours["trials"] == 2).all()
+    # auto's first initializer of each chain (shah / park where registered, else linear)
+    first = {
+        eq: auto_plan(ChainData({k: np.tile(np.eye(4), (20, 1, 1)) for k in c.streams}), c)[0][0]
+        for eq, c in ((eq, Chain.parse(eq)) for eq in ("A X B = Y", "A X = X B"))
+    }
+    assert dict(zip(ours["chain"], ours["init"])) == {eq: f.name for eq, f in first.items()}
+    assert (ours["trials"] == 2).all()
     assert np.isfinite(ours[["X_rotation_ratio", "X_translation_ratio"]].to_numpy()).all()
     if chains._chain_certificate() is None:
         assert set(s["cert_tight_pct"]) == {"n/a"}
