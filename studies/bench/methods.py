@@ -55,6 +55,7 @@ def run(sizes=SIZES, methods=None, refiners=REFINERS, seed=0, quick=False):
     ``kind`` is 'initializer', 'refiner' or 'pipeline'.
     """
     from relax.calibrate import calibrate
+    from relax.chain import DEFAULT_CHAIN, Chain
     from relax.refiner import refine
     from relax.registry import get_initializer, initializers
 
@@ -62,7 +63,8 @@ def run(sizes=SIZES, methods=None, refiners=REFINERS, seed=0, quick=False):
 
     kw = dict(min_total=0.05, min_reps=2) if quick else {}
     rows = []
-    names = methods or sorted(initializers())
+    dual = Chain.parse(DEFAULT_CHAIN)  # the other chains' initializers take a ChainData
+    names = methods or sorted(n for n, s in initializers().items() if s.requirements.serves(dual))
     for n in sizes:
         data = simulate(n=n, m=30, rng=seed).data
         for name in names:
