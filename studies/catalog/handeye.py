@@ -21,10 +21,11 @@ per-axis standard deviations ``camera``) and on A (the robot, ``robot``), then
 
 The bound: the Cramér–Rao bound of the design under the true noise model (camera and robot
 noise propagated through :func:`relax.chain.problem.stream_covariances`), the inverse Fisher
-information at the truth. Reported per method: X's mean rotation error (deg) and translation
-error (mm) over trials, each over the best of OpenCV's five, and MSE/CRB (the trace of X's
-rotation block, resp. translation block, of the mean squared error of the right perturbation
-:math:`\log(X^{-1}\hat X)`, over that of the bound).
+information at the truth (:func:`studies.chain_sim.chain_bound`). Reported per method: X's
+mean rotation error (deg) and translation error (mm) over trials, each over the best of
+OpenCV's five, and MSE/CRB (the trace of X's rotation block, resp. translation block, of the
+mean squared error of the right perturbation :math:`\log(X^{-1}\hat X)`, over that of the
+bound).
 
 :func:`eye_in_hand` is the computation, callable by other studies (``axbycz study chains``).
 """
@@ -39,12 +40,12 @@ import numpy as np
 
 from baselines.hand_eye import HAND_EYE_SOLVERS, hand_eye_motions
 from baselines.hand_eye_chains import SHAH
-from relax.chain import Chain, ChainData, ChainKernel
+from relax.chain import Chain, ChainData
 from relax.chain.calibrate import refine_chain
-from relax.chain.problem import ChainProblem
 from relax.jsonio import dumps
 from relax.se3 import inverse_transform, log_se3, make_transform
 from relax.so3 import exp_so3
+from studies.chain_sim import chain_bound
 from studies.simulate import perturb
 
 NAME = "handeye"
@@ -93,25 +94,6 @@ def eye_in_hand_design(n, rng, aim_deg=3.0, X=X_TRUE, Y=Y_TRUE):
         "A": Y @ cam2target @ inverse_transform(X),
         "B": inverse_transform(cam2target),
     }
-
-
-def cramer_rao_bound(chain, truth, streams, scales):
-    """The inverse Fisher information (6k, 6k) of a chain's unknowns at the truth.
-
-    Parameters
-    ----------
-    chain : relax.chain.Chain
-    truth : ndarray, shape (k, 4, 4)
-    streams : mapping of str to ndarray, shape (n, 4, 4)
-        Noise-free.
-    scales : mapping of str to (float, float)
-        Every noisy stream's per-axis sd (rad, m).
-    """
-    kernel = ChainKernel(chain, streams)
-    problem = ChainProblem(kernel, streams, dict(scales))
-    raw = kernel.evaluate(truth)
-    problem.reweight(truth, raw)
-    return np.linalg.inv(problem.normal_equations(raw)[0])
 
 
 def _opencv(A, B):
@@ -191,7 +173,7 @@ def eye_in_hand(trials=200, n=30, seed=0, aim_deg=3.0, camera=CAMERA, robot=ROBO
         if clean is None or designs == "each":
             draw = rng if designs == "each" else np.random.default_rng(seed)
             clean = eye_in_hand_design(n, draw, aim_deg)
-            bound = cramer_rao_bound(chain, truth, clean, scales)[:6, :6]
+            bound = chain_bound(chain, truth, clean, scales)[:6, :6]
         crb += bound / trials
         e, ran = trial(clean, rng, camera, robot)
         opencv &= ran

@@ -10,6 +10,7 @@ from baselines.hand_eye_chains import DANIILIDIS
 from relax.chain import Chain, ChainData, ChainKernel
 from relax.so3 import rotation_angle
 from studies.catalog import handeye
+from studies.chain_sim import chain_bound
 
 cv2 = pytest.importorskip("cv2")
 
@@ -22,13 +23,13 @@ def test_design_closes_the_chain_and_the_bound_is_the_information_inverse():
     assert np.abs(r).max() < 1e-12
     # with the robot exact, the bound is the B-only information J^T J / sigma^2 per axis
     cam = handeye.CAMERA
-    crb = handeye.cramer_rao_bound(chain, truth, clean, {"B": cam})
+    crb = chain_bound(chain, truth, clean, {"B": cam})
     J = ChainKernel(chain, clean).evaluate(truth)[1]
     w = 1.0 / np.repeat(np.square(cam), 3)
     H = np.einsum("nai,a,naj->ij", J, w, J)
     np.testing.assert_allclose(crb, np.linalg.inv(H), rtol=1e-9)
     # robot noise only adds: the bound with it dominates the one without
-    with_robot = handeye.cramer_rao_bound(chain, truth, clean, {"B": cam, "A": handeye.ROBOT})
+    with_robot = chain_bound(chain, truth, clean, {"B": cam, "A": handeye.ROBOT})
     assert np.linalg.eigvalsh(with_robot - crb).min() > -1e-18
 
 
