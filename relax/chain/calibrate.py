@@ -87,7 +87,8 @@ def calibrate_chain(
         Robust estimation after the initializer (:mod:`relax.chain.robust`); the flags (n,) in
         ``diagnostics["inliers"]``.
     **options
-        ``max_nfev`` for the refiner.
+        ``max_nfev`` and ``estimate`` (streams whose rotation noise is a variance component)
+        for the refiner.
 
     Returns
     -------
@@ -151,7 +152,14 @@ def calibrate_chain(
         )
         inliers = out.diagnostics["inliers"]
     else:
-        out = refine_chain(data, chain, est, noise=noise, max_nfev=options.get("max_nfev", 100))
+        out = refine_chain(
+            data,
+            chain,
+            est,
+            noise=noise,
+            max_nfev=options.get("max_nfev", 100),
+            estimate=options.get("estimate", ()),
+        )
     return out.with_(
         diagnostics={
             **out.diagnostics,

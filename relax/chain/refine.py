@@ -39,7 +39,7 @@ def _check_determined(chain, H):
     )
 
 
-def refine_chain(data, chain, start, noise=None, max_nfev=100, sw=None):
+def refine_chain(data, chain, start, noise=None, max_nfev=100, sw=None, estimate=()):
     """The ML refinement of ``start`` (a ChainEstimate) on the chain's residuals.
 
     Parameters
@@ -51,6 +51,9 @@ def refine_chain(data, chain, start, noise=None, max_nfev=100, sw=None):
         Per-stream scales (rad, m); the measured stream's is profiled where not given.
     max_nfev : int
     sw : ndarray, shape (n,), optional
+    estimate : iterable of str
+        Other streams whose rotation noise is estimated too (variance components,
+        :mod:`relax.chain.problem`).
 
     Returns
     -------
@@ -60,7 +63,7 @@ def refine_chain(data, chain, start, noise=None, max_nfev=100, sw=None):
     t0 = time.perf_counter()
     streams = data.require(chain)
     kernel = ChainKernel(chain, streams)
-    problem = ChainProblem(kernel, streams, noise, sw)
+    problem = ChainProblem(kernel, streams, noise, sw, estimate)
     result = manifold_lm(problem, start.transforms, max_nfev)
     raw = kernel.evaluate(result.Ts)
     problem.reweight(result.Ts, raw)
