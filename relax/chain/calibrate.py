@@ -1,26 +1,24 @@
-"""Calibrating any chain: an initializer that serves it, then the shared ML refiner."""
+"""Calibrating any chain: an initializer that serves it, then the shared ML refiner
+(:mod:`relax.chain.refine`), robust where asked (:mod:`relax.chain.robust`)."""
 
 from __future__ import annotations
 
 import time
+import warnings
 
 import numpy as np
 
-from .._lapack import newton_step
-from ..errors import DegenerateMotionError
-from ..refiner.lm import manifold_lm
+from ..errors import DegenerateMotionError, InconsistentDataWarning
 from ..registry import AUTO, Initializer, Requirements, auto_plan, get_initializer
 from .data import ChainData
 from .estimate import ChainEstimate
-from .kernel import ChainKernel
 from .linear import linear_closed_form
 from .model import Chain
-from .problem import ChainProblem
+from .quality import chain_consistency
+from .refine import refine_chain
+from .robust import robust_chain
 
 __all__ = ["calibrate_chain", "chain_data", "refine_chain", "LINEAR"]
-
-#: Relative eigenvalue of the information below which a direction counts as undetermined.
-_UNDETERMINED = 1e-10
 
 
 def chain_data(data):
@@ -62,79 +60,14 @@ LINEAR = Initializer(
 )
 
 
-def _information(problem, raw):
-    return problem.normal_equations(raw)[0]
-
-
-def _check_determined(chain, H):
-    """Raise where the information leaves a direction of the unknowns undetermined."""
-    w, V = np.linalg.eigh(H)
-    if w[-1] <= 0 or w[0] > _UNDETERMINED * w[-1]:
-        return
-    v = V[:, 0].reshape(-1, 2, 3)
-    k = int(np.argmax(np.linalg.norm(v, axis=(1, 2))))
-    part = "rotation" if np.linalg.norm(v[k, 0]) >= np.linalg.norm(v[k, 1]) else "translation"
-    raise DegenerateMotionError(
-        f"The motions leave the {part} of {chain.unknowns[k]} undetermined in {chain.equation!r} "
-        f"(information eigenvalue {w[0] / w[-1]:.1e} of the largest); vary the rotation axes "
-        f"of the poses"
-    )
-
-
-def refine_chain(data, chain, start, noise=None, max_nfev=100, sw=None):
-    """The ML refinement of ``start`` (a ChainEstimate) on the chain's residuals.
-
-    Parameters
-    ----------
-    data : ChainData
-    chain : Chain
-    start : ChainEstimate
-    noise : mapping of str to (float, float), optional
-        Per-stream scales (rad, m); the measured stream's is profiled where not given.
-    max_nfev : int
-    sw : ndarray, shape (n,), optional
-
-    Returns
-    -------
-    ChainEstimate
-        ``covariance`` the inverse information at the estimate under its noise scales.
-    """
-    t0 = time.perf_counter()
-    streams = data.require(chain)
-    kernel = ChainKernel(chain, streams)
-    problem = ChainProblem(kernel, streams, noise, sw)
-    result = manifold_lm(problem, start.transforms, max_nfev)
-    raw = kernel.evaluate(result.Ts)
-    problem.reweight(result.Ts, raw)
-    H = _information(problem, raw)
-    _check_determined(chain, H)
-    cov = newton_step(H, np.zeros(len(H)))[1]
-    r = raw[0]
-    return ChainEstimate(
-        chain.equation,
-        dict(zip(chain.unknowns, result.Ts, strict=True)),
-        f"{start.method}+ml",
-        covariance=cov,
-        wall_time=time.perf_counter() - t0,
-        diagnostics={
-            **result.info,
-            **problem.diagnostics(),
-            "residual_rms": {
-                "rotation_deg": float(np.degrees(np.sqrt(np.mean(r[:, :3] ** 2)))),
-                "translation_mm": float(1e3 * np.sqrt(np.mean(r[:, 3:] ** 2))),
-            },
-            "n": int(kernel.n),
-        },
-        initial=start,
-    )
-
-
 def _run(spec, data, chain, options):
     spec.requirements.check(data, spec.name)
     return spec(data, chain=chain, **options)
 
 
-def calibrate_chain(data, chain, init=AUTO, refine=True, noise=None, init_options=None, **options):
+def calibrate_chain(
+    data, chain, init=AUTO, refine=True, noise=None, init_options=None, robust=None, **options
+):
     """Calibrate the unknowns of any chain: an initializer, then the ML refiner.
 
     Parameters
@@ -150,13 +83,22 @@ def calibrate_chain(data, chain, init=AUTO, refine=True, noise=None, init_option
     noise : mapping of str to (float, float), optional
         Per-stream scales (rad, m); default: the measured stream's profiled, the others exact.
     init_options : dict, optional
+    robust : {None, "huber", "cauchy", "consensus", "consensus+huber", "consensus+cauchy"}
+        Robust estimation after the initializer (:mod:`relax.chain.robust`); the flags (n,) in
+        ``diagnostics["inliers"]``.
     **options
-        ``max_nfev`` for the refiner.
+        ``max_nfev`` and ``estimate`` (streams whose rotation noise is a variance component)
+        for the refiner.
 
     Returns
     -------
     ChainEstimate
+        ``diagnostics["consistency"]`` whether the residuals are within plausible (or the given)
+        noise (:func:`relax.chain.quality.chain_consistency`, an
+        :class:`~relax.errors.InconsistentDataWarning` when not).
     """
+    if robust is not None and not refine:
+        raise ValueError(f"Expected `robust` with refine=True, got refine=False and {robust!r}")
     data = chain_data(data)
     chain = Chain.parse(chain, streams=data.streams)
     data.require(chain)
@@ -170,7 +112,7 @@ def calibrate_chain(data, chain, init=AUTO, refine=True, noise=None, init_option
                 f"serves {', '.join(spec.requirements.chains)}"
             )
         eligible, skipped = [spec], []
-    failed, est = [], None
+    failed, est, degenerate = [], None, []
     for spec in eligible:
         try:
             est = _run(spec, data, chain, dict(init_options or {}))
@@ -179,20 +121,57 @@ def calibrate_chain(data, chain, init=AUTO, refine=True, noise=None, init_option
             if init != AUTO:
                 raise
             failed.append({"name": spec.name, "reason": str(exc).splitlines()[0]})
+            # too few or degenerate motions: the verdict "undetermined", not bad input
+            degenerate.append(isinstance(exc, DegenerateMotionError))
     if est is None:
-        kind = (
-            DegenerateMotionError
-            if failed and all("undetermined" in f["reason"] for f in failed)
-            else ValueError
-        )
+        kind = DegenerateMotionError if failed and all(degenerate) else ValueError
         raise kind(
             f"init 'auto' for {chain.equation!r}: every initializer failed: "
             + "; ".join(f"{f['name']}: {f['reason']}" for f in failed)
         )
     choice = {"requested": init, "used": spec.name, "skipped": skipped, "failed": failed}
     if not refine:
-        return est.with_(diagnostics={**est.diagnostics, "init_choice": choice})
-    out = refine_chain(data, chain, est, noise=noise, max_nfev=options.get("max_nfev", 100))
+        return est.with_(
+            diagnostics={
+                **est.diagnostics,
+                "init_choice": choice,
+                "consistency": _consistency(data, chain, est, noise),
+            }
+        )
+    inliers = None
+    if robust is not None:
+        out = robust_chain(
+            data,
+            chain,
+            est,
+            robust,
+            init=spec.name,
+            init_options=init_options,
+            noise=noise,
+            max_nfev=options.get("max_nfev", 200),
+        )
+        inliers = out.diagnostics["inliers"]
+    else:
+        out = refine_chain(
+            data,
+            chain,
+            est,
+            noise=noise,
+            max_nfev=options.get("max_nfev", 100),
+            estimate=options.get("estimate", ()),
+        )
     return out.with_(
-        diagnostics={**out.diagnostics, "init": est.diagnostics, "init_choice": choice}
+        diagnostics={
+            **out.diagnostics,
+            "init": est.diagnostics,
+            "init_choice": choice,
+            "consistency": _consistency(data, chain, out, noise, inliers),
+        }
     )
+
+
+def _consistency(data, chain, est, noise, inliers=None):
+    record = chain_consistency(data, chain, est, noise, inliers)
+    if not record["consistent"]:
+        warnings.warn(record["message"], InconsistentDataWarning, stacklevel=3)
+    return record

@@ -14,10 +14,12 @@ this command formats its report and exits with the verdict's code
 from __future__ import annotations
 
 from relax.diagnostics.findings import Finding
-from relax.quality import CHECK_STEPS, Verdict, check_data
+from relax.diagnostics.held_still import rigidity_sentence
+from relax.quality import CHECK_STEPS, check_data, judge
 from relax.repair import repair_data
 from relax.units import m_to_mm, rad_to_deg
 
+from ._chain import add_chain_argument, other_chain
 from ._common import (
     add_data_argument,
     add_init_argument,
@@ -40,6 +42,7 @@ ORDER = 15
 
 
 def add_arguments(p):
+    add_chain_argument(p)
     add_data_argument(p)
     add_init_argument(p)
     add_noise_arguments(
@@ -54,18 +57,22 @@ def add_arguments(p):
 
 def _repair(data, report):
     """``axbycz repair``'s proposal, as ``check --json``'s ``repair``; one that changes something
-    is a warning finding (it turns ``ok`` into ``warning``, as :func:`relax.quality.judge`)."""
+    is a warning finding, and the verdict is judged again with it (:func:`relax.quality.judge`)."""
     from .repair import verdict_of
 
     try:
-        _, changes, ranking, runs = repair_data(data)
+        _, changes, ranking, runs = repair_data(
+            data, rotations=report.rotations, start=report.estimate
+        )
     except ValueError as exc:  # fewer than 10 joint measurements
         return {"verdict": "not ranked", "changes": [], "message": str(exc)}
+    loose = [rigidity_sentence(r) for r in runs if not r["rigidity"]["rigid"]]
+    report.findings += [Finding("warning", "rigidity", m) for m in loose]
     if changes:
         msg = "`axbycz repair` would change: " + "; ".join(changes)
         report.findings.append(Finding("warning", "repair", msg))
-        if report.verdict.verdict == "ok":
-            report.verdict = Verdict("warning", (msg,))
+    if changes or loose:
+        report.verdict = judge(report.findings, report.estimate, report.calibration.get("error"))
     d = ranking.to_dict()
     return {
         **{k: d[k] for k in ("message", "notes", "margin")},
@@ -77,6 +84,11 @@ def _repair(data, report):
 
 
 def run(args):
+    chain = other_chain(args)
+    if chain is not None:
+        from ._check_chain import check_chain_command
+
+        return check_chain_command(args, chain)
     data = load_data(args.file)
     noise = noise_from_args(args)
     with progress_bar(CHECK_STEPS, "check") as bar:

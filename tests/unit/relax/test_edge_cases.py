@@ -25,7 +25,7 @@ INITS = sorted(
     for n, s in initializers().items()
     if set(s.requirements.held_still) <= {"A"}
     and "rng" not in inspect.signature(s.function).parameters
-    and s.requirements.serves(Chain.parse(DEFAULT_CHAIN))  # not the other chains' ("linear")
+    and s.requirements.serves(Chain.parse(DEFAULT_CHAIN))  # not another chain's ('linear')
 )
 TOL = 1e-6  # closed forms on noise-free data (as in test_properties)
 

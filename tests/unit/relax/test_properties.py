@@ -26,8 +26,8 @@ from studies.simulate import perturb
 def _closed_form_on_hand_eye_data(spec):
     """Needs no group but the hand-eye one, and is not a search from random (``rng``) starts."""
     random_starts = "rng" in inspect.signature(spec.function).parameters
-    dual_robot = spec.requirements.serves(Chain.parse(DEFAULT_CHAIN))  # not "linear", "chain-sdp"
-    return set(spec.requirements.held_still) <= {"A"} and not random_starts and dual_robot
+    dual = spec.requirements.serves(Chain.parse(DEFAULT_CHAIN))  # not another chain's ('linear')
+    return set(spec.requirements.held_still) <= {"A"} and not random_starts and dual
 
 
 INITS = sorted(n for n, s in initializers().items() if _closed_form_on_hand_eye_data(s))
