@@ -13,7 +13,7 @@ import warnings
 
 import numpy as np
 
-from ._common import BUILTIN, figures_line, init_line, print_json, refuse_or_mark
+from ._common import BUILTIN, certificate_line, figures_line, init_line, print_json, refuse_or_mark
 
 #: As :data:`relax.chain.DEFAULT_CHAIN` (not imported: the parser is built before any numerics).
 DEFAULT = "A X B = Y C Z"
@@ -177,7 +177,6 @@ def _noise_line(est):
 _NOT_FOR_CHAINS = {
     "hand_eye": "--hand-eye (the Z0 step of 'dq', an A X B = Y C Z initializer)",
     "crb": "--crb (the standard errors printed are the Cramér-Rao bound at the estimate)",
-    "certify": "--certify se3 (the SE(3) certificate)",
     "export": "--export (frames named for X, Y, Z)",
 }
 
@@ -200,6 +199,11 @@ def calibrate_chain_command(args, chain):
             f"Expected `--objective ml` with `--chain '{chain.equation}'` (its refiner is the ML "
             f"one), got {args.objective!r}"
         )
+    if getattr(args, "certify", None) and args.no_refine:
+        raise ValueError(
+            "--certify se3 needs the ML refiner's noise model: expected no --no-refine with "
+            f"`--chain '{chain.equation}'`"
+        )
     chain, data = load_chain(args.file, chain.equation)
     noise = chain_noise(args, chain)
     with warnings.catch_warnings():
@@ -215,6 +219,10 @@ def calibrate_chain_command(args, chain):
     verdict = judge(chain_findings(data, est), est)
     if not refuse_or_mark(verdict, args.accept_inconsistent, est):
         return verdict.exit_code
+    if getattr(args, "certify", None) == "se3":
+        from relax.sdp.chain_certify import certify_chain
+
+        est.diagnostics.setdefault("certificate", {})["se3"] = certify_chain(data, chain, est)
     cons = est.diagnostics["consistency"]
     if args.json:
         out = est.to_dict()
@@ -255,4 +263,6 @@ def calibrate_chain_command(args, chain):
         print(line)
     total = est.wall_time + (est.initial.wall_time if est.initial is not None else 0.0)
     print(f"time {1e3 * total:.2f} ms")
+    if getattr(args, "certify", None) == "se3":
+        print(certificate_line(est.diagnostics["certificate"]["se3"]))
     return 0

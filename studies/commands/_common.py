@@ -247,3 +247,36 @@ class progress_bar:
     def __exit__(self, *exc):
         self._bar.close()
         return False
+
+
+def certificate_line(c):
+    """One line of a `--certify se3` record (`relax.sdp.se3_relax.certify_se3`, `certify_chain`)."""
+    head = f"SE(3) certificate ({c['constraints']} constraints, {c['method']}): "
+    values = f"(cost {c['cost']:.6g}, bound {c['bound']:.6g})"
+    gap = (
+        f"gap {c['gap']:.3g} within the bound's rounding {c['rounding']:.3g} {values}"
+        if c["tight_by_rounding"]
+        else f"relative gap {c['relative_gap']:.3g} of the cost, rounding "
+        f"{c['rounding_relative']:.3g} of the cost {values}"
+    )
+    where = (
+        f"certified optimum {c['distance_deg']:.4f} deg, {c['distance_mm']:.4f} mm from the "
+        f"estimate"
+    )
+    if not c["tight"]:
+        verdict = f"NOT certified: {c['reason']}; {gap}"
+    else:
+        verdict = "tight (to rounding)" if c["tight_by_rounding"] else "tight"
+        basin = (
+            "the estimate is in its basin"
+            if c["estimate_in_basin"]
+            else "the estimate is NOT in its basin (the polished point is certified, not the "
+            "estimate)"
+        )
+        verdict = (
+            f"{verdict}, {gap}; {where}, {basin} (Mahalanobis {c['basin_mahalanobis']:.3g} "
+            f"against {c['basin_threshold']:.3g}, the estimate's 95 % region)"
+        )
+        if c["degenerate_weights"]:
+            verdict += f"; degenerate weights: {c['degenerate_weights']} (the refiner's floor)"
+    return f"{head}{verdict}; {1e3 * c['check_time_s']:.0f} ms"

@@ -25,6 +25,7 @@ from ._common import (
     add_init_argument,
     add_noise_arguments,
     add_robust_argument,
+    certificate_line,
     figures_line,
     init_line,
     load_data,
@@ -93,38 +94,6 @@ def _certify_error(args):
     return None
 
 
-def _certificate_line(c):
-    head = f"SE(3) certificate ({c['constraints']} constraints, {c['method']}): "
-    values = f"(cost {c['cost']:.6g}, bound {c['bound']:.6g})"
-    gap = (
-        f"gap {c['gap']:.3g} within the bound's rounding {c['rounding']:.3g} {values}"
-        if c["tight_by_rounding"]
-        else f"relative gap {c['relative_gap']:.3g} of the cost, rounding "
-        f"{c['rounding_relative']:.3g} of the cost {values}"
-    )
-    where = (
-        f"certified optimum {c['distance_deg']:.4f} deg, {c['distance_mm']:.4f} mm from the "
-        f"estimate"
-    )
-    if not c["tight"]:
-        verdict = f"NOT certified: {c['reason']}; {gap}"
-    else:
-        verdict = "tight (to rounding)" if c["tight_by_rounding"] else "tight"
-        basin = (
-            "the estimate is in its basin"
-            if c["estimate_in_basin"]
-            else "the estimate is NOT in its basin (the polished point is certified, not the "
-            "estimate)"
-        )
-        verdict = (
-            f"{verdict}, {gap}; {where}, {basin} (Mahalanobis {c['basin_mahalanobis']:.3g} "
-            f"against {c['basin_threshold']:.3g}, the estimate's 95 % region)"
-        )
-        if c["degenerate_weights"]:
-            verdict += f"; degenerate weights: {c['degenerate_weights']} (the refiner's floor)"
-    return f"{head}{verdict}; {1e3 * c['check_time_s']:.0f} ms"
-
-
 def run(args):
     chain = other_chain(args)
     if chain is not None:
@@ -183,7 +152,7 @@ def run(args):
     total = est.wall_time + (est.initial.wall_time if est.initial is not None else 0.0)
     print(f"time {1e3 * total:.2f} ms")
     if args.certify == "se3":
-        print(_certificate_line(est.diagnostics["certificate"]["se3"]))
+        print(certificate_line(est.diagnostics["certificate"]["se3"]))
     if crb is not None:
         print(
             "Cramér-Rao bound (RMS): "

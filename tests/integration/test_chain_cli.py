@@ -120,7 +120,7 @@ def test_inconsistent_chain_data_refused_or_marked(tmp_path, capsys):
     [
         ("A X B", [], 2, "one '='"),
         ("A X B = Y C", [], 2, "stream C of 'A X B = Y C' in .*which has A, B"),
-        ("A X B = Y", ["--certify", "se3"], 2, "--certify se3 .*not yet available"),
+        ("A X B = Y", ["--certify", "se3", "--no-refine"], 2, "--certify se3 needs the ML"),
         ("A X B = Y", ["--noise-C", "0.1,0.5"], 2, "--noise-C` to name a stream"),
         ("A X B = Y", ["--init", "dq"], 2, "initializer of 'A X B = Y'"),
         ("A X B = Y", ["--objective", "frobenius"], 2, "--objective ml"),
@@ -132,6 +132,17 @@ def test_bad_input_one_line_exit_2(tmp_path, capsys, equation, extra, code, matc
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and err.startswith("axbycz: error: ")
     assert re.search(match, err), err
+
+
+@pytest.mark.parametrize("equation", ["A X B = Y", "A X = X B"])
+def test_certify_se3_for_a_chain(tmp_path, capsys, equation):
+    # the chain's SE(3) certificate (relax.sdp.chain_certify) on a noisy file: tight, in the basin
+    _, _, path = _write(tmp_path, equation, n=20)
+    cert = _json(capsys, path, "--chain", equation, "--certify", "se3")["diagnostics"]
+    cert = cert["certificate"]["se3"]
+    assert cert["tight"] and cert["estimate_in_basin"]
+    assert main(["calibrate", str(path), "--chain", equation, "--certify", "se3"]) == 0
+    assert "SE(3) certificate" in capsys.readouterr().out
 
 
 def test_too_few_measurements_undetermined(tmp_path, capsys):
