@@ -17,6 +17,12 @@ With a calibrated posterior each coverage rate is Binomial(N, 0.95) / N and
 :math:`\mu = 0` but with A's and C's noise unknown, where the scales are integrated out);
 ``method="emcee"`` the sampled posterior (equal-tailed quantiles, the sample mean and
 covariance).
+
+Any chain of :mod:`relax.chain` (``chain="A X B = Y"``, ``"A X = Y B"``, ``"A X = X B"``,
+``"A X B Y = Z C W D"``, ...): ``draw(seed)`` then gives the chain's streams (a
+:class:`relax.chain.ChainData` or a dict) and its true unknowns (k, 4, 4); the refiner is
+:func:`relax.chain.refine_chain`, the posterior :mod:`uncertainty.posterior.chain` (the measured
+stream's scales integrated out, or every stream's given), and :math:`d^2 \sim \chi^2_{6k}`.
 """
 
 from __future__ import annotations
@@ -33,6 +39,7 @@ from relax.noise import NoiseModel
 from relax.refiner import refine
 from relax.se3 import inverse_transform, log_se3
 
+from .chain_bound import as_chain, chain_laplace_covariance, chain_noise, parameter_names
 from .laplace import PARAMETER_NAMES, laplace_covariance
 from .posterior import PosteriorModel, sample_posterior
 
@@ -44,6 +51,7 @@ __all__ = [
     "binomial_bounds",
     "laplace_moments",
     "posterior_coverage",
+    "chain_trial",
 ]
 
 
@@ -69,8 +77,8 @@ def binomial_bounds(trials, p=0.95, prob=0.999):
     return binom.ppf(a, trials, p) / trials, binom.ppf(1 - a, trials, p) / trials
 
 
-def coverage_trial(draw, seed, noise=None, method="laplace", level=0.95, **sampler):
-    """One simulated data set: (inside (18,) bool, d2 float).
+def coverage_trial(draw, seed, noise=None, method="laplace", level=0.95, chain=None, **sampler):
+    """One simulated data set: (inside (p,) bool, d2 float), p = 18 for A X B = Y C Z.
 
     Parameters
     ----------
@@ -83,7 +91,12 @@ def coverage_trial(draw, seed, noise=None, method="laplace", level=0.95, **sampl
     method : {"laplace", "emcee"}
         ``"laplace"`` with B's scales unknown plugs in the refiner's estimates; with A's and
         C's unknown too it integrates the scales out as the posterior's Laplace does.
+    chain : str or relax.chain.Chain, optional
+        Another chain than A X B = Y C Z (:func:`chain_trial`); ``noise`` is then None (the
+        measured stream's scales unknown) or ``{stream: (rad, m)}``.
     """
+    if chain is not None and not as_chain(chain).is_default:
+        return chain_trial(draw, seed, chain, noise, method, level, **sampler)
     data, truth = draw(seed)
     noise = "B" if noise is None else noise
     # The refiner starts at the truth: it then finds the ML estimate without any initializer's
@@ -104,14 +117,53 @@ def coverage_trial(draw, seed, noise=None, method="laplace", level=0.95, **sampl
     return inside, d2
 
 
+def chain_trial(draw, seed, chain, noise=None, method="laplace", level=0.95, **sampler):
+    """One simulated data set of any chain: (inside (6k,) bool, d2 float).
+
+    Parameters
+    ----------
+    draw : callable
+        ``draw(seed) -> (ChainData or dict of streams, truth (k, 4, 4))``.
+    seed : int
+    chain : str or relax.chain.Chain
+    noise : mapping of str to (float, float), optional
+        Every noisy stream's scales (rad, m), given to the refiner and the posterior; None:
+        the measured stream's scales unknown (profiled by the refiner, integrated out by the
+        posterior; the other streams exact).
+    method : {"laplace", "emcee"}
+        ``"laplace"``: the inverse Fisher information at the estimate, at the given or the
+        refiner's profiled scales.
+    """
+    from relax.chain import ChainEstimate, chain_data, refine_chain
+
+    from .posterior.chain import sample_chain_posterior
+
+    data, truth = draw(seed)
+    data = chain_data(data)
+    chain = as_chain(chain, data.streams)
+    truth = np.asarray(truth, dtype=float)
+    noise = None if noise in (None, "B") else chain_noise(chain, noise)
+    start = ChainEstimate(chain.equation, dict(zip(chain.unknowns, truth, strict=True)), "truth")
+    est = refine_chain(data, chain, start, noise=noise)
+    if method == "laplace":
+        cov = chain_laplace_covariance(chain, data, est, noise)
+        d = truth_offsets(est, truth)
+        inside = np.abs(d) <= norm.ppf(0.5 + level / 2) * np.sqrt(np.diag(cov))
+        return inside, float(d @ np.linalg.solve(cov, d))
+    if method == "emcee":
+        post = sample_chain_posterior(data, chain, est, noise, rng=seed, **sampler)
+        return posterior_coverage(post, truth, level)
+    raise ValueError(f"Expected `method` 'laplace' or 'emcee', got {method!r}")
+
+
 def posterior_coverage(post, truth, level=0.95):
     """Whether the truth lies in each of a sampled posterior's intervals: (inside (18,), d2).
 
     Parameters
     ----------
-    post : uncertainty.posterior.Posterior
+    post : uncertainty.posterior.Posterior or uncertainty.posterior.chain.ChainPosterior
     truth : tuple of ndarray
-        The true ``(X, Y, Z)``, each (4, 4).
+        The true ``(X, Y, Z)``, each (4, 4) (a chain's unknowns in its order).
     level : float
         Of the equal-tailed intervals.
 
@@ -185,6 +237,7 @@ class CoverageResult:
     d2: np.ndarray
     wall_time: float
     names: tuple = PARAMETER_NAMES
+    chain: str = "A X B = Y C Z"
 
     @property
     def mean_d2(self) -> float:
@@ -192,15 +245,17 @@ class CoverageResult:
 
     @property
     def distance_ratio(self) -> float:
-        """Mean squared Mahalanobis distance over its calibrated value, 18 (1 when calibrated)."""
+        """Mean squared Mahalanobis distance over its calibrated value, the number of
+        coordinates (18 for A X B = Y C Z; 1 when calibrated)."""
         return self.mean_d2 / len(self.names)
 
     def part_rates(self) -> dict:
         """Mean coverage per unknown and part: ``{"X.rotation": rate, ..., "rotation": ...,
         "translation": ..., "overall": ...}``."""
-        rates = np.asarray(self.rates).reshape(3, 2, 3)
+        unknowns = tuple(dict.fromkeys(name.split(".")[0] for name in self.names))
+        rates = np.asarray(self.rates).reshape(len(unknowns), 2, 3)
         out = {}
-        for k, T in enumerate("XYZ"):
+        for k, T in enumerate(unknowns):
             for j, part in enumerate(("rotation", "translation")):
                 out[f"{T}.{part}"] = float(rates[k, j].mean())
         out["rotation"] = float(rates[:, 0].mean())
@@ -214,7 +269,15 @@ class CoverageResult:
 
 
 def coverage_check(
-    draw, sets=200, noise=None, method="laplace", level=0.95, seed=0, jobs=1, **sampler
+    draw,
+    sets=200,
+    noise=None,
+    method="laplace",
+    level=0.95,
+    seed=0,
+    jobs=1,
+    chain=None,
+    **sampler,
 ) -> CoverageResult:
     """Coverage of the ``level`` intervals and the mean squared Mahalanobis distance.
 
@@ -234,12 +297,21 @@ def coverage_check(
         Seeds of the data sets come from ``numpy.random.SeedSequence(seed)``.
     jobs : int
         Worker processes (-1: one per core).
+    chain : str or relax.chain.Chain, optional
+        Another chain than A X B = Y C Z (:func:`chain_trial`): ``draw(seed)`` gives its
+        streams and true unknowns, ``noise`` is None or ``{stream: (rad, m)}``.
     **sampler
         Passed to :func:`uncertainty.posterior.sample_posterior` (``method="emcee"``).
     """
     if int(sets) < 1:
         raise ValueError(f"Expected `sets` >= 1, got {sets!r}")
-    if (
+    names, equation = PARAMETER_NAMES, "A X B = Y C Z"
+    if chain is not None and not as_chain(chain).is_default:
+        chain = as_chain(chain)
+        names, equation = parameter_names(chain), chain.equation
+        if noise not in (None, "B"):
+            chain_noise(chain, noise)  # checked before the work starts
+    elif (
         noise is not None
         and not isinstance(noise, NoiseModel)
         and noise not in ("auto", "B", "ABC")
@@ -255,7 +327,9 @@ def coverage_check(
         import os
 
         jobs = os.cpu_count() or 1
-    trial = partial(coverage_trial, draw, noise=noise, method=method, level=level, **sampler)
+    trial = partial(
+        coverage_trial, draw, noise=noise, method=method, level=level, chain=chain, **sampler
+    )
     if jobs > 1:
         from concurrent.futures import ProcessPoolExecutor
 
@@ -272,4 +346,6 @@ def coverage_check(
         rates=inside.mean(axis=0),
         d2=d2,
         wall_time=time.perf_counter() - t0,
+        names=names,
+        chain=equation,
     )

@@ -97,11 +97,12 @@ def _log_fast(R, t):
 
 
 def _log_haar(delta):
-    r"""Log-density (K,) of the Haar measure of :math:`SE(3)^3` in right-perturbation coordinates.
+    r"""Log-density (K,) of the Haar measure of :math:`SE(3)^k` in right-perturbation coordinates
+    ``delta`` (K, 6k) (k = 3 here; any chain's unknowns in :mod:`.chain`).
 
     :math:`\det J_r(\xi) = \det J_r^{SO(3)}(\omega)^2 = \big(2(1-\cos\theta)/\theta^2\big)^2`.
     """
-    th2 = np.sum(delta.reshape(-1, 3, 6)[:, :, :3] ** 2, axis=-1)
+    th2 = np.sum(delta.reshape(len(delta), -1, 6)[:, :, :3] ** 2, axis=-1)
     th = np.sqrt(th2)
     small = th < 1e-3
     ths = np.where(small, 1.0, th)
