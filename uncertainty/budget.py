@@ -190,12 +190,17 @@ class Budget:
             ("total, root-sum-square", self.total_95),
         ]
 
+    @property
+    def frame_meaning(self) -> str:
+        """What the frame is and how the point is predicted (:data:`FRAMES`)."""
+        return FRAMES[self.frame]
+
     def to_dict(self):
         w = self.worst_pose
         return {
             "target_m": list(self.target),
             "frame": self.frame,
-            "frame_meaning": FRAMES[self.frame],
+            "frame_meaning": self.frame_meaning,
             "calibration_95_mm": self.calibration_95,
             "median_calibration_95_mm": self.median_calibration_95,
             "linear_calibration_95_mm": self.linear_95,
@@ -369,6 +374,13 @@ def accuracy_budget(
     -------
     Budget
     """
+    if type(posterior).__name__ == "ChainPosterior":
+        # the frames T, F2, B2, E and the robot and tracker terms are A X B = Y C Z's
+        raise ValueError(
+            f"Expected a Posterior of 'A X B = Y C Z', got one of {posterior.chain!r}: its "
+            f"budget is uncertainty.chain_budget.chain_accuracy_budget (a frame written as a "
+            f"prefix of a side of the chain, given tracker and robot bounds)"
+        )
     if not isinstance(posterior, Posterior):
         raise ValueError(f"Expected `posterior` to be a Posterior, got {type(posterior).__name__}")
     if not isinstance(data, CalibrationData):

@@ -25,9 +25,12 @@ right), and the factor that makes the region hold on these data is
 :math:`c = \sqrt{q_{0.95}(d^2)/\chi^2_{3,0.95}}` (every predictive covariance times
 :math:`c^2`).
 
-The chain is reached through :class:`Chain` (fit, Laplace, posterior draws, predictive
-moments of one measurement): today only :data:`AXB_YCZ` exists; a chain engine for other
-closed chains replaces these functions and nothing else here.
+Any chain of :mod:`relax.chain` is validated the same way (``chain="A X B = Y"``, ...): its
+measured stream S is held out and predicted, :math:`\hat S_i` the chain solved for it at the
+training estimate, :math:`J_i` the kernel's Jacobian and :math:`\Sigma_i` the per-stream noise
+model (:func:`relax.chain.problem.stream_covariances`, the measured stream's scales profiled by
+the refiner, or the posterior draws' mean). A X B = Y C Z keeps its own route (the default
+pipeline, A's and C's noise chosen by the refiner's score test): its results are unchanged.
 """
 
 from __future__ import annotations
@@ -47,11 +50,10 @@ from relax.quality import estimate_findings, judge
 from relax.residuals import tangent_residuals
 from relax.units import DEG_PER_RAD, MM_PER_M
 
+from .chain_bound import as_chain, recorded_chain_noise
 from .coverage import laplace_moments
 
 __all__ = [
-    "Chain",
-    "AXB_YCZ",
     "RESIDUALS_NOTE",
     "Validation",
     "split_indices",
@@ -112,23 +114,63 @@ def _predictive(test, estimate, noise, mean=None, cov=None, draws=None):
     return r, -shift.mean(axis=0), S + np.einsum("smi,smj->mij", c, c) / max(len(draws) - 1, 1)
 
 
-@dataclass(frozen=True)
-class Chain:
-    """The functions validation calls; a chain engine for other closed chains replaces them.
+# -- any other chain: relax.chain ---------------------------------------------------------------
+def _chain_fit(chain):
+    from relax.chain import calibrate_chain
 
-    Attributes
-    ----------
-    name : str
-    fit : callable
-        ``fit(train, init) -> Estimate``.
-    laplace : callable
-        ``laplace(train, estimate) -> (mean (p,), cov (p, p), noise)``.
-    draws : callable
-        ``draws(train, estimate, rng) -> (delta (S, p), estimate, noise)``: posterior draws.
-    predictive : callable
-        ``predictive(test, estimate, noise, mean=, cov=, draws=) -> (r (m, 6), mean (m, 6),
-        cov (m, 6, 6))``: the held-out sensor's residual in its tangent space (rotation first)
-        and its predictive moments.
+    return lambda train, init: calibrate_chain(train, chain, init=init)
+
+
+def _chain_laplace(train, estimate):
+    """(mean (6k,), cov (6k, 6k), scales) on the training part: the refiner's covariance at its
+    profiled scales (:func:`uncertainty.chain_bound.chain_laplace_covariance` gives the same)."""
+    return np.zeros(len(estimate.covariance)), estimate.covariance, recorded_chain_noise(estimate)
+
+
+def _chain_draws(chain):
+    def draws(train, estimate, rng, max_draws=2000):
+        from .posterior.chain import sample_chain_posterior
+
+        post = sample_chain_posterior(train, chain, estimate, rng=rng)
+        S = len(post.samples)
+        picked = post.samples[np.linspace(0, S - 1, min(S, max_draws)).astype(int)]
+        # the predictive noise is the draws' mean variance of the measured stream
+        v = np.sqrt(np.mean(post.noise_samples**2, axis=0))
+        return picked, post.estimate, {chain.measured: (float(v[0]), float(v[1]))}
+
+    return draws
+
+
+def _chain_predictive(chain):
+    def predictive(test, estimate, noise, mean=None, cov=None, draws=None):
+        from relax.chain import ChainKernel
+        from relax.chain.problem import stream_covariances
+
+        streams = test.require(chain)
+        kernel = ChainKernel(chain, streams)
+        Ts = estimate.transforms
+        r, J, _ = kernel.evaluate(Ts)
+        S = stream_covariances(kernel, Ts, streams, noise)
+        if draws is None:
+            return r, -J @ mean, S + J @ cov @ J.transpose(0, 2, 1)
+        from .posterior.chain import ChainPosteriorModel
+
+        shift = ChainPosteriorModel(chain, test, estimate).residuals(draws) - r[None]
+        c = shift - shift.mean(axis=0)
+        return r, -shift.mean(axis=0), S + np.einsum("smi,smj->mij", c, c) / max(len(draws) - 1, 1)
+
+    return predictive
+
+
+@dataclass(frozen=True)
+class _Route:
+    """What validation calls of a chain: fit, Laplace, posterior draws, predictive moments.
+
+    ``fit(train, init) -> estimate``; ``laplace(train, estimate) -> (mean (p,), cov (p, p),
+    noise)``; ``draws(train, estimate, rng) -> (delta (S, p), estimate, noise)``;
+    ``predictive(test, estimate, noise, mean=, cov=, draws=) -> (r (m, 6), mean (m, 6),
+    cov (m, 6, 6))``: the held-out stream's residual in its tangent space (rotation first) and
+    its predictive moments.
     """
 
     name: str
@@ -136,10 +178,37 @@ class Chain:
     laplace: Callable
     draws: Callable
     predictive: Callable
+    default: bool
 
 
-#: A X B = Y C Z, held-out B predicted (the only chain the toolkit has today).
-AXB_YCZ = Chain("A X B = Y C Z", _fit, _laplace, _posterior_draws, _predictive)
+def _route(chain, data):
+    """The route of ``chain`` (an equation or a :class:`relax.chain.Chain`) on ``data``."""
+    from relax.chain import ChainData, chain_data
+
+    if chain is None or as_chain(chain).is_default:
+        streams = data.streams if isinstance(data, ChainData) else data
+        if isinstance(streams, dict) and {"A", "B", "C"} <= set(streams):
+            # the dual-robot pipeline reads a CalibrationData (joint rows)
+            data = CalibrationData(A=streams["A"], B=streams["B"], C=streams["C"])
+        if not isinstance(data, CalibrationData):
+            raise ValueError(
+                f"Expected `data` to be a CalibrationData for 'A X B = Y C Z', got "
+                f"{type(data).__name__}"
+            )
+        route = _Route("A X B = Y C Z", _fit, _laplace, _posterior_draws, _predictive, True)
+        return route, data
+    data = chain_data(data)
+    chain = as_chain(chain, data.streams)
+    data.require(chain)
+    route = _Route(
+        chain.equation,
+        _chain_fit(chain),
+        _chain_laplace,
+        _chain_draws(chain),
+        _chain_predictive(chain),
+        False,
+    )
+    return route, data
 
 
 # -- splits ----------------------------------------------------------------------------------------
@@ -224,7 +293,7 @@ class Validation:
     posterior: str
     level: float
     cpu_time: float
-    chain: str = AXB_YCZ.name
+    chain: str = "A X B = Y C Z"
     seed: object = None
     notes: tuple = ()
     per_split: tuple = field(default_factory=tuple)
@@ -409,20 +478,20 @@ class Validation:
 
 
 def validate(
-    data: CalibrationData,
+    data,
     splits=10,
     fraction=None,
     init="auto",
     posterior="laplace",
     level=0.95,
     rng=0,
-    chain: Chain = AXB_YCZ,
+    chain="A X B = Y C Z",
 ) -> Validation:
     """Cross-validate a calibration's stated uncertainty on held-out measurements.
 
     Parameters
     ----------
-    data : CalibrationData
+    data : CalibrationData, or ChainData (a dict of streams) for another chain
         Its joint measurements are split; held-still groups stay in every training part.
     splits : int
         K folds, or K random splits with ``fraction``.
@@ -436,18 +505,20 @@ def validate(
         The stated credible level of the predictive region.
     rng : int or numpy.random.Generator
         Seeds the splits (and the sampler).
-    chain : Chain
+    chain : str or relax.chain.Chain
+        ``"A X B = Y C Z"`` (the default pipeline), or any chain of :mod:`relax.chain`
+        (``"A X B = Y"``, ``"A X = Y B"``, ``"A X = X B"``, ``"A X B Y = Z C W D"``...): its
+        measured stream is held out and predicted.
 
     Returns
     -------
     Validation
     """
-    if not isinstance(data, CalibrationData):
-        raise ValueError(f"Expected `data` to be a CalibrationData, got {type(data).__name__}")
     if posterior not in ("laplace", "emcee"):
         raise ValueError(f"Expected `posterior` 'laplace' or 'emcee', got {posterior!r}")
     if not 0 < level < 1:
         raise ValueError(f"Expected `level` in (0, 1), got {level!r}")
+    chain, data = _route(chain, data)
     seed = rng if isinstance(rng, int | None) else None
     rng = np.random.default_rng(rng)
     t0 = time.process_time()
@@ -474,8 +545,9 @@ def validate(
             -1,
         )
         parts.append((te, np.full(len(te), s), r, m, S, d2))
-        # Each training part's fit judged as `calibrate` judges it (relax.quality.judge).
-        judged = judge(estimate_findings(train, est), est).verdict
+        # Each training part's fit judged as `calibrate` judges it (relax.quality.judge); the
+        # findings are of A X B = Y C Z's fit (another chain's fit is not judged here).
+        judged = judge(estimate_findings(train, est), est).verdict if chain.default else None
         per_split.append(
             {"train": int(len(tr)), "test": int(len(te)), "method": est.method, "verdict": judged}
         )

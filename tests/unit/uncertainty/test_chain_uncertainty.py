@@ -148,17 +148,54 @@ def test_emcee_coverage_fast():
     assert r.rates.mean() > 0.8, _stated(r)
 
 
-def test_chain_posterior_samples_the_laplace_shape():
-    """A X B = Y (12 coordinates), n = 30: the posterior's sd within 0.9-1.3 of the Laplace
-    approximation's (integrating the scales out widens it a little: Student-t like, 3n = 90
-    degrees of freedom), converged, its noise draws around the true scales."""
+@pytest.fixture(scope="module")
+def eye_in_hand():
+    """A X B = Y (12 coordinates), n = 30, and its sampled posterior."""
     streams, _ = chain_set(7, "A X B = Y", n=30)
-    post = sample_chain_posterior(streams, "A X B = Y", rng=0)
+    return streams, sample_chain_posterior(streams, "A X B = Y", rng=0)
+
+
+def test_chain_posterior_samples_the_laplace_shape(eye_in_hand):
+    """The posterior's sd within 0.9-1.3 of the Laplace approximation's (integrating the
+    scales out widens it a little: Student-t like, 3n = 90 degrees of freedom), converged,
+    its noise draws around the true scales."""
+    streams, post = eye_in_hand
     ratio = np.sqrt(np.diag(post.cov) / np.diag(post.laplace))
     assert post.converged and np.all((ratio > 0.9) & (ratio < 1.3)), ratio
     sr, st = np.median(post.noise_samples, axis=0)
     assert 0.7 < sr / CAMERA[0] < 1.3 and 0.7 < st / CAMERA[1] < 1.3, (sr, st)
     assert len(post.transforms) == 2 and post.intervals()[0]["name"] == "X.wx"
+
+
+def test_budget_of_a_camera_point(eye_in_hand):
+    """A point 0.3 m in front of the camera ({A X}: A_i X p): the draws' 95 % radial bound
+    against the Laplace covariance propagated linearly (central differences of the point),
+    within 15 % (the posterior is 0.9-1.3 times as wide); given bounds add by root-sum-square;
+    a point on the target ({Y}) is the same at every measurement."""
+    from uncertainty.chain_budget import chain_accuracy_budget, chain_frames
+
+    streams, post = eye_in_hand
+    assert set(chain_frames("A X B = Y")) == {"A X", "A X B", "Y"}
+    b = chain_accuracy_budget(post, streams, [0.0, 0.0, 0.3], "A X", tracker_95_mm=0.4, rng=0)
+    assert 0.85 < b.calibration_95 / b.linear_95 < 1.15, (b.calibration_95, b.linear_95)
+    assert b.total_95 == pytest.approx(np.hypot(b.calibration_95, 0.4))
+    assert b.to_dict()["frame_meaning"] == "predicted as A X p" and b.to_dict()["chain"]
+    y = chain_accuracy_budget(post, streams, [0.1, 0.0, 0.0], "Y", rng=0)
+    np.testing.assert_allclose(y.per_pose[:, 0], y.per_pose[0, 0])
+    assert 0.85 < y.calibration_95 / y.linear_95 < 1.15
+
+
+def test_budget_refusals(eye_in_hand):
+    from uncertainty.budget import accuracy_budget
+    from uncertainty.chain_budget import chain_accuracy_budget
+
+    streams, post = eye_in_hand
+    with pytest.raises(ValueError, match="prefix"):
+        chain_accuracy_budget(post, streams, [0, 0, 0.1], "A")  # no unknown: no calibration term
+    with pytest.raises(ValueError, match="prefix"):
+        chain_accuracy_budget(post, streams, [0, 0, 0.1], "X B")
+    with pytest.raises(ValueError, match="chain_accuracy_budget"):
+        accuracy_budget(post, None, [0, 0, 0.1])
 
 
 def test_bad_chain_arguments():

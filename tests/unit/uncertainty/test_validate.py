@@ -7,7 +7,7 @@ from scipy.stats import binomtest, chi2, t
 from relax.io import load_nao
 from studies.simulate import ABC, B_ONLY, Noise, simulate
 from uncertainty.coverage import binomial_bounds
-from uncertainty.validate import AXB_YCZ, Chain, clopper_pearson, split_indices, validate
+from uncertainty.validate import clopper_pearson, split_indices, validate
 
 #: Heavy tails planted: Student's t with 4 degrees of freedom on B, B_ONLY's standard deviations.
 HEAVY = Noise(B=B_ONLY.B, distribution="student-t")
@@ -129,17 +129,51 @@ def test_random_splits_count_distinct_measurements():
     assert len(v.index) == 45 and v.trials == len(np.unique(v.index)) <= 30
 
 
-def test_the_chain_is_replaceable():
-    calls = []
-
-    def fit(train, init):
-        calls.append(train.n)
-        return AXB_YCZ.fit(train, init)
-
-    chain = Chain("A X B = Y C Z, counted", fit, AXB_YCZ.laplace, AXB_YCZ.draws, AXB_YCZ.predictive)
+def test_the_dual_robot_chain_by_name_is_the_default():
     sim = simulate(24, 20, B_ONLY, rng=5)
-    v = validate(sim.data, 3, rng=0, chain=chain)
-    assert calls == [16, 16, 16] and v.chain == chain.name
+    a = validate(sim.data, 3, rng=0)
+    b = validate(sim.data, 3, rng=0, chain="A X B = Y C Z")
+    np.testing.assert_array_equal(a.d2, b.d2)
+    assert b.chain == "A X B = Y C Z" and b.per_split[0]["verdict"] is not None
+
+
+@pytest.mark.parametrize("equation", ["A X B = Y", "A X B Y = Z C W D"])
+def test_predictive_coverage_of_another_chain(equation):
+    """Another chain through relax.chain (the measured stream held out), its model right:
+    8 sets x 40 held-out predictions = 320 per part, the 95 % region's coverage in
+    Binomial(320, 0.95)'s 99.9 % acceptance region, the PIT mean within 4 sd of 0.5."""
+    from test_chain_uncertainty import chain_set
+
+    d2 = []
+    for s in range(8):
+        streams, _ = chain_set(100 + s, equation, n=40)
+        v = validate(streams, 4, rng=s, chain=equation)
+        assert v.chain == equation and len(v.index) == 40
+        d2.append(v.d2)
+    d2 = np.concatenate(d2)
+    lo, hi = binomial_bounds(len(d2), 0.95, 0.999)
+    cover = np.mean(d2 <= chi2.ppf(0.95, 3), axis=0)
+    assert np.all((cover >= lo) & (cover <= hi)), (cover, lo, hi)
+    pit = chi2.cdf(d2, 3).mean(axis=0)
+    assert np.all(np.abs(pit - 0.5) < 4 * np.sqrt(1 / 12 / len(d2))), pit
+
+
+def test_another_chain_with_the_posterior():
+    """A X = Y B with emcee draws on 2 folds of 24: every held-out prediction made, and most
+    (>= 75 % of 24 per part; 95 % expected, P(< 75 %) < 1e-4) inside the predictive region."""
+    from test_chain_uncertainty import chain_set
+
+    streams, _ = chain_set(9, "A X = Y B", n=24)
+    v = validate(streams, 2, posterior="emcee", rng=0, chain="A X = Y B")
+    assert v.d2.shape == (24, 2) and np.all(v.coverage() >= 0.75), v.coverage()
+
+
+def test_the_dual_robot_chain_needs_its_streams():
+    from test_chain_uncertainty import chain_set
+
+    streams, _ = chain_set(0, "A X B = Y", n=12)
+    with pytest.raises(ValueError, match="CalibrationData"):
+        validate(streams, 3)
 
 
 @pytest.mark.slow
