@@ -24,6 +24,7 @@ import numpy as np
 from relax.chain import Chain, ChainKernel
 from relax.chain.problem import stream_covariances
 from relax.noise import NoiseModel
+from relax.units import m_to_mm, rad_to_deg
 
 __all__ = [
     "parameter_names",
@@ -34,6 +35,7 @@ __all__ = [
     "noise_free_streams",
     "recorded_chain_noise",
     "as_chain",
+    "chain_bound_report",
 ]
 
 _COORDS = ("wx", "wy", "wz", "vx", "vy", "vz")
@@ -194,3 +196,49 @@ def recorded_chain_noise(estimate) -> dict:
             "(diagnostics['noise']['scales']); pass `noise`"
         )
     return {k: tuple(v) for k, v in record.items() if v is not None}
+
+
+def chain_bound_report(chain, data, estimate, noise=None) -> dict:
+    """The Cramér–Rao bound of a chain's design at an estimate, JSON-ready.
+
+    The truth being unknown, the bound is evaluated at ``estimate`` with the measured knowns
+    (the measured stream solved from them), as :func:`uncertainty.laplace.bound_report` does for
+    A X B = Y C Z.
+
+    Parameters
+    ----------
+    chain : str or Chain
+    data : ChainData or mapping of str to ndarray, shape (n, 4, 4)
+    estimate : relax.chain.ChainEstimate
+    noise : mapping of str to (float, float), optional
+        Default: the refiner's recorded scales.
+
+    Returns
+    -------
+    dict
+        ``chain``, ``covariance`` (6k x 6k nested lists, rad and m, order ``parameters``),
+        ``parameters``, ``noise`` (rad, m per stream) and ``summary``: per unknown the expected
+        squared errors and their square roots in degrees and millimetres.
+    """
+    streams = dict(getattr(data, "streams", data))
+    chain = as_chain(chain, streams)
+    noise = chain_noise(chain, recorded_chain_noise(estimate) if noise is None else noise)
+    crb = chain_cramer_rao_bound(chain, streams, estimate.transforms, noise)
+    summary = {}
+    for k, name in enumerate(chain.unknowns):
+        b = crb[6 * k : 6 * k + 6, 6 * k : 6 * k + 6]
+        rot, trans = float(np.trace(b[:3, :3])), float(np.trace(b[3:, 3:]))
+        summary[name] = {
+            "rotation_sq_rad2": rot,
+            "translation_sq_m2": trans,
+            "rotation_rms_deg": float(rad_to_deg(np.sqrt(rot))),
+            "translation_rms_mm": float(m_to_mm(np.sqrt(trans))),
+        }
+    return {
+        "chain": chain.equation,
+        "covariance": crb.tolist(),
+        "parameters": list(parameter_names(chain)),
+        "noise": {k: list(v) for k, v in noise.items()},
+        "noise_units": "rad, m (per-axis standard deviations)",
+        "summary": summary,
+    }

@@ -111,6 +111,27 @@ def test_bound_is_the_spread_of_the_ml_estimate(equation):
     assert abs(np.mean(d2) - p) < 4 * np.sqrt(2 * p / 40), np.mean(d2)
 
 
+def test_bound_report_of_a_chain():
+    """The JSON report: the bound at the estimate, one summary per unknown, its rotation RMS
+    the square root of the trace of the rotation block."""
+    from uncertainty.chain_bound import chain_bound_report
+
+    streams, truth = chain_set(4, "A X = Y B")
+    est = refine_chain(
+        ChainData(streams),
+        Chain.parse("A X = Y B"),
+        ChainEstimate("A X = Y B", dict(zip("XY", truth)), "truth"),
+    )
+    rep = chain_bound_report("A X = Y B", streams, est)
+    cov = np.array(rep["covariance"])
+    assert set(rep["summary"]) == {"X", "Y"} and cov.shape == (12, 12)
+    assert rep["summary"]["Y"]["rotation_rms_deg"] == pytest.approx(
+        np.degrees(np.sqrt(np.trace(cov[6:9, 6:9])))
+    )
+    # at the ML estimate the bound (measured stream solved noise-free) is close to the Laplace
+    np.testing.assert_allclose(np.diag(cov), np.diag(est.covariance), rtol=0.1)
+
+
 def test_laplace_is_the_refiners_covariance():
     """At the refiner's recorded (profiled) scales the Laplace covariance is the refiner's own
     (two routes to the information: the solver's normal equations and the kernel's Jacobian)."""
@@ -220,7 +241,12 @@ def test_emcee_coverage_per_chain(equation):
     92-98 %, every coordinate in Binomial(100, 0.95)'s 99.9 % region (0.88-0.99), the mean d2
     within 4 sd of 6k."""
     r = coverage_check(
-        partial(chain_set, equation=equation, n=20), 100, method="emcee", chain=equation, seed=20
+        partial(chain_set, equation=equation, n=20),
+        100,
+        method="emcee",
+        chain=equation,
+        seed=20,
+        check_every=50,
     )
     print(_stated(r))
     p = len(r.names)
@@ -228,3 +254,16 @@ def test_emcee_coverage_per_chain(equation):
     assert 0.92 <= r.rates.mean() <= 0.98, _stated(r)
     assert np.all((r.rates >= lo) & (r.rates <= hi)), _stated(r)
     assert abs(r.mean_d2 - p) < 4 * np.sqrt(2 * p / 100), _stated(r)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("equation", CHAINS)
+def test_laplace_coverage_1000_sets_per_chain(equation):
+    """Laplace (the refiner's profiled scales) over 1000 sets at n = 20: every coordinate's
+    coverage in 92-98 %, the mean d2 within 4 sd (sqrt(12k / 1000)) plus the plug-in scales'
+    small-sample excess (they are the ML estimates, about p / 3n low in variance: 5 % here)."""
+    r = coverage_check(partial(chain_set, equation=equation, n=20), 1000, chain=equation, seed=30)
+    print(_stated(r))
+    p = len(r.names)
+    assert np.all((r.rates >= 0.92) & (r.rates <= 0.98)), _stated(r)
+    assert abs(r.mean_d2 - p) < 4 * np.sqrt(2 * p / 1000) + 0.05 * p, _stated(r)
