@@ -260,10 +260,12 @@ def test_emcee_coverage_per_chain(equation):
 @pytest.mark.parametrize("equation", CHAINS)
 def test_laplace_coverage_1000_sets_per_chain(equation):
     """Laplace (the refiner's profiled scales) over 1000 sets at n = 20: every coordinate's
-    coverage in 92-98 %, the mean d2 within 4 sd (sqrt(12k / 1000)) plus the plug-in scales'
-    small-sample excess (they are the ML estimates, about p / 3n low in variance: 5 % here)."""
+    coverage in 92-98 %, the mean d2 within 4 sd of p nu / (nu - 2), its value where each
+    coordinate is Student-t with nu = 3n - p / 2 degrees of freedom (the scales estimated from
+    the residuals: 3n per part, p / 2 of them spent on the fit); 4 sd = 4 sqrt(2p / 1000)."""
     r = coverage_check(partial(chain_set, equation=equation, n=20), 1000, chain=equation, seed=30)
     print(_stated(r))
     p = len(r.names)
+    nu = 3 * 20 - p / 2
     assert np.all((r.rates >= 0.92) & (r.rates <= 0.98)), _stated(r)
-    assert abs(r.mean_d2 - p) < 4 * np.sqrt(2 * p / 1000) + 0.05 * p, _stated(r)
+    assert abs(r.mean_d2 - p * nu / (nu - 2)) < 4 * np.sqrt(2 * p / 1000), _stated(r)
