@@ -27,7 +27,6 @@ from __future__ import annotations
 from functools import cache
 
 import numpy as np
-import scipy.sparse as sp
 
 from ..quaternion import (
     quaternion_from_matrix,
@@ -38,6 +37,7 @@ from ..quaternion import (
 
 __all__ = [
     "measurement_vectors",
+    "quaternion_vectors",
     "cost_matrix",
     "moment_classes",
     "complement_basis",
@@ -59,7 +59,11 @@ def measurement_vectors(A, B, C):
     They satisfy
     :math:`m_i^\top(q_X\otimes q_Y\otimes q_Z) = \langle q_A q_X q_B, q_Y q_C q_Z\rangle`.
     """
-    qA, qB, qC = (quaternion_from_matrix(T[:, :3, :3]) for T in (A, B, C))
+    return quaternion_vectors(*(quaternion_from_matrix(T[:, :3, :3]) for T in (A, B, C)))
+
+
+def quaternion_vectors(qA, qB, qC):
+    """:func:`measurement_vectors` from the unit quaternions (n, 4) of A, B and C."""
     P = quaternion_left_matrix(qA) @ quaternion_right_matrix(qB)  # q_A a q_B = P a
     E = np.eye(4)
     G = quaternion_multiply(
@@ -87,14 +91,19 @@ def moment_classes():
 
 
 def project_L(M):
-    """Orthogonal projection of a symmetric (64, 64) matrix onto the structured subspace.
+    """Orthogonal projection of a symmetric (64, 64) matrix, or of a stack (..., 64, 64), onto
+    the structured subspace.
 
     Each entry becomes the mean of its moment class.
     """
-    mom = moment_classes()
-    sums = np.bincount(mom.ravel(), weights=M.ravel(), minlength=N_MOMENTS)
-    counts = np.bincount(mom.ravel(), minlength=N_MOMENTS)
-    return (sums / counts)[mom]
+    mom = moment_classes().ravel()
+    M = np.asarray(M, float)
+    flat = M.reshape(-1, DIM * DIM)
+    h = flat.shape[0]
+    index = (mom[None] + N_MOMENTS * np.arange(h)[:, None]).ravel()
+    sums = np.bincount(index, weights=flat.ravel(), minlength=N_MOMENTS * h)
+    counts = np.bincount(mom, minlength=N_MOMENTS)
+    return (sums.reshape(h, N_MOMENTS) / counts)[:, moment_classes()].reshape(M.shape)
 
 
 @cache
@@ -140,8 +149,8 @@ def _runs(sorted_labels):
 def complement_matrix(mu):
     """The symmetric (64, 64) matrix ``sum_k mu_k E_k`` of the complement."""
     k, p, q, c = complement_basis()
-    N = np.zeros((DIM, DIM))
-    np.add.at(N, (p, q), mu[k] * c)
+    # bincount: the same sums as np.add.at, in the same order, without its per-entry overhead
+    N = np.bincount(p * DIM + q, weights=mu[k] * c, minlength=DIM * DIM).reshape(DIM, DIM)
     return N + N.T
 
 
@@ -152,12 +161,13 @@ def complement_coordinates(M):
 
 
 def complement_times(u):
-    """Sparse (64, 1080) matrix ``J`` with ``J mu = N(mu) u``."""
+    """The (64, 1080) matrix ``J`` with ``J mu = N(mu) u`` (dense: 0.5 MB, and its products cost
+    less than scipy.sparse's construction did, 5 of 13 ms of the ``sdp`` initializer at n = 120)."""
     k, p, q, c = complement_basis()
-    rows = np.r_[p, q]
-    cols = np.r_[k, k]
+    m = int(k.max()) + 1
+    index = np.r_[p * m + k, q * m + k]
     vals = np.r_[c * u[q], c * u[p]]
-    return sp.csr_matrix((vals, (rows, cols)), shape=(DIM, int(k.max()) + 1))
+    return np.bincount(index, weights=vals, minlength=DIM * m).reshape(DIM, m)
 
 
 def product_vector(RX, RY, RZ):
