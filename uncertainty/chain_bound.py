@@ -21,8 +21,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from relax.chain import Chain, ChainKernel
-from relax.chain.problem import stream_covariances
+from relax.chain import Chain
+from relax.chain.information import measurement_information, predicted_streams
 from relax.noise import NoiseModel
 from relax.units import m_to_mm, rad_to_deg
 
@@ -115,13 +115,8 @@ def chain_fisher_information(chain, streams, Ts, noise) -> np.ndarray:
         See :func:`chain_noise`.
     """
     chain = as_chain(chain, streams)
-    Ts = np.asarray(Ts, dtype=float)
-    kernel = ChainKernel(chain, streams)
-    _, J, _ = kernel.evaluate(Ts)
-    Sigma = stream_covariances(kernel, Ts, streams, chain_noise(chain, noise))
-    L = np.linalg.cholesky(Sigma)
-    W = np.linalg.solve(L, J).reshape(-1, J.shape[-1])
-    return W.T @ W
+    scales = chain_noise(chain, noise)
+    return measurement_information(chain, streams, np.asarray(Ts, dtype=float), scales).sum(0)
 
 
 def _invert(info, chain, what):
@@ -138,12 +133,7 @@ def _invert(info, chain, what):
 
 def noise_free_streams(chain, streams, truth) -> dict:
     """``streams`` with the measured one replaced by the chain solved at ``truth`` (k, 4, 4)."""
-    chain = as_chain(chain)
-    n = len(next(iter(streams.values())))
-    out = {k: np.asarray(v, dtype=float) for k, v in streams.items()}
-    out[chain.measured] = np.broadcast_to(np.eye(4), (n, 4, 4)).copy()
-    out[chain.measured] = ChainKernel(chain, out).predict(np.asarray(truth, dtype=float))
-    return out
+    return predicted_streams(as_chain(chain), streams, truth)
 
 
 def chain_cramer_rao_bound(chain, streams, truth, noise) -> np.ndarray:
