@@ -146,10 +146,13 @@ def test_certify_se3_for_a_chain(tmp_path, capsys, equation):
 
 
 def test_too_few_measurements_undetermined(tmp_path, capsys):
-    _, _, path = _write(tmp_path, "A X B Y = Z C W D", n=12)
+    # 3 poses (18 equations) for 24 unknowns: the linear form needs 18 poses, the SDP's
+    # translations are undetermined; both reasons named, exit 4
+    _, _, path = _write(tmp_path, "A X B Y = Z C W D", n=3)
     assert main(["calibrate", str(path), "--chain", "A X B Y = Z C W D"]) == 4
     err = capsys.readouterr().err
     assert err.startswith("axbycz: error: ") and "at least 18 measurements" in err
+    assert "undetermined" in err
 
 
 @pytest.mark.parametrize(
