@@ -181,13 +181,24 @@ _NOT_FOR_CHAINS = {
 }
 
 
-def calibrate_chain_command(args, chain):
-    """``axbycz calibrate FILE --chain EQUATION``: exit status as every command's."""
+def judged_chain_estimate(args, chain, data, **options):
+    """A chain's fit of ``data`` and its verdict, refused or marked as ``calibrate`` does it:
+    ``(estimate, verdict, go_on)`` (the chain's twin of ``posterior.judged_estimate``)."""
     from relax.calibrate import calibrate
     from relax.chain.quality import chain_findings
     from relax.errors import InconsistentDataWarning
     from relax.quality import judge
+    from relax.registry import AUTO
 
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", InconsistentDataWarning)  # the verdict reports it
+        est = calibrate(data, chain=chain, init=getattr(args, "init", AUTO), **options)
+    verdict = judge(chain_findings(data, est), est)
+    return est, verdict, refuse_or_mark(verdict, args.accept_inconsistent, est)
+
+
+def calibrate_chain_command(args, chain):
+    """``axbycz calibrate FILE --chain EQUATION``: exit status as every command's."""
     for key, what in _NOT_FOR_CHAINS.items():
         if getattr(args, key, None):
             raise ValueError(
@@ -206,18 +217,10 @@ def calibrate_chain_command(args, chain):
         )
     chain, data = load_chain(args.file, chain.equation)
     noise = chain_noise(args, chain)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", InconsistentDataWarning)  # the verdict reports it
-        est = calibrate(
-            data,
-            chain=chain,
-            init=args.init,
-            refine=not args.no_refine,
-            noise=noise,
-            robust=args.robust,
-        )
-    verdict = judge(chain_findings(data, est), est)
-    if not refuse_or_mark(verdict, args.accept_inconsistent, est):
+    est, verdict, go_on = judged_chain_estimate(
+        args, chain, data, refine=not args.no_refine, noise=noise, robust=args.robust
+    )
+    if not go_on:
         return verdict.exit_code
     if getattr(args, "certify", None) == "se3":
         from relax.sdp.chain_certify import certify_chain

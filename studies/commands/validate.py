@@ -15,7 +15,7 @@ import time
 
 import numpy as np
 
-from ._chain import add_chain_argument, refuse_chain
+from ._chain import add_chain_argument, judged_chain_estimate, load_chain, other_chain
 from ._common import (
     INCONSISTENT_MARK,
     add_accept_argument,
@@ -36,7 +36,7 @@ ORDER = 32
 
 
 def add_arguments(p):
-    add_chain_argument(p, served=False)
+    add_chain_argument(p)
     add_data_argument(p)
     p.add_argument(
         "--splits",
@@ -79,9 +79,6 @@ def _row(label, a, p, cov, ci, c):
 
 
 def run(args):
-    refuse_chain(
-        args, NAME, "the coverage validation of the uncertainty (simulated sets at the estimate)"
-    )
     from uncertainty.validate import PARTS, RESIDUALS_NOTE, validate
 
     if args.splits is None or args.splits < 1:
@@ -91,11 +88,23 @@ def run(args):
     from . import _gum_args
 
     gum_options = _gum_args.options(args)  # checked before the work starts
+    chain = other_chain(args)
+    if chain is not None and gum_options is not None:
+        raise ValueError(
+            f"`validate --chain '{chain.equation}'`: the GUM budget of a target point (--target) "
+            f"is not yet available for this chain (only for 'A X B = Y C Z')"
+        )
     t0 = time.process_time()
-    data = load_data(args.file)
     # The fit of all the data judged as `calibrate` judges it: inconsistent data are refused
     # before the K calibrations (exit 3) unless --accept-inconsistent.
-    est, verdict, go_on = judged_estimate(args, data, None)
+    if chain is None:
+        data = load_data(args.file)
+        est, verdict, go_on = judged_estimate(args, data, None)
+        header = data_line(args.file, data)
+    else:
+        chain, data = load_chain(args.file, chain.equation)
+        est, verdict, go_on = judged_chain_estimate(args, chain, data)
+        header = f"{args.file}: {data.n} measurements of {', '.join(chain.streams)}"
     if not go_on:
         return verdict.exit_code
     val = validate(
@@ -106,6 +115,7 @@ def run(args):
         posterior=args.posterior,
         level=args.level,
         rng=args.seed,
+        chain="A X B = Y C Z" if chain is None else chain,
     )
     summary = val.summary(rng=args.seed)
     gum = None if gum_options is None else _gum_args.budget(data, est, args, gum_options, val)
@@ -127,15 +137,20 @@ def run(args):
         else f"{val.splits} random splits (training {100 * val.fraction:g} %)"
     )
     sizes = sorted({s["train"] for s in val.per_split})
+    rows, measured = (
+        ("joint measurements", "B") if chain is None else ("measurements", chain.measured)
+    )
     if verdict.verdict == "inconsistent":
         print(f"{INCONSISTENT_MARK} (accepted with --accept-inconsistent)")
-    print(data_line(args.file, data))
+    print(header)
     print(verdict.line())
     print(
-        f"  {scheme}, training {sizes[0]}-{sizes[-1]} joint measurements, {val.posterior}, "
+        f"  {scheme}, training {sizes[0]}-{sizes[-1]} {rows}, {val.posterior}, "
         f"seed {args.seed}; chain {val.chain}"
     )
-    print(f"  {len(val.index)} held-out B predictions ({val.trials} distinct measurements)")
+    print(
+        f"  {len(val.index)} held-out {measured} predictions ({val.trials} distinct measurements)"
+    )
     pct = round(100 * val.level)
     print(
         f"  {'':<17}{'achieved':>16}   {'predicted':>16}   coverage of the {pct} % region"

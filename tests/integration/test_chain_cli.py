@@ -162,7 +162,6 @@ def test_too_few_measurements_undetermined(tmp_path, capsys):
         (["plot", "nao", "--out", "{tmp}/p.png"], "plot of the cell"),
         (["repair", "nao", "--out", "{tmp}/r.csv"], "repair search"),
         (["posterior", "nao"], "posterior"),
-        (["validate", "nao"], "coverage validation"),
         (["simulate", "--out", "{tmp}/s.csv"], "simulating"),
     ],
 )
@@ -172,6 +171,20 @@ def test_commands_that_serve_the_default_chain_refuse_another(tmp_path, capsys, 
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and what in err and "not yet available for this chain" in err
     assert not list(tmp_path.iterdir())  # nothing written
+
+
+def test_validate_a_chain(tmp_path, capsys):
+    # held-out measured-stream predictions of another chain (uncertainty.validate, chain=...)
+    _, _, path = _write(tmp_path, "A X B = Y", n=30)
+    argv = ["validate", str(path), "--chain", "A X B = Y", "--splits", "5"]
+    assert main([*argv, "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["verdict"] == "ok" and out["validation"]["chain"] == "A X B = Y"
+    assert main(argv) == 0
+    text = capsys.readouterr().out
+    assert "30 held-out B predictions" in text and "validation verdict:" in text
+    assert main([*argv, "--target", "0,0,100"]) == 2
+    assert "not yet available for this chain" in capsys.readouterr().err
 
 
 def test_dual_robot_file_through_the_engine_as_the_default_path(tmp_path, capsys):
