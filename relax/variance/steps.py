@@ -195,11 +195,13 @@ class VarianceFit:
         self.components = _scoring_step(t.fisher(), t.score_terms(S_emp), self.floor)
 
     def _information(self, t, J):
-        """H = sum_i w_i J_i^T W_i J_i at t's variances and its inverse (set on t)."""
+        """H = sum_i w_i J_i^T W_i J_i at t's variances and its inverse (set on t); returns
+        W J (n, 6, 18)."""
         WJ = t.W @ J
         Jw = WJ if self.w is None else WJ * self.w[:, None, None]
         t.H = J.reshape(-1, 18).T @ Jw.reshape(-1, 18)
         t.Hinv = newton_step(t.H, np.zeros(18))[1]
+        return WJ
 
     def _step(self, t, r, J):
         r"""One step of the variances from t's (sets :attr:`components`).
@@ -214,13 +216,14 @@ class VarianceFit:
         s = t.s
         if self.floor is None:  # components given from outside: the floor from them
             self.floor = _floor(s)
-        self._information(t, J)
+        WJ = self._information(t, J)
         self.terms = t
         Ur = (r[:, None, :] @ t.U)[:, 0]
-        X = t.U.swapaxes(1, 2) @ J  # U^T J (n, 12, 18): both the sums and the gradient terms
-        F, q, second = self._sums(t, Ur, X)
+        # U^T S U with S = r r^T + J H^-1 J^T (n, 6, 6): the (n, 12, 18) products of U^T J with
+        # H^-1 and with itself are not formed
+        F, q, second = t.sums(t.sandwich(_empirical(r, absorbed(J, t.Hinv))))
         score, Hs = q - F @ s, second - F
-        A, c = self._gradient_terms(X, Ur)
+        A, c = self._gradient_terms(self._blocks(t, WJ), Ur)
         B = A @ t.Hinv
         traces = (
             0.5 * B.reshape(4, -1) @ B.swapaxes(1, 2).reshape(4, -1).T
@@ -233,24 +236,29 @@ class VarianceFit:
         return VarianceStep(new - s, A, c, Ur)
 
     @staticmethod
-    def _sums(t, Ur, X):
-        """F, q and the second-order sums of :meth:`_ComponentTerms.sums` at r r^T + D.
+    def _blocks(t, WJ):
+        r""":math:`X_k = U_k^\top J = g_k^\top W J` (4, n, 3, 18) from W J (n, 6, 18).
 
-        :math:`U^\top(rr^\top + JH^{-1}J^\top)U = (U^\top r)(U^\top r)^\top + XH^{-1}X^\top`
-        with :math:`X = U^\top J` (n, 12, 18), formed once for these and the gradient terms.
+        With :math:`g_0 = [I; 0]`, :math:`g_1 = [0; I]`, :math:`g_{2,3} = [I; T_{2,3}]`
+        (:class:`~relax.variance.components._Factors`) only the last two need products, (n or 1,
+        3, 3) by (n, 3, 18), and each block comes out contiguous for the sums over the
+        measurements.
         """
-        n = len(X)
-        N = (X.reshape(-1, 18) @ t.Hinv).reshape(n, 12, 18) @ X.swapaxes(1, 2)
-        N += Ur[:, :, None] * Ur[:, None, :]
-        return t.sums(N)
+        f = t.factors
+        X = np.empty((4,) + WJ.shape[:1] + (3, WJ.shape[2]))
+        X[0], X[1] = WJ[:, :3], WJ[:, 3:]
+        for k, T in ((2, f.T2), (3, f.T3)):
+            np.matmul(T.swapaxes(-1, -2), X[1], out=X[k])
+            X[k] += X[0]
+        return X
 
     def _gradient_terms(self, X, Ur):
         r""":math:`A_k = \sum_i w_i X_k^\top X_k` (4, 18, 18) and :math:`c_k = \sum_i w_i X_k^\top
-        (U_k^\top r)` (18, 4), with :math:`X_k = U_k^\top J` (``X`` (n, 12, 18): the four side
-        by side)."""
-        n = len(X)
-        Xk = X.reshape(n, 4, 3, 18).transpose(1, 0, 2, 3).reshape(4, -1, 18)
-        Xwk = Xk if self.w is None else (Xk.reshape(4, n, -1) * self.w[:, None]).reshape(4, -1, 18)
+        (U_k^\top r)` (18, 4), with :math:`X_k = U_k^\top J` (``X`` (4, n, 3, 18),
+        :meth:`_blocks`)."""
+        n = X.shape[1]
+        Xk = X.reshape(4, -1, X.shape[-1])
+        Xwk = Xk if self.w is None else (X * self.w[:, None, None]).reshape(Xk.shape)
         A = Xwk.swapaxes(1, 2) @ Xk
         c = (Xwk.swapaxes(1, 2) @ Ur.reshape(n, 4, 3).transpose(1, 0, 2).reshape(4, -1, 1))[
             ..., 0
