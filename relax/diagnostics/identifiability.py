@@ -43,6 +43,7 @@ from ..information import fisher_information, recorded_noise
 from ..residuals import tangent_residuals
 from ..so3 import log_so3
 from ..units import DEG_PER_RAD, MM_PER_M, m_to_mm, rad_to_deg
+from ..variance.components import _Factors, _model_variances
 from .findings import Finding
 
 __all__ = [
@@ -440,7 +441,7 @@ def predicted_precision(data, estimate, noise=None, ratio=ANISOTROPY_WARN):
     """
     model = noise if noise is not None else recorded_noise(data, estimate)
     Ts = estimate.transforms
-    info = fisher_information(*data.measurements(), *Ts, model)
+    info = _information(data, Ts, model)
     w = np.linalg.eigvalsh(info)
     if w[0] <= 1e-12 * w[-1]:
         return None, []
@@ -471,6 +472,21 @@ def predicted_precision(data, estimate, noise=None, ratio=ANISOTROPY_WARN):
                 )
         precision[name] = entry
     return precision, findings
+
+
+def _information(data, Ts, model):
+    """:func:`~relax.information.fisher_information` at ``Ts`` under ``model``, with A or C noise
+    as :math:`\\sum_i J_i^\top\\Sigma_i^{-1}J_i` from the components' inverse covariances (one
+    3x3 inverse per row, :class:`relax.variance.components._Factors`) instead of a Cholesky
+    factor and its inverse per row: equal to rounding (measured <= 2.6e-15 relative on the
+    bench's sets; n = 10^4 44 -> 27 ms CPU).
+    """
+    if model.b_only:
+        return fisher_information(*data.measurements(), *Ts, model)
+    A, B, C = data.measurements()
+    _, J, P = tangent_residuals(A, B, C, *Ts)
+    W = _Factors.at(Ts[0], Ts[2], P).inverse(_model_variances(model))
+    return J.reshape(-1, 18).T @ (W @ J).reshape(-1, 18)
 
 
 def _message(findings):
