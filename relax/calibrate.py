@@ -9,9 +9,15 @@ import warnings
 import numpy as np
 
 from .chain.calibrate import calibrate_chain
-from .chain.model import Chain
+from .chain.model import DEFAULT_CHAIN, Chain
 from .data import CalibrationData
-from .diagnostics import analyze_motions, check_consistency, check_motions, predicted_precision
+from .diagnostics import (
+    AXIS_TOL_DEG,
+    analyze_motions,
+    check_consistency,
+    check_motions,
+    predicted_precision,
+)
 from .errors import (
     DegeneracyWarning,
     DegenerateMotionError,
@@ -77,7 +83,9 @@ def calibrate(
     **refine_options
         Passed to :func:`relax.refine` (for example ``max_nfev``, the cap on residual
         evaluations, which a :class:`relax.errors.ConvergenceWarning` advises raising; with
-        ``robust``, only ``max_nfev`` applies, to every stage).
+        ``robust``, only ``max_nfev`` applies, to every stage). With ``chain``: ``max_nfev`` and
+        ``estimate`` (streams whose rotation noise is a variance component, see
+        :mod:`relax.chain.problem`).
 
     Returns
     -------
@@ -101,10 +109,22 @@ def calibrate(
         undetermined; the message says which (see :mod:`relax.diagnostics`).
     """
     if chain is not None and not Chain.parse(chain).is_default:
-        options = {k: v for k, v in refine_options.items() if k == "max_nfev"}
-        return calibrate_chain(
-            data, chain, init=init, refine=refine, noise=noise, init_options=init_options, **options
+        options = {k: v for k, v in refine_options.items() if k in ("max_nfev", "estimate")}
+        est = calibrate_chain(
+            data,
+            chain,
+            init=init,
+            refine=refine,
+            noise=noise,
+            init_options=init_options,
+            robust=robust,
+            **options,
         )
+        choice = est.diagnostics["init_choice"]
+        if choice["requested"] != choice["used"]:  # why "auto" chose it, as for X, Y, Z
+            spec = get_initializer(choice["used"])
+            choice["reason"] = _auto_reason(spec, choice["skipped"], choice["failed"])
+        return est
     if not isinstance(data, CalibrationData):
         raise ValueError(f"Expected `data` to be a CalibrationData, got {type(data).__name__}")
     if robust is not None and (not refine or objective != "ml"):
@@ -112,6 +132,7 @@ def calibrate(
             f"Expected `robust` with refine=True and objective='ml', got refine={refine}, "
             f"objective={objective!r}"
         )
+    _check_rotating(data)
     spec, est, choice, options = _initialize(data, init, init_options or {})
     groups = spec.requirements.motion_groups
     # The checks need a noise model; what the refiner is asked to estimate ("auto", ...) is not one.
@@ -171,6 +192,18 @@ def calibrate(
     )
 
 
+def _check_rotating(data):
+    """Raise up front when robot A or C does not rotate over the measurement rows: no initializer
+    can then determine X's (Z's) translation, and some take seconds to find out (the SDP took 6.8
+    s CPU on n = 40 with A's rotation held, against 0.9 s with C's)."""
+    rep = analyze_motions(data)
+    for key in ("A", "C"):
+        if rep.spreads[key].rotation_deg[0] < AXIS_TOL_DEG:
+            what = f"{'X' if key == 'A' else 'Z'}.translation"
+            found = [f.message for f in rep.findings if f.what == what and f.group is None]
+            raise DegenerateMotionError("; ".join(found))
+
+
 def _run_initializer(spec, data, options):
     """``spec(data, **options)`` after its declared checks; degenerate motions explained."""
     t0 = time.perf_counter()
@@ -215,6 +248,11 @@ def _initialize(data, init, options):
     """
     if init != AUTO:
         spec = get_initializer(init)
+        if not spec.requirements.serves(Chain.parse(DEFAULT_CHAIN)):
+            raise ValueError(
+                f"Expected `init` to be an initializer of {DEFAULT_CHAIN!r}, got {init!r}, which "
+                f"serves other chains ({', '.join(spec.requirements.chains)}): pass `chain=`"
+            )
         est = _run_initializer(spec, data, options)
         choice = {"requested": init, "used": init, "reason": "named by the caller"}
         return spec, est, {**choice, "skipped": [], "failed": [], "options_ignored": []}, options
