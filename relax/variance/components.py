@@ -67,6 +67,17 @@ def _inverse_sym3(S):
     return inv.reshape(S.shape)
 
 
+def _hat_gram(t):
+    r""":math:`[t]_\times[t]_\times^\top = |t|^2 I - tt^\top` (n, 3, 3) from ``t`` (n, 3)
+    elementwise (n products of 3x3 matrices cost several times more), each diagonal entry the
+    sum of the other two squares, as the product sums them (equal to it within 1 ulp)."""
+    out = t[:, :, None] * -t[:, None, :]
+    sq = t * t
+    i = np.arange(3)
+    out[:, i, i] = sq[:, [1, 0, 0]] + sq[:, [2, 2, 1]]
+    return out
+
+
 class _Factors:
     r"""Factors :math:`g_k` with :math:`G_k = g_k g_k^\top` of the four components, side by side:
     ``g`` (n, 6, 12).
@@ -82,11 +93,14 @@ class _Factors:
     _TEMPLATE = np.zeros((6, 12))
     _TEMPLATE[:3, 0:3] = _TEMPLATE[3:, 3:6] = _TEMPLATE[:3, 6:9] = _TEMPLATE[:3, 9:12] = np.eye(3)
 
-    def __init__(self, g, T2, T3):
+    def __init__(self, g, T2, T3, TT2=None):
         self.g, self.T2, self.T3 = g, T2, T3
-        self.TT2 = T2 @ T2.swapaxes(-1, -2)
+        self.TT2 = T2 @ T2.swapaxes(-1, -2) if TT2 is None else TT2
         self.TT3 = T3 @ T3.swapaxes(-1, -2)
-        T23 = T2 @ T3.swapaxes(-1, -2)
+        if T3.ndim == 2:  # one Z for every row: one (3n, 3) by (3, 3) product, not n small ones
+            T23 = (T2.reshape(-1, 3) @ T3.T).reshape(T2.shape)
+        else:
+            T23 = T2 @ T3.swapaxes(-1, -2)
         self.C23 = T23 + T23.swapaxes(-1, -2)
 
     @classmethod
@@ -98,7 +112,7 @@ class _Factors:
         g[:] = cls._TEMPLATE
         g[:, 3:, 6:9] = T2
         g[:, 3:, 9:12] = T3
-        return cls(g, T2, T3)
+        return cls(g, T2, T3, _hat_gram(t))
 
     @classmethod
     def at(cls, X, Z, B_pred):
