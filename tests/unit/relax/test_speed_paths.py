@@ -6,6 +6,8 @@
 - The shared residual kernel and its kept evaluations (:mod:`relax.residuals`) are bit-identical
   to a fresh kernel, read-only, and never shared between arrays that merely hold equal values.
 - :meth:`CalibrationData.as_measurements` without re-validation equals the validated data set.
+- A variance step's sums and gradient terms (:mod:`relax.variance.steps`, formed from the
+  components' structure) equal their definitions from the components G_k themselves.
 """
 
 import warnings
@@ -19,6 +21,8 @@ from relax.data import CalibrationData
 from relax.quaternion import quaternion_from_matrix
 from relax.residuals import tangent_residuals
 from relax.sdp import certificate, joint, lift
+from relax.so3 import hat
+from relax.variance import components, steps
 from studies.simulate import TABLE2, Noise, simulate
 
 
@@ -141,3 +145,34 @@ def test_kept_evaluations_are_bounded_and_freed_data_dropped(sim, monkeypatch):
     gc.collect()
     tangent_residuals(d.A, d.B, d.C, *Ts)
     assert ids not in residuals._KERNELS
+
+
+def test_variance_step_terms_equal_their_definitions():
+    # From G_k = g_k g_k^T (variance_components' definition) and W = Sigma^-1 by numpy's inverse:
+    # A_k = sum w J^T W G_k W J, c_k = sum w J^T W G_k W r, and the observed information
+    # sum w tr(W G_k W G_l W S) - F with S = r r^T + J H^-1 J^T.
+    rng = np.random.default_rng(3)
+    n = 25
+    t, z = 0.3 * rng.standard_normal((n, 3)), 0.2 * rng.standard_normal(3)
+    f = components._Factors.from_translations(t, z)
+    assert np.allclose(f.TT2, hat(t) @ hat(t).swapaxes(1, 2), rtol=0, atol=1e-15)
+    r, J, w = 1e-3 * rng.standard_normal((n, 6)), rng.standard_normal((n, 6, 18)), rng.random(n)
+    s = np.array([1e-6, 2e-6, 3e-7, 5e-7])
+    fit = steps.VarianceFit(w)
+    fit.floor = components._floor(s)
+    step = fit._step(components._ComponentTerms(s, f, w), r, J)
+    gk = np.moveaxis(f.g.reshape(n, 6, 4, 3), 2, 0)  # g_k (4, n, 6, 3)
+    G = gk @ gk.swapaxes(-1, -2)
+    W = np.linalg.inv(np.tensordot(s, G, axes=1))
+    H = np.einsum("n,nai,nab,nbj->ij", w, J, W, J)
+    WGW = W[None] @ G @ W[None]  # (4, n, 6, 6)
+    A = np.einsum("n,nai,knab,nbj->kij", w, J, WGW, J)
+    c = np.einsum("n,nai,knab,nb->ik", w, J, WGW, r)
+    S = r[:, :, None] * r[:, None, :] + J @ np.linalg.inv(H) @ J.swapaxes(1, 2)
+    WG = W[None] @ G
+    F = 0.5 * np.einsum("n,knab,lnba->kl", w, WG, WG)
+    second = np.einsum("n,knab,lnbc,ncd,nda->kl", w, WG, WG, W, S)
+    Hs = fit._coupling.Hs
+    assert np.allclose(step.A, A, rtol=1e-11, atol=1e-11 * np.abs(A).max())
+    assert np.allclose(step.c, c, rtol=1e-11, atol=1e-11 * np.abs(c).max())
+    assert np.allclose(Hs, second - F, rtol=1e-9, atol=1e-11 * np.abs(F).max())
