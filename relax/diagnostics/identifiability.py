@@ -161,10 +161,19 @@ def motion_spread(T) -> MotionSpread:
     whatever the reference, so the second spread is zero exactly then.
     """
     T = np.asarray(T, dtype=float)
-    n = T.shape[0]
-    rot, axes = _principal(log_so3(np.swapaxes(T[:1, :3, :3], 1, 2) @ T[:, :3, :3]))
+    return _spread(T, _relative_rotations(T))
+
+
+def _relative_rotations(T):
+    """:math:`\\log(R_0^\top R_i)` (n, 3) of transforms ``T`` (n, 4, 4), radians."""
+    return log_so3(np.swapaxes(T[:1, :3, :3], 1, 2) @ T[:, :3, :3])
+
+
+def _spread(T, w):
+    """:func:`motion_spread` of ``T`` from its relative rotation vectors ``w``."""
+    rot, axes = _principal(w)
     tr, _ = _principal(T[:, :3, 3] - T[:, :3, 3].mean(axis=0))
-    return MotionSpread(rad_to_deg(rot), axes, m_to_mm(tr), n)
+    return MotionSpread(rad_to_deg(rot), axes, m_to_mm(tr), T.shape[0])
 
 
 def _principal(w):
@@ -277,24 +286,14 @@ def analyze_motions(data, tol_deg=AXIS_TOL_DEG, weak_deg=WEAK_AXIS_DEG) -> Ident
         rep.spreads[key] = sp
         rep.findings += _spread_findings(key, sp, tol_deg, weak_deg)
     if data.has_hand_eye:
-        groups = np.unique(data.he_group)
-        sps = {}
-        for g in groups:
-            sps[int(g)] = sp = motion_spread(data.C_he[data.he_group == g])
-            rep.spreads[f"C_he[{int(g)}]"] = sp
+        pooled = []
+        for g in np.unique(data.he_group):
+            T = np.asarray(data.C_he[data.he_group == g], dtype=float)
+            pooled.append(_relative_rotations(T))
+            rep.spreads[f"C_he[{int(g)}]"] = _spread(T, pooled[-1])
         # Hand-eye calibration needs two distinct axes over all pairs of all groups: use the best
         # group's spread as a lower bound and pool the rotation vectors for the decision.
-        w = np.concatenate(
-            [
-                rad_to_deg(
-                    log_so3(
-                        np.swapaxes(data.C_he[data.he_group == g][:1, :3, :3], 1, 2)
-                        @ data.C_he[data.he_group == g][:, :3, :3]
-                    )
-                )
-                for g in groups
-            ]
-        )
+        w = np.concatenate([rad_to_deg(v) for v in pooled])
         s, axes = _principal(w)
         pooled = MotionSpread(s, axes, np.zeros(3), len(w))
         if len(w) < 3:
