@@ -6,7 +6,7 @@ import warnings
 
 import numpy as np
 
-from ._chain import add_chain_argument, refuse_chain
+from ._chain import add_chain_argument, judged_chain_estimate, load_chain, other_chain
 from ._common import (
     INCONSISTENT_MARK,
     add_accept_argument,
@@ -71,7 +71,7 @@ def add_sampler_arguments(p):
 
 
 def add_arguments(p):
-    add_chain_argument(p, served=False)
+    add_chain_argument(p)
     add_sampler_arguments(p)
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument(
@@ -150,12 +150,92 @@ def noise_line(post):
     return f"noise model: {model} ({unknown} scales unknown, sampled; {why})"
 
 
+def _print_intervals(post):
+    print("95% credible intervals (right perturbation X = X_hat exp(delta)):")
+    print(f"  {'coordinate':<8} {'unit':<4} {'mean':>9} {'sd':>8} {'2.5%':>9} {'97.5%':>9}")
+    for i in post.intervals():
+        print(
+            f"  {i['name']:<8} {i['unit']:<4} {i['mean']:+9.4f} {i['sd']:8.4f} "
+            f"{i['lower']:+9.4f} {i['upper']:+9.4f}"
+        )
+
+
+def _emcee_line(post):
+    return (
+        f"emcee: {post.walkers} walkers x {post.steps} steps, tau max {post.tau.max():.2f} steps, "
+        f"acceptance {post.acceptance:.3f}, ESS {post.ess:.0f}, "
+        f"{'converged' if post.converged else 'NOT converged'}, "
+        f"{post.wall_time:.2f} s"
+    )
+
+
+_NOT_FOR_CHAINS = {
+    "hdf5": "--hdf5/--resume (a saved chain)",
+    "resume": "--hdf5/--resume (a saved chain)",
+    "sample_noise": "--sample-noise",
+    "noise_A": "--noise-A (the measured stream's scales are integrated out)",
+    "noise_B": "--noise-B (the measured stream's scales are integrated out)",
+    "noise_C": "--noise-C (the measured stream's scales are integrated out)",
+}
+
+
+def _run_chain(args, chain, path):
+    """``posterior --chain``: emcee over the chain's unknowns, the measured stream's scales
+    integrated out (:func:`uncertainty.posterior.chain.sample_chain_posterior`)."""
+    from uncertainty.posterior.chain import sample_chain_posterior
+
+    for key, what in _NOT_FOR_CHAINS.items():
+        if getattr(args, key, None):
+            raise ValueError(
+                f"`posterior --chain '{chain.equation}'`: {what} is not yet available for this "
+                f"chain (only for 'A X B = Y C Z')"
+            )
+    chain, data = load_chain(args.file, chain.equation)
+    est, verdict, go_on = judged_chain_estimate(args, chain, data)
+    if not go_on:
+        return verdict.exit_code
+    post = sample_chain_posterior(
+        data, chain, estimate=est, walkers=args.walkers, max_steps=args.max_steps, rng=args.seed
+    )
+    if path is not None:
+        np.savez_compressed(
+            path,
+            delta=post.samples,
+            parameter_names=np.array(post.names),
+            verdict=np.array(verdict.verdict),
+            **post.transforms,
+        )
+    if args.json:
+        out = {**post.summary(), **verdict.to_dict()}
+        if path is not None:
+            out["samples_file"] = str(path)
+        print_json(out)
+        return 0
+    print(
+        f"{args.file}: {data.n} measurements of {', '.join(chain.streams)}; chain "
+        f"{chain.equation}  estimate={post.estimate.method}"
+    )
+    print(verdict.line())
+    print(f"noise model: {chain.measured}'s scales unknown, integrated out")
+    _print_intervals(post)
+    print(_emcee_line(post))
+    if path is not None:
+        print(
+            f"draws written to {path} ({len(post.samples)} x (4, 4) each of "
+            f"{', '.join(chain.unknowns)})"
+        )
+    return 0
+
+
 def run(args):
-    refuse_chain(args, NAME, "the emcee posterior over the unknowns")
+    path = None
     if args.samples is not None:
         if not str(args.samples).endswith(".npz"):
             raise ValueError(f"Expected `--samples` to name a .npz file, got {args.samples!r}")
         path = check_writable(args.samples, args.force)
+    chain = other_chain(args)
+    if chain is not None:
+        return _run_chain(args, chain, path)
     data, post, verdict = sample(args)
     if post is None:
         return verdict.exit_code
@@ -188,13 +268,7 @@ def run(args):
     if "init_choice" in post.estimate.diagnostics:
         print(init_line(post.estimate.diagnostics["init_choice"]))
     print(noise_line(post))
-    print("95% credible intervals (right perturbation X = X_hat exp(delta)):")
-    print(f"  {'coordinate':<8} {'unit':<4} {'mean':>9} {'sd':>8} {'2.5%':>9} {'97.5%':>9}")
-    for i in post.intervals():
-        print(
-            f"  {i['name']:<8} {i['unit']:<4} {i['mean']:+9.4f} {i['sd']:8.4f} "
-            f"{i['lower']:+9.4f} {i['upper']:+9.4f}"
-        )
+    _print_intervals(post)
     s = post.summary()
     if "noise_B" in s:
         nb = s["noise_B"]
@@ -210,12 +284,7 @@ def run(args):
                 f"{key[-1]} rotation noise (median, 95% interval, per axis): {q[1]:.4f} deg "
                 f"[{q[0]:.4f}, {q[2]:.4f}]"
             )
-    print(
-        f"emcee: {post.walkers} walkers x {post.steps} steps, tau max {post.tau.max():.2f} steps, "
-        f"acceptance {post.acceptance:.3f}, ESS {post.ess:.0f}, "
-        f"{'converged' if post.converged else 'NOT converged'}, "
-        f"{post.wall_time:.2f} s"
-    )
+    print(_emcee_line(post))
     if args.samples is not None:
         print(f"draws written to {path} ({len(post.samples)} x (4, 4) each of X, Y, Z)")
     return 0

@@ -161,7 +161,6 @@ def test_too_few_measurements_undetermined(tmp_path, capsys):
         (["report", "nao", "--target", "0,0,100", "--out", "{tmp}/rep"], "HTML report"),
         (["plot", "nao", "--out", "{tmp}/p.png"], "plot of the cell"),
         (["repair", "nao", "--out", "{tmp}/r.csv"], "repair search"),
-        (["posterior", "nao"], "posterior"),
         (["simulate", "--out", "{tmp}/s.csv"], "simulating"),
     ],
 )
@@ -171,6 +170,24 @@ def test_commands_that_serve_the_default_chain_refuse_another(tmp_path, capsys, 
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and what in err and "not yet available for this chain" in err
     assert not list(tmp_path.iterdir())  # nothing written
+
+
+def test_posterior_of_a_chain(tmp_path, capsys):
+    # emcee over X, Y of A X B = Y with B's scales integrated out: its sds beside the Laplace
+    # covariance of calibrate --chain (at n = 30 within 15 %), the draws written per unknown
+    _, _, path = _write(tmp_path, "A X B = Y", n=30)
+    cov = np.array(_json(capsys, path, "--chain", "A X B = Y")["covariance"])
+    out_npz = tmp_path / "draws.npz"
+    argv = ["posterior", str(path), "--chain", "A X B = Y", "--samples", str(out_npz), "--json"]
+    assert main(argv) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["verdict"] == "ok" and out["diagnostics"]["converged"]
+    ratio = np.sqrt(np.diag(out["cov_delta"]) / np.diag(cov))
+    assert 0.85 < ratio.min() and ratio.max() < 1.15
+    draws = np.load(out_npz)
+    assert draws["X"].shape[1:] == (4, 4) and draws["delta"].shape[1] == 12
+    assert main(["posterior", str(path), "--chain", "A X B = Y", "--hdf5", "x.h5"]) == 2
+    assert "not yet available for this chain" in capsys.readouterr().err
 
 
 def test_validate_a_chain(tmp_path, capsys):
