@@ -13,7 +13,15 @@ import warnings
 
 import numpy as np
 
-from ._common import BUILTIN, certificate_line, figures_line, init_line, print_json, refuse_or_mark
+from ._common import (
+    BUILTIN,
+    certificate_line,
+    crb_line,
+    figures_line,
+    init_line,
+    print_json,
+    refuse_or_mark,
+)
 
 #: As :data:`relax.chain.DEFAULT_CHAIN` (not imported: the parser is built before any numerics).
 DEFAULT = "A X B = Y C Z"
@@ -176,7 +184,6 @@ def _noise_line(est):
 #: calibrate's options that a chain other than the default does not take yet, and why.
 _NOT_FOR_CHAINS = {
     "hand_eye": "--hand-eye (the Z0 step of 'dq', an A X B = Y C Z initializer)",
-    "crb": "--crb (the standard errors printed are the Cramér-Rao bound at the estimate)",
     "export": "--export (frames named for X, Y, Z)",
 }
 
@@ -226,6 +233,11 @@ def calibrate_chain_command(args, chain):
         from relax.sdp.chain_certify import certify_chain
 
         est.diagnostics.setdefault("certificate", {})["se3"] = certify_chain(data, chain, est)
+    crb = None
+    if getattr(args, "crb", False):
+        from uncertainty.chain_bound import chain_bound_report
+
+        crb = chain_bound_report(chain, data, est, noise)
     cons = est.diagnostics["consistency"]
     if args.json:
         out = est.to_dict()
@@ -242,6 +254,8 @@ def calibrate_chain_command(args, chain):
                 "rows",
             )
         }
+        if crb is not None:
+            out["crb"] = crb
         print_json(out)
         return 0
     print(
@@ -268,4 +282,6 @@ def calibrate_chain_command(args, chain):
     print(f"time {1e3 * total:.2f} ms")
     if getattr(args, "certify", None) == "se3":
         print(certificate_line(est.diagnostics["certificate"]["se3"]))
+    if crb is not None:
+        print(crb_line(crb))
     return 0

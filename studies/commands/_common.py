@@ -280,3 +280,11 @@ def certificate_line(c):
         if c["degenerate_weights"]:
             verdict += f"; degenerate weights: {c['degenerate_weights']} (the refiner's floor)"
     return f"{head}{verdict}; {1e3 * c['check_time_s']:.0f} ms"
+
+
+def crb_line(crb):
+    """One line of a Cramér–Rao bound report (``--crb``): RMS per unknown."""
+    return "Cramér-Rao bound (RMS): " + "; ".join(
+        f"{k} {v['rotation_rms_deg']:.4f} deg, {v['translation_rms_mm']:.4f} mm"
+        for k, v in crb["summary"].items()
+    )

@@ -26,6 +26,7 @@ from ._common import (
     add_noise_arguments,
     add_robust_argument,
     certificate_line,
+    crb_line,
     figures_line,
     init_line,
     load_data,
@@ -154,11 +155,5 @@ def run(args):
     if args.certify == "se3":
         print(certificate_line(est.diagnostics["certificate"]["se3"]))
     if crb is not None:
-        print(
-            "Cramér-Rao bound (RMS): "
-            + "; ".join(
-                f"{k} {v['rotation_rms_deg']:.4f} deg, {v['translation_rms_mm']:.4f} mm"
-                for k, v in crb["summary"].items()
-            )
-        )
+        print(crb_line(crb))
     return 0

@@ -190,6 +190,16 @@ def test_posterior_of_a_chain(tmp_path, capsys):
     assert "not yet available for this chain" in capsys.readouterr().err
 
 
+def test_crb_of_a_chain(tmp_path, capsys):
+    # --crb: the bound at the estimate (uncertainty.chain_bound) beside the Laplace covariance of
+    # the same fit, which it approximates (within 10 % in sd at n = 30)
+    _, _, path = _write(tmp_path, "A X = Y B", n=30)
+    out = _json(capsys, path, "--chain", "A X = Y B", "--crb")
+    ratio = np.sqrt(np.diag(out["crb"]["covariance"]) / np.diag(out["covariance"]))
+    assert 0.9 < ratio.min() and ratio.max() < 1.1
+    assert set(out["crb"]["summary"]) == {"X", "Y"}
+
+
 def test_validate_a_chain(tmp_path, capsys):
     # held-out measured-stream predictions of another chain (uncertainty.validate, chain=...)
     _, _, path = _write(tmp_path, "A X B = Y", n=30)
