@@ -46,7 +46,6 @@ import time
 import warnings
 
 import numpy as np
-from scipy.linalg import eigh
 
 from relax.errors import DegeneracyWarning, DegenerateMotionError
 from relax.estimate import Estimate
@@ -127,6 +126,8 @@ def kronecker_rotations(RA, RB, RC):
     # values. Only the three smallest pairs and the largest value are needed: LAPACK's subset
     # solver (MRRR) takes half the time of the full decomposition.
     G = _gram(RA, RB, RC)
+    from scipy.linalg import eigh  # here: the registry imports this module for every command
+
     lam, V = eigh(G, subset_by_index=[0, 2], driver="evr")
     top = eigh(G, eigvals_only=True, subset_by_index=[89, 89], driver="evr")[0]
     sv = np.sqrt(np.clip(lam, 0.0, None) / top)

@@ -4,7 +4,9 @@
 from __future__ import annotations
 
 import numpy as np
-from scipy.linalg.lapack import dposv, dpotrf, dpotri
+
+# scipy.linalg is imported where first used: it costs ~0.3 s, more than the `axbycz` start-up
+# that needs none of it (the import statement of a loaded module costs ~1 us).
 
 __all__ = ["solve_positive", "newton_step"]
 
@@ -22,6 +24,8 @@ def solve_positive(A, b):
     ndarray, shape of ``b``, or None
         None where ``A`` is not positive definite.
     """
+    from scipy.linalg.lapack import dposv
+
     _, x, info = dposv(A, b, lower=1)
     return x if info == 0 else None
 
@@ -42,6 +46,8 @@ def newton_step(H, g):
     step : ndarray, shape (m,)
     Hinv : ndarray, shape (m, m)
     """
+    from scipy.linalg.lapack import dpotrf, dpotri
+
     c, info = dpotrf(H, lower=1, clean=1)
     if info == 0:
         L, info = dpotri(c, lower=1)  # the lower triangle of H^-1 (the upper one is c's: zero)

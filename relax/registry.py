@@ -30,7 +30,6 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from importlib.metadata import entry_points
 
 from .chain.model import DEFAULT_CHAIN
 from .errors import DegenerateMotionError
@@ -42,6 +41,7 @@ __all__ = [
     "get_initializer",
     "initializers",
     "refresh",
+    "names",
     "ENTRY_POINT_GROUP",
     "HELD_STILL",
     "AUTO",
@@ -191,7 +191,7 @@ def refresh():
     A name registered already (by :func:`register_initializer` or an earlier read) is kept.
     """
     global _entry_points_read
-    for ep in entry_points(group=ENTRY_POINT_GROUP):
+    for ep in _published():
         if ep.name in _REGISTRY:
             continue
         try:
@@ -199,6 +199,23 @@ def refresh():
         except ImportError:  # an optional method whose dependencies are not installed
             continue
     _entry_points_read = True
+
+
+def _published():
+    # importlib.metadata is imported here: it costs ~50 ms, and the CLI's start-up needs none of it
+    from importlib.metadata import entry_points
+
+    return entry_points(group=ENTRY_POINT_GROUP)
+
+
+def names():
+    """The names of the registered and the published initializers, sorted, without importing any
+    method's module (``axbycz --help`` lists them; :func:`initializers` loads them all).
+
+    A published method whose module cannot be imported (an optional dependency missing) is named
+    here, and dropped by :func:`initializers`.
+    """
+    return sorted(set(_REGISTRY) | {ep.name for ep in _published()})
 
 
 def _registry():

@@ -55,7 +55,6 @@ import math
 import time
 
 import numpy as np
-from scipy.stats import chi2
 
 from .contracts import noise_model
 from .estimate import Estimate
@@ -82,14 +81,20 @@ __all__ = [
 LOSSES = ("huber", "cauchy")
 #: Values of ``calibrate(robust=...)``.
 ROBUST = ("huber", "cauchy", "consensus", "consensus+huber", "consensus+cauchy")
-#: Tuning constants on the whitened norm: Huber at the 95% point of chi_6, Cauchy at its 99% point.
-TUNING = {"huber": float(np.sqrt(chi2.ppf(0.95, 6))), "cauchy": float(np.sqrt(chi2.ppf(0.99, 6)))}
+
+
+# The chi-square quantiles below are written out (to the last digit of scipy.stats.chi2.ppf, checked
+# in tests/unit/relax/test_robust.py): scipy.stats costs ~0.8 s to import, more than all the
+# rest of `axbycz calibrate`'s start-up.
+#: Tuning constants on the whitened norm: Huber at the 95% point of chi_6 (sqrt(chi2_6.ppf(0.95))),
+#: Cauchy at its 99% point.
+TUNING = {"huber": 3.54846265920102, "cauchy": 4.100230948345584}
 #: A measurement is an inlier when its squared whitened residual is below this chi^2_6 quantile
-#: (0.999).
-INLIER_CHI2 = float(chi2.ppf(0.999, 6))
+#: (chi2_6.ppf(0.999)).
+INLIER_CHI2 = 22.457744484825323
 #: Median norm of three independent unit normals, sqrt(chi2_3.ppf(0.5)): converts median norms to
 #: sigmas.
-_MEDIAN_NORM3 = float(np.sqrt(chi2.ppf(0.5, 3)))
+_MEDIAN_NORM3 = 1.5381722544550522
 _FLOOR = 1e-12
 #: The rows that the weights and inlier flags of a robust fit index, in order.
 ROWS_ORDER = (

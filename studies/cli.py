@@ -34,7 +34,13 @@ def _commands():
     return sorted(mods, key=lambda m: getattr(m, "ORDER", 50))
 
 
-def build_parser():
+def build_parser(command=None):
+    """The ``axbycz`` parser.
+
+    ``command``: the one subcommand whose options are added (:func:`main` passes the one named on
+    the command line, so that a run imports what that command's options need, not what every
+    command's do; ``""`` for none, as ``axbycz --help``); None: every subcommand's.
+    """
     parser = argparse.ArgumentParser(
         prog="axbycz",
         description="Calibrate dual-robot systems: A X B = Y C Z (hand-eye X, robot-robot Y, "
@@ -46,7 +52,8 @@ def build_parser():
         # argparse %-formats help strings: a literal "95%" must not be read as a format.
         description = getattr(mod, "DESCRIPTION", mod.HELP)  # a longer text where a command has one
         p = sub.add_parser(mod.NAME, help=mod.HELP.replace("%", "%%"), description=description)
-        mod.add_arguments(p)
+        if command is None or mod.NAME == command:
+            mod.add_arguments(p)
         p.set_defaults(_run=mod.run)
     return parser
 
@@ -92,7 +99,9 @@ def main(argv=None) -> int:
     0 ok or warning, 2 bad input, 3 inconsistent data, 4 undetermined (``relax.quality.EXIT_CODES``;
     ``repair`` exits 1 when no hypothesis makes the data fit).
     """
-    parser = build_parser()
+    argv = list(sys.argv[1:] if argv is None else argv)
+    # The top-level parser has no option taking a value, so the first positional is the command.
+    parser = build_parser(next((a for a in argv if not a.startswith("-")), ""))
     args = parser.parse_args(_bare_options_spelled_out(parser, argv))
     warnings.formatwarning = _one_line_warning
     from relax.errors import DegenerateMotionError

@@ -7,11 +7,26 @@ factor list; :func:`calibrate_chain` (``relax.calibrate(data, chain=...)``) runs
 that serves the chain and the shared ML refiner.
 """
 
-from .model import DEFAULT_CHAIN, Chain, Factor  # noqa: I001 (the model first: the registry reads it)
-from .kernel import ChainKernel
-from .data import ChainData
-from .estimate import ChainEstimate
-from .calibrate import calibrate_chain, chain_data, refine_chain
+from __future__ import annotations
+
+from .._lazy import lazy_exports
+
+# On first use: relax.residuals imports relax.chain.kernel, which must not import calibrate_chain
+# (and the refiner that imports relax.residuals) with this package.
+__getattr__, __dir__ = lazy_exports(
+    __name__,
+    {
+        "DEFAULT_CHAIN": "relax.chain.model",
+        "Chain": "relax.chain.model",
+        "Factor": "relax.chain.model",
+        "ChainKernel": "relax.chain.kernel",
+        "ChainData": "relax.chain.data",
+        "ChainEstimate": "relax.chain.estimate",
+        "calibrate_chain": "relax.chain.calibrate",
+        "chain_data": "relax.chain.calibrate",
+        "refine_chain": "relax.chain.calibrate",
+    },
+)
 
 __all__ = [
     "Chain",

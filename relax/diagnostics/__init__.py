@@ -15,40 +15,52 @@ The warnings they issue are in :mod:`relax.errors`; the whole data-quality repor
 these checks).
 """
 
-from .consistency import (
-    BETTER,
-    CONSISTENCY_FACTOR,
-    MAX_TRANSLATION_M,
-    MM_SUSPECT,
-    PLAUSIBLE_NOISE,
-    attempt,
-    check_consistency,
-    check_conventions,
-    check_magnitudes,
-    check_units,
-    fitted_rows,
-    inverted,
-    median_residuals,
-    rows_text,
-)
-from .conventions import Ranking, Scored, rank_hypotheses
-from .findings import LEVELS, Finding
-from .held_still import StillRun, detect_held_still, tag_held_still
-from .hypotheses import Hypothesis, apply_hypothesis
-from .identifiability import (
-    ANISOTROPY_WARN,
-    AXIS_TOL_DEG,
-    COND_WARN,
-    RANK_RTOL,
-    WEAK_AXIS_DEG,
-    IdentifiabilityReport,
-    MotionSpread,
-    analyze_motions,
-    check_motions,
-    describe_null_space,
-    linearised,
-    motion_spread,
-    predicted_precision,
+from __future__ import annotations
+
+from .._lazy import lazy_exports
+
+# On first use: a command or relax.quality reading one check does not import the others.
+__getattr__, __dir__ = lazy_exports(
+    __name__,
+    {
+        "BETTER": "relax.diagnostics.consistency",
+        "CONSISTENCY_FACTOR": "relax.diagnostics.consistency",
+        "MAX_TRANSLATION_M": "relax.diagnostics.consistency",
+        "MM_SUSPECT": "relax.diagnostics.consistency",
+        "PLAUSIBLE_NOISE": "relax.diagnostics.consistency",
+        "attempt": "relax.diagnostics.consistency",
+        "check_consistency": "relax.diagnostics.consistency",
+        "check_conventions": "relax.diagnostics.consistency",
+        "check_magnitudes": "relax.diagnostics.consistency",
+        "check_units": "relax.diagnostics.consistency",
+        "fitted_rows": "relax.diagnostics.consistency",
+        "inverted": "relax.diagnostics.consistency",
+        "median_residuals": "relax.diagnostics.consistency",
+        "rows_text": "relax.diagnostics.consistency",
+        "Ranking": "relax.diagnostics.conventions",
+        "Scored": "relax.diagnostics.conventions",
+        "rank_hypotheses": "relax.diagnostics.conventions",
+        "LEVELS": "relax.diagnostics.findings",
+        "Finding": "relax.diagnostics.findings",
+        "StillRun": "relax.diagnostics.held_still",
+        "detect_held_still": "relax.diagnostics.held_still",
+        "tag_held_still": "relax.diagnostics.held_still",
+        "Hypothesis": "relax.diagnostics.hypotheses",
+        "apply_hypothesis": "relax.diagnostics.hypotheses",
+        "ANISOTROPY_WARN": "relax.diagnostics.identifiability",
+        "AXIS_TOL_DEG": "relax.diagnostics.identifiability",
+        "COND_WARN": "relax.diagnostics.identifiability",
+        "RANK_RTOL": "relax.diagnostics.identifiability",
+        "WEAK_AXIS_DEG": "relax.diagnostics.identifiability",
+        "IdentifiabilityReport": "relax.diagnostics.identifiability",
+        "MotionSpread": "relax.diagnostics.identifiability",
+        "analyze_motions": "relax.diagnostics.identifiability",
+        "check_motions": "relax.diagnostics.identifiability",
+        "describe_null_space": "relax.diagnostics.identifiability",
+        "linearised": "relax.diagnostics.identifiability",
+        "motion_spread": "relax.diagnostics.identifiability",
+        "predicted_precision": "relax.diagnostics.identifiability",
+    },
 )
 
 __all__ = [

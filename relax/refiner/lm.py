@@ -19,7 +19,6 @@ import enum
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg.lapack import dpotrf, dsyevd, dtrtri
 
 from .._lapack import newton_step, solve_positive
 from ..se3 import exp_se3
@@ -192,6 +191,8 @@ def _curvature(H, K, ix):
     """
     if K is None:
         return H
+    from scipy.linalg.lapack import dpotrf, dsyevd, dtrtri  # here: see relax._lapack
+
     Kf = K[ix]
     ch, info = dpotrf(H, lower=1, clean=1)
     if info != 0:  # H is not positive definite, its factor partial: the plain step

@@ -9,7 +9,6 @@ optimum (``tests/unit/relax/test_refine.py``).
 from __future__ import annotations
 
 import numpy as np
-from scipy.optimize import least_squares
 
 from ..se3 import exp_se3, jac_right_inv_se3
 from .lm import SolverResult
@@ -40,6 +39,8 @@ def _lm_on_se3(residual, T0, free, max_nfev):
             cache.clear()
             cache[key] = (r, J[:, free], Ts)
         return cache[key]
+
+    from scipy.optimize import least_squares  # ~0.6 s to import: only where this solver runs
 
     x0 = np.zeros(int(free.sum()))
     sol = least_squares(

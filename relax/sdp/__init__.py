@@ -14,10 +14,22 @@ Lower bounds are always recomputed from multipliers by
 :mod:`relax.sdp.certificate`; a solver's status is reported, never trusted.
 """
 
-from .aposteriori import certify_rotations
-from .certificate import COST_FLOOR, DEFAULT_TOL
-from .formulate import formulate
-from .initializers import conditional_sdp, joint_sdp_initializer
+from __future__ import annotations
+
+from .._lazy import lazy_exports
+
+# On first use: relax.quality reads relax.sdp.rounding, which needs none of the relaxations.
+__getattr__, __dir__ = lazy_exports(
+    __name__,
+    {
+        "certify_rotations": "relax.sdp.aposteriori",
+        "COST_FLOOR": "relax.sdp.certificate",
+        "DEFAULT_TOL": "relax.sdp.certificate",
+        "formulate": "relax.sdp.formulate",
+        "conditional_sdp": "relax.sdp.initializers",
+        "joint_sdp_initializer": "relax.sdp.initializers",
+    },
+)
 
 __all__ = [
     "joint_sdp_initializer",

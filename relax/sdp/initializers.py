@@ -32,18 +32,10 @@ from ..refiner import refine
 from ..registry import Initializer, Requirements, initializers
 from ..translation import solve_translations
 from .certificate import DEFAULT_TOL, conditional_certificate, joint_certificate, summarize
-from .conditional import (
-    conditional_cost_matrix,
-    constraint_matrices,
-    cost_matrix_19,
-    newton_xy,
-    solve_conditional,
-    stack,
-)
-from .joint import solve_joint
-from .lift import cost_matrix, product_vector, rotation_cost
 from .rounding import LIFT, check_joint
-from .solver import SOLVED, single_thread
+
+# The relaxations (and scipy.sparse) are imported where an SDP runs: the registry loads this module
+# whenever it reads the entry points, `axbycz calibrate` with a hand-eye group included.
 
 __all__ = ["joint_sdp_initializer", "conditional_sdp", "MIN_MEASUREMENTS", "INITIALIZER"]
 
@@ -67,6 +59,8 @@ def _fallback(name, data, options):
 
 
 def _finish(diag, tol, n, refined_cost, bound):
+    from .solver import SOLVED
+
     diag.update(summarize(refined_cost, bound, n, tol))
     diag["refined_cost"] = float(refined_cost)
     if diag.get("status") != SOLVED and diag["certified"]:
@@ -121,6 +115,10 @@ def joint_sdp_initializer(
         eigenvalue_ratio, lower_bound, rounded_cost, refined_cost, gap,
         gap_relative, certified, tolerance, and fallback when one was used.
     """
+    from .joint import solve_joint
+    from .lift import cost_matrix, product_vector, rotation_cost
+    from .solver import SOLVED, single_thread
+
     _check(data, "sdp")
     t0 = time.perf_counter()
     n = data.n
@@ -208,6 +206,17 @@ def conditional_sdp(data, z_step, tol=DEFAULT_TOL, fallback="dq"):
         ``method="sdp-xy"``; diagnostics as for :func:`joint_sdp_initializer`,
         the bound being that of the conditional problem (R_Z fixed).
     """
+    from .conditional import (
+        conditional_cost_matrix,
+        constraint_matrices,
+        cost_matrix_19,
+        newton_xy,
+        solve_conditional,
+        stack,
+    )
+    from .lift import rotation_cost
+    from .solver import SOLVED, single_thread
+
     _check(data, "sdp-xy")
     t0 = time.perf_counter()
     Z, source = z_step(data)

@@ -86,7 +86,6 @@ import time
 from functools import cache
 
 import numpy as np
-import scipy.sparse as sp
 
 from ..quaternion import matrix_from_quaternion
 from .certificate import DEFAULT_TOL, improve_joint_certificate, joint_certificate, summarize
@@ -152,6 +151,8 @@ def maximize_product(W, factors, max_iter=200, tol=1e-15):
 @cache
 def _primal_data(order):
     """Solver data of the primal, independent of the measurements: ``A`` (1 + 2080, 1000), ``b``."""
+    import scipy.sparse as sp  # here: relax.sdp.rounding imports this module, not the solver
+
     mom = moment_classes()
     r, c, s = svec_indices(DIM, order)
     A_psd = sp.csc_matrix((-s, (np.arange(r.size), mom[r, c])), shape=(r.size, N_MOMENTS))

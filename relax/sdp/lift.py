@@ -27,7 +27,6 @@ from __future__ import annotations
 from functools import cache
 
 import numpy as np
-import scipy.sparse as sp
 
 from ..quaternion import (
     quaternion_from_matrix,
@@ -153,6 +152,8 @@ def complement_coordinates(M):
 
 def complement_times(u):
     """Sparse (64, 1080) matrix ``J`` with ``J mu = N(mu) u``."""
+    import scipy.sparse as sp  # here: relax.sdp.rounding imports this module, not the solver
+
     k, p, q, c = complement_basis()
     rows = np.r_[p, q]
     cols = np.r_[k, k]

@@ -33,7 +33,6 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.sparse as sp
 
 __all__ = [
     "svec_indices",
@@ -166,6 +165,8 @@ def solve_conic(
         cones = ([clarabel.ZeroConeT(n_zero)] if n_zero else []) + [
             clarabel.PSDTriangleConeT(psd_dim)
         ]
+        import scipy.sparse as sp  # here: relax.sdp.rounding imports this module, not the solver
+
         P = sp.csc_matrix((A.shape[1], A.shape[1]))
         solver = clarabel.DefaultSolver(P, q, sp.csc_matrix(A), b, cones, settings)
         if key is not None:
@@ -197,6 +198,7 @@ def solve_conic_scs(q, A, b, n_zero, psd_dim, eps=1e-7, max_iters=20000) -> Coni
     splitting and homogeneous self-dual embedding", J. Optim. Theory Appl.
     169(3):1042-1068, 2016. https://doi.org/10.1007/s10957-016-0892-3
     """
+    import scipy.sparse as sp
     import scs  # optional at run time
 
     t0 = time.perf_counter()

@@ -28,12 +28,12 @@ def add_data_argument(parser):
 
 def add_init_argument(parser):
     """``--init NAME``, default ``auto`` (see :func:`relax.calibrate`)."""
-    from relax.registry import AUTO, initializers
+    from relax.registry import AUTO, names
 
     parser.add_argument(
         "--init",
         default=AUTO,
-        help=f"initializer: {AUTO}, {', '.join(sorted(initializers()))} (default {AUTO}: dq where "
+        help=f"initializer: {AUTO}, {', '.join(names())} (default {AUTO}: dq where "
         "the data have a hand-eye group, else the certified sdp; the choice is printed)",
     )
 

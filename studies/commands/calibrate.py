@@ -5,12 +5,7 @@ from __future__ import annotations
 import sys
 import warnings
 
-from relax.calibrate import calibrate
-from relax.diagnostics import check_magnitudes, fitted_rows, rows_text
 from relax.errors import InconsistentDataWarning
-from relax.metrics import b_errors, summarize_b_errors
-from relax.quality import estimate_findings, judge
-from relax.refiner import OBJECTIVES
 
 from ._common import (
     add_accept_argument,
@@ -33,6 +28,8 @@ ORDER = 10
 
 
 def add_arguments(p):
+    from relax.refiner import OBJECTIVES
+
     add_data_argument(p)
     add_init_argument(p)
     p.add_argument(
@@ -117,6 +114,12 @@ def _certificate_line(c):
 
 
 def run(args):
+    # The pipeline is imported here, not with the command: `axbycz --help` needs none of it.
+    from relax.calibrate import calibrate
+    from relax.diagnostics import check_magnitudes, fitted_rows, rows_text
+    from relax.metrics import b_errors, summarize_b_errors
+    from relax.quality import estimate_findings, judge
+
     exports = export_targets(args)
     problem = _certify_error(args)
     if problem:

@@ -13,9 +13,6 @@ this command formats its report and exits with the verdict's code
 
 from __future__ import annotations
 
-from relax.diagnostics.findings import Finding
-from relax.quality import CHECK_STEPS, Verdict, check_data
-from relax.repair import repair_data
 from relax.units import m_to_mm, rad_to_deg
 
 from ._common import (
@@ -55,6 +52,10 @@ def add_arguments(p):
 def _repair(data, report):
     """``axbycz repair``'s proposal, as ``check --json``'s ``repair``; one that changes something
     is a warning finding (it turns ``ok`` into ``warning``, as :func:`relax.quality.judge`)."""
+    from relax.diagnostics.findings import Finding
+    from relax.quality import Verdict
+    from relax.repair import repair_data
+
     from .repair import verdict_of
 
     try:
@@ -77,6 +78,8 @@ def _repair(data, report):
 
 
 def run(args):
+    from relax.quality import CHECK_STEPS, check_data  # here: `axbycz --help` needs none of it
+
     data = load_data(args.file)
     noise = noise_from_args(args)
     with progress_bar(CHECK_STEPS, "check") as bar:

@@ -18,11 +18,8 @@ from pathlib import Path
 import numpy as np
 
 from relax.data import HELD_STILL
-from relax.diagnostics.consistency import check_units
-from relax.diagnostics.conventions import screen_score
 from relax.formats import QUAT_ORDERS, UNITS, add_measurements, parse_group, read_triple
 from relax.io import load, save
-from relax.repair import repair_data
 
 from .repair import add_repair_options, print_report, repair_options, report, write_repaired
 
@@ -162,6 +159,8 @@ def _quaternion_orders(paths, args, base, stacks):
     that do is scored (:func:`relax.diagnostics.conventions.screen_score`), and another than
     ``--quat-order`` is taken only when it is likelier by the margin.
     """
+    from relax.diagnostics.conventions import screen_score
+
     other_order = next(o for o in QUAT_ORDERS if o != args.quat_order)
     other = _read(paths, args, other_order)
     differ = [m for m in "ABC" if not np.array_equal(stacks[m].T, other[m].T)]
@@ -181,6 +180,9 @@ def _quaternion_orders(paths, args, base, stacks):
 
 
 def run(args):
+    from relax.diagnostics.consistency import check_units
+    from relax.repair import repair_data
+
     paths = {m: getattr(args, m) for m in "ABC"}
     parse_group(args.group)  # a bad label fails before any file is read
     out = _check_out(args, paths.values())

@@ -5,7 +5,6 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from .. import paper31
 from ._common import check_writable
 
 NAME = "demo"
@@ -17,6 +16,8 @@ ORDER = 5
 
 
 def add_arguments(p):
+    from .. import paper31
+
     p.add_argument("--out", default="axbycz-demo", help="output folder (default axbycz-demo)")
     p.add_argument("--trials", type=int, default=20, help="repeated trials per size (default 20)")
     p.add_argument("--seed", type=int, default=0, help="random seed of the first trial (default 0)")
@@ -31,6 +32,8 @@ def add_arguments(p):
 
 
 def run(args):
+    from .. import paper31
+
     if args.trials < 1:
         raise ValueError(f"Expected --trials >= 1, got {args.trials}")
     try:

@@ -16,11 +16,8 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from relax.diagnostics.conventions import DECISIVE, MAX_LAG
-from relax.diagnostics.held_still import MIN_ROWS, REPEATABILITY
 from relax.io import save
 from relax.jsonio import dump
-from relax.repair import repair_data
 from relax.units import m_to_mm, rad_to_deg
 
 from ._common import add_data_argument, load_data, print_json, rotation_translation
@@ -34,6 +31,9 @@ SIDECAR = ".repair.json"
 
 def add_repair_options(p):
     """The options ``repair`` and ``convert --repair`` share."""
+    from relax.diagnostics.conventions import DECISIVE, MAX_LAG
+    from relax.diagnostics.held_still import MIN_ROWS, REPEATABILITY
+
     p.add_argument(
         "--margin",
         type=float,
@@ -74,6 +74,8 @@ def add_repair_options(p):
 
 def repair_options(args) -> dict:
     """``repair_data``'s keyword arguments from the shared options."""
+    from relax.diagnostics.held_still import REPEATABILITY
+
     rep = (
         REPEATABILITY
         if args.repeatability is None
@@ -173,6 +175,8 @@ def print_report(rep):
 
 
 def run(args):
+    from relax.repair import repair_data  # here: `axbycz --help` needs none of it
+
     data = load_data(args.file)
     out = check_out(args.out, args.file, args.force)
     repaired, changes, ranking, runs = repair_data(data, **repair_options(args))

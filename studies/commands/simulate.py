@@ -5,7 +5,6 @@ from __future__ import annotations
 from relax.io import save
 from relax.jsonio import dump
 
-from ..simulate import TABLE2, simulate
 from ._common import check_writable
 
 NAME = "simulate"
@@ -39,6 +38,8 @@ def add_arguments(p):
 
 
 def run(args):
+    from ..simulate import TABLE2, simulate
+
     if args.n < 1 or args.m < 0:
         raise ValueError(f"Expected --n >= 1 and --m >= 0, got {args.n} and {args.m}")
     if not str(args.out).lower().endswith((".csv", ".npz")):

@@ -53,9 +53,20 @@ only makes the sampler fast, never changes what it samples.
 
 from __future__ import annotations
 
-from .model import PosteriorModel
-from .result import Posterior, draws_to_transforms
-from .sampler import MOVES, laplace_independence_move, sample_posterior
+from relax._lazy import lazy_exports
+
+# On first use: uncertainty.budget reads Posterior alone, without the sampler and emcee.
+__getattr__, __dir__ = lazy_exports(
+    __name__,
+    {
+        "PosteriorModel": "uncertainty.posterior.model",
+        "Posterior": "uncertainty.posterior.result",
+        "draws_to_transforms": "uncertainty.posterior.result",
+        "MOVES": "uncertainty.posterior.sampler",
+        "laplace_independence_move": "uncertainty.posterior.sampler",
+        "sample_posterior": "uncertainty.posterior.sampler",
+    },
+)
 
 __all__ = [
     "Posterior",

@@ -43,7 +43,6 @@ coordinate and are 0.92-1.06 times this one's (``docs/uncertainty.md``).
 from __future__ import annotations
 
 import numpy as np
-from scipy.special import gammaln
 
 from relax.residuals import tangent_residuals
 
@@ -130,6 +129,8 @@ def _proposal(mean_u, cov_u, draws, seed):
     log_ln = -0.5 * np.sum(zu * zu, 1) - np.sum(np.log(np.abs(np.diag(L)))) - np.sum(uc[:, 1:], 1)
     log_ln = np.where(pos, log_ln, -np.inf)
     zc = np.linalg.solve(Lc, (coords - centre).T).T
+    from scipy.special import gammaln  # here: scipy.special costs ~0.1 s to import
+
     nu, k = PROPOSAL_DOF, 4
     log_t = -0.5 * (nu + k) * np.log1p(np.sum(zc * zc, 1) / nu) - np.sum(np.log(np.diag(Lc)))
     log_t += gammaln(0.5 * (nu + k)) - gammaln(0.5 * nu) - 0.5 * k * np.log(nu)

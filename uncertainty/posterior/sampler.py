@@ -12,7 +12,6 @@ import functools
 import time
 import warnings
 
-import emcee
 import numpy as np
 
 from relax.calibrate import calibrate
@@ -46,6 +45,8 @@ def laplace_independence_move(mean, cov, inflation=1.1):
     inflation : float
         The scale factor ``c`` on the standard deviations.
     """
+    import emcee  # imported where used: ~0.3 s, more than the CLI start-up
+
     mean = np.asarray(mean, dtype=float)
     L = np.linalg.cholesky(np.asarray(cov, dtype=float)) * inflation
     Li = np.linalg.inv(L)
@@ -62,6 +63,8 @@ def laplace_independence_move(mean, cov, inflation=1.1):
 
 
 def _moves(name, mean, cov):
+    import emcee  # imported where used: ~0.3 s, more than the CLI start-up
+
     if name == "laplace-de":
         # measured at n = 120 (docs/uncertainty.md): tau ~ 2.5 steps against ~8 at weight 0.5 or
         # inflation 1.2, and ~65 for DE alone; DE keeps the chain moving where Laplace is poor.
@@ -102,6 +105,8 @@ def _in_one_blas_thread(fn):
 
 
 def _backend(path, model, walkers, resume):
+    import emcee  # imported where used: ~0.3 s, more than the CLI start-up
+
     try:
         import h5py  # emcee's HDFBackend needs it too
     except ImportError as exc:
@@ -199,6 +204,8 @@ def sample_posterior(
     -------
     Posterior
     """
+    import emcee  # imported where used: ~0.3 s, more than the CLI start-up
+
     if moves not in MOVES:
         raise ValueError(f"Expected `moves` to be one of {MOVES}, got {moves!r}")
     if not isinstance(data, CalibrationData):
@@ -388,6 +395,8 @@ def _warm_up(model, walkers, mean, cov, start, rng):
     start : ndarray, shape (walkers, ndim)
         The walkers at the end of the warm-up.
     """
+    import emcee  # imported where used: ~0.3 s, more than the CLI start-up
+
     burn = emcee.EnsembleSampler(
         walkers, model.ndim, model.log_prob, vectorize=True, moves=_moves("de", mean, cov)
     )

@@ -23,6 +23,20 @@ from relax.se3 import exp_se3
 from studies.simulate import simulate
 
 
+def test_written_out_quantiles_are_scipys():
+    # relax.robust writes its chi-square quantiles out (no scipy.stats import at start-up)
+    from scipy.stats import chi2
+
+    from relax.robust import _MEDIAN_NORM3
+
+    assert TUNING == {
+        "huber": float(np.sqrt(chi2.ppf(0.95, 6))),
+        "cauchy": float(np.sqrt(chi2.ppf(0.99, 6))),
+    }
+    assert INLIER_CHI2 == float(chi2.ppf(0.999, 6))
+    assert _MEDIAN_NORM3 == float(np.sqrt(chi2.ppf(0.5, 3)))
+
+
 def contaminate(data, fraction, rng, deg=(10.0, 40.0), m=(0.01, 0.05)):
     """Replace ``fraction`` of the joint B by gross outliers: random axes, tens of degrees, cm."""
     n = data.n
