@@ -53,12 +53,12 @@ _UPPER = (np.array([0, 0, 0, 1, 1, 2]), np.array([0, 1, 2, 1, 2, 2]))
 
 
 def _det_quad3(K, u):
-    """Determinants (K, n) and ``u^T adj(S) u`` (K, n) of symmetric 3x3 matrices given by their
-    :data:`_UPPER` entries ``K`` (K, n, 6), with ``u`` (K, n, 3)."""
-    a, b, c, d, e, f = (K[..., j] for j in range(6))
+    """Determinants and ``u^T adj(S) u`` (both of shape S) of symmetric 3x3 matrices given by
+    their :data:`_UPPER` entries ``K`` (6, *S), entry first, with ``u`` (3, *S)."""
+    a, b, c, d, e, f = K
     A, B, C = d * f - e * e, c * e - b * f, b * e - c * d
     D, E, F = a * f - c * c, b * c - a * e, a * d - b * b
-    x, y, z = u[..., 0], u[..., 1], u[..., 2]
+    x, y, z = u
     quad = A * x * x + D * y * y + F * z * z + 2.0 * (B * x * y + C * x * z + E * y * z)
     return a * A + b * B + c * C, quad
 
@@ -83,6 +83,14 @@ class ComponentLikelihood:
             for M in (factors.TT2, factors.TT3, factors.C23)
         )
         self._eye = np.eye(3)[_UPPER]
+        # entry first for walkers along the last axis: K's four terms as the columns of one
+        # (6 n, 4) matrix (K of every walker is one product), T2 and T3 as (3, 3, n, 1)
+        self._K_terms = np.stack(
+            [self.TT2.T, self.TT3.T, self.C23.T, np.broadcast_to(self._eye[:, None], (6, n))], -1
+        ).reshape(6 * n, 4)
+        self._T2, self._T3 = (
+            np.ascontiguousarray(M.transpose(1, 2, 0))[..., None] for M in (self.T2, self.T3)
+        )
 
     @classmethod
     def at(cls, X, Z, B_pred):
@@ -103,18 +111,25 @@ class ComponentLikelihood:
         -------
         ndarray, shape (K,)
         """
-        s0, s1, s2, s3 = (s[:, k, None, None] for k in range(4))  # (K, 1, 1)
+        return self.log_likelihood_entry_first(np.asarray(r).transpose(2, 1, 0), s)
+
+    def log_likelihood_entry_first(self, r, s):
+        """:meth:`log_likelihood` of residuals given entry first, ``r`` (6, n, K): the sampler's
+        layout (:mod:`.kernel`), where every operation is one pass over contiguous (n, K)."""
+        s = np.asarray(s, dtype=float)
+        s0, s1, s2, s3 = s.T  # (K,) each, broadcast over the measurements
         a = s0 + s2 + s3
-        K = (s2 - s2 * s2 / a) * self.TT2 + (s3 - s3 * s3 / a) * self.TT3
-        K = K - (s2 * s3 / a) * self.C23 + s1 * self._eye
-        w, v = r[..., :3], r[..., 3:]
-        Qw = s2 * np.einsum("nij,knj->kni", self.T2, w) + s3 * np.einsum("nij,knj->kni", self.T3, w)
-        det, quad = _det_quad3(K, v - Qw / a)
-        a = a[:, 0, 0]
         n = r.shape[1]
-        total = np.einsum("kni,kni->k", w, w) / a + np.sum(quad / det, axis=1)
-        logdet = 3.0 * n * np.log(a) + np.sum(np.log(np.maximum(det, 1e-300)), axis=1)
-        return np.where(np.all(det > 0, axis=1), -0.5 * (logdet + total), -np.inf)
+        coef = np.stack([s2 - s2 * s2 / a, s3 - s3 * s3 / a, -(s2 * s3 / a), s1])  # (4, K)
+        K = (self._K_terms @ coef).reshape(6, n, -1)
+        w, v = r[:3], r[3:]
+        T2, T3 = self._T2, self._T3
+        Qw = (s2 / a) * (T2[:, 0] * w[0] + T2[:, 1] * w[1] + T2[:, 2] * w[2])
+        Qw += (s3 / a) * (T3[:, 0] * w[0] + T3[:, 1] * w[1] + T3[:, 2] * w[2])
+        det, quad = _det_quad3(K, v - Qw)
+        total = np.sum(w * w, axis=(0, 1)) / a + np.sum(quad / det, axis=0)
+        logdet = 3.0 * n * np.log(a) + np.sum(np.log(np.maximum(det, 1e-300)), axis=0)
+        return np.where(np.all(det > 0, axis=0), -0.5 * (logdet + total), -np.inf)
 
     def covariances(self, s):
         """Residual covariances (n, 6, 6) at one row of variances ``s`` (4,)."""

@@ -18,17 +18,20 @@ from relax.estimate import Estimate
 from relax.noise import NoiseModel
 from relax.refiner import estimate_noise_scales
 from relax.residuals import tangent_residuals
-from relax.se3 import exp_se3, inverse_transform, log_se3
+from relax.se3 import inverse_transform
 from relax.variance import fit_variance_components, variance_components
 from relax.variance.components import _model_variances
 
 from ..laplace import PARAMETER_NAMES, laplace_covariance
 from .components import NOISE_NAMES, ComponentLikelihood
 from .integrated import integrated_laplace
+from .kernel import WalkerResiduals
 
 __all__ = ["PosteriorModel"]
 
 _LOG_SIGMA_BOUNDS = (np.log(1e-9), np.log(1e3))
+#: (measurement, walker) pairs evaluated at once by :meth:`PosteriorModel.log_prob`.
+_CHUNK = 5400
 
 
 def _affine_left(P):
@@ -57,45 +60,6 @@ def _affine_sandwich(U, V):
     return K.reshape(13, n * 12)
 
 
-def _top(T):
-    """[vec(T[..., :3, :4]), 1] of shape (..., 13)."""
-    top = T[..., :3, :4].reshape(T.shape[:-2] + (12,))
-    return np.concatenate([top, np.ones(T.shape[:-2] + (1,))], axis=-1)
-
-
-def _log_fast(R, t):
-    r"""``log_se3`` of transforms given as (R, t), fast for rotation angles below 90°.
-
-    Uses :math:`\theta = \operatorname{atan2}(\sin\theta, \cos\theta)` from the skew part and the
-    trace (no quaternion branches), which is exact below 90°; the rare entries above that go
-    through :func:`relax.se3.log_se3`. This is the sampler's hot path.
-    """
-    s = 0.5 * np.stack(
-        [R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0], R[..., 1, 0] - R[..., 0, 1]], -1
-    )
-    sn = np.sqrt(np.einsum("...i,...i->...", s, s))
-    c = 0.5 * (R[..., 0, 0] + R[..., 1, 1] + R[..., 2, 2] - 1.0)
-    th = np.arctan2(sn, c)
-    small = th < 1e-4
-    ths = np.where(small, 1.0, th)
-    f = np.where(small, 1.0 + th * th / 6.0, th / np.where(small, 1.0, sn))
-    w = f[..., None] * s
-    k = np.where(
-        small,
-        1.0 / 12.0 + th * th / 720.0,
-        1.0 / ths**2 - (1.0 + c) / (2.0 * ths * np.where(small, 1.0, sn)),
-    )
-    wt = np.cross(w, t)
-    v = t - 0.5 * wt + k[..., None] * np.cross(w, wt)
-    out = np.concatenate([w, v], axis=-1)
-    wide = c < 1e-6  # angles near or above 90°: the robust quaternion route
-    if np.any(wide):
-        T = np.zeros(R.shape[:-2] + (4, 4))
-        T[..., :3, :3], T[..., :3, 3], T[..., 3, 3] = R, t, 1.0
-        out[wide] = log_se3(T[wide])
-    return out
-
-
 def _log_haar(delta):
     r"""Log-density (K,) of the Haar measure of :math:`SE(3)^3` in right-perturbation coordinates.
 
@@ -110,14 +74,8 @@ def _log_haar(delta):
 
 
 def _sums_of_squares(r):
-    """(S_r, S_t) of residuals (K, n, 6) -> (K, 2)."""
-    return np.stack(
-        [
-            np.einsum("kni,kni->k", r[..., :3], r[..., :3]),
-            np.einsum("kni,kni->k", r[..., 3:], r[..., 3:]),
-        ],
-        -1,
-    )
+    """(S_r, S_t) of residuals given entry first, (6, n, K) -> (K, 2)."""
+    return np.stack([np.sum(r[:3] * r[:3], axis=(0, 1)), np.sum(r[3:] * r[3:], axis=(0, 1))], -1)
 
 
 class PosteriorModel:
@@ -173,8 +131,10 @@ class PosteriorModel:
         n = self.n = data.n
         U = inverse_transform(data.A @ X) @ Y
         V = data.C @ Z
-        self._K_left = _affine_left(inverse_transform(data.B))  # B_i^-1 E_X^-1
-        self._K_mid = _affine_sandwich(U, V)  # U_i E_Y V_i
+        # B_i^-1 E_X^-1 and U_i E_Y V_i, linear in E_X^-1 and E_Y
+        self._walkers = WalkerResiduals(
+            _affine_left(inverse_transform(data.B)), _affine_sandwich(U, V)
+        )
         r0, _, P = tangent_residuals(data.A, data.B, data.C, X, Y, Z, jacobian=False)
         self.residuals_at_mode = r0
         if noise is None:
@@ -201,18 +161,7 @@ class PosteriorModel:
     # -- residuals -------------------------------------------------------------------------
     def residuals(self, delta):
         """Tangent residuals (K, n, 6) at parameter rows ``delta`` (K, >= 18)."""
-        delta = np.asarray(delta, dtype=float)
-        K = delta.shape[0]
-        E = exp_se3(delta[:, :18].reshape(K, 3, 6))
-        left = (_top(inverse_transform(E[:, 0])) @ self._K_left).reshape(K, self.n, 3, 4)
-        mid = (_top(E[:, 1]) @ self._K_mid).reshape(K, self.n, 3, 4)
-        RZ, tZ = E[:, 2, None, :3, :3], E[:, 2, None, :3, 3]
-        # M = left * mid * E_Z, composed as (R, t) pairs
-        R1 = left[..., :3] @ mid[..., :3]
-        t1 = np.einsum("knij,knj->kni", left[..., :3], mid[..., 3]) + left[..., 3]
-        R = R1 @ RZ
-        t = np.einsum("knij,kj->kni", R1, tZ[:, 0]) + t1
-        return _log_fast(R, t)
+        return self._walkers(delta).transpose(2, 1, 0)
 
     # -- log-probability -------------------------------------------------------------------
     def log_prob(self, theta):
@@ -220,11 +169,21 @@ class PosteriorModel:
         theta = np.atleast_2d(np.asarray(theta, dtype=float))
         if theta.shape[1] != self.ndim:
             raise ValueError(f"Expected `theta` to have shape (K, {self.ndim}), got {theta.shape}")
-        r = self.residuals(theta)
+        # In chunks of about _CHUNK (measurement, walker) pairs: the working arrays then stay in
+        # the cache (measured at n = 120: 75 us per walker in chunks of 44, 102 us all 88 at once).
+        step = max(1, _CHUNK // self.n)
+        if len(theta) > step:
+            return np.concatenate(
+                [self.log_prob(theta[k : k + step]) for k in range(0, len(theta), step)]
+            )
+        r = self._walkers(theta)  # (6, n, K): the sampler's layout (.kernel)
         lp = _log_haar(theta[:, :18])
         if self.mode == "fixed":
-            rw = r * self._diag if self._diag is not None else np.einsum("nij,knj->kni", self._L, r)
-            lp = lp - 0.5 * np.einsum("kni,kni->k", rw, rw)
+            if self._diag is not None:
+                rw = r * self._diag[:, None, None]
+            else:
+                rw = np.einsum("nij,jnk->ink", self._L, r)
+            lp = lp - 0.5 * np.sum(rw * rw, axis=(0, 1))
         elif self.mode == "marginal":
             lp = lp - 0.5 * self._dof * np.sum(np.log(_sums_of_squares(r)), axis=1)
         elif self.mode == "components":
@@ -241,7 +200,8 @@ class PosteriorModel:
     __call__ = log_prob
 
     def _components_term(self, r, coords):
-        """Log-likelihood and log-prior of the scale coordinates (K, 4) (:mod:`.components`)."""
+        """Log-likelihood and log-prior of the scale coordinates (K, 4) (:mod:`.components`);
+        residuals ``r`` entry first (6, n, K)."""
         sd = self.scales(coords)
         inside = (coords[:, 0] > _LOG_SIGMA_BOUNDS[0]) & np.all(sd < 1e3, axis=1)
         inside &= np.all(sd[:, 1:] > 0, axis=1)
@@ -251,7 +211,7 @@ class PosteriorModel:
         # Not 1/sigma for B's: C's (and A's) rotation noise can stand in for B's, so the
         # likelihood stays positive as B's scale goes to zero and 1/sigma left a plateau in u down
         # to the bound (components.py).
-        ll = self._components.log_likelihood(r, sd * sd) + coords[:, 0]
+        ll = self._components.log_likelihood_entry_first(r, sd * sd) + coords[:, 0]
         return np.where(inside, ll, -np.inf)
 
     @property
@@ -309,10 +269,7 @@ class PosteriorModel:
         Marginal mode only (B's scales integrated out of the sampled posterior).
         """
         S = np.concatenate(
-            [
-                _sums_of_squares(self.residuals(delta[k : k + 256]))
-                for k in range(0, len(delta), 256)
-            ]
+            [_sums_of_squares(self._walkers(delta[k : k + 256])) for k in range(0, len(delta), 256)]
         )
         return np.sqrt(S / rng.chisquare(self._dof, size=S.shape))
 

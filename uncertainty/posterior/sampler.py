@@ -24,7 +24,7 @@ from relax.refiner.tangent import ABC_SCORE_THRESHOLD
 from .model import PosteriorModel
 from .result import Posterior
 
-__all__ = ["MOVES", "laplace_independence_move", "sample_posterior"]
+__all__ = ["autocorr_time", "MOVES", "laplace_independence_move", "sample_posterior"]
 
 #: Named move mixtures accepted by :func:`sample_posterior`.
 MOVES = ("laplace-de", "de", "stretch")
@@ -282,7 +282,7 @@ def sample_posterior(
         it = sampler.iteration
         # a walker that has not moved since the start makes emcee's estimate 0/0 (NaN): the
         # autocorrelation time is then at least the chain's length, and it has not converged
-        tau = np.nan_to_num(sampler.get_autocorr_time(tol=0), nan=float(it))
+        tau = np.nan_to_num(autocorr_time(sampler.get_chain()), nan=float(it))
         ess = walkers * (it - 2 * np.max(tau)) / np.max(tau)
         if (
             it > tau_multiple * np.max(tau)
@@ -345,6 +345,33 @@ def sample_posterior(
         noise=noise if isinstance(noise, NoiseModel) else None,
         noise_selection=selection,
     )
+
+
+def autocorr_time(chain, c=5):
+    """emcee's integrated autocorrelation time (``integrated_time(chain, c, tol=0)``), (ndim,),
+    of a chain (steps, walkers, ndim), with one FFT over every walker and parameter.
+
+    emcee transforms each walker's series of each parameter on its own (22 x 88 small complex
+    FFTs per check at n = 120, a tenth of the sampler's time); here one real FFT of them all. The
+    times agree with emcee's to rounding (tests/unit/uncertainty/test_posterior.py). A walker that
+    has not moved gives NaN, as emcee's does.
+    """
+    n_t, n_w, n_d = chain.shape
+    x = np.ascontiguousarray(np.moveaxis(chain, 0, -1))  # (walkers, ndim, steps)
+    m = 1 << max(0, int(n_t - 1).bit_length())  # emcee's next power of two
+    f = np.fft.rfft(x - np.mean(x, axis=-1, keepdims=True), n=2 * m, axis=-1)
+    acf = np.fft.irfft(f.real**2 + f.imag**2, n=2 * m, axis=-1)[..., :n_t]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        acf /= acf[..., :1]
+    mean = np.zeros((n_d, n_t))
+    for k in range(n_w):  # summed walker by walker, as emcee does
+        mean += acf[k]
+    mean /= n_w
+    taus = 2.0 * np.cumsum(mean, axis=-1) - 1.0
+    # emcee's window: the first lag m with m >= c tau(m), else the last
+    inside = np.arange(n_t) < c * taus
+    window = np.where(np.any(inside, axis=-1), np.argmin(inside, axis=-1), n_t - 1)
+    return taus[np.arange(n_d), window]
 
 
 def _in_support(model, start, mean, cov, rng, rounds=10):

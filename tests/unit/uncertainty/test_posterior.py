@@ -384,3 +384,35 @@ def test_b_rotation_scale_has_no_plateau_at_zero():
     assert post.converged and post.tau.max() < 40, post.tau.max()
     log_b = np.log(post.noise_samples[:, 0])
     assert np.mean(log_b < np.median(log_b) - 1.0) < 0.02
+
+
+def test_autocorr_time_is_emceess():
+    """The sampler's batched autocorrelation time equals emcee's integrated_time (tol=0)."""
+    from emcee.autocorr import integrated_time
+
+    from uncertainty.posterior.sampler import autocorr_time
+
+    rng = np.random.default_rng(0)
+    for shape in [(300, 40, 5), (37, 6, 2), (64, 8, 3)]:
+        x = np.cumsum(rng.normal(size=shape), axis=0) * 0.1 + rng.normal(size=shape)
+        np.testing.assert_allclose(autocorr_time(x), integrated_time(x, tol=0), rtol=1e-12)
+
+
+def test_walker_kernel_matches_the_refiners_residuals_for_many_walkers():
+    """The component-major kernel (chunks of walkers) gives relax.residuals' residuals per walker,
+    and log_prob of a batch equals the walkers' log_prob one at a time."""
+    sim, est = _refined(30, TABLE2, 6)
+    m = PosteriorModel(sim.data, est, "ABC")
+    rng = np.random.default_rng(3)
+    mean, cov = m.laplace()
+    theta = mean + rng.multivariate_normal(np.zeros(m.ndim), cov, size=500)  # > one chunk
+    X0, Y0, Z0 = est.transforms
+    r = m.residuals(theta)
+    for k in (0, 250, 499):
+        E = exp_se3(theta[k, :18].reshape(3, 6))
+        ref = tangent_residuals(
+            sim.data.A, sim.data.B, sim.data.C, X0 @ E[0], Y0 @ E[1], Z0 @ E[2], jacobian=False
+        )[0]
+        np.testing.assert_allclose(r[k], ref, atol=1e-12)
+    one = np.array([m.log_prob(th[None])[0] for th in theta[:60]])
+    np.testing.assert_allclose(m.log_prob(theta)[:60], one, rtol=1e-12)
