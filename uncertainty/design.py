@@ -173,6 +173,64 @@ def _quantile_draws(rng=0, draws=2000):
     return np.random.default_rng(rng).standard_normal((draws, 3)) ** 2
 
 
+def _lerp_quantile(a, b, n, q):
+    """np.quantile's default ('linear') interpolation between the order statistics ``a`` and
+    ``b`` at ``floor(q (n - 1))`` and the next of ``n`` values, operation for operation (so the
+    same to the bit; tests/unit/uncertainty/test_design.py checks it against np.quantile)."""
+    virtual = (n - 1) * q
+    gamma = virtual - np.floor(virtual)
+    d = b - a
+    return b - d * (1 - gamma) if gamma >= 0.5 else a + d * gamma
+
+
+def _pooled_quantile(draws, lam, q, block=64):
+    """``np.quantile(draws @ lam.T, q)`` (all draws of all configurations pooled), the same to
+    the bit, without the (draws, u) array.
+
+    The two order statistics np.quantile interpolates are selected among the values inside a
+    bracket taken from a subsample; the values below it are counted, a block of configurations
+    at a time (each block's draws stay in the cache: at 2000 draws x 600 configurations, the
+    whole array is 10 MB). Where the bracket misses them, np.quantile itself.
+    """
+    n = draws.shape[0] * lam.shape[0]
+    k = int(np.floor((n - 1) * q))
+    if n < 20000 or not 0 <= k < n - 1:
+        return float(np.quantile(draws @ lam.T, q))
+    # every configuration, every 16th draw: the configurations differ far more than the draws
+    lo, hi = np.quantile(draws[::16] @ lam.T, [max(q - 0.02, 0.0), min(q + 0.02, 1.0)])
+    below, inside = 0, []
+    for j in range(0, lam.shape[0], block):
+        sq = draws @ lam[j : j + block].T
+        low = sq < lo
+        below += int(np.count_nonzero(low))
+        inside.append(sq[(sq <= hi) ^ low])  # lo <= sq <= hi
+    inside = np.concatenate(inside)
+    i = k - below
+    if i < 0 or i + 1 >= inside.size:
+        return float(np.quantile(draws @ lam.T, q))
+    a, b = np.partition(inside, [i, i + 1])[[i, i + 1]]
+    return float(_lerp_quantile(a, b, n, q))
+
+
+def _worst_quantile(draws, lam, q):
+    """The largest column quantile ``np.quantile(draws @ lam.T, q, axis=0).max()`` (draws >= 0),
+    computed over the columns that no other dominates.
+
+    A column whose eigenvalues ``lam`` (u, 3) are all at most another's has every draw, and so
+    every quantile, at most that column's: it cannot be the largest.
+    """
+    # first those dominated by one of the 8 largest (by trace): most are, for a few comparisons
+    top = lam[np.argsort(lam.sum(axis=1))[-8:]]
+    below = np.all(lam[None] <= top[:, None], axis=-1) & np.any(lam[None] < top[:, None], axis=-1)
+    lam = lam[~np.any(below, axis=0)]
+    l0, l1, l2 = (lam[:, k] for k in range(3))
+    # ge[i, j]: i at least j throughout (three 2-D comparisons: a reduction over an axis of 3 costs
+    # ten times as much)
+    ge = (l0[:, None] >= l0) & (l1[:, None] >= l1) & (l2[:, None] >= l2)
+    keep = ~np.any(ge & ~ge.T, axis=0)  # not below another column somewhere and nowhere above
+    return float(np.quantile(draws @ lam[keep].T, q, axis=0).max())
+
+
 def design_figures(info, criterion: Criterion, level=0.95) -> dict:
     """The figures of a design with Fisher information ``info`` (18, 18).
 
@@ -199,12 +257,12 @@ def design_figures(info, criterion: Criterion, level=0.95) -> dict:
     S = G @ np.linalg.inv(info) @ G.transpose(0, 2, 1)  # (u, 3, 3) tip covariances
     lam = np.clip(np.linalg.eigvalsh(S), 0.0, None)
     # |e|^2 = sum_k lam_k z_k^2: fixed chi-square draws make the quantiles reproducible.
-    sq = _quantile_draws() @ lam.T  # (draws, u)
+    draws = _quantile_draws()
     return {
         **out,
         "target_rms_mm": float(m_to_mm(np.sqrt(np.mean(np.trace(S, axis1=1, axis2=2))))),
-        "target_95_mm": float(m_to_mm(np.sqrt(np.quantile(sq, level)))),
-        "target_worst_95_mm": float(m_to_mm(np.sqrt(np.quantile(sq, level, axis=0).max()))),
+        "target_95_mm": float(m_to_mm(np.sqrt(_pooled_quantile(draws, lam, level)))),
+        "target_worst_95_mm": float(m_to_mm(np.sqrt(_worst_quantile(draws, lam, level)))),
     }
 
 

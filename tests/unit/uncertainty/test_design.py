@@ -156,3 +156,20 @@ def test_restricted_pool_rotation_angles_follow_their_reading(rotations, cdf):
     A0, _ = _nominal(np.random.default_rng(6))
     t = np.linalg.norm(log_so3(np.einsum("ji,njk->nik", A0[:3, :3], pool.A[:, :3, :3])), axis=1)
     assert kstest(t, cdf).pvalue > 1e-3
+
+
+def test_figure_quantiles_are_numpys_to_the_bit():
+    """private kernels: design_figures' pooled and worst-configuration quantiles (selection in a
+    bracket, dominated configurations skipped) equal np.quantile's, ties and small sets too."""
+    rng = np.random.default_rng(0)
+    draws = design._quantile_draws()
+    for trial, u in enumerate([1, 9, 30, 150, 600, 600, 601, 700]):
+        scale = 10 ** rng.uniform(-8, -4, size=(u, 1))
+        lam = np.sort(np.abs(rng.normal(size=(u, 3))) * scale, axis=1)
+        if trial % 3 == 0:
+            lam[: u // 2] = lam[0]  # repeated configurations
+        sq = draws @ lam.T
+        for q in (0.5, 0.95, 0.999):
+            assert design._pooled_quantile(draws, lam, q) == float(np.quantile(sq, q))
+        worst = float(np.quantile(sq, 0.95, axis=0).max())
+        assert design._worst_quantile(draws, lam, 0.95) == worst
