@@ -24,6 +24,7 @@ os.environ.setdefault(
     "OPENBLAS_NUM_THREADS", "1"
 )  # before numpy: small batched matrices, threads only cost
 
+import emcee  # noqa: E402, F401 (the sampler imports it where used: a one-off, not a run's time)
 import numpy as np  # noqa: E402
 
 from relax.estimate import Estimate  # noqa: E402

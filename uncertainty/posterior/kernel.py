@@ -14,13 +14,43 @@ from __future__ import annotations
 
 import numpy as np
 
-from relax.se3 import exp_se3, inverse_transform, log_se3
+from relax.se3 import log_se3
 
 __all__ = ["WalkerResiduals", "log_components"]
 
 
+def _exp_top(xi):
+    r"""Top rows ``[R | t]`` (m, 3, 4) of :func:`relax.se3.exp_se3` of ``xi`` (m, 6), by
+    Rodrigues' formula: a tenth of exp_se3's time on the walkers' few hundred small rotations
+    (its quaternion route keeps large angles orthonormal, which these need not; they agree to
+    rounding, tests/unit/uncertainty/test_posterior.py).
+
+    :math:`R = I + a[w] + b[w]^2`, :math:`t = (I + b[w] + c[w]^2) v` with
+    :math:`a = \sin\theta/\theta`, :math:`b = (1-\cos\theta)/\theta^2`,
+    :math:`c = (\theta-\sin\theta)/\theta^3` (series below 1e-4 rad).
+    """
+    w, v = xi[:, :3], xi[:, 3:]
+    th2 = np.einsum("mi,mi->m", w, w)
+    th = np.sqrt(th2)
+    small = th < 1e-4
+    ths = np.where(small, 1.0, th)
+    sin, cos = np.sin(ths), np.cos(ths)
+    a = np.where(small, 1.0 - th2 / 6.0, sin / ths)
+    b = np.where(small, 0.5 - th2 / 24.0, (1.0 - cos) / ths**2)
+    c = np.where(small, 1.0 / 6.0 - th2 / 120.0, (ths - sin) / ths**3)
+    W = np.zeros((len(xi), 3, 3))
+    W[:, 0, 1], W[:, 0, 2], W[:, 1, 2] = -w[:, 2], w[:, 1], -w[:, 0]
+    W[:, 1, 0], W[:, 2, 0], W[:, 2, 1] = w[:, 2], -w[:, 1], w[:, 0]
+    W2 = w[:, :, None] * w[:, None, :] - th2[:, None, None] * np.eye(3)
+    out = np.empty((len(xi), 3, 4))
+    out[:, :, :3] = np.eye(3) + a[:, None, None] * W + b[:, None, None] * W2
+    V = np.eye(3) + b[:, None, None] * W + c[:, None, None] * W2
+    out[:, :, 3] = np.einsum("mij,mj->mi", V, v)
+    return out
+
+
 def _top(T):
-    """[vec(T[..., :3, :4]), 1] of shape (..., 13)."""
+    """[vec(T[..., :3, :4]), 1] of the top rows (..., 3, 4) -> (..., 13)."""
     top = T[..., :3, :4].reshape(T.shape[:-2] + (12,))
     return np.concatenate([top, np.ones(T.shape[:-2] + (1,))], axis=-1)
 
@@ -57,12 +87,14 @@ class WalkerResiduals:
         """Residuals (6, n, K) (rotation first) at parameter rows ``delta`` (K, >= 18)."""
         delta = np.asarray(delta, dtype=float)
         K, n = delta.shape[0], self.n
-        E = exp_se3(delta[:, :18].reshape(K, 3, 6))
-        L = (self._left @ _top(inverse_transform(E[:, 0])).T).reshape(3, 4, n, K)
-        M = (self._mid @ _top(E[:, 1]).T).reshape(3, 4, n, K)
+        xi = delta[:, :18].reshape(K, 3, 6)
+        # E_X^-1 = exp(-xi_X); E_Y, E_Z: top rows (3 K, 3, 4)
+        E = _exp_top(np.concatenate([-xi[:, 0], xi[:, 1], xi[:, 2]])).reshape(3, K, 3, 4)
+        L = (self._left @ _top(E[0]).T).reshape(3, 4, n, K)
+        M = (self._mid @ _top(E[1]).T).reshape(3, 4, n, K)
         # E_Z repeated over the measurements: einsum's fast path needs no zero strides
         EZ = np.ascontiguousarray(
-            np.broadcast_to(np.moveaxis(E[:, 2, :3, :4], 0, -1)[:, :, None], (3, 4, n, K))
+            np.broadcast_to(np.moveaxis(E[2], 0, -1)[:, :, None], (3, 4, n, K))
         )
         Q = _compose(_compose(L, M), EZ)
         return log_components(Q[:, :3], Q[:, 3])

@@ -416,3 +416,14 @@ def test_walker_kernel_matches_the_refiners_residuals_for_many_walkers():
         np.testing.assert_allclose(r[k], ref, atol=1e-12)
     one = np.array([m.log_prob(th[None])[0] for th in theta[:60]])
     np.testing.assert_allclose(m.log_prob(theta)[:60], one, rtol=1e-12)
+
+
+def test_kernel_exp_is_relaxs():
+    """private kernel: the walkers' Rodrigues exponential equals relax.se3.exp_se3 to rounding,
+    from below the series' threshold to large angles."""
+    from uncertainty.posterior.kernel import _exp_top
+
+    rng = np.random.default_rng(5)
+    for scale in (1e-7, 1e-3, 0.3, 2.0):
+        xi = rng.normal(size=(40, 6)) * scale
+        np.testing.assert_allclose(_exp_top(xi), exp_se3(xi)[:, :3, :4], rtol=0, atol=1e-14)
