@@ -9,7 +9,9 @@ Puma560, Table 2 noise) of three kinds:
 - ``hand-eye``: the same with 30 hand-eye measurements (``auto`` takes ``dq``);
 - ``outliers``: ``joint`` with 30 % of the tracker poses paired with the wrong robot poses, which
   no X, Y, Z fits: ``calibrate`` refuses, and ``check`` also tries ``--robust`` to say whether
-  outliers explain it.
+  outliers explain it;
+- ``nao``, ``nao-exchanged``: the bundled NAO data (298 rows, every size alike; one row is
+  enough), as given and with the robots exchanged (:func:`studies.planted.plant`).
 
 The clock is the process's CPU time with one BLAS thread (median of repeated calls after a warm-up,
 :func:`studies.bench.methods.cpu_time`), so other load on a shared machine inflates it less than
@@ -30,6 +32,12 @@ With the repair search (``check+R``, joint; the same machine, loaded, ``--quick`
 19.6, 14.3x calibrate and ``repair`` 3.1, 12.6, 15.5, 14.2x before the screen shared inverses and
 skipped re-validation; after: 5.2, 11.0, 11.9, 9.5x and 2.1, 6.9, 12.5, 8.6x (hand-eye, n = 10,
 40, 120: 4.9, 11.5, 10.7x and 1.6, 8.8, 9.4x, from 11.0, 22.9, 23.9x and 5.2, 17.3, 21.9x).
+After the two-tier screen (rotations alone first, :mod:`relax.diagnostics.rotation_screen`), the
+same machine and load, ``--no-robust``: check+R 2.5, 3.1, 3.4, 2.0x (joint) and 3.0, 3.4, 3.6,
+3.6x (hand-eye), repair 0.8-1.7x, check 1.9-2.4x (before it, in the same session, ``--quick``:
+4.8, 12.1, 13.5, 9.4x and 6.3, 13.7, 12.5, 11.4x; repair 2.1-11.7x; check 2.4-3.7x); NAO
+(``--quick``) check+R 6.1x, repair 4.2x, nao-exchanged 6.5x and 3.6x; outliers check+R 3.6,
+13.0, 15.3, 13.3x (check's ``--robust`` attempt most of it).
 Before the change this benchmark came with (issue 22), check_data took 9.5 s CPU on a joint set
 of n = 40 against 0.14 s for calibrate: an SDP per consensus subset and per convention.
 """
@@ -46,7 +54,7 @@ import warnings  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-KINDS = ("joint", "hand-eye", "outliers")
+KINDS = ("joint", "hand-eye", "outliers", "nao", "nao-exchanged")
 SIZES = (10, 40, 120, 150)
 ROBUST = "consensus+huber"
 #: Fraction of the joint rows re-paired in the ``outliers`` kind.
@@ -54,8 +62,16 @@ OUTLIER_FRACTION = 0.3
 
 
 def data_set(kind, n, seed=0):
-    """A simulated data set of ``kind`` (see the module docstring) with ``n`` joint rows."""
+    """A data set of ``kind`` (see the module docstring) with ``n`` joint rows (the NAO kinds:
+    all of its rows, whatever ``n``)."""
     from relax import CalibrationData
+
+    if kind.startswith("nao"):
+        from relax.io import load_nao
+
+        from ..planted import plant
+
+        return plant(load_nao(), "robots exchanged" if kind == "nao-exchanged" else "clean")
 
     from ..simulate import simulate
 
@@ -126,17 +142,17 @@ def main(argv=None):
         parser.error(f"argument --kinds: expected some of {', '.join(KINDS)}, got {unknown}")
     warnings.simplefilter("ignore")  # refused and uncertified cases are rows, not warnings
     print(
-        f"{'kind':>9} {'n':>4} {'calibrate':>10} {'check':>8} {'ratio':>6} "
+        f"{'kind':>13} {'n':>4} {'calibrate':>10} {'check':>8} {'ratio':>6} "
         f"{'check+R':>8} {'ratio':>6} {'repair':>8} {'ratio':>6} "
         f"{'cal -r':>8} {'check -r':>9} {'ratio':>6} {'/cal':>6}   (CPU ms, one BLAS thread)"
     )
     for kind in kinds:
-        for n in (int(x) for x in args.sizes.split(",") if x):
-            c, k, kR, rep, cr, kr = (
-                1e3 * t for t in measure(data_set(kind, n), args.quick, not args.no_robust)
-            )
+        sizes = [int(x) for x in args.sizes.split(",") if x]
+        for n in sizes[:1] if kind.startswith("nao") else sizes:
+            d = data_set(kind, n)
+            c, k, kR, rep, cr, kr = (1e3 * t for t in measure(d, args.quick, not args.no_robust))
             print(
-                f"{kind:>9} {n:4d} {c:10.1f} {k:8.1f} {k / c:6.2f} "
+                f"{kind:>13} {d.n:4d} {c:10.1f} {k:8.1f} {k / c:6.2f} "
                 f"{kR:8.1f} {kR / c:6.2f} {rep:8.1f} {rep / c:6.2f} "
                 f"{cr:8.1f} {kr:9.1f} {kr / cr:6.2f} {kr / c:6.2f}"
             )

@@ -7,6 +7,13 @@ import warnings
 
 from relax.errors import InconsistentDataWarning
 
+from ._chain import (
+    add_chain_argument,
+    add_stream_noise_argument,
+    calibrate_chain_command,
+    other_chain,
+    refuse_stream_noise,
+)
 from ._common import (
     add_accept_argument,
     add_data_argument,
@@ -31,6 +38,8 @@ def add_arguments(p):
     from relax.refiner import OBJECTIVES
 
     add_data_argument(p)
+    add_chain_argument(p)
+    add_stream_noise_argument(p)
     add_init_argument(p)
     p.add_argument(
         "--no-refine",
@@ -114,6 +123,10 @@ def _certificate_line(c):
 
 
 def run(args):
+    chain = other_chain(args)
+    if chain is not None:
+        return calibrate_chain_command(args, chain)
+    refuse_stream_noise(args)
     # The pipeline is imported here, not with the command: `axbycz --help` needs none of it.
     from relax.calibrate import calibrate
     from relax.diagnostics import check_magnitudes, fitted_rows, rows_text
