@@ -184,8 +184,9 @@ def test_convergence_advice_names_only_what_the_user_has(files, tmp_path):
             calibrate(data, robust=robust, max_nfev=200)
     # The CLI's own run, its refiner capped at 2 evaluations from inside (no option can).
     script = (
-        "import functools, sys, relax; from relax.refiner import refine; "
-        "c = sys.modules['relax.calibrate']; c._refine = functools.partial(refine, max_nfev=2); "
+        "import functools, importlib, sys; from relax.refiner import refine; "
+        "c = importlib.import_module('relax.calibrate'); "  # the module, not relax.calibrate
+        "c._refine = functools.partial(refine, max_nfev=2); "
         "from studies.cli import main; "
         f"sys.exit(main(['calibrate', {str(files[0])!r}]))"
     )
