@@ -34,7 +34,6 @@ from dataclasses import dataclass
 from functools import cache
 
 import numpy as np
-from scipy.linalg import eigh
 
 from ..estimate import Estimate
 from ..quaternion import matrix_from_quaternion, quaternion_from_matrix
@@ -159,6 +158,8 @@ class RotationScreen:
                 if warm:  # product vectors see W alone; the projection is for eigenvectors
                     f0 = np.array([given[k].factors for k in todo])
                 else:
+                    from scipy.linalg import eigh  # here: relax.quality imports this module
+
                     W = project_L(W)
                     top = [DIM - 1, DIM - 1]
                     V = [eigh(w, subset_by_index=top, driver="evr")[1][:, 0] for w in W]
