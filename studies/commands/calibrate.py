@@ -5,12 +5,7 @@ from __future__ import annotations
 import sys
 import warnings
 
-from relax.calibrate import calibrate
-from relax.diagnostics import check_magnitudes, fitted_rows, rows_text
 from relax.errors import InconsistentDataWarning
-from relax.metrics import b_errors, summarize_b_errors
-from relax.quality import estimate_findings, judge
-from relax.refiner import OBJECTIVES
 
 from ._chain import (
     add_chain_argument,
@@ -42,6 +37,8 @@ ORDER = 10
 
 
 def add_arguments(p):
+    from relax.refiner import OBJECTIVES
+
     add_data_argument(p)
     add_chain_argument(p)
     add_stream_noise_argument(p)
@@ -100,6 +97,12 @@ def run(args):
     if chain is not None:
         return calibrate_chain_command(args, chain)
     refuse_stream_noise(args)
+    # The pipeline is imported here, not with the command: `axbycz --help` needs none of it.
+    from relax.calibrate import calibrate
+    from relax.diagnostics import check_magnitudes, fitted_rows, rows_text
+    from relax.metrics import b_errors, summarize_b_errors
+    from relax.quality import estimate_findings, judge
+
     exports = export_targets(args)
     problem = _certify_error(args)
     if problem:

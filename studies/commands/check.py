@@ -13,10 +13,7 @@ this command formats its report and exits with the verdict's code
 
 from __future__ import annotations
 
-from relax.diagnostics.findings import Finding
 from relax.diagnostics.held_still import rigidity_sentence
-from relax.quality import CHECK_STEPS, check_data, judge
-from relax.repair import repair_data
 from relax.units import m_to_mm, rad_to_deg
 
 from ._chain import add_chain_argument, other_chain
@@ -58,6 +55,10 @@ def add_arguments(p):
 def _repair(data, report):
     """``axbycz repair``'s proposal, as ``check --json``'s ``repair``; one that changes something
     is a warning finding, and the verdict is judged again with it (:func:`relax.quality.judge`)."""
+    from relax.diagnostics.findings import Finding
+    from relax.quality import judge
+    from relax.repair import repair_data
+
     from .repair import verdict_of
 
     try:
@@ -89,6 +90,8 @@ def run(args):
         from ._check_chain import check_chain_command
 
         return check_chain_command(args, chain)
+    from relax.quality import CHECK_STEPS, check_data  # here: `axbycz --help` needs none of it
+
     data = load_data(args.file)
     noise = noise_from_args(args)
     with progress_bar(CHECK_STEPS, "check") as bar:

@@ -20,11 +20,8 @@ from pathlib import Path
 import numpy as np
 
 from relax.data import HELD_STILL
-from relax.diagnostics.consistency import check_units
-from relax.diagnostics.conventions import screen_score
 from relax.formats import QUAT_ORDERS, UNITS, add_measurements, parse_group, read_triple
 from relax.io import load, save
-from relax.repair import repair_data
 
 from ._chain import add_chain_argument, other_chain
 from ._convert_chain import add_stream_files_argument, convert_chain_command
@@ -168,6 +165,8 @@ def _quaternion_orders(paths, args, base, stacks):
     that do is scored (:func:`relax.diagnostics.conventions.screen_score`), and another than
     ``--quat-order`` is taken only when it is likelier by the margin.
     """
+    from relax.diagnostics.conventions import screen_score
+
     other_order = next(o for o in QUAT_ORDERS if o != args.quat_order)
     other = _read(paths, args, other_order)
     differ = [m for m in "ABC" if not np.array_equal(stacks[m].T, other[m].T)]
@@ -196,6 +195,9 @@ def run(args):
             "Expected --A, --B and --C (the files of A X B = Y C Z's streams), "
             + (f"missing {', '.join(missing)}" if missing else "got --stream (for --chain)")
         )
+    from relax.diagnostics.consistency import check_units
+    from relax.repair import repair_data
+
     paths = {m: getattr(args, m) for m in "ABC"}
     parse_group(args.group)  # a bad label fails before any file is read
     out = _check_out(args, paths.values())

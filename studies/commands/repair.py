@@ -16,11 +16,9 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from relax.diagnostics.conventions import DECISIVE, MAX_LAG
-from relax.diagnostics.held_still import MIN_ROWS, REPEATABILITY, rigidity_sentence
+from relax.diagnostics.held_still import rigidity_sentence
 from relax.io import save
 from relax.jsonio import dump
-from relax.repair import repair_data
 from relax.units import m_to_mm, rad_to_deg
 
 from ._chain import add_chain_argument, refuse_chain
@@ -35,6 +33,9 @@ SIDECAR = ".repair.json"
 
 def add_repair_options(p):
     """The options ``repair`` and ``convert --repair`` share."""
+    from relax.diagnostics.conventions import DECISIVE, MAX_LAG
+    from relax.diagnostics.held_still import MIN_ROWS, REPEATABILITY
+
     p.add_argument(
         "--margin",
         type=float,
@@ -75,6 +76,8 @@ def add_repair_options(p):
 
 def repair_options(args) -> dict:
     """``repair_data``'s keyword arguments from the shared options."""
+    from relax.diagnostics.held_still import REPEATABILITY
+
     rep = (
         REPEATABILITY
         if args.repeatability is None
@@ -178,6 +181,8 @@ def print_report(rep):
 
 
 def run(args):
+    from relax.repair import repair_data  # here: `axbycz --help` needs none of it
+
     refuse_chain(
         args,
         NAME,

@@ -5,7 +5,6 @@ from __future__ import annotations
 from relax.io import save
 from relax.jsonio import dump
 
-from ..simulate import TABLE2, simulate
 from ._chain import add_chain_argument, refuse_chain
 from ._common import check_writable
 
@@ -41,6 +40,8 @@ def add_arguments(p):
 
 
 def run(args):
+    from ..simulate import TABLE2, simulate
+
     refuse_chain(
         args,
         NAME,
