@@ -44,6 +44,7 @@ from .diagnostics import (
     median_residuals,
 )
 from .diagnostics.consistency import CONVENTION_STEPS
+from .diagnostics.findings import fit_findings
 from .diagnostics.quick_screen import screen_findings
 from .diagnostics.rotation_screen import RotationScreen
 from .errors import (
@@ -160,21 +161,8 @@ def estimate_findings(data, estimate, rotations=None) -> list:
     a named scale of B's translations fits decisively better) -- all cheap, so every command
     judges with them. ``rotations``: a rotation screen of ``data`` to reuse.
     """
-    d = estimate.diagnostics
-    out = []
-    cons = d.get("consistency") or {}
-    if cons and not cons.get("consistent", True):
-        out.append(Finding("error", "consistency", cons.get("reason", cons["message"])))
-    for f in (d.get("identifiability") or {}).get("findings", []):
-        out.append(Finding(f["level"], f["what"], f["message"]))
-    if d.get("converged") is False:
-        out.append(
-            Finding(
-                "warning",
-                "convergence",
-                "the refiner stopped before converging: the estimate may not be the optimum",
-            )
-        )
+    out = fit_findings(estimate.diagnostics)
+    cons = estimate.diagnostics.get("consistency") or {}
     if cons.get("consistent", True):  # an inconsistent fit is refused whatever else fits
         out += screen_findings(data, estimate, rotations)
     return out + check_units(data)

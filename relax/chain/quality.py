@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..diagnostics.consistency import check_units, residual_consistency
-from ..diagnostics.findings import Finding
+from ..diagnostics.findings import fit_findings
 from .kernel import ChainKernel
 from .problem import stream_covariances
 
@@ -60,17 +60,4 @@ def chain_consistency(data, chain, estimate, noise=None, inliers=None) -> dict:
 def chain_findings(data, estimate) -> list:
     """The findings every command judges a chain's fit with: the consistency record, a refiner
     that stopped early, and translations that look like millimetres (:func:`check_units`)."""
-    d = estimate.diagnostics
-    out = []
-    cons = d.get("consistency") or {}
-    if cons and not cons.get("consistent", True):
-        out.append(Finding("error", "consistency", cons.get("reason", cons["message"])))
-    if d.get("converged") is False:
-        out.append(
-            Finding(
-                "warning",
-                "convergence",
-                "the refiner stopped before converging: the estimate may not be the optimum",
-            )
-        )
-    return out + check_units(data)
+    return fit_findings(estimate.diagnostics) + check_units(data)

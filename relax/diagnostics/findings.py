@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-__all__ = ["Finding", "LEVELS"]
+__all__ = ["Finding", "LEVELS", "fit_findings"]
 
 #: Levels, most severe first: an error means something cannot be determined or is wrong.
 LEVELS = ("error", "warning", "note")
@@ -35,3 +35,24 @@ class Finding:
     def applies(self, motion_groups) -> bool:
         """Whether it concerns a solver that uses the held-still groups ``motion_groups``."""
         return self.group is None or self.group in motion_groups
+
+
+def fit_findings(diagnostics) -> list:
+    """The findings of a fit's own diagnostics, for every chain: the consistency record
+    (``"error"`` when inconsistent), the identifiability findings where recorded, and a refiner
+    that stopped before converging."""
+    out = []
+    cons = diagnostics.get("consistency") or {}
+    if cons and not cons.get("consistent", True):
+        out.append(Finding("error", "consistency", cons.get("reason", cons["message"])))
+    for f in (diagnostics.get("identifiability") or {}).get("findings", []):
+        out.append(Finding(f["level"], f["what"], f["message"]))
+    if diagnostics.get("converged") is False:
+        out.append(
+            Finding(
+                "warning",
+                "convergence",
+                "the refiner stopped before converging: the estimate may not be the optimum",
+            )
+        )
+    return out
