@@ -35,14 +35,20 @@ import numpy as np
 
 from relax.chain import ChainEstimate, ChainKernel, calibrate_chain, chain_data, refine_chain
 from relax.chain.problem import stream_covariances
-from relax.se3 import exp_se3, inverse_transform
+from relax.se3 import exp_se3, inverse_transform, log_se3
 from relax.units import DEG_PER_RAD, MM_PER_M
 
 from ..chain_bound import as_chain, chain_laplace_covariance, chain_noise, parameter_names
-from .model import _log_fast, _log_haar, _sums_of_squares
+from .model import _log_haar, _sums_of_squares
 from .sampler import _in_one_blas_thread, _moves
 
 __all__ = ["ChainPosteriorModel", "ChainPosterior", "sample_chain_posterior"]
+
+
+def _walker_sums(r):
+    """(S_r, S_t) per walker of residuals (K, n, 6) -> (K, 2): the posterior model's sums, whose
+    residuals are entry first (6, n, K)."""
+    return _sums_of_squares(r.transpose(2, 1, 0))
 
 _MODES = ("laplace-de", "de", "stretch")
 
@@ -109,7 +115,7 @@ class ChainPosteriorModel:
             P = F if P is None else F @ P
         M = self.kernel.S_inv[None] @ P
         M = np.broadcast_to(M, (K, self.n, 4, 4))
-        return _log_fast(M[..., :3, :3], M[..., :3, 3])
+        return log_se3(M)
 
     def log_prob(self, theta):
         """Log-posterior (up to a constant) of rows ``theta`` (K, ndim) -> (K,)."""
@@ -122,7 +128,7 @@ class ChainPosteriorModel:
             rw = np.einsum("nij,knj->kni", self._L, r)
             lp = lp - 0.5 * np.einsum("kni,kni->k", rw, rw)
         else:
-            lp = lp - 0.5 * self._dof * np.sum(np.log(_sums_of_squares(r)), axis=1)
+            lp = lp - 0.5 * self._dof * np.sum(np.log(_walker_sums(r)), axis=1)
         return np.where(np.isfinite(lp), lp, -np.inf)
 
     __call__ = log_prob
@@ -132,7 +138,7 @@ class ChainPosteriorModel:
         (:math:`\\sigma^2 = S/3n`, the marginal's mode in the scales)."""
         if self.noise is not None:
             return self.noise
-        S = _sums_of_squares(self.residuals_at_mode[None])[0]
+        S = _walker_sums(self.residuals_at_mode[None])[0]
         return {self.chain.measured: tuple(np.sqrt(S / self._dof))}
 
     def laplace(self):
@@ -145,7 +151,7 @@ class ChainPosteriorModel:
         """Draws (K, 2) of the measured stream's (sigma_r, sigma_t) given ``delta`` (marginal)."""
         S = np.concatenate(
             [
-                _sums_of_squares(self.residuals(delta[k : k + 256]))
+                _walker_sums(self.residuals(delta[k : k + 256]))
                 for k in range(0, len(delta), 256)
             ]
         )
