@@ -52,11 +52,6 @@ from ..chain.linear import linear_closed_form, solve_translations
 from ..chain.model import Chain
 from ..errors import DegenerateMotionError
 from ..registry import Initializer, Requirements
-from .chain_lift import chain_lift
-from .se3_lift import gram
-from .se3_relax import lifted_check
-from .se3_verdict import gap_verdict
-from .solver import SOLVED, single_thread, smat, solve_conic_scs, svec_indices
 
 __all__ = ["chain_sdp", "solve_relaxation", "CHAIN_SDP", "METHODS", "TOL"]
 
@@ -84,6 +79,9 @@ def solve_relaxation(Q, A, eps=1e-8, max_iters=20000):
         ``solver``, ``status``, ``solver_status``, ``iterations``, ``solver_time_s``,
         ``solver_bound`` (its nu: a lower bound only to its tolerance), ``eigenvalue_ratio``.
     """
+    # the solvers (scipy.sparse, SCS) are imported where an SDP runs, not when the registry loads
+    from .solver import smat, solve_conic_scs, svec_indices
+
     d = Q.shape[0]
     r, c, s = svec_indices(d, "scs")
     cols = r * d + c
@@ -105,6 +103,9 @@ def solve_relaxation(Q, A, eps=1e-8, max_iters=20000):
 
 
 def _candidate(Q, M, A, lift, poses, t0):
+    from .se3_relax import lifted_check
+    from .se3_verdict import gap_verdict
+
     out, poses, state = lifted_check(
         Q, M, A, poses, 1.0, lift.vector, lift.jacobian, _RADIUS, 600, t0,
         zmax=lift.zmax(1.0, _RADIUS),
@@ -142,6 +143,10 @@ def chain_sdp(data, chain, method="certify", constraints="redundant", eps=1e-8, 
     DegenerateMotionError
         Translations the motions leave undetermined.
     """
+    from .chain_lift import chain_lift
+    from .se3_lift import gram
+    from .solver import SOLVED, single_thread
+
     if method not in METHODS:
         raise ValueError(f"Expected `method` to be one of {METHODS}, got {method!r}")
     t0 = time.perf_counter()

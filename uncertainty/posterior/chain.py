@@ -50,6 +50,7 @@ def _walker_sums(r):
     residuals are entry first (6, n, K)."""
     return _sums_of_squares(r.transpose(2, 1, 0))
 
+
 _MODES = ("laplace-de", "de", "stretch")
 
 
@@ -150,10 +151,7 @@ class ChainPosteriorModel:
     def draw_noise(self, delta, rng):
         """Draws (K, 2) of the measured stream's (sigma_r, sigma_t) given ``delta`` (marginal)."""
         S = np.concatenate(
-            [
-                _walker_sums(self.residuals(delta[k : k + 256]))
-                for k in range(0, len(delta), 256)
-            ]
+            [_walker_sums(self.residuals(delta[k : k + 256])) for k in range(0, len(delta), 256)]
         )
         return np.sqrt(S / rng.chisquare(self._dof, size=S.shape))
 
