@@ -349,43 +349,23 @@ def consensus(
             data, **opts
         ).Z  # Z0 comes from the held-still groups alone: the same in every subset
     n = data.n
-    if subset_size is None:
-        s = _default_subset_size(
-            max(fn.requirements.min_measurements, hyp.requirements.min_measurements), n
-        )
-    else:
-        s = int(subset_size)
-        if not 1 <= s < n:
-            raise ValueError(f"Expected `subset_size` between 1 and n - 1 = {n - 1}, got {s}")
-    # Fewer distinct subsets than trials (small n): drawing more would only repeat fits.
-    distinct = math.comb(n, s)
-    max_trials, min_trials = min(max_trials, distinct), min(min_trials, distinct)
-    ref = tuple(noise.B) if noise is not None else None
-    best, best_score, best_r = None, np.inf, None
-    trials, failures, needed = 0, 0, max_trials
-    while trials < min(max_trials, max(min_trials, needed)):
-        trials += 1
-        idx = rng.choice(n, size=s, replace=False)
-        try:
-            est = hyp(data.subset(np.sort(idx)), **opts)
-        except (ValueError, np.linalg.LinAlgError):  # a degenerate subset: draw another
-            failures += 1
-            continue
-        r = _residuals(data, est.transforms)
-        if not np.all(np.isfinite(r)):
-            failures += 1
-            continue
-        if ref is None:
-            # Least median of squares needs one yardstick for all hypotheses (each one's own robust
-            # scales would give every hypothesis the same median): the first solvable subset's
-            # scales.
-            ref = robust_scales(r)
-        score = float(np.median(whitened_norms(r, ref)))
-        if best is None or score < best_score:
-            best, best_score, best_r = est, score, r
-            sc = tuple(noise.B) if noise is not None else robust_scales(r)
-            eps = float(np.mean(whitened_norms(r, sc) ** 2 <= INLIER_CHI2))
-            needed = _trials_needed(eps, s, confidence)
+    s = _subset_size(
+        subset_size,
+        max(fn.requirements.min_measurements, hyp.requirements.min_measurements),
+        n,
+    )
+    search = _ransac(
+        n,
+        s,
+        lambda idx: hyp(data.subset(idx), **opts),
+        lambda est: _residuals(data, est.transforms),
+        None if noise is None else tuple(noise.B),
+        rng,
+        max_trials,
+        min_trials,
+        confidence,
+    )
+    best, best_score, best_r, trials, failures = search
     if best is None:
         raise ValueError(
             f"Expected some subset of {s} measurements to be solvable by {init!r}, "
@@ -427,6 +407,57 @@ def consensus(
         diagnostics=diag,
         initial=best,
     )
+
+
+def _subset_size(subset_size, minimum, n):
+    """The subset size asked for (checked), else :func:`_default_subset_size`."""
+    if subset_size is None:
+        return _default_subset_size(minimum, n)
+    s = int(subset_size)
+    if not 1 <= s < n:
+        raise ValueError(f"Expected `subset_size` between 1 and n - 1 = {n - 1}, got {s}")
+    return s
+
+
+def _ransac(n, s, hypothesis, residuals, given, rng, max_trials, min_trials, confidence):
+    """The consensus search of every chain: seeded subsets of ``s`` of ``n`` measurements,
+    each one's ``hypothesis(index)`` scored by the median whitened norm of ``residuals(est)``
+    (n, 6) over every measurement, until the trials the best hypothesis's inlier share needs.
+
+    ``given``: the measured stream's (rotation, translation) scales, or None (then the first
+    solvable subset's robust scales are the yardstick). Returns ``(best, score, residuals,
+    trials, failures)``, ``best`` None where every subset failed.
+    """
+    # Fewer distinct subsets than trials (small n): drawing more would only repeat fits.
+    distinct = math.comb(n, s)
+    max_trials, min_trials = min(max_trials, distinct), min(min_trials, distinct)
+    ref = given
+    best, best_score, best_r = None, np.inf, None
+    trials, failures, needed = 0, 0, max_trials
+    while trials < min(max_trials, max(min_trials, needed)):
+        trials += 1
+        idx = np.sort(rng.choice(n, size=s, replace=False))
+        try:
+            est = hypothesis(idx)
+        except (ValueError, np.linalg.LinAlgError):  # a degenerate subset: draw another
+            failures += 1
+            continue
+        r = residuals(est)
+        if not np.all(np.isfinite(r)):
+            failures += 1
+            continue
+        if ref is None:
+            # Least median of squares needs one yardstick for all hypotheses (each one's own robust
+            # scales would give every hypothesis the same median): the first solvable subset's
+            # scales.
+            ref = robust_scales(r)
+        score = float(np.median(whitened_norms(r, ref)))
+        if best is None or score < best_score:
+            best, best_score, best_r = est, score, r
+            sc = given if given is not None else robust_scales(r)
+            eps = float(np.mean(whitened_norms(r, sc) ** 2 <= INLIER_CHI2))
+            needed = _trials_needed(eps, s, confidence)
+    return best, best_score, best_r, trials, failures
 
 
 def _default_subset_size(minimum, n):

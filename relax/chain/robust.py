@@ -16,7 +16,6 @@ and refits the best hypothesis's inliers. References: :mod:`relax.robust`.
 
 from __future__ import annotations
 
-import math
 import time
 
 import numpy as np
@@ -28,11 +27,10 @@ from ..robust import (
     LOSSES,
     ROBUST,
     TUNING,
-    _default_subset_size,
-    _trials_needed,
+    _ransac,
+    _subset_size,
     loss_weights,
     robust_scales,
-    whitened_norms,
 )
 from .kernel import ChainKernel
 from .linear import minimum_measurements
@@ -230,38 +228,18 @@ def consensus_chain(
     kernel = ChainKernel(chain, streams)
     n = data.n
     need = max(spec.requirements.min_measurements, minimum_measurements(chain))
-    if subset_size is None:
-        s = _default_subset_size(need, n)
-    else:
-        s = int(subset_size)
-        if not 1 <= s < n:
-            raise ValueError(f"Expected `subset_size` between 1 and n - 1 = {n - 1}, got {s}")
-    distinct = math.comb(n, s)
-    max_trials, min_trials = min(max_trials, distinct), min(min_trials, distinct)
-    given = _given(noise)
-    ref = given.get(chain.measured)
-    best, best_score, best_r = None, np.inf, None
-    trials, failures, needed = 0, 0, max_trials
-    while trials < min(max_trials, max(min_trials, needed)):
-        trials += 1
-        idx = np.sort(rng.choice(n, size=s, replace=False))
-        try:
-            est = spec(data.subset(idx), chain=chain, **opts)
-        except (ValueError, np.linalg.LinAlgError):  # a degenerate subset: draw another
-            failures += 1
-            continue
-        r = _residuals(kernel, est.transforms)
-        if not np.all(np.isfinite(r)):
-            failures += 1
-            continue
-        # One yardstick for every hypothesis (each one's own scales would equalise the medians).
-        ref = robust_scales(r) if ref is None else ref
-        score = float(np.median(whitened_norms(r, ref)))
-        if best is None or score < best_score:
-            best, best_score, best_r = est, score, r
-            sc = given.get(chain.measured) or robust_scales(r)
-            eps = float(np.mean(whitened_norms(r, sc) ** 2 <= INLIER_CHI2))
-            needed = _trials_needed(eps, s, confidence)
+    s = _subset_size(subset_size, need, n)
+    best, best_score, best_r, trials, failures = _ransac(
+        n,
+        s,
+        lambda idx: spec(data.subset(idx), chain=chain, **opts),
+        lambda est: _residuals(kernel, est.transforms),
+        _given(noise).get(chain.measured),
+        rng,
+        max_trials,
+        min_trials,
+        confidence,
+    )
     if best is None:
         raise DegenerateMotionError(
             f"Expected some subset of {s} measurements to be solvable by {init!r} for "
