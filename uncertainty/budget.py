@@ -218,6 +218,24 @@ class Budget:
         }
 
 
+def _error_figures(e, level):
+    """Per-configuration figures of target-point error draws ``e`` (S, n, 3) in mm: ``per_pose``
+    (n, 3) (the radial ``level`` quantile, the RMS error, the mean error's norm), the equal-tailed
+    ``level`` interval per axis (n, 3, 2), and the worst configuration's index."""
+    radial = np.linalg.norm(e, axis=2)
+    a = (1 - level) / 2
+    per_pose = np.stack(
+        [
+            np.quantile(radial, level, axis=0),
+            np.sqrt(np.mean(radial**2, axis=0)),
+            np.linalg.norm(e.mean(axis=0), axis=1),
+        ],
+        -1,
+    )
+    axis = np.moveaxis(np.quantile(e, [a, 1 - a], axis=0), 0, -1)
+    return per_pose, axis, int(np.argmax(per_pose[:, 0]))
+
+
 def _radial_quantile_gaussian(cov, level, rng, draws=20000):
     L = np.linalg.cholesky(cov + 1e-30 * np.eye(3))
     e = rng.standard_normal((draws, 3)) @ L.T
@@ -400,18 +418,7 @@ def accuracy_budget(
     pts = predict_point(Xs, Ys, Zs, data.A, data.C, p, frame)
     ref = predict_point(X[None], Y[None], Z[None], data.A, data.C, p, frame)[0]
     e = (pts - ref[None]) * MM_PER_M  # (S, n, 3)
-    radial = np.linalg.norm(e, axis=2)
-    a = (1 - level) / 2
-    per_pose = np.stack(
-        [
-            np.quantile(radial, level, axis=0),
-            np.sqrt(np.mean(radial**2, axis=0)),
-            np.linalg.norm(e.mean(axis=0), axis=1),
-        ],
-        -1,
-    )
-    axis = np.moveaxis(np.quantile(e, [a, 1 - a], axis=0), 0, -1)  # (n, 3, 2)
-    w = int(np.argmax(per_pose[:, 0]))
+    per_pose, axis, w = _error_figures(e, level)
     Jw = point_jacobian(X, Y, Z, data.A[w : w + 1], data.C[w : w + 1], p, frame)[0] * MM_PER_M
     linear = _radial_quantile_gaussian(Jw @ posterior.laplace @ Jw.T, level, rng)
     calib = float(per_pose[w, 0])

@@ -27,7 +27,7 @@ from relax.chain import chain_data
 from relax.se3 import exp_se3, inverse_transform
 from relax.units import MM_PER_M
 
-from .budget import ASSUMPTIONS, Budget, _radial_quantile_gaussian
+from .budget import ASSUMPTIONS, Budget, _error_figures, _radial_quantile_gaussian
 from .chain_bound import as_chain
 
 __all__ = ["ChainBudget", "chain_accuracy_budget", "chain_frames"]
@@ -170,18 +170,7 @@ def chain_accuracy_budget(
     Ts = T0[None] @ exp_se3(delta.reshape(len(idx), -1, 6))
     ref = _predict(prefix, chain, streams, T0[None], p)[0]
     e = (_predict(prefix, chain, streams, Ts, p) - ref[None]) * MM_PER_M  # (S, n, 3)
-    radial = np.linalg.norm(e, axis=2)
-    a = (1 - level) / 2
-    per_pose = np.stack(
-        [
-            np.quantile(radial, level, axis=0),
-            np.sqrt(np.mean(radial**2, axis=0)),
-            np.linalg.norm(e.mean(axis=0), axis=1),
-        ],
-        -1,
-    )
-    axis = np.moveaxis(np.quantile(e, [a, 1 - a], axis=0), 0, -1)
-    w = int(np.argmax(per_pose[:, 0]))
+    per_pose, axis, w = _error_figures(e, level)
     J = _point_jacobian(prefix, chain, {k: v[w : w + 1] for k, v in streams.items()}, T0, p)
     linear = _radial_quantile_gaussian(J @ posterior.laplace @ J.T, level, rng)
     calib = float(per_pose[w, 0])
